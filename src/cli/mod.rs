@@ -1,0 +1,29 @@
+//! Subcommands of the `flowtwin` binary. Each module parses its own arguments and calls the library;
+//! `anyhow` lives only here, at the boundary.
+
+mod features;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "flowtwin",
+    version,
+    about = "Line-laser conveyor scanner: a live 3-D digital twin of bulk material flow"
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Detect feature points on frames and print the paper's Table I per method.
+    Features(features::FeaturesArgs),
+}
+
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Features(args) => features::run(args),
+    }
+}

@@ -1,0 +1,3 @@
+//! Reading and writing the program's files (the formats of `../shared/CONTRACT.md`).
+
+pub mod frames;

@@ -1,0 +1,14 @@
+//! flowtwin: a line-laser camera over a conveyor belt, turned into a live 3-D digital twin of the bulk
+//! material on the belt (the method of "Rapid and Precise Online Surface Reconstruction Method for Digital
+//! Modeling of Bulk Material Flow", see `../shared/paper.md`).
+//!
+//! The modules follow the data flow of the paper:
+//! - [`image`]: frame → ROI → binary → skeleton → feature points (§III),
+//! - [`geometry`]: calibration, point cloud, interpolation, meshing, measurements (§IV),
+//! - [`sim`]: a laser-line camera simulator with ground truth (the default input and the test bench),
+//! - [`io`]: frame sequences on disk.
+
+pub mod geometry;
+pub mod image;
+pub mod io;
+pub mod sim;

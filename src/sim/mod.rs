@@ -1,0 +1,1 @@
+//! The conveyor simulator: a laser-line camera over a belt carrying bulk material, with ground truth.
