@@ -1,1 +1,106 @@
-fn main() {}
+//! The image stage on an 850×500 RGB ROI holding a realistic laser stripe: frame → feature points,
+//! and each step on its own. Goal (issue 2): ≤ 0.25 ms median for the whole stage on one core.
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use flowtwin::image::preprocess::{self, RoiView};
+use flowtwin::image::stage::{self, ImageParams, Method};
+use flowtwin::image::{Frame, features, prune, thin};
+use std::hint::black_box;
+
+/// A green laser line over gravel heaps: a Gaussian cross-profile (σ ≈ 2 px) saturating at its core,
+/// speckle, a dark noisy background with salt-and-pepper, like a frame of the paper's camera.
+fn stripe_frame(width: u32, height: u32, seed: u64) -> Frame {
+    let mut s = seed | 1;
+    let mut rnd = move || {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        (s >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let bumps: Vec<(f64, f64, f64)> = (0..60)
+        .map(|_| (rnd() * width as f64, 3.0 + rnd() * 6.0, 2.0 + rnd() * 8.0))
+        .collect();
+    let centre: Vec<f64> = (0..width)
+        .map(|u| {
+            let u = u as f64;
+            let heap = 160.0 * (-((u - 420.0) / 170.0).powi(2)).exp()
+                + 60.0 * (-((u - 650.0) / 60.0).powi(2)).exp();
+            let gravel: f64 = bumps
+                .iter()
+                .map(|&(c, h, w)| h * (-((u - c) / w).powi(2)).exp())
+                .sum();
+            height as f64 - 60.0 - heap - gravel
+        })
+        .collect();
+    let speckle: Vec<f64> = (0..width).map(|_| 0.75 + 0.5 * rnd()).collect();
+    let img = ::image::RgbImage::from_fn(width, height, |x, y| {
+        let d = y as f64 - centre[x as usize];
+        let laser = 480.0 * speckle[x as usize] * (-0.5 * (d / 2.0).powi(2)).exp();
+        let ambient = 18.0 + 8.0 * rnd();
+        let salt = rnd();
+        if salt < 0.001 {
+            return ::image::Rgb([255, 255, 255]);
+        }
+        if salt > 0.999 {
+            return ::image::Rgb([0, 0, 0]);
+        }
+        let c = |k: f64| (ambient + k * laser).min(255.0) as u8;
+        ::image::Rgb([c(0.35), c(1.0), c(0.35)])
+    });
+    Frame::Rgb(img)
+}
+
+fn bench(c: &mut Criterion) {
+    let frame = stripe_frame(850, 500, 7);
+    let view = RoiView::full(&frame).expect("view");
+    let params = ImageParams::default();
+    let t = params.preprocess.threshold;
+
+    let mut g = c.benchmark_group("image_stage_850x500_rgb");
+    for method in Method::ALL {
+        let p = ImageParams { method, ..params };
+        g.bench_function(format!("frame_to_features/{method}"), |b| {
+            b.iter(|| stage::detect(black_box(&view), &p))
+        });
+    }
+    g.bench_function("binarize", |b| {
+        b.iter(|| preprocess::binarize(black_box(&view), t))
+    });
+    let binary = preprocess::binarize(&view, t);
+    g.bench_function("thin", |b| {
+        b.iter(|| {
+            let mut img = binary.clone();
+            thin::thin_in_place(&mut img);
+            thin::remove_staircases(&mut img);
+            img
+        })
+    });
+    let thinned = thin::zhang_suen(&binary);
+    g.bench_function("prune", |b| {
+        b.iter(|| prune::topmost_per_column(black_box(&thinned)))
+    });
+    let skeleton = prune::topmost_per_column(&thinned);
+    g.bench_function("features/paper", |b| {
+        b.iter(|| features::paper(black_box(&skeleton), &params.paper))
+    });
+    g.bench_function("features/simplify", |b| {
+        b.iter(|| features::simplify(black_box(&skeleton), &params.simplify))
+    });
+    g.finish();
+
+    // The reference stages (OpenCV-equivalent, per pixel) for comparison.
+    let mut r = c.benchmark_group("reference_850x500_rgb");
+    r.sample_size(20);
+    r.bench_function("grayscale_median_threshold", |b| {
+        b.iter(|| {
+            preprocess::threshold(
+                &preprocess::median3x3(&preprocess::grayscale(black_box(&view))),
+                t,
+            )
+        })
+    });
+    r.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

@@ -1,1 +1,258 @@
-//! (in progress)
+//! A binary image packed 64 pixels to a word, the data type between binarisation and thinning.
+//!
+//! Every row carries one zero word of padding on each side and the image one zero row above and
+//! below, so the 3×3 neighbourhood of any pixel is read without bounds checks (outside is background).
+
+/// A packed binary image. Bit `i` of word `w` of a row is column `64 w + i`.
+#[derive(Clone, PartialEq, Eq)]
+pub struct Bitmap {
+    width: usize,
+    height: usize,
+    /// Words per stored row, padding included (`words + 2`).
+    stride: usize,
+    data: Vec<u64>,
+}
+
+impl Bitmap {
+    /// An all-background image.
+    pub fn new(width: usize, height: usize) -> Bitmap {
+        let stride = width.div_ceil(64) + 2;
+        Bitmap {
+            width,
+            height,
+            stride,
+            data: vec![0; stride * (height + 2)],
+        }
+    }
+
+    pub fn width(&self) -> usize {
+        self.width
+    }
+
+    pub fn height(&self) -> usize {
+        self.height
+    }
+
+    /// Words holding pixels in each row (padding excluded).
+    pub fn words_per_row(&self) -> usize {
+        self.stride - 2
+    }
+
+    /// Whether the image has no pixels at all (zero width or height).
+    pub fn is_empty(&self) -> bool {
+        self.width == 0 || self.height == 0
+    }
+
+    /// Row `y` with its padding words: index 0 and `words_per_row() + 1` are always zero.
+    /// `y` may be -1 or `height` (the zero rows).
+    #[inline]
+    pub fn padded_row(&self, y: isize) -> &[u64] {
+        let start = (y + 1) as usize * self.stride;
+        &self.data[start..start + self.stride]
+    }
+
+    #[inline]
+    pub(crate) fn padded_row_mut(&mut self, y: usize) -> &mut [u64] {
+        let start = (y + 1) * self.stride;
+        &mut self.data[start..start + self.stride]
+    }
+
+    /// The pixel at column `x`, row `y`; outside the image is background.
+    #[inline]
+    pub fn get(&self, x: isize, y: isize) -> bool {
+        if x < 0 || y < 0 || x as usize >= self.width || y as usize >= self.height {
+            return false;
+        }
+        let (x, y) = (x as usize, y as usize);
+        self.data[(y + 1) * self.stride + 1 + x / 64] >> (x % 64) & 1 == 1
+    }
+
+    /// Sets one pixel; panics if `(x, y)` lies outside (a programming error, not input data).
+    #[inline]
+    pub fn set(&mut self, x: usize, y: usize, on: bool) {
+        assert!(
+            x < self.width && y < self.height,
+            "pixel ({x}, {y}) outside {}x{}",
+            self.width,
+            self.height
+        );
+        let word = &mut self.data[(y + 1) * self.stride + 1 + x / 64];
+        let bit = 1u64 << (x % 64);
+        if on {
+            *word |= bit;
+        } else {
+            *word &= !bit;
+        }
+    }
+
+    /// Number of foreground pixels.
+    pub fn count_ones(&self) -> usize {
+        self.data.iter().map(|w| w.count_ones() as usize).sum()
+    }
+
+    /// Foreground pixels `(x, y)` in row-major order.
+    pub fn ones(&self) -> impl Iterator<Item = (usize, usize)> + '_ {
+        (0..self.height).flat_map(move |y| {
+            let row = &self.padded_row(y as isize)[1..self.stride - 1];
+            row.iter()
+                .enumerate()
+                .flat_map(move |(w, &word)| BitIter(word).map(move |b| (w * 64 + b, y)))
+        })
+    }
+
+    /// Builds an image from a predicate.
+    pub fn from_fn(width: usize, height: usize, mut f: impl FnMut(usize, usize) -> bool) -> Bitmap {
+        let mut b = Bitmap::new(width, height);
+        for y in 0..height {
+            for x in 0..width {
+                if f(x, y) {
+                    b.set(x, y, true);
+                }
+            }
+        }
+        b
+    }
+
+    /// Parses a picture, one string per row: `#` (or `1`) is foreground, anything else background.
+    /// Rows may differ in length; the width is the longest.
+    pub fn from_rows(rows: &[&str]) -> Bitmap {
+        let width = rows.iter().map(|r| r.chars().count()).max().unwrap_or(0);
+        let cells: Vec<Vec<bool>> = rows
+            .iter()
+            .map(|r| r.chars().map(|c| c == '#' || c == '1').collect())
+            .collect();
+        Bitmap::from_fn(width, rows.len(), |x, y| {
+            cells[y].get(x).copied().unwrap_or(false)
+        })
+    }
+
+    /// A grayscale picture of the image: foreground 255, background 0.
+    pub fn to_gray_image(&self) -> ::image::GrayImage {
+        let mut img = ::image::GrayImage::new(self.width as u32, self.height as u32);
+        for (x, y) in self.ones() {
+            img.put_pixel(x as u32, y as u32, ::image::Luma([255]));
+        }
+        img
+    }
+
+    /// The mask that clears the padding bits past the last column of a row's last word.
+    pub(crate) fn last_word_mask(&self) -> u64 {
+        match self.width % 64 {
+            0 => u64::MAX,
+            r => (1u64 << r) - 1,
+        }
+    }
+}
+
+impl std::fmt::Debug for Bitmap {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        writeln!(f, "Bitmap {}x{}", self.width, self.height)?;
+        for y in 0..self.height as isize {
+            let line: String = (0..self.width as isize)
+                .map(|x| if self.get(x, y) { '#' } else { '.' })
+                .collect();
+            writeln!(f, "{line}")?;
+        }
+        Ok(())
+    }
+}
+
+/// Iterates the set bit positions of a word, lowest first.
+pub(crate) struct BitIter(pub u64);
+
+impl Iterator for BitIter {
+    type Item = usize;
+
+    #[inline]
+    fn next(&mut self) -> Option<usize> {
+        if self.0 == 0 {
+            return None;
+        }
+        let b = self.0.trailing_zeros() as usize;
+        self.0 &= self.0 - 1;
+        Some(b)
+    }
+}
+
+/// The eight neighbours of every pixel of one word, as words (bit `i` = the neighbour of column `i`).
+/// `up`, `cur`, `down` are padded rows and `j` (≥ 1) the word index within them.
+#[derive(Clone, Copy)]
+pub(crate) struct Neighbours {
+    pub n: u64,
+    pub ne: u64,
+    pub e: u64,
+    pub se: u64,
+    pub s: u64,
+    pub sw: u64,
+    pub w: u64,
+    pub nw: u64,
+}
+
+impl Neighbours {
+    #[inline(always)]
+    pub fn of(up: &[u64], cur: &[u64], down: &[u64], j: usize) -> Neighbours {
+        let east = |r: &[u64]| (r[j] >> 1) | (r[j + 1] << 63);
+        let west = |r: &[u64]| (r[j] << 1) | (r[j - 1] >> 63);
+        Neighbours {
+            n: up[j],
+            ne: east(up),
+            e: east(cur),
+            se: east(down),
+            s: down[j],
+            sw: west(down),
+            w: west(cur),
+            nw: west(up),
+        }
+    }
+
+    /// In the order P2…P9 of Zhang & Suen: N, NE, E, SE, S, SW, W, NW.
+    #[inline(always)]
+    pub fn ring(&self) -> [u64; 8] {
+        [
+            self.n, self.ne, self.e, self.se, self.s, self.sw, self.w, self.nw,
+        ]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn get_set_and_ones_agree_across_word_boundaries() {
+        let mut b = Bitmap::new(130, 3);
+        for &(x, y) in &[(0, 0), (63, 1), (64, 1), (127, 2), (129, 2)] {
+            b.set(x, y, true);
+        }
+        assert_eq!(b.count_ones(), 5);
+        assert_eq!(
+            b.ones().collect::<Vec<_>>(),
+            vec![(0, 0), (63, 1), (64, 1), (127, 2), (129, 2)]
+        );
+        assert!(b.get(64, 1) && !b.get(65, 1) && !b.get(-1, 0) && !b.get(0, 3));
+        b.set(64, 1, false);
+        assert!(!b.get(64, 1));
+    }
+
+    #[test]
+    fn neighbour_words_see_across_word_boundaries() {
+        // Pixels at column 63 and 64 of row 1; the neighbours of column 64 include column 63 (west).
+        let mut b = Bitmap::new(128, 3);
+        b.set(63, 1, true);
+        b.set(64, 0, true);
+        let (up, cur, down) = (b.padded_row(0), b.padded_row(1), b.padded_row(2));
+        let nb = Neighbours::of(up, cur, down, 2); // word holding columns 64..127
+        assert_eq!(nb.w & 1, 1, "column 64 sees column 63 to its west");
+        assert_eq!(nb.n & 1, 1, "column 64 sees (64, 0) to its north");
+        let nb0 = Neighbours::of(up, cur, down, 1);
+        assert_eq!(nb0.e >> 63, 0, "column 63 has nothing east in row 1");
+        assert_eq!(nb0.ne >> 63, 1, "column 63 sees (64, 0) to its north-east");
+    }
+
+    #[test]
+    fn from_rows_reads_a_picture() {
+        let b = Bitmap::from_rows(&["#..", ".#", "..#"]);
+        assert_eq!((b.width(), b.height()), (3, 3));
+        assert_eq!(b.ones().collect::<Vec<_>>(), vec![(0, 0), (1, 1), (2, 2)]);
+    }
+}

@@ -1,1 +1,527 @@
-//! (in progress)
+//! Preprocessing (paper §III-A): ROI, grayscale by the weighted average, 3×3 median, global threshold.
+//!
+//! The reference stages ([`grayscale`], [`median3x3`], [`threshold`]) follow OpenCV bit for bit
+//! (`cvtColor(RGB2GRAY)`, `medianBlur(3)` with replicated borders, `threshold(THRESH_BINARY)`).
+//! [`binarize`] computes the same binary image much faster, by two exact reformulations:
+//! - a gray value is a convex combination of the channels, so a 64-pixel run whose bytes are all
+//!   `≤ t` is background without computing any gray value;
+//! - the median of nine values exceeds `t` exactly when at least five of them do, so the median
+//!   followed by the threshold is a 5-of-9 majority vote over the thresholded pixels, done 64 pixels
+//!   at a time with bitwise adders.
+
+use super::bitmap::Bitmap;
+use super::{Frame, Roi};
+
+/// ITU-R BT.601 luma weights in OpenCV's 14-bit fixed point (`R2Y`, `G2Y`, `B2Y`; they sum to 2^14).
+const R2Y: u32 = 4899;
+const G2Y: u32 = 9617;
+const B2Y: u32 = 1868;
+
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum PreprocessError {
+    #[error("the ROI {roi} lies outside the {width}x{height} frame")]
+    RoiOutside { roi: Roi, width: u32, height: u32 },
+    #[error("the frame is empty ({width}x{height})")]
+    EmptyFrame { width: u32, height: u32 },
+}
+
+/// Parameters of preprocessing.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PreprocessParams {
+    /// Global binarisation threshold (§III-A, "an empirical threshold"): a pixel is laser when its
+    /// gray value is strictly above it, as OpenCV's `THRESH_BINARY`.
+    pub threshold: u8,
+}
+
+impl Default for PreprocessParams {
+    fn default() -> Self {
+        PreprocessParams { threshold: 60 }
+    }
+}
+
+/// A borrowed rectangle of 8-bit gray (`channels == 1`) or interleaved RGB (`channels == 3`) pixels.
+#[derive(Debug, Clone, Copy)]
+pub struct RoiView<'a> {
+    bytes: &'a [u8],
+    width: usize,
+    height: usize,
+    /// Bytes from one row to the next.
+    stride: usize,
+    channels: usize,
+}
+
+impl<'a> RoiView<'a> {
+    /// A view of `roi` inside `frame` (no copy). Errors when the ROI is empty or leaves the frame.
+    pub fn new(frame: &'a Frame, roi: Roi) -> Result<RoiView<'a>, PreprocessError> {
+        let (width, height) = (frame.width(), frame.height());
+        if width == 0 || height == 0 {
+            return Err(PreprocessError::EmptyFrame { width, height });
+        }
+        if !roi.fits(width, height) {
+            return Err(PreprocessError::RoiOutside { roi, width, height });
+        }
+        let channels = frame.channels();
+        let stride = width as usize * channels;
+        let start = roi.y as usize * stride + roi.x as usize * channels;
+        Ok(RoiView {
+            bytes: &frame.as_bytes()[start..],
+            width: roi.width as usize,
+            height: roi.height as usize,
+            stride,
+            channels,
+        })
+    }
+
+    /// The whole frame.
+    pub fn full(frame: &'a Frame) -> Result<RoiView<'a>, PreprocessError> {
+        RoiView::new(frame, Roi::full(frame.width(), frame.height()))
+    }
+
+    pub fn width(&self) -> usize {
+        self.width
+    }
+
+    pub fn height(&self) -> usize {
+        self.height
+    }
+
+    pub fn channels(&self) -> usize {
+        self.channels
+    }
+
+    /// Row `y`: `width * channels` bytes.
+    #[inline]
+    pub fn row(&self, y: usize) -> &'a [u8] {
+        let start = y * self.stride;
+        &self.bytes[start..start + self.width * self.channels]
+    }
+}
+
+/// BT.601 gray value of one RGB pixel, rounded as OpenCV does.
+#[inline(always)]
+pub fn luma(r: u8, g: u8, b: u8) -> u8 {
+    ((R2Y * r as u32 + G2Y * g as u32 + B2Y * b as u32 + (1 << 13)) >> 14) as u8
+}
+
+/// Grayscale conversion by the weighted average (RGB), or a copy (gray).
+pub fn grayscale(view: &RoiView) -> ::image::GrayImage {
+    let mut out = ::image::GrayImage::new(view.width as u32, view.height as u32);
+    let w = view.width;
+    for (y, dst) in out.chunks_exact_mut(w.max(1)).enumerate().take(view.height) {
+        let src = view.row(y);
+        if view.channels == 1 {
+            dst.copy_from_slice(src);
+        } else {
+            for (d, px) in dst.iter_mut().zip(src.chunks_exact(3)) {
+                *d = luma(px[0], px[1], px[2]);
+            }
+        }
+    }
+    out
+}
+
+/// 3×3 median filter with replicated borders (OpenCV `medianBlur(src, 3)`).
+pub fn median3x3(img: &::image::GrayImage) -> ::image::GrayImage {
+    let (w, h) = (img.width() as usize, img.height() as usize);
+    let mut out = ::image::GrayImage::new(w as u32, h as u32);
+    let src = img.as_raw();
+    let at = |x: isize, y: isize| {
+        let x = x.clamp(0, w as isize - 1) as usize;
+        let y = y.clamp(0, h as isize - 1) as usize;
+        src[y * w + x]
+    };
+    for y in 0..h as isize {
+        for x in 0..w as isize {
+            let mut win = [0u8; 9];
+            for (i, (dx, dy)) in (-1..=1)
+                .flat_map(|dy| (-1..=1).map(move |dx| (dx, dy)))
+                .enumerate()
+            {
+                win[i] = at(x + dx, y + dy);
+            }
+            win.sort_unstable();
+            out.put_pixel(x as u32, y as u32, ::image::Luma([win[4]]));
+        }
+    }
+    out
+}
+
+/// Global binarisation: foreground where the gray value is strictly above `t`.
+pub fn threshold(img: &::image::GrayImage, t: u8) -> Bitmap {
+    let w = img.width() as usize;
+    Bitmap::from_fn(w, img.height() as usize, |x, y| img.as_raw()[y * w + x] > t)
+}
+
+/// ROI → grayscale → 3×3 median → threshold, in one pass, equal to
+/// `threshold(&median3x3(&grayscale(view)), t)` pixel for pixel.
+pub fn binarize(view: &RoiView, t: u8) -> Bitmap {
+    let raw = threshold_bits(view, t);
+    majority3x3(&raw)
+}
+
+/// The thresholded gray image, with each row's padding bits set to replicate its border pixels
+/// (bit 63 of the left pad word = column 0, bit `width` = column `width − 1`), ready for
+/// [`majority3x3`]. Rows that are entirely background are flagged so later passes skip them.
+struct RawBits {
+    bits: Bitmap,
+    row_has_ones: Vec<bool>,
+}
+
+fn threshold_bits(view: &RoiView, t: u8) -> RawBits {
+    let (w, h) = (view.width, view.height);
+    let mut bits = Bitmap::new(w, h);
+    let mut row_has_ones = vec![false; h];
+    let ch = view.channels;
+    let runs = w / 16;
+    for (y, has) in row_has_ones.iter_mut().enumerate() {
+        let src = view.row(y);
+        let dst = bits.padded_row_mut(y);
+        // Runs of 16 pixels. Gray ≤ max(R, G, B), so an RGB run with no byte above t is background
+        // without computing any gray value, and isolated noise costs one run.
+        for (word, block) in dst[1..].iter_mut().zip(src.chunks_exact(64 * ch)) {
+            // A dark block of 64 pixels (no byte above t) is settled by one test.
+            let dark = if ch == 1 {
+                !any_above_n::<64>(block, t)
+            } else {
+                !any_above_n::<192>(block, t)
+            };
+            if dark {
+                continue;
+            }
+            *word = block
+                .chunks_exact(16 * ch)
+                .enumerate()
+                .fold(0u64, |acc, (k, run)| {
+                    let run_bits = if ch == 1 {
+                        gray_above_16(run, t)
+                    } else {
+                        rgb_run_above(run, t)
+                    };
+                    acc | run_bits << (16 * k)
+                });
+        }
+        for (r, run) in src.chunks_exact(16 * ch).enumerate().skip(w / 64 * 4) {
+            let run_bits = if ch == 1 {
+                gray_above_16(run, t)
+            } else {
+                rgb_run_above(run, t)
+            };
+            dst[1 + r / 4] |= run_bits << (16 * (r % 4));
+        }
+        if runs * 16 < w {
+            let r = runs;
+            let run = &src[r * 16 * ch..];
+            let run_bits = if ch == 1 {
+                run.iter()
+                    .enumerate()
+                    .fold(0u64, |acc, (i, &g)| acc | ((g > t) as u64) << i)
+            } else {
+                rgb_above(run, t)
+            };
+            dst[1 + r / 4] |= run_bits << (16 * (r % 4));
+        }
+        let any = dst.iter().any(|&x| x != 0);
+        *has = any;
+        if any && w > 0 {
+            // Replicate the border columns into the padding (OpenCV's BORDER_REPLICATE).
+            let first = dst[1] & 1;
+            dst[0] = first << 63;
+            let last = (dst[1 + (w - 1) / 64] >> ((w - 1) % 64)) & 1;
+            dst[1 + w / 64] |= last << (w % 64);
+        }
+    }
+    RawBits { bits, row_has_ones }
+}
+
+/// Bit i set where RGB pixel i of the run (at most 64 pixels) has a gray value above `t`.
+#[inline]
+fn rgb_above(run: &[u8], t: u8) -> u64 {
+    run.chunks_exact(3).enumerate().fold(0u64, |acc, (i, px)| {
+        acc | ((luma(px[0], px[1], px[2]) > t) as u64) << i
+    })
+}
+
+/// Whether any of the `N` bytes (a multiple of 16) exceeds `t`; the fixed size lets the loop unroll.
+#[inline(always)]
+fn any_above_n<const N: usize>(bytes: &[u8], t: u8) -> bool {
+    let bytes: &[u8; N] = bytes.try_into().expect("block of N bytes");
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::*;
+        // SAFETY: SSE2 is part of the x86-64 baseline; every load reads 16 bytes inside the array.
+        unsafe {
+            let p = bytes.as_ptr() as *const __m128i;
+            let mut acc = _mm_loadu_si128(p);
+            for i in 1..N / 16 {
+                acc = _mm_max_epu8(acc, _mm_loadu_si128(p.add(i)));
+            }
+            let over = _mm_subs_epu8(acc, _mm_set1_epi8(t as i8));
+            _mm_movemask_epi8(_mm_cmpeq_epi8(over, _mm_setzero_si128())) != 0xFFFF
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        bytes.iter().fold(0u8, |m, &b| m.max(b)) > t
+    }
+}
+
+/// Bit i set where RGB pixel i of 16 has a gray value above `t`. The bytes above `t` are found
+/// 16 at a time; gray values are computed only for the pixels holding one (a pixel whose three
+/// bytes are all ≤ t has gray ≤ t), so a dark run costs a few instructions and a noise pixel one
+/// gray value.
+#[inline(always)]
+fn rgb_run_above(run: &[u8], t: u8) -> u64 {
+    let run: &[u8; 48] = run.try_into().expect("16 RGB pixels");
+    #[cfg(target_arch = "x86_64")]
+    let bytes_over: u64 = {
+        use std::arch::x86_64::*;
+        // SAFETY: SSE2 is part of the x86-64 baseline; the loads read bytes 0..48 of the array.
+        unsafe {
+            let p = run.as_ptr() as *const __m128i;
+            let tv = _mm_set1_epi8(t as i8);
+            let zero = _mm_setzero_si128();
+            let dark = |v: __m128i| {
+                _mm_movemask_epi8(_mm_cmpeq_epi8(_mm_subs_epu8(v, tv), zero)) as u32 as u64
+            };
+            let (a, b, c) = (
+                _mm_loadu_si128(p),
+                _mm_loadu_si128(p.add(1)),
+                _mm_loadu_si128(p.add(2)),
+            );
+            !(dark(a) | dark(b) << 16 | dark(c) << 32) & 0xFFFF_FFFF_FFFF
+        }
+    };
+    #[cfg(not(target_arch = "x86_64"))]
+    let bytes_over: u64 = run
+        .iter()
+        .enumerate()
+        .fold(0u64, |acc, (i, &b)| acc | ((b > t) as u64) << i);
+    if bytes_over == 0 {
+        return 0;
+    }
+    // Bit 3i: pixel i has a byte above t.
+    let pixels = (bytes_over | bytes_over >> 1 | bytes_over >> 2) & 0x2492_4924_9249;
+    let mut out = 0u64;
+    for bit in super::bitmap::BitIter(pixels) {
+        let i = bit / 3;
+        out |= ((luma(run[bit], run[bit + 1], run[bit + 2]) > t) as u64) << i;
+    }
+    out
+}
+
+/// Bit i set where gray byte i of 16 exceeds `t`.
+#[inline(always)]
+fn gray_above_16(run: &[u8], t: u8) -> u64 {
+    let run: &[u8; 16] = run.try_into().expect("16 gray pixels");
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::*;
+        // SAFETY: SSE2 is part of the x86-64 baseline; the load reads the 16 bytes of the array.
+        unsafe {
+            let v = _mm_loadu_si128(run.as_ptr() as *const __m128i);
+            let over = _mm_subs_epu8(v, _mm_set1_epi8(t as i8));
+            (!_mm_movemask_epi8(_mm_cmpeq_epi8(over, _mm_setzero_si128())) & 0xFFFF) as u64
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        run.iter()
+            .enumerate()
+            .fold(0u64, |acc, (i, &g)| acc | ((g > t) as u64) << i)
+    }
+}
+
+/// 5-of-9 majority over each pixel's 3×3 window, rows and columns replicated at the borders.
+fn majority3x3(raw: &RawBits) -> Bitmap {
+    let src = &raw.bits;
+    let (w, h) = (src.width(), src.height());
+    let mut out = Bitmap::new(w, h);
+    if w == 0 || h == 0 {
+        return out;
+    }
+    let words = src.words_per_row();
+    let last_mask = src.last_word_mask();
+    let stride = words + 2;
+    let mut h0 = vec![0u64; stride];
+    let mut h1 = vec![0u64; stride];
+    for y in 0..h {
+        let (yu, yd) = (y.saturating_sub(1), (y + 1).min(h - 1));
+        if !(raw.row_has_ones[yu] || raw.row_has_ones[y] || raw.row_has_ones[yd]) {
+            continue;
+        }
+        let (up, cur, down) = (
+            src.padded_row(yu as isize),
+            src.padded_row(y as isize),
+            src.padded_row(yd as isize),
+        );
+        // Column sums of the three rows as 2-bit numbers (h1 h0).
+        for j in 0..stride {
+            let (a, b, c) = (up[j], cur[j], down[j]);
+            h0[j] = a ^ b ^ c;
+            h1[j] = (a & b) | (c & (a ^ b));
+        }
+        let dst = out.padded_row_mut(y);
+        for j in 1..=words {
+            if h0[j] | h1[j] | h0[j - 1] | h1[j - 1] | h0[j + 1] | h1[j + 1] == 0 {
+                continue;
+            }
+            let west = |v: &[u64]| (v[j] << 1) | (v[j - 1] >> 63);
+            let east = |v: &[u64]| (v[j] >> 1) | (v[j + 1] << 63);
+            let (x0, x1) = (h0[j], h1[j]);
+            let (y0, y1) = (west(&h0), west(&h1));
+            let (z0, z1) = (east(&h0), east(&h1));
+            // Total = (x0 + y0 + z0) + 2 (x1 + y1 + z1); the low sum's carry joins the twos.
+            let ones = x0 ^ y0 ^ z0;
+            let carry = (x0 & y0) | (z0 & (x0 ^ y0));
+            // Count of the four "two" bits (x1, y1, z1, carry): at least 2, at least 3.
+            let (a, b, c, d) = (x1, y1, z1, carry);
+            let ge2 = (a & b) | (c & d) | ((a | b) & (c | d));
+            let ge3 = (a & b & (c | d)) | (c & d & (a | b));
+            // Total ≥ 5  ⇔  twos ≥ 3, or twos = 2 and the ones bit.
+            let mut word = ge3 | (ge2 & ones);
+            if j == words {
+                word &= last_mask;
+            }
+            dst[j] = word;
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn gray(w: u32, h: u32, px: &[u8]) -> Frame {
+        Frame::Gray(::image::GrayImage::from_raw(w, h, px.to_vec()).expect("size"))
+    }
+
+    #[test]
+    fn luma_matches_opencv_fixed_point() {
+        // Values worked out with OpenCV's formula (4899 R + 9617 G + 1868 B + 8192) >> 14.
+        assert_eq!(luma(0, 0, 0), 0);
+        assert_eq!(luma(255, 255, 255), 255);
+        assert_eq!(luma(0, 255, 0), 150); // (2452335 + 8192) >> 14 = 150.18…
+        assert_eq!(luma(255, 0, 0), 76); // (1249245 + 8192) >> 14 = 76.7…
+        assert_eq!(luma(0, 0, 255), 29); // (476340 + 8192) >> 14 = 29.57…
+        assert_eq!(luma(10, 20, 30), 18); // (48990 + 192340 + 56040 + 8192) >> 14 = 18.65…
+    }
+
+    #[test]
+    fn roi_outside_or_empty_frame_is_an_error() {
+        let f = gray(4, 3, &[0; 12]);
+        let err = RoiView::new(
+            &f,
+            Roi {
+                x: 2,
+                y: 0,
+                width: 3,
+                height: 1,
+            },
+        )
+        .unwrap_err();
+        assert_eq!(
+            err,
+            PreprocessError::RoiOutside {
+                roi: Roi {
+                    x: 2,
+                    y: 0,
+                    width: 3,
+                    height: 1
+                },
+                width: 4,
+                height: 3
+            }
+        );
+        assert!(
+            RoiView::new(
+                &f,
+                Roi {
+                    x: 0,
+                    y: 0,
+                    width: 0,
+                    height: 1
+                }
+            )
+            .is_err()
+        );
+        let empty = Frame::Gray(::image::GrayImage::new(0, 0));
+        assert!(matches!(
+            RoiView::full(&empty),
+            Err(PreprocessError::EmptyFrame { .. })
+        ));
+    }
+
+    #[test]
+    fn median_removes_salt_and_keeps_edges() {
+        // A single bright pixel vanishes; a 3-wide bright bar survives.
+        let mut px = vec![0u8; 7 * 7];
+        px[3 * 7 + 1] = 255;
+        for y in 0..7 {
+            for x in 4..7 {
+                px[y * 7 + x] = 200;
+            }
+        }
+        let f = gray(7, 7, &px);
+        let m = median3x3(&grayscale(&RoiView::full(&f).expect("view")));
+        assert_eq!(m.get_pixel(1, 3).0[0], 0);
+        assert_eq!(m.get_pixel(5, 3).0[0], 200);
+        // The bar's left column keeps 6 of 9 bright neighbours → 200; its outside neighbour 3 of 9 → 0.
+        assert_eq!(m.get_pixel(4, 0).0[0], 200);
+        assert_eq!(m.get_pixel(3, 0).0[0], 0);
+    }
+
+    #[test]
+    fn median_replicates_borders() {
+        // Corner pixel (0,0): the replicated window is {a,a,b,a,a,b,c,c,d} for a 2x2 image a b / c d.
+        let f = gray(2, 2, &[10, 20, 30, 40]);
+        let m = median3x3(&grayscale(&RoiView::full(&f).expect("view")));
+        // window of (0,0): 10 10 20 / 10 10 20 / 30 30 40 → sorted 10 10 10 10 20 20 30 30 40 → 20
+        assert_eq!(m.get_pixel(0, 0).0[0], 20);
+        // (1,1): 10 20 20 / 30 40 40 / 30 40 40 → 10 20 20 30 30 40 40 40 40 → 30
+        assert_eq!(m.get_pixel(1, 1).0[0], 30);
+    }
+
+    #[test]
+    fn threshold_is_strictly_above() {
+        let f = gray(3, 1, &[59, 60, 61]);
+        let b = threshold(&grayscale(&RoiView::full(&f).expect("view")), 60);
+        assert_eq!(b.ones().collect::<Vec<_>>(), vec![(2, 0)]);
+    }
+
+    fn reference(view: &RoiView, t: u8) -> Bitmap {
+        threshold(&median3x3(&grayscale(view)), t)
+    }
+
+    proptest! {
+        #[test]
+        fn binarize_equals_gray_median_threshold_rgb(
+            w in 1usize..150, h in 1usize..12, t in 0u8..255, seed in any::<u64>(), density in 0u32..100,
+        ) {
+            // Sparse bright pixels on a dark background, like a stripe with noise.
+            let mut s = seed | 1;
+            let mut next = || { s ^= s << 13; s ^= s >> 7; s ^= s << 17; s };
+            let px: Vec<u8> = (0..w * h * 3).map(|_| {
+                let r = next();
+                if (r % 100) < density as u64 { (r >> 8) as u8 } else { (r >> 16) as u8 % 40 }
+            }).collect();
+            let f = Frame::Rgb(::image::RgbImage::from_raw(w as u32, h as u32, px).expect("size"));
+            let v = RoiView::full(&f).expect("view");
+            prop_assert_eq!(binarize(&v, t), reference(&v, t));
+        }
+
+        #[test]
+        fn binarize_equals_reference_gray_and_sub_roi(
+            w in 3usize..140, h in 3usize..10, t in 0u8..255, seed in any::<u64>(),
+        ) {
+            let mut s = seed | 1;
+            let mut next = || { s ^= s << 13; s ^= s >> 7; s ^= s << 17; s };
+            let px: Vec<u8> = (0..w * h).map(|_| next() as u8).collect();
+            let f = gray(w as u32, h as u32, &px);
+            let roi = Roi { x: 1, y: 1, width: w as u32 - 2, height: h as u32 - 1 };
+            let v = RoiView::new(&f, roi).expect("view");
+            prop_assert_eq!(binarize(&v, t), reference(&v, t));
+        }
+    }
+}

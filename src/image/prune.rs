@@ -1,1 +1,152 @@
-//! (in progress)
+//! Pruning (paper §III-B): "the laser line located at the lower position on the same vertical
+//! position is definitely an interference", so only the topmost skeleton pixel of each column stays.
+
+use super::bitmap::{BitIter, Bitmap};
+
+/// A pruned skeleton: at most one pixel per column, the laser line as a function of the column.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Skeleton {
+    width: usize,
+    height: usize,
+    /// Row of the column's pixel, or [`Skeleton::NONE`].
+    rows: Vec<u16>,
+}
+
+impl Skeleton {
+    /// Marks a column without a skeleton pixel.
+    pub const NONE: u16 = u16::MAX;
+
+    /// A skeleton from one optional row per column (rows must be `< height`).
+    pub fn from_rows(height: usize, rows: &[Option<u16>]) -> Skeleton {
+        let rows: Vec<u16> = rows
+            .iter()
+            .map(|r| match r {
+                Some(v) if (*v as usize) < height => *v,
+                _ => Skeleton::NONE,
+            })
+            .collect();
+        Skeleton {
+            width: rows.len(),
+            height,
+            rows,
+        }
+    }
+
+    pub fn width(&self) -> usize {
+        self.width
+    }
+
+    pub fn height(&self) -> usize {
+        self.height
+    }
+
+    /// The row of column `u`'s pixel.
+    #[inline]
+    pub fn row(&self, u: usize) -> Option<u16> {
+        match self.rows.get(u) {
+            Some(&r) if r != Skeleton::NONE => Some(r),
+            _ => None,
+        }
+    }
+
+    /// The raw per-column rows ([`Skeleton::NONE`] where empty).
+    pub fn rows(&self) -> &[u16] {
+        &self.rows
+    }
+
+    /// Skeleton pixels `(u, v)`, left to right.
+    pub fn pixels(&self) -> impl Iterator<Item = (usize, usize)> + '_ {
+        self.rows
+            .iter()
+            .enumerate()
+            .filter(|(_, r)| **r != Skeleton::NONE)
+            .map(|(u, &r)| (u, r as usize))
+    }
+
+    /// Number of skeleton pixels (the paper's "number of skeleton pixel").
+    pub fn len(&self) -> usize {
+        self.rows.iter().filter(|&&r| r != Skeleton::NONE).count()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The skeleton as a binary image.
+    pub fn to_bitmap(&self) -> Bitmap {
+        let mut b = Bitmap::new(self.width, self.height);
+        for (u, v) in self.pixels() {
+            b.set(u, v, true);
+        }
+        b
+    }
+}
+
+/// Keeps the topmost foreground pixel of every column.
+pub fn topmost_per_column(skeleton: &Bitmap) -> Skeleton {
+    let (w, h) = (skeleton.width(), skeleton.height());
+    let mut rows = vec![Skeleton::NONE; w];
+    let words = skeleton.words_per_row();
+    let mut seen = vec![0u64; words];
+    let mut remaining = w;
+    for y in 0..h {
+        if remaining == 0 {
+            break;
+        }
+        let row = &skeleton.padded_row(y as isize)[1..=words];
+        for (j, (&word, seen_w)) in row.iter().zip(seen.iter_mut()).enumerate() {
+            let fresh = word & !*seen_w;
+            if fresh == 0 {
+                continue;
+            }
+            *seen_w |= fresh;
+            for b in BitIter(fresh) {
+                rows[j * 64 + b] = y as u16;
+                remaining -= 1;
+            }
+        }
+    }
+    Skeleton {
+        width: w,
+        height: h,
+        rows,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_forked_line_keeps_its_upper_branch() {
+        // The line forks at column 3: the upper branch goes up, the lower (a reflection) goes down.
+        let img = Bitmap::from_rows(&[
+            ".......##", //
+            ".....##..", //
+            "####.....", //
+            "....##...", //
+            "......###", //
+        ]);
+        let s = topmost_per_column(&img);
+        let got: Vec<Option<u16>> = (0..9).map(|u| s.row(u)).collect();
+        let want = [2, 2, 2, 2, 3, 1, 1, 0, 0].map(Some);
+        assert_eq!(got, want);
+        assert_eq!(s.len(), 9);
+    }
+
+    #[test]
+    fn empty_columns_stay_empty() {
+        let img = Bitmap::from_rows(&["#..#", "#...", "...#"]);
+        let s = topmost_per_column(&img);
+        assert_eq!(s.pixels().collect::<Vec<_>>(), vec![(0, 0), (3, 0)]);
+        assert_eq!(s.row(1), None);
+        assert_eq!(s.to_bitmap().count_ones(), 2);
+    }
+
+    #[test]
+    fn wide_images_cross_word_boundaries() {
+        let img = Bitmap::from_fn(200, 4, |x, y| y == (x % 3) + 1 || y == 3);
+        let s = topmost_per_column(&img);
+        assert!((0..200).all(|u| s.row(u) == Some(((u % 3) + 1) as u16)));
+    }
+}

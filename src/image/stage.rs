@@ -1,1 +1,221 @@
-//! (in progress)
+//! The whole image stage for one frame: ROI view → binary → skeleton → pruned skeleton → features.
+
+use std::time::Instant;
+
+use super::bitmap::Bitmap;
+use super::corners::{self, FastParams, HarrisParams};
+use super::features::{self, PaperParams, PixelPoint, SimplifyParams};
+use super::preprocess::{self, PreprocessError, PreprocessParams, RoiView};
+use super::prune::{self, Skeleton};
+use super::thin;
+use super::{Frame, Roi};
+
+/// The feature detector (`--method`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Method {
+    /// Algorithm 1 of the paper (§III-C).
+    #[default]
+    Paper,
+    /// Harris corners on the skeleton (the paper's baseline).
+    Harris,
+    /// FAST-9 corners on the skeleton (the paper's baseline).
+    Fast,
+    /// The project's error-bounded polyline simplification of the skeleton.
+    Simplify,
+}
+
+impl Method {
+    pub const ALL: [Method; 4] = [
+        Method::Paper,
+        Method::Harris,
+        Method::Fast,
+        Method::Simplify,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Paper => "paper",
+            Method::Harris => "harris",
+            Method::Fast => "fast",
+            Method::Simplify => "simplify",
+        }
+    }
+}
+
+impl std::fmt::Display for Method {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Every parameter of the image stage, with the paper's defaults.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ImageParams {
+    pub preprocess: PreprocessParams,
+    pub method: Method,
+    pub paper: PaperParams,
+    pub simplify: SimplifyParams,
+    pub harris: HarrisParams,
+    pub fast: FastParams,
+    /// Keep the binary image in the result (for the debug layer); costs a copy.
+    pub keep_binary: bool,
+}
+
+/// Wall time of each step, microseconds.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
+pub struct StageTimings {
+    pub binarize_us: f64,
+    pub thin_us: f64,
+    pub prune_us: f64,
+    pub features_us: f64,
+}
+
+impl StageTimings {
+    pub fn total_us(&self) -> f64 {
+        self.binarize_us + self.thin_us + self.prune_us + self.features_us
+    }
+}
+
+/// What the image stage makes of one frame.
+#[derive(Debug, Clone)]
+pub struct FrameFeatures {
+    /// The binarised ROI, when [`ImageParams::keep_binary`] asked for it.
+    pub binary: Option<Bitmap>,
+    /// The skeleton after thinning and pruning.
+    pub skeleton: Skeleton,
+    /// Feature points in ROI pixels, left to right.
+    pub features: Vec<PixelPoint>,
+    pub timings: StageTimings,
+}
+
+/// Runs the image stage on a ROI view.
+pub fn detect(view: &RoiView, params: &ImageParams) -> FrameFeatures {
+    let t0 = Instant::now();
+    let binary = preprocess::binarize(view, params.preprocess.threshold);
+    let t1 = Instant::now();
+    let kept = params.keep_binary.then(|| binary.clone());
+    let mut thinned = binary;
+    thin::thin_in_place(&mut thinned);
+    thin::remove_staircases(&mut thinned);
+    let t2 = Instant::now();
+    let skeleton = prune::topmost_per_column(&thinned);
+    let t3 = Instant::now();
+    let features = detect_on_skeleton(&skeleton, params);
+    let t4 = Instant::now();
+    let us = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e6;
+    FrameFeatures {
+        binary: kept,
+        skeleton,
+        features,
+        timings: StageTimings {
+            binarize_us: us(t0, t1),
+            thin_us: us(t1, t2),
+            prune_us: us(t2, t3),
+            features_us: us(t3, t4),
+        },
+    }
+}
+
+/// The chosen detector on an already pruned skeleton.
+pub fn detect_on_skeleton(skeleton: &Skeleton, params: &ImageParams) -> Vec<PixelPoint> {
+    match params.method {
+        Method::Paper => features::paper(skeleton, &params.paper),
+        Method::Harris => corners::harris(skeleton, &params.harris),
+        Method::Fast => corners::fast(skeleton, &params.fast),
+        Method::Simplify => features::simplify(skeleton, &params.simplify),
+    }
+}
+
+/// Runs the image stage on the ROI of a full frame. Errors when the ROI does not fit the frame.
+pub fn process_frame(
+    frame: &Frame,
+    roi: Roi,
+    params: &ImageParams,
+) -> Result<FrameFeatures, PreprocessError> {
+    Ok(detect(&RoiView::new(frame, roi)?, params))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A gray frame with a 5-px-thick bright line at row `base + slope·u`, plus isolated salt noise.
+    fn stripe_frame(w: u32, h: u32) -> Frame {
+        let img = ::image::GrayImage::from_fn(w, h, |x, y| {
+            let centre = 40.0 + 0.25 * x as f64;
+            let salt = (x * 7919 + y * 104729) % 997 == 0;
+            if (y as f64 - centre).abs() <= 2.0 || salt {
+                ::image::Luma([220])
+            } else {
+                ::image::Luma([15])
+            }
+        });
+        Frame::Gray(img)
+    }
+
+    #[test]
+    fn a_clean_line_gives_a_skeleton_on_its_centre_and_few_features() {
+        let frame = stripe_frame(300, 120);
+        let out =
+            process_frame(&frame, Roi::full(300, 120), &ImageParams::default()).expect("fits");
+        // The median removes the salt, so every column has exactly one pixel near the centre line.
+        assert!(out.skeleton.len() >= 290, "{}", out.skeleton.len());
+        for (u, v) in out.skeleton.pixels() {
+            let centre = 40.0 + 0.25 * u as f64;
+            assert!(
+                (v as f64 - centre).abs() <= 1.5,
+                "column {u}: {v} vs {centre}"
+            );
+        }
+        for method in Method::ALL {
+            let p = ImageParams {
+                method,
+                ..Default::default()
+            };
+            let f = detect_on_skeleton(&out.skeleton, &p);
+            assert!(
+                f.windows(2).all(|w| w[0].u < w[1].u),
+                "{method}: sorted along the line"
+            );
+            if matches!(method, Method::Paper | Method::Simplify) {
+                assert!(
+                    f.len() >= 2 && f.len() < out.skeleton.len() / 4,
+                    "{method}: {}",
+                    f.len()
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn frames_without_a_line_give_empty_results() {
+        let dark = Frame::Gray(::image::GrayImage::from_pixel(64, 32, ::image::Luma([10])));
+        let out = process_frame(&dark, Roi::full(64, 32), &ImageParams::default()).expect("fits");
+        assert!(out.skeleton.is_empty() && out.features.is_empty());
+        // All white: one blob, thinned to a line; no panic, at most one pixel per column.
+        let white = Frame::Rgb(::image::RgbImage::from_pixel(
+            64,
+            32,
+            ::image::Rgb([255, 255, 255]),
+        ));
+        let out = process_frame(&white, Roi::full(64, 32), &ImageParams::default()).expect("fits");
+        assert!(out.skeleton.len() <= 64);
+        // A ROI outside the frame is an error, not a panic.
+        assert!(
+            process_frame(
+                &dark,
+                Roi {
+                    x: 60,
+                    y: 0,
+                    width: 10,
+                    height: 10
+                },
+                &ImageParams::default()
+            )
+            .is_err()
+        );
+        let empty = Frame::Gray(::image::GrayImage::new(0, 0));
+        assert!(process_frame(&empty, Roi::full(0, 0), &ImageParams::default()).is_err());
+    }
+}
