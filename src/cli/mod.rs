@@ -2,6 +2,7 @@
 //! `anyhow` lives only here, at the boundary.
 
 mod features;
+mod simulate;
 
 use clap::{Parser, Subcommand};
 
@@ -20,10 +21,13 @@ pub struct Cli {
 pub enum Command {
     /// Detect feature points on frames and print the paper's Table I per method.
     Features(features::FeaturesArgs),
+    /// Write a simulated conveyor scene (frames, frames.csv, calibration.toml, truth.json).
+    Simulate(simulate::SimulateArgs),
 }
 
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Features(args) => features::run(args),
+        Command::Simulate(args) => simulate::run(args),
     }
 }

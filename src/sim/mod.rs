@@ -1,1 +1,645 @@
 //! The conveyor simulator: a laser-line camera over a belt carrying bulk material, with ground truth.
+//!
+//! The default input of `flowtwin run`, the source of test data, and the ground truth the paper did
+//! not have. One [`SceneConfig`] (a preset from `assets/presets/`, see [`SceneConfig::preset`])
+//! describes the belt, its speed over time, the material, the camera, the laser and the image
+//! defects; [`Simulator::new`] builds the scene once (the surface height field, the frame clock,
+//! the noise fields) and then renders any frame on demand, deterministically for a seed.
+//!
+//! Modules, one per concern: [`config`] (the scene file), [`scene`] (belt and material → height
+//! field), [`camera`] (pinhole, pose, calibration), [`noise`] (precomputed background and speckle),
+//! [`render`] (the stripe), [`truth`] (true profiles and `truth.json`), [`rng`] (SplitMix64),
+//! [`output`] (writing a frame sequence to disk).
+//!
+//! Coordinates are the contract's: `x` across the belt (0 at the centre line, positive to the right
+//! as the camera sees it), `y` the height on the laser plane (0 = the belt surface at the centre
+//! line), `z` the belt travel since frame 0 (`z_k = z_{k-1} + v_k (t_k - t_{k-1})`); mm, s, m/s.
+
+pub mod camera;
+pub mod config;
+pub mod noise;
+pub mod output;
+pub mod render;
+pub mod rng;
+pub mod scene;
+pub mod truth;
+
+use std::path::PathBuf;
+
+use nalgebra::Vector3;
+
+pub use config::{
+    BedConfig, BeltConfig, CameraConfig, CameraSide, DEFAULT_PRESET, HeapConfig, ImageConfig,
+    LaserConfig, MaterialConfig, MotionConfig, ScatterConfig, SceneConfig, preset_names,
+};
+pub use output::{ImageFormat, write_sequence};
+pub use scene::{Particle, PlacedHeap};
+pub use truth::TrueProfile;
+
+use crate::geometry::calibration::Calibration;
+use crate::image::Frame;
+use camera::Camera;
+use noise::{MARGIN, NoiseFields};
+use render::{GaussLut, Span, Target};
+use rng::Rng;
+use scene::HeightField;
+
+/// Everything that can go wrong building or writing a simulated scene.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    #[error("unknown preset `{name}`; the known presets are: {known}")]
+    UnknownPreset { name: String, known: String },
+    #[error("scene file: {0}")]
+    Parse(String),
+    #[error("scene: `{field}` {reason}")]
+    Invalid { field: String, reason: String },
+    #[error("scene too large: {0}")]
+    TooLarge(String),
+    #[error("frame {index} does not exist (the scene has {count} frames)")]
+    FrameOutOfRange { index: usize, count: usize },
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error(transparent)]
+    Frames(#[from] crate::io::frames::FramesError),
+    #[error("{0}")]
+    Output(String),
+}
+
+/// One rendered frame, as the image stage receives it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimFrame {
+    pub index: usize,
+    pub timestamp_s: f64,
+    pub belt_speed_m_s: f64,
+    /// Belt travel since frame 0, mm (the contract's z).
+    pub z_mm: f64,
+    /// The ROI-sized RGB buffer (what the image stage reads); the ROI is in `calibration().roi`.
+    pub roi_image: Frame,
+}
+
+/// Spacing of the ground-truth profile samples, mm.
+pub const PROFILE_STEP_MM: f64 = 1.0;
+
+/// Stream identifiers for [`Rng::stream`].
+const STREAM_TIME: u64 = 0x71AE;
+const STREAM_FRAME: u64 = 0xF4A3E;
+
+/// A built scene: renders frames and answers ground-truth questions.
+#[derive(Debug, Clone)]
+pub struct Simulator {
+    config: SceneConfig,
+    seed: u64,
+    camera: Camera,
+    calibration: Calibration,
+    field: HeightField,
+    noise: NoiseFields,
+    timestamps: Vec<f64>,
+    speeds: Vec<f64>,
+    z: Vec<f64>,
+    /// Smooth relative reflectance variation along the line, cycled with a per-frame shift.
+    reflectance: Vec<f32>,
+    luts: Vec<GaussLut>,
+    /// x of the profile samples: from -half_extent in PROFILE_STEP_MM steps.
+    n_samples: usize,
+}
+
+/// The belt speed at time `t` from the motion settings (m/s).
+fn speed_at(m: &MotionConfig, t: f64) -> f64 {
+    let p = &m.speed_profile;
+    if p.is_empty() {
+        return m.speed_m_s;
+    }
+    if t <= p[0][0] {
+        return p[0][1];
+    }
+    for w in p.windows(2) {
+        let ([t0, v0], [t1, v1]) = (w[0], w[1]);
+        if t <= t1 {
+            return v0 + (v1 - v0) * (t - t0) / (t1 - t0);
+        }
+    }
+    p[p.len() - 1][1]
+}
+
+fn micro(v: f64) -> f64 {
+    (v * 1e6).round() / 1e6
+}
+
+impl Simulator {
+    /// Builds the scene: validates the config, rasterises the material, precomputes the noise.
+    pub fn new(config: &SceneConfig, seed: u64) -> Result<Simulator, SimError> {
+        config.validate()?;
+        let cfg = config.clone();
+        let camera = Camera::new(&cfg.camera)?;
+        let calibration = camera.calibration(cfg.camera.roi)?;
+
+        // The frame clock: nominal times with jitter, logged to the microsecond (as frames.csv).
+        let m = &cfg.motion;
+        let mut timestamps = Vec::with_capacity(cfg.frames);
+        let mut speeds = Vec::with_capacity(cfg.frames);
+        let mut z = Vec::with_capacity(cfg.frames);
+        for k in 0..cfg.frames {
+            let mut jitter = 0.0;
+            if m.timestamp_jitter_s > 0.0 {
+                let mut r = Rng::stream(seed, STREAM_TIME, k as u64);
+                jitter = (r.normal() * m.timestamp_jitter_s)
+                    .clamp(-3.0 * m.timestamp_jitter_s, 3.0 * m.timestamp_jitter_s);
+            }
+            let t = micro((k as f64 / m.fps + jitter).max(0.0));
+            let v = micro(speed_at(m, t));
+            let zk = match k {
+                0 => 0.0,
+                _ => z[k - 1] + v * 1000.0 * (t - timestamps[k - 1]),
+            };
+            timestamps.push(t);
+            speeds.push(v);
+            z.push(zk);
+        }
+        let z_last = z.last().copied().unwrap_or(0.0);
+        // The camera's rays cross material up to `distance` away from the plane on its side.
+        let margin = cfg
+            .camera
+            .distance_mm
+            .min(cfg.camera.distance_mm * scene::MAX_HEIGHT_MM / cfg.camera.height_mm)
+            + 16.0;
+        let (z_lo, z_hi) = match cfg.camera.side {
+            CameraSide::Downstream => (-margin, z_last + 16.0),
+            CameraSide::Upstream => (-16.0, z_last + margin),
+        };
+        let field = HeightField::build(&cfg, seed, z_lo, z_hi)?;
+        let noise = NoiseFields::new(
+            cfg.camera.width,
+            cfg.camera.height,
+            &cfg.image,
+            &cfg.laser,
+            seed,
+        );
+        let mut rr = Rng::stream(seed, 0x4EF1, 0);
+        let knots: Vec<f64> = (0..129).map(|_| rr.range(-1.0, 1.0)).collect();
+        let reflectance = (0..4096)
+            .map(|i| {
+                let f = i as f64 / 32.0;
+                let (j, t) = (f as usize, f.fract());
+                let s = t * t * (3.0 - 2.0 * t);
+                (knots[j] * (1.0 - s) + knots[j + 1] * s) as f32
+            })
+            .collect();
+        let sigma = cfg.laser.sigma_px as f32;
+        let luts = vec![GaussLut::new(sigma), GaussLut::new(sigma * 1.5)];
+        let n_samples = (2.0 * field.belt.half_extent / PROFILE_STEP_MM).floor() as usize + 1;
+        Ok(Simulator {
+            config: cfg,
+            seed,
+            camera,
+            calibration,
+            field,
+            noise,
+            timestamps,
+            speeds,
+            z,
+            reflectance,
+            luts,
+            n_samples,
+        })
+    }
+
+    /// Builds the named preset.
+    pub fn from_preset(name: &str, seed: u64) -> Result<Simulator, SimError> {
+        Simulator::new(&SceneConfig::preset(name)?, seed)
+    }
+
+    pub fn config(&self) -> &SceneConfig {
+        &self.config
+    }
+
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+
+    /// The calibration of the simulated camera and laser (ROI and intrinsics included).
+    pub fn calibration(&self) -> &Calibration {
+        &self.calibration
+    }
+
+    /// The posed camera (for projecting ground truth).
+    pub fn camera(&self) -> &Camera {
+        &self.camera
+    }
+
+    pub fn frame_count(&self) -> usize {
+        self.timestamps.len()
+    }
+
+    /// Timestamp of frame `k`, s (as logged, to the microsecond). Panics if `k >= frame_count()`.
+    pub fn timestamp_s(&self, k: usize) -> f64 {
+        self.timestamps[k]
+    }
+
+    /// Belt speed logged with frame `k`, m/s. Panics if `k >= frame_count()`.
+    pub fn belt_speed_m_s(&self, k: usize) -> f64 {
+        self.speeds[k]
+    }
+
+    /// Belt travel of frame `k`, mm (`z_0 = 0`). Panics if `k >= frame_count()`.
+    pub fn z_mm(&self, k: usize) -> f64 {
+        self.z[k]
+    }
+
+    /// Renders frame `k` (ROI only). Panics if `k >= frame_count()`; see [`Simulator::try_frame`].
+    pub fn frame(&self, k: usize) -> SimFrame {
+        match self.try_frame(k) {
+            Ok(f) => f,
+            Err(e) => panic!("{e}"),
+        }
+    }
+
+    pub fn try_frame(&self, k: usize) -> Result<SimFrame, SimError> {
+        self.check(k)?;
+        let roi = self.calibration.roi;
+        let mut buf = Vec::new();
+        self.render_into(k, roi.x, roi.y, roi.width, roi.height, &mut buf);
+        let img = ::image::RgbImage::from_raw(roi.width, roi.height, buf)
+            .ok_or_else(|| SimError::Output("ROI buffer size mismatch".into()))?;
+        Ok(SimFrame {
+            index: k,
+            timestamp_s: self.timestamps[k],
+            belt_speed_m_s: self.speeds[k],
+            z_mm: self.z[k],
+            roi_image: Frame::Rgb(img),
+        })
+    }
+
+    /// Renders the ROI of frame `k` into `buf` (RGB, `roi.width * roi.height * 3` bytes), reusing
+    /// its allocation: the allocation-free path for benchmarks and live runs.
+    pub fn render_roi_into(&self, k: usize, buf: &mut Vec<u8>) -> Result<(), SimError> {
+        self.check(k)?;
+        let roi = self.calibration.roi;
+        self.render_into(k, roi.x, roi.y, roi.width, roi.height, buf);
+        Ok(())
+    }
+
+    /// The whole camera frame (e.g. 1280×720) of frame `k`, for writing to disk: the ROI exactly as
+    /// [`Simulator::frame`] renders it, plain ambient outside (keeps the files small).
+    pub fn full_frame(&self, k: usize) -> Result<Frame, SimError> {
+        self.check(k)?;
+        let (w, h) = (self.config.camera.width, self.config.camera.height);
+        let roi = self.calibration.roi;
+        let mut roi_buf = Vec::new();
+        self.render_into(k, roi.x, roi.y, roi.width, roi.height, &mut roi_buf);
+        let ambient = self.config.image.ambient.round().clamp(0.0, 255.0) as u8;
+        let mut buf = vec![ambient; w as usize * h as usize * 3];
+        let (rw, stride) = (roi.width as usize * 3, w as usize * 3);
+        for r in 0..roi.height as usize {
+            let dst = (roi.y as usize + r) * stride + roi.x as usize * 3;
+            buf[dst..dst + rw].copy_from_slice(&roi_buf[r * rw..(r + 1) * rw]);
+        }
+        let img = ::image::RgbImage::from_raw(w, h, buf)
+            .ok_or_else(|| SimError::Output("frame buffer size mismatch".into()))?;
+        Ok(Frame::Rgb(img))
+    }
+
+    /// All frames in order (ROI images).
+    pub fn iter(&self) -> impl Iterator<Item = SimFrame> + '_ {
+        (0..self.frame_count()).map(|k| self.frame(k))
+    }
+
+    fn check(&self, k: usize) -> Result<(), SimError> {
+        if k < self.frame_count() {
+            Ok(())
+        } else {
+            Err(SimError::FrameOutOfRange {
+                index: k,
+                count: self.frame_count(),
+            })
+        }
+    }
+
+    /// The surface height `y` at `(x, z)`, mm (z = belt coordinate: the section frame k sees at z_k).
+    pub fn height_at(&self, x: f64, z: f64) -> f64 {
+        self.field.height_at(x, z)
+    }
+
+    /// The empty belt's surface height at `x`, mm.
+    pub fn belt_y(&self, x: f64) -> f64 {
+        self.field.belt.y(x)
+    }
+
+    /// Half the horizontal extent of the belt: it spans `x ∈ [-h, h]`, mm.
+    pub fn belt_half_extent_mm(&self) -> f64 {
+        self.field.belt.half_extent
+    }
+
+    /// Volume of material above the empty belt between belt coordinates `z0` and `z1`, mm³.
+    pub fn true_volume_between(&self, z0: f64, z1: f64) -> f64 {
+        self.field.volume_between(z0, z1)
+    }
+
+    /// Volume between the first and the last frame's z, mm³.
+    pub fn total_volume_mm3(&self) -> f64 {
+        self.true_volume_between(0.0, self.z.last().copied().unwrap_or(0.0))
+    }
+
+    /// The particles placed (surface particles and scatter), in belt coordinates.
+    pub fn particles(&self) -> &[Particle] {
+        &self.field.particles
+    }
+
+    /// The heaps placed, in belt coordinates.
+    pub fn heaps(&self) -> &[PlacedHeap] {
+        &self.field.heaps
+    }
+
+    /// The highest point of the surface, mm.
+    pub fn max_height_mm(&self) -> f64 {
+        self.field.max_height
+    }
+
+    /// The true profile of frame `k`: y(x) every [`PROFILE_STEP_MM`] across the belt, with where the
+    /// line is lit and seen. Panics if `k >= frame_count()`.
+    pub fn truth_profile(&self, k: usize) -> TrueProfile {
+        self.profile_at(k, self.z[k])
+    }
+
+    /// The true profile at belt coordinate `z` as frame `index` would see it.
+    pub fn profile_at(&self, index: usize, z: f64) -> TrueProfile {
+        let n = self.n_samples;
+        let he = self.field.belt.half_extent;
+        let x0 = -he;
+        let mut y = Vec::with_capacity(n);
+        let mut belt_y = Vec::with_capacity(n);
+        for i in 0..n {
+            let x = x0 + i as f64 * PROFILE_STEP_MM;
+            y.push(self.field.height_at(x, z));
+            belt_y.push(self.field.belt.y(x));
+        }
+        let lit = self.laser_lit(x0, &y);
+        let seen: Vec<bool> = (0..n)
+            .map(|i| self.camera_sees(x0 + i as f64 * PROFILE_STEP_MM, y[i], z))
+            .collect();
+        let visible = lit.iter().zip(&seen).map(|(&l, &s)| l && s).collect();
+        TrueProfile {
+            index,
+            z_mm: z,
+            x0_mm: x0,
+            dx_mm: PROFILE_STEP_MM,
+            y_mm: y,
+            belt_y_mm: belt_y,
+            lit,
+            seen,
+            visible,
+        }
+    }
+
+    /// Laser shadow: the sheet fans out from `(0, laser.height_mm)`; sweeping outwards from the
+    /// centre, a point is lit unless a point nearer the centre rises above the ray to it.
+    fn laser_lit(&self, x0: f64, y: &[f64]) -> Vec<bool> {
+        let hl = self.config.laser.height_mm;
+        let n = y.len();
+        let mut lit = vec![true; n];
+        let centre = ((-x0) / PROFILE_STEP_MM).round() as usize;
+        for dir in [1i64, -1] {
+            let mut best = f64::INFINITY;
+            let mut i = centre as i64;
+            while i >= 0 && (i as usize) < n {
+                let iu = i as usize;
+                let d = (x0 + iu as f64 * PROFILE_STEP_MM).abs();
+                if y[iu] >= hl {
+                    lit[iu] = false;
+                } else if d > 1e-9 {
+                    let ratio = (hl - y[iu]) / d;
+                    if ratio > best + 1e-9 {
+                        lit[iu] = false;
+                    }
+                    best = best.min(ratio);
+                }
+                i += dir;
+            }
+        }
+        lit
+    }
+
+    /// Whether the camera's ray to the plane point `(x, y)` at belt coordinate `z` is clear.
+    fn camera_sees(&self, x: f64, y: f64, z: f64) -> bool {
+        let cam = &self.config.camera;
+        let (hc, d) = (cam.height_mm, cam.distance_mm);
+        let ymax = self.field.max_height;
+        if ymax <= y || hc <= y {
+            return true;
+        }
+        let dir = match cam.side {
+            CameraSide::Downstream => -1.0,
+            CameraSide::Upstream => 1.0,
+        };
+        // Along the ray, w is the distance from the plane; the ray's height falls as w → 0.
+        let w_start = (d * (ymax - y) / (hc - y)).min(d);
+        let ray = |w: f64| -> (f64, f64) {
+            let t = 1.0 - w / d;
+            (x * t, hc + t * (y - hc))
+        };
+        const STEP: f64 = scene::GRID_MM;
+        const COARSE: f64 = scene::BLOCK as f64 * scene::GRID_MM;
+        let mut w = w_start;
+        while w > 0.5 {
+            let w_lo = (w - COARSE).max(0.5);
+            let (xa, _) = ray(w);
+            let (xb, yb) = ray(w_lo);
+            let (za, zb) = (z + dir * w, z + dir * w_lo);
+            let bmax = [
+                self.field.block_max_at(xa, za),
+                self.field.block_max_at(xb, za),
+                self.field.block_max_at(xa, zb),
+                self.field.block_max_at(xb, zb),
+            ]
+            .iter()
+            .map(|m| m.unwrap_or(0.0))
+            .fold(0.0f64, f64::max);
+            let belt_max = self.field.belt.y(xa).max(self.field.belt.y(xb));
+            if bmax.max(belt_max) > yb {
+                let mut s = w;
+                while s >= w_lo {
+                    let (xr, yr) = ray(s);
+                    if self.field.height_at(xr, z + dir * s) > yr + 0.02 {
+                        return false;
+                    }
+                    s -= STEP;
+                }
+            }
+            w = w_lo;
+            if w <= 0.5 {
+                break;
+            }
+        }
+        true
+    }
+
+    /// Renders frame `k` into the window `(x0, y0, w, h)` of the full frame.
+    fn render_into(&self, k: usize, x0: u32, y0: u32, w: u32, h: u32, buf: &mut Vec<u8>) {
+        let mut rng = Rng::stream(self.seed, STREAM_FRAME, k as u64);
+        let field = rng.below(self.noise.fields.len() as u64) as usize;
+        let (ox, oy) = (
+            rng.below(MARGIN as u64) as usize,
+            rng.below(MARGIN as u64) as usize,
+        );
+        let speckle_off = (
+            rng.below(MARGIN as u64) as usize,
+            rng.below(MARGIN as u64) as usize,
+        );
+        let rshift = rng.below(self.reflectance.len() as u64) as usize;
+        self.noise.copy_window(
+            field,
+            ox,
+            oy,
+            x0 as usize,
+            y0 as usize,
+            w as usize,
+            h as usize,
+            buf,
+        );
+
+        let profile = self.truth_profile(k);
+        let laser = &self.config.laser;
+        let sigma = self.luts[0].sigma;
+        let mut spans: Vec<Span> = Vec::with_capacity(profile.len() + 64);
+        let mut run: Vec<(f64, f64, f32)> = Vec::with_capacity(profile.len());
+        let mut runs: Vec<(usize, usize)> = Vec::new(); // sample index ranges of visible runs
+        let mut start = None;
+        for i in 0..=profile.len() {
+            let vis = i < profile.len() && profile.visible[i];
+            match (vis, start) {
+                (true, None) => start = Some(i),
+                (false, Some(s)) => {
+                    runs.push((s, i));
+                    start = None;
+                }
+                _ => {}
+            }
+        }
+        let gain_of = |i: usize| -> f32 {
+            let r = self.reflectance[(i + rshift) % self.reflectance.len()];
+            (laser.peak * (1.0 + laser.reflectance_variation * f64::from(r))) as f32
+        };
+        let mut points: Vec<(f64, f64, f32)> = Vec::with_capacity(profile.len());
+        for i in 0..profile.len() {
+            let p = self
+                .camera
+                .project_plane(profile.x_mm(i), profile.y_mm[i])
+                .unwrap_or((f64::NAN, f64::NAN));
+            points.push((p.0, p.1, gain_of(i)));
+        }
+        for &(s, e) in &runs {
+            run.clear();
+            run.extend(points[s..e].iter().filter(|p| p.0.is_finite()));
+            render::spans_from_polyline(&run, sigma, &mut spans);
+        }
+        let im = &self.config.image;
+        if im.reflection_probability > 0.0 && rng.f64() < im.reflection_probability {
+            // A secondary reflection: a fainter, wider copy of part of the line, below it.
+            let n = points.len();
+            let len = ((0.2 + 0.5 * rng.f64()) * n as f64) as usize;
+            let s0 = rng.below((n - len.min(n) + 1) as u64) as usize;
+            let offset = im.reflection_offset_px * rng.range(0.8, 1.2);
+            let tilt = rng.range(-0.02, 0.02);
+            run.clear();
+            for (j, p) in points[s0..(s0 + len).min(n)].iter().enumerate() {
+                if p.0.is_finite() && profile.visible[s0 + j] {
+                    let dv = offset + tilt * j as f64;
+                    run.push((p.0, p.1 + dv, p.2 * im.reflection_strength as f32));
+                }
+            }
+            render::spans_from_polyline(&run, self.luts[1].sigma, &mut spans);
+        }
+        spans.sort_by_key(|s| s.col);
+        let colour = laser.colour.map(|c| c as f32);
+        let mut target = Target {
+            x0: x0 as i32,
+            y0: y0 as i32,
+            w: w as i32,
+            h: h as i32,
+            buf: buf.as_mut_slice(),
+        };
+        let mut scratch = Vec::with_capacity(64);
+        render::paint_spans(
+            &spans,
+            &self.luts,
+            colour,
+            &self.noise,
+            speckle_off,
+            &mut target,
+            &mut scratch,
+        );
+        if im.dust_per_frame > 0.0 {
+            // Poisson count by inversion.
+            let (mut count, mut p, l) = (0usize, 1.0, (-im.dust_per_frame).exp());
+            loop {
+                p *= rng.f64();
+                if p <= l || count > 10_000 {
+                    break;
+                }
+                count += 1;
+            }
+            let roi = self.calibration.roi;
+            for _ in 0..count {
+                let u = roi.x as f64 + rng.f64() * roi.width as f64;
+                let v = roi.y as f64 + rng.f64() * roi.height as f64;
+                let radius = rng.range(0.6, 2.2) as f32;
+                let peak = rng.range(60.0, 320.0) as f32;
+                render::paint_blob(u as f32, v as f32, radius, peak, colour, &mut target);
+            }
+        }
+    }
+
+    /// The ground truth of the whole scene, in the `truth.json` layout ([`truth`]); `file(k)` names
+    /// frame k's image.
+    pub fn truth_file(&self, file: impl Fn(usize) -> String) -> truth::TruthFile {
+        let he = self.field.belt.half_extent;
+        let belt_y_mm = (0..self.n_samples)
+            .map(|i| truth::milli(self.belt_y(-he + i as f64 * PROFILE_STEP_MM)))
+            .collect();
+        let frame_list = (0..self.frame_count())
+            .map(|k| {
+                let p = self.truth_profile(k);
+                truth::TruthFrame {
+                    index: k,
+                    file: file(k),
+                    timestamp_s: self.timestamps[k],
+                    belt_speed_m_s: self.speeds[k],
+                    z_mm: truth::milli(self.z[k]),
+                    area_mm2: truth::milli(p.area_mm2()),
+                    y_mm: p.y_mm.iter().map(|&v| truth::milli(v)).collect(),
+                    visible: truth::mask_string(&p.visible),
+                }
+            })
+            .collect();
+        let total = self.total_volume_mm3();
+        truth::TruthFile {
+            format: truth::TRUTH_FORMAT,
+            scene: self.config.name.clone(),
+            seed: self.seed,
+            frames: self.frame_count(),
+            belt: truth::TruthBelt {
+                width_mm: self.config.belt.width_mm,
+                trough_angle_deg: self.config.belt.trough_angle_deg,
+                centre_roll_mm: self.config.belt.centre_roll_mm,
+                half_extent_mm: he,
+            },
+            x_mm: truth::TruthAxis {
+                start: -he,
+                step: PROFILE_STEP_MM,
+                count: self.n_samples,
+            },
+            belt_y_mm,
+            total_volume_mm3: truth::milli(total),
+            total_volume_m3: total * 1e-9,
+            z_range_mm: [0.0, truth::milli(self.z.last().copied().unwrap_or(0.0))],
+            frame_list,
+        }
+    }
+
+    /// Projects a point of the laser plane with the simulated camera (distortion included).
+    pub fn project_plane(&self, x: f64, y: f64) -> Option<(f64, f64)> {
+        self.camera.project(Vector3::new(x, y, 0.0))
+    }
+}

@@ -1,0 +1,128 @@
+//! Precomputed noise: a few background fields (ambient light, sensor noise, salt-and-pepper) that
+//! frames copy from at a per-frame offset, and a speckle field. Rendering a frame's background is
+//! then a row-by-row `memcpy`, not a per-pixel random draw.
+
+use super::config::{ImageConfig, LaserConfig};
+use super::rng::Rng;
+
+/// Extra rows and columns of each field: the range of the per-frame offsets.
+pub const MARGIN: usize = 64;
+
+/// Background fields covering the full frame plus [`MARGIN`], RGB interleaved.
+#[derive(Debug, Clone)]
+pub struct NoiseFields {
+    pub width: usize,
+    pub height: usize,
+    /// Each `width * height * 3` bytes.
+    pub fields: Vec<Vec<u8>>,
+    /// Multiplicative speckle, mean ≈ 1, `width * height` values.
+    pub speckle: Vec<f32>,
+}
+
+/// An approximately standard normal value from one 64-bit draw (sum of four 16-bit uniforms).
+fn quick_normal(rng: &mut Rng) -> f64 {
+    let r = rng.next_u64();
+    let s = (r & 0xFFFF) + ((r >> 16) & 0xFFFF) + ((r >> 32) & 0xFFFF) + (r >> 48);
+    // Sum of 4 U(0,1): mean 2, variance 1/3.
+    (s as f64 / 65536.0 - 2.0) * 3f64.sqrt()
+}
+
+impl NoiseFields {
+    pub fn new(
+        frame_w: u32,
+        frame_h: u32,
+        image: &ImageConfig,
+        laser: &LaserConfig,
+        seed: u64,
+    ) -> NoiseFields {
+        let width = frame_w as usize + MARGIN;
+        let height = frame_h as usize + MARGIN;
+        let (cx, cy) = (0.5 * width as f64, 0.5 * height as f64);
+        let rmax2 = cx * cx + cy * cy;
+        let noisy = image.noise_sigma > 0.0 || image.salt_pepper > 0.0;
+        let count = if noisy { image.noise_fields } else { 1 };
+        // The ambient light per row/column is separable enough to precompute per pixel once.
+        let mut ambient = vec![0f32; width * height];
+        for y in 0..height {
+            let dy = y as f64 - cy;
+            for x in 0..width {
+                let dx = x as f64 - cx;
+                let rho2 = (dx * dx + dy * dy) / rmax2;
+                ambient[y * width + x] =
+                    (image.ambient * (1.0 - image.ambient_gradient * rho2)) as f32;
+            }
+        }
+        let fields = (0..count)
+            .map(|f| {
+                let mut rng = Rng::stream(seed, 0xF1E1D, f as u64);
+                let mut buf = vec![0u8; width * height * 3];
+                for (p, px) in buf.chunks_exact_mut(3).enumerate() {
+                    let base = f64::from(ambient[p]);
+                    if image.salt_pepper > 0.0 {
+                        let u = rng.f64();
+                        if u < image.salt_pepper {
+                            let v = if u < 0.5 * image.salt_pepper { 0 } else { 255 };
+                            px.copy_from_slice(&[v, v, v]);
+                            continue;
+                        }
+                    }
+                    for ch in px.iter_mut() {
+                        let n = if image.noise_sigma > 0.0 {
+                            image.noise_sigma * quick_normal(&mut rng)
+                        } else {
+                            0.0
+                        };
+                        *ch = (base + n).round().clamp(0.0, 255.0) as u8;
+                    }
+                }
+                buf
+            })
+            .collect();
+        let mut rng = Rng::stream(seed, 0x5BEC, 0);
+        let speckle = if laser.speckle > 0.0 {
+            (0..width * height)
+                .map(|_| (1.0 + laser.speckle * quick_normal(&mut rng)).clamp(0.1, 3.0) as f32)
+                .collect()
+        } else {
+            Vec::new()
+        };
+        NoiseFields {
+            width,
+            height,
+            fields,
+            speckle,
+        }
+    }
+
+    /// Copies the window at `(x0 + ox, y0 + oy)` of field `f` into `out` (`w * h * 3` bytes).
+    #[allow(clippy::too_many_arguments)]
+    pub fn copy_window(
+        &self,
+        f: usize,
+        ox: usize,
+        oy: usize,
+        x0: usize,
+        y0: usize,
+        w: usize,
+        h: usize,
+        out: &mut Vec<u8>,
+    ) {
+        out.clear();
+        out.reserve(w * h * 3);
+        let field = &self.fields[f % self.fields.len()];
+        for r in 0..h {
+            let start = ((y0 + oy + r) * self.width + x0 + ox) * 3;
+            out.extend_from_slice(&field[start..start + w * 3]);
+        }
+    }
+
+    /// The speckle factor at full-frame pixel `(c, r)` shifted by `(ox, oy)`; 1 without speckle.
+    #[inline]
+    pub fn speckle_at(&self, c: usize, r: usize, ox: usize, oy: usize) -> f32 {
+        if self.speckle.is_empty() {
+            1.0
+        } else {
+            self.speckle[(r + oy) * self.width + c + ox]
+        }
+    }
+}

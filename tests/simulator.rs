@@ -1,0 +1,503 @@
+//! The simulator against its own ground truth: calibration, stripe position, volume, determinism.
+
+use flowtwin::geometry::calibration::Calibration;
+use flowtwin::image::{Frame, Roi};
+use flowtwin::sim::{
+    BedConfig, HeapConfig, ImageFormat, ScatterConfig, SceneConfig, SimError, Simulator,
+    preset_names, write_sequence,
+};
+
+fn gray(p: &[u8]) -> u8 {
+    ((4899 * u32::from(p[0]) + 9617 * u32::from(p[1]) + 1868 * u32::from(p[2]) + 8192) >> 14) as u8
+}
+
+fn rgb(frame: &Frame) -> &::image::RgbImage {
+    match frame {
+        Frame::Rgb(c) => c,
+        Frame::Gray(_) => panic!("the simulator renders RGB"),
+    }
+}
+
+/// A bare scene: flat belt, no material, few frames.
+fn bare(frames: usize) -> SceneConfig {
+    let mut c = SceneConfig {
+        frames,
+        ..Default::default()
+    };
+    c.material.surface_particles = 0.0;
+    c
+}
+
+fn check_calibration_round_trip(config: &SceneConfig) {
+    let sim = Simulator::new(config, 3).expect("builds");
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = dir.path().join("calibration.toml");
+    sim.calibration().save(&path).expect("saves");
+    let cal = Calibration::load(&path).expect("loads");
+    assert_eq!(cal.roi, Roi::PAPER);
+    let mut checked = 0;
+    let mut worst = 0.0f64;
+    for xi in -9..=9 {
+        for yi in 0..=13 {
+            let (x, y) = (xi as f64 * 50.0, -20.0 + yi as f64 * 20.0);
+            let (u, v) = sim.project_plane(x, y).expect("in front of the camera");
+            let (bx, by) = cal.pixel_to_plane(u, v).expect("finite");
+            worst = worst.max((bx - x).hypot(by - y));
+            checked += 1;
+        }
+    }
+    assert_eq!(checked, 19 * 14);
+    eprintln!("calibration: worst {worst:e} mm");
+    assert!(worst < 0.01, "worst round-trip error {worst} mm");
+}
+
+#[test]
+fn written_calibration_maps_projected_plane_points_back_within_0_01_mm() {
+    check_calibration_round_trip(&bare(1));
+}
+
+#[test]
+fn written_calibration_round_trips_with_lens_distortion() {
+    let mut c = bare(1);
+    c.camera.dist = [-0.12, 0.04, 0.0008, -0.0005, 0.0];
+    check_calibration_round_trip(&c);
+    // And the distortion really moves pixels (the test above would pass without it otherwise).
+    let plain = Simulator::new(&bare(1), 3).expect("builds");
+    let warped = Simulator::new(&c, 3).expect("builds");
+    let (u0, v0) = plain.project_plane(-380.0, 0.0).expect("visible");
+    let (u1, v1) = warped.project_plane(-380.0, 0.0).expect("visible");
+    assert!((u0 - u1).hypot(v0 - v1) > 2.0);
+}
+
+#[test]
+fn the_empty_belt_line_and_250_mm_of_material_fall_inside_the_roi() {
+    let sim = Simulator::new(&bare(1), 1).expect("builds");
+    let roi = sim.calibration().roi;
+    let inside = |(u, v): (f64, f64)| {
+        u >= roi.x as f64
+            && u < (roi.x + roi.width) as f64
+            && v >= roi.y as f64
+            && v < (roi.y + roi.height) as f64
+    };
+    for x in [-400.0, 0.0, 400.0] {
+        let belt = sim.project_plane(x, 0.0).expect("visible");
+        let top = sim.project_plane(x, 250.0).expect("visible");
+        assert!(inside(belt) && inside(top), "{x}: {belt:?} {top:?}");
+        assert!(top.1 < belt.1 - 150.0, "higher is up in the image");
+        assert!(
+            belt.1 > (roi.y + roi.height) as f64 - 60.0,
+            "belt near the ROI bottom"
+        );
+    }
+}
+
+/// Intensity-weighted row centroid of each ROI column (background subtracted), where the column
+/// holds exactly one lit run.
+fn column_centroids(img: &::image::RgbImage, ambient: f64) -> Vec<Option<f64>> {
+    (0..img.width())
+        .map(|c| {
+            let vals: Vec<f64> = (0..img.height())
+                .map(|r| (f64::from(gray(&img.get_pixel(c, r).0)) - ambient).max(0.0))
+                .collect();
+            let lit: Vec<usize> = (0..vals.len()).filter(|&r| vals[r] > 2.0).collect();
+            let (&first, &last) = (lit.first()?, lit.last()?);
+            if last - first + 1 != lit.len() {
+                return None; // two crossings or a gap: not a single stripe
+            }
+            let lo = first.saturating_sub(1);
+            let hi = (last + 1).min(vals.len() - 1);
+            let (mut s, mut sw) = (0.0, 0.0);
+            for (r, &v) in vals.iter().enumerate().take(hi + 1).skip(lo) {
+                s += r as f64 * v;
+                sw += v;
+            }
+            (sw > 0.0).then(|| s / sw)
+        })
+        .collect()
+}
+
+fn check_stripe_on_truth(config: SceneConfig, frames: &[usize]) {
+    let config = config.noise_free();
+    let ambient = config.image.ambient;
+    let sim = Simulator::new(&config, 5).expect("builds");
+    let cal = sim.calibration().clone();
+    let roi = cal.roi;
+    let mut checked = 0;
+    let mut worst = 0.0f64;
+    for &k in frames {
+        let frame = sim.frame(k);
+        let cents = column_centroids(rgb(&frame.roi_image), ambient.round());
+        let truth = sim.truth_profile(k);
+        // The projected true profile, through the written calibration (not the renderer's camera).
+        let px: Vec<Option<(f64, f64)>> = (0..truth.len())
+            .map(|i| {
+                truth.visible[i]
+                    .then(|| cal.plane_to_pixel(truth.x_mm(i), truth.y_mm[i]))
+                    .flatten()
+            })
+            .collect();
+        for i in 3..truth.len().saturating_sub(4) {
+            // Only well inside visible runs, on gentle slopes (|dv/du| < 1).
+            if !(i - 3..=i + 4).all(|j| px[j].is_some()) {
+                continue;
+            }
+            let (u0, v0) = px[i].expect("checked");
+            let (u1, v1) = px[i + 1].expect("checked");
+            if u1 <= u0 || ((v1 - v0) / (u1 - u0)).abs() >= 1.0 {
+                continue;
+            }
+            let slopes_ok = (i - 3..i + 4).all(|j| {
+                let (a, b) = (px[j].expect("checked"), px[j + 1].expect("checked"));
+                b.0 > a.0 && ((b.1 - a.1) / (b.0 - a.0)).abs() < 1.0
+            });
+            if !slopes_ok {
+                continue;
+            }
+            let c = u0.ceil();
+            if c >= u1 {
+                continue;
+            }
+            let v_true = v0 + (v1 - v0) * (c - u0) / (u1 - u0);
+            let col = c as i64 - roi.x as i64;
+            if col < 0 || col >= roi.width as i64 {
+                continue;
+            }
+            let Some(v_img) = cents[col as usize] else {
+                continue;
+            };
+            let err = (v_img + roi.y as f64 - v_true).abs();
+            worst = worst.max(err);
+            checked += 1;
+        }
+    }
+    eprintln!("stripe: {checked} columns, worst {worst:.3} px");
+    assert!(
+        checked > 300 * frames.len(),
+        "only {checked} columns checked"
+    );
+    assert!(worst < 0.5, "worst stripe-centre error {worst} px");
+}
+
+#[test]
+fn rendered_stripe_centres_lie_on_the_projected_true_profile() {
+    let cfg = SceneConfig::preset("low-speed").expect("preset");
+    // A bed frame, a heap frame and an empty-belt frame.
+    check_stripe_on_truth(cfg, &[0, 60, 205]);
+}
+
+#[test]
+fn stripe_centres_hold_on_a_troughed_belt_with_lens_distortion() {
+    let mut cfg = SceneConfig::preset("harsh").expect("preset");
+    cfg.camera.dist = [-0.08, 0.02, 0.0, 0.0, 0.0];
+    cfg.frames = 80;
+    check_stripe_on_truth(cfg, &[10, 70]);
+}
+
+#[test]
+fn heap_volume_matches_its_analytic_volume() {
+    let mut cfg = bare(80); // 80 frames at 20 mm: 1.58 m of belt
+    cfg.material.heaps = vec![HeapConfig {
+        z_mm: 700.0,
+        mass_kg: 12.0,
+        height_mm: 110.0,
+        width_mm: 400.0,
+        shape_exponent: 1.5,
+        ..Default::default()
+    }];
+    let sim = Simulator::new(&cfg, 9).expect("builds");
+    let heap = sim.heaps()[0];
+    assert!(
+        heap.z + heap.c < sim.z_mm(79),
+        "the heap lies inside the scanned range"
+    );
+    let analytic = 12.0 / 1600.0 * 1e9; // mass / bulk density, mm³
+    assert!((heap.volume() - analytic).abs() < 1e-6 * analytic);
+    let truth = sim.true_volume_between(0.0, sim.z_mm(79));
+    assert!(
+        (truth - analytic).abs() < 0.005 * analytic,
+        "truth {truth} vs analytic {analytic}"
+    );
+    // Over half the heap: half the volume (symmetry), and nothing before it.
+    let half = sim.true_volume_between(0.0, heap.z);
+    assert!((half - analytic / 2.0).abs() < 0.005 * analytic, "{half}");
+    assert!(sim.true_volume_between(0.0, heap.z - heap.c - 2.0).abs() < 1.0);
+    // The per-frame cross-sections integrate to the same volume.
+    let mut acc = 0.0;
+    for k in 1..sim.frame_count() {
+        let a0 = sim.truth_profile(k - 1).area_mm2();
+        let a1 = sim.truth_profile(k).area_mm2();
+        acc += 0.5 * (a0 + a1) * (sim.z_mm(k) - sim.z_mm(k - 1));
+    }
+    assert!((acc - truth).abs() < 0.02 * truth, "{acc} vs {truth}");
+}
+
+#[test]
+fn scattered_particles_volume_matches_the_half_ellipsoids_placed() {
+    let mut cfg = bare(60);
+    cfg.material.scatter = vec![ScatterConfig {
+        start_mm: 100.0,
+        length_mm: 600.0,
+        width_mm: 600.0,
+        spacing_mm: 25.0,
+        fill: 0.6,
+        ..Default::default()
+    }];
+    let sim = Simulator::new(&cfg, 4).expect("builds");
+    let n = sim.particles().len();
+    assert!(n > 200, "{n} particles");
+    let analytic: f64 = sim.particles().iter().map(|p| p.half_volume()).sum();
+    let truth = sim.true_volume_between(0.0, sim.z_mm(59));
+    assert!(
+        (truth - analytic).abs() < 0.02 * analytic,
+        "truth {truth} vs analytic {analytic} over {n} particles"
+    );
+    // Particles are 10-20 mm and never overlap (one per lattice cell).
+    for p in sim.particles() {
+        assert!(p.a.max(p.b) <= 10.0 && p.a.min(p.b) >= 0.5 * 10.0 * 0.85);
+    }
+}
+
+#[test]
+fn bed_volume_matches_its_load() {
+    let mut cfg = bare(150); // 2.98 m
+    cfg.material.beds = vec![BedConfig {
+        start_mm: 200.0,
+        length_mm: 2000.0,
+        load_kg_m: 40.0,
+        width_fraction: 0.7,
+        load_variation: 0.0,
+        taper_mm: 300.0,
+        ..Default::default()
+    }];
+    let sim = Simulator::new(&cfg, 2).expect("builds");
+    // 40 kg/m / 1600 kg/m³ = 25 000 mm² of cross-section; smoothstep tapers cost half their length.
+    let analytic = 40.0 / 1600.0 * 1e6 * (2000.0 - 300.0);
+    let truth = sim.true_volume_between(0.0, sim.z_mm(149));
+    assert!(
+        (truth - analytic).abs() < 0.01 * analytic,
+        "truth {truth} vs analytic {analytic}"
+    );
+    let mid = sim.truth_profile(60); // z = 1180 mm, in the full-load part
+    assert!(
+        (mid.area_mm2() - 25_000.0).abs() < 250.0,
+        "{}",
+        mid.area_mm2()
+    );
+}
+
+#[test]
+fn same_seed_same_bytes_different_seed_different_bytes() {
+    let mut cfg = SceneConfig::preset("harsh").expect("preset");
+    cfg.frames = 4;
+    let a = tempfile::tempdir().expect("tempdir");
+    let b = tempfile::tempdir().expect("tempdir");
+    let c = tempfile::tempdir().expect("tempdir");
+    write_sequence(
+        &Simulator::new(&cfg, 11).expect("builds"),
+        a.path(),
+        ImageFormat::Png,
+        |_| {},
+    )
+    .expect("writes");
+    write_sequence(
+        &Simulator::new(&cfg, 11).expect("builds"),
+        b.path(),
+        ImageFormat::Png,
+        |_| {},
+    )
+    .expect("writes");
+    write_sequence(
+        &Simulator::new(&cfg, 12).expect("builds"),
+        c.path(),
+        ImageFormat::Png,
+        |_| {},
+    )
+    .expect("writes");
+    let mut names: Vec<_> = std::fs::read_dir(a.path())
+        .expect("lists")
+        .map(|e| e.expect("entry").file_name())
+        .collect();
+    names.sort();
+    assert_eq!(names.len(), 4 + 4, "{names:?}");
+    let mut differing = 0;
+    for name in &names {
+        let fa = std::fs::read(a.path().join(name)).expect("reads");
+        let fb = std::fs::read(b.path().join(name)).expect("reads");
+        let fc = std::fs::read(c.path().join(name)).expect("reads");
+        assert_eq!(fa, fb, "{name:?} differs between runs with the same seed");
+        if fa != fc {
+            differing += 1;
+        }
+    }
+    // Every image and the truth differ with another seed (the calibration does not).
+    assert!(
+        differing >= 5,
+        "only {differing} files differ with another seed"
+    );
+}
+
+#[test]
+fn frames_csv_gives_back_the_truth_z() {
+    let mut cfg = SceneConfig::preset("harsh").expect("preset");
+    cfg.frames = 300; // through the stop and the restart
+    let sim = Simulator::new(&cfg, 8).expect("builds");
+    let dir = tempfile::tempdir().expect("tempdir");
+    // Write only the frame list (cheap) through the crate's writer, then read it back.
+    let records: Vec<_> = (0..sim.frame_count())
+        .map(|k| flowtwin::io::frames::FrameRecord {
+            file: format!("frame_{k:05}.png").into(),
+            timestamp_s: sim.timestamp_s(k),
+            belt_speed_m_s: sim.belt_speed_m_s(k),
+        })
+        .collect();
+    flowtwin::io::frames::write_frame_list(dir.path(), &records).expect("writes");
+    let list = flowtwin::io::frames::read_frame_list(dir.path()).expect("reads");
+    let mut z = 0.0;
+    let mut stopped = 0;
+    for (k, r) in list.records.iter().enumerate() {
+        if k > 0 {
+            z += r.belt_speed_m_s * 1000.0 * (r.timestamp_s - list.records[k - 1].timestamp_s);
+            assert!(r.timestamp_s > list.records[k - 1].timestamp_s);
+        }
+        if r.belt_speed_m_s == 0.0 {
+            stopped += 1;
+        }
+        assert!(
+            (z - sim.z_mm(k)).abs() < 1e-6,
+            "frame {k}: {z} vs {}",
+            sim.z_mm(k)
+        );
+    }
+    assert!(
+        stopped > 30,
+        "the harsh preset stops the belt ({stopped} frames)"
+    );
+}
+
+#[test]
+fn every_preset_loads_and_builds() {
+    for name in preset_names() {
+        let mut cfg = SceneConfig::preset(name).expect("loads");
+        assert_eq!(cfg.name, name);
+        cfg.frames = cfg.frames.min(30);
+        let sim = Simulator::new(&cfg, 1).expect("builds");
+        assert_eq!(sim.frame(0).roi_image.width(), 850);
+        assert_eq!(sim.full_frame(0).expect("renders").height(), 720);
+    }
+    let low = SceneConfig::preset("low-speed").expect("loads");
+    let sim = Simulator::new(&low, 1).expect("builds");
+    assert!((sim.z_mm(1) - 20.0).abs() < 0.01, "20 mm between frames");
+    let high = SceneConfig::preset("high-speed").expect("loads");
+    let high = SceneConfig { frames: 3, ..high };
+    let sim = Simulator::new(&high, 1).expect("builds");
+    assert!((sim.z_mm(1) - 100.0).abs() < 0.01, "100 mm between frames");
+}
+
+#[test]
+fn unknown_preset_lists_the_known_ones() {
+    let err = SceneConfig::preset("fast").unwrap_err().to_string();
+    for name in ["low-speed", "high-speed", "empty-belt", "harsh"] {
+        assert!(err.contains(name), "{err}");
+    }
+}
+
+#[test]
+fn invalid_values_are_errors_naming_the_field() {
+    type Breaker = Box<dyn Fn(&mut SceneConfig)>;
+    let cases: Vec<(Breaker, &str)> = vec![
+        (Box::new(|c| c.motion.speed_m_s = -1.0), "motion.speed_m_s"),
+        (Box::new(|c| c.frames = 0), "frames"),
+        (
+            Box::new(|c| {
+                c.camera.roi = Roi {
+                    x: 600,
+                    y: 300,
+                    width: 850,
+                    height: 500,
+                }
+            }),
+            "camera.roi",
+        ),
+        (Box::new(|c| c.belt.width_mm = 0.0), "belt.width_mm"),
+        (Box::new(|c| c.laser.sigma_px = f64::NAN), "laser.sigma_px"),
+    ];
+    for (break_it, field) in cases {
+        let mut cfg = bare(3);
+        break_it(&mut cfg);
+        let err = Simulator::new(&cfg, 1).unwrap_err();
+        assert!(matches!(err, SimError::Invalid { .. }), "{err}");
+        assert!(err.to_string().contains(field), "{err} should name {field}");
+    }
+    let err = SceneConfig::from_toml("frames = 3\n[motion]\nsped_m_s = 1.0\n").unwrap_err();
+    assert!(err.to_string().contains("sped_m_s"), "{err}");
+}
+
+#[test]
+fn clean_presets_binarise_cleanly_at_threshold_60() {
+    for name in ["low-speed", "high-speed", "empty-belt"] {
+        let cfg = SceneConfig::preset(name).expect("loads");
+        let cfg = SceneConfig { frames: 40, ..cfg };
+        let sim = Simulator::new(&cfg, 6).expect("builds");
+        for k in [0, 39] {
+            let img = rgb(&sim.frame(k).roi_image).clone();
+            let truth = sim.truth_profile(k);
+            let roi = sim.calibration().roi;
+            // Expected line row per ROI column.
+            let mut line_v = vec![None::<f64>; roi.width as usize];
+            for i in 0..truth.len() {
+                if !truth.visible[i] {
+                    continue;
+                }
+                if let Some((u, v)) = sim.project_plane(truth.x_mm(i), truth.y_mm[i]) {
+                    let c = u.round() as i64 - roi.x as i64;
+                    if (0..roi.width as i64).contains(&c) {
+                        line_v[c as usize] = Some(v - roi.y as f64);
+                    }
+                }
+            }
+            let (mut far_bright, mut far_total, mut core_cols, mut core_ok) = (0, 0, 0, 0);
+            for c in 0..roi.width {
+                let col_line = line_v[c as usize];
+                let mut col_max = 0u8;
+                for r in 0..roi.height {
+                    let g = gray(&img.get_pixel(c, r).0);
+                    match col_line {
+                        Some(v) if (r as f64 - v).abs() < 12.0 => col_max = col_max.max(g),
+                        _ => {
+                            far_total += 1;
+                            if g > 60 {
+                                far_bright += 1;
+                            }
+                        }
+                    }
+                }
+                if col_line.is_some() {
+                    core_cols += 1;
+                    if col_max > 150 {
+                        core_ok += 1;
+                    }
+                }
+            }
+            assert!(core_cols > 500, "{name} {k}: {core_cols}");
+            assert!(
+                core_ok as f64 > 0.98 * core_cols as f64,
+                "{name} {k}: stripe core above 150 in {core_ok}/{core_cols} columns"
+            );
+            // Only salt pixels (removed by the 3x3 median) are bright away from the line.
+            assert!(
+                (far_bright as f64) < 0.001 * far_total as f64,
+                "{name} {k}: {far_bright} bright background pixels"
+            );
+        }
+    }
+}
+
+#[test]
+fn empty_belt_truth_is_the_belt() {
+    let sim = Simulator::from_preset("empty-belt", 1).expect("builds");
+    assert_eq!(sim.total_volume_mm3(), 0.0);
+    let p = sim.truth_profile(10);
+    assert!(p.y_mm.iter().all(|&y| y == 0.0));
+    assert!(p.visible.iter().all(|&v| v));
+    assert_eq!(p.len(), 801);
+}
