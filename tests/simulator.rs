@@ -501,3 +501,25 @@ fn empty_belt_truth_is_the_belt() {
     assert!(p.visible.iter().all(|&v| v));
     assert_eq!(p.len(), 801);
 }
+
+/// Regenerates the README pictures (`cargo test --test simulator -- --ignored readme_pictures`).
+#[test]
+#[ignore = "writes assets/readme/; run by hand after changing the renderer"]
+fn readme_pictures() {
+    let sim = Simulator::from_preset("low-speed", 1).expect("builds");
+    let k = 60;
+    let frame = sim.frame(k);
+    let img = rgb(&frame.roi_image);
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/readme");
+    std::fs::create_dir_all(&dir).expect("mkdir");
+    // The lower rows of the ROI hold the line; the rows above are only dark noise.
+    let crop = ::image::imageops::crop_imm(img, 0, 330, img.width(), 170).to_image();
+    crop.save(dir.join("sim_frame.png")).expect("saves");
+    flowtwin::sim::output::truth_picture(&sim, k, 700.0, 300.0)
+        .save(dir.join("sim_truth.png"))
+        .expect("saves");
+    for name in ["sim_frame.png", "sim_truth.png"] {
+        let len = std::fs::metadata(dir.join(name)).expect("exists").len();
+        assert!(len < 300_000, "{name} is {len} bytes");
+    }
+}

@@ -376,8 +376,16 @@ impl Simulator {
             belt_y.push(self.field.belt.y(x));
         }
         let lit = self.laser_lit(x0, &y);
+        // Only material near the plane on the camera's side can block its rays.
+        let cam = &self.config.camera;
+        let dir = match cam.side {
+            CameraSide::Downstream => -1.0,
+            CameraSide::Upstream => 1.0,
+        };
+        let reach = (cam.distance_mm * self.field.max_height / cam.height_mm).min(cam.distance_mm);
+        let ymax = self.field.max_between(z, z + dir * (reach + 1.0));
         let seen: Vec<bool> = (0..n)
-            .map(|i| self.camera_sees(x0 + i as f64 * PROFILE_STEP_MM, y[i], z))
+            .map(|i| self.camera_sees(x0 + i as f64 * PROFILE_STEP_MM, y[i], z, ymax))
             .collect();
         let visible = lit.iter().zip(&seen).map(|(&l, &s)| l && s).collect();
         TrueProfile {
@@ -422,10 +430,10 @@ impl Simulator {
     }
 
     /// Whether the camera's ray to the plane point `(x, y)` at belt coordinate `z` is clear.
-    fn camera_sees(&self, x: f64, y: f64, z: f64) -> bool {
+    /// `ymax` bounds the surface between the plane and the camera.
+    fn camera_sees(&self, x: f64, y: f64, z: f64, ymax: f64) -> bool {
         let cam = &self.config.camera;
         let (hc, d) = (cam.height_mm, cam.distance_mm);
-        let ymax = self.field.max_height;
         if ymax <= y || hc <= y {
             return true;
         }
@@ -484,8 +492,8 @@ impl Simulator {
             rng.below(MARGIN as u64) as usize,
         );
         let speckle_off = (
-            rng.below(MARGIN as u64) as usize,
-            rng.below(MARGIN as u64) as usize,
+            rng.below(noise::SPECKLE_W as u64) as usize,
+            rng.below(noise::SPECKLE_H as u64) as usize,
         );
         let rshift = rng.below(self.reflectance.len() as u64) as usize;
         self.noise.copy_window(

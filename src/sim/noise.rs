@@ -7,6 +7,10 @@ use super::rng::Rng;
 
 /// Extra rows and columns of each field: the range of the per-frame offsets.
 pub const MARGIN: usize = 64;
+/// Width of the speckle tile (a power of two).
+pub const SPECKLE_W: usize = 512;
+/// Height of the speckle tile (a power of two).
+pub const SPECKLE_H: usize = 32;
 
 /// Background fields covering the full frame plus [`MARGIN`], RGB interleaved.
 #[derive(Debug, Clone)]
@@ -15,7 +19,8 @@ pub struct NoiseFields {
     pub height: usize,
     /// Each `width * height * 3` bytes.
     pub fields: Vec<Vec<u8>>,
-    /// Multiplicative speckle, mean ≈ 1, `width * height` values.
+    /// Multiplicative speckle, mean ≈ 1: a `SPECKLE_W × SPECKLE_H` tile (small enough to stay in
+    /// cache), wrapped around.
     pub speckle: Vec<f32>,
 }
 
@@ -80,7 +85,7 @@ impl NoiseFields {
             .collect();
         let mut rng = Rng::stream(seed, 0x5BEC, 0);
         let speckle = if laser.speckle > 0.0 {
-            (0..width * height)
+            (0..SPECKLE_W * SPECKLE_H)
                 .map(|_| (1.0 + laser.speckle * quick_normal(&mut rng)).clamp(0.1, 3.0) as f32)
                 .collect()
         } else {
@@ -122,7 +127,7 @@ impl NoiseFields {
         if self.speckle.is_empty() {
             1.0
         } else {
-            self.speckle[(r + oy) * self.width + c + ox]
+            self.speckle[((r + oy) & (SPECKLE_H - 1)) * SPECKLE_W + ((c + ox) & (SPECKLE_W - 1))]
         }
     }
 }

@@ -116,6 +116,8 @@ pub struct HeightField {
     cells: Vec<u16>,
     /// Max height (mm) over each BLOCK×BLOCK block, node-inclusive, for ray marching.
     block_max: Vec<f32>,
+    /// Max over each row of blocks (all x), mm.
+    row_max: Vec<f32>,
     pub nbx: usize,
     pub nbz: usize,
     /// Cumulative volume above the belt from row 0 to row i, mm³ (trapezoid along z).
@@ -330,6 +332,10 @@ impl HeightField {
                 block_max[bz * nbx + bx] = (f64::from(m) * QUANTUM_MM) as f32 + 0.01;
             }
         }
+        let row_max = block_max
+            .chunks_exact(nbx)
+            .map(|r| r.iter().copied().fold(0.0f32, f32::max))
+            .collect();
         HeightField {
             belt,
             x0,
@@ -338,6 +344,7 @@ impl HeightField {
             nz,
             cells,
             block_max,
+            row_max,
             nbx,
             nbz,
             cum_volume,
@@ -369,6 +376,19 @@ impl HeightField {
         let top = q00 + (q01 - q00) * tx;
         let bottom = q10 + (q11 - q10) * tx;
         (top + (bottom - top) * tz) * QUANTUM_MM
+    }
+
+    /// Max height over the belt coordinates `[z_a, z_b]` (whole block rows), mm.
+    pub fn max_between(&self, z_a: f64, z_b: f64) -> f64 {
+        let (lo, hi) = if z_a <= z_b { (z_a, z_b) } else { (z_b, z_a) };
+        let size = GRID_MM * BLOCK as f64;
+        let b0 = ((lo - self.z0) / size).floor().max(0.0) as usize;
+        let b1 = ((hi - self.z0) / size).floor().max(0.0) as usize;
+        let b1 = b1.min(self.nbz - 1);
+        if b0 > b1 {
+            return self.belt.y(self.belt.half_extent);
+        }
+        self.row_max[b0..=b1].iter().copied().fold(0.0f32, f32::max) as f64
     }
 
     /// Max height over the block holding `(x, z)`, or `None` outside the grid (empty belt there).
