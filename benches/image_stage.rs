@@ -1,10 +1,14 @@
 //! The image stage on an 850×500 RGB ROI holding a realistic laser stripe: frame → feature points,
 //! and each step on its own. Goal (issue 2): ≤ 0.25 ms median for the whole stage on one core.
+//!
+//! Two frames: the simulator's `low-speed` preset with the heap under the laser (the realistic
+//! case), and a synthetic stress frame with a thicker stripe, taller heaps and 0.1 % salt noise.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use flowtwin::image::preprocess::{self, RoiView};
 use flowtwin::image::stage::{self, ImageParams, Method};
 use flowtwin::image::{Frame, features, prune, thin};
+use flowtwin::sim::Simulator;
 use std::hint::black_box;
 
 /// A green laser line over gravel heaps: a Gaussian cross-profile (σ ≈ 2 px) saturating at its core,
@@ -50,10 +54,23 @@ fn stripe_frame(width: u32, height: u32, seed: u64) -> Frame {
     Frame::Rgb(img)
 }
 
+/// The ROI of a loaded frame of the simulator's low-speed preset.
+fn simulated_frame() -> Frame {
+    let sim = Simulator::from_preset("low-speed", 11).expect("preset");
+    sim.frame(sim.frame_count() / 2).roi_image
+}
+
 fn bench(c: &mut Criterion) {
-    let frame = stripe_frame(850, 500, 7);
-    let view = RoiView::full(&frame).expect("view");
     let params = ImageParams::default();
+    let stress = stripe_frame(850, 500, 7);
+    let stress_view = RoiView::full(&stress).expect("view");
+    c.bench_function(
+        "image_stage_stress_850x500_rgb/frame_to_features/paper",
+        |b| b.iter(|| stage::detect(black_box(&stress_view), &params)),
+    );
+
+    let frame = simulated_frame();
+    let view = RoiView::full(&frame).expect("view");
     let t = params.preprocess.threshold;
 
     let mut g = c.benchmark_group("image_stage_850x500_rgb");

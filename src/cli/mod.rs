@@ -1,6 +1,7 @@
 //! Subcommands of the `flowtwin` binary. Each module parses its own arguments and calls the library;
 //! `anyhow` lives only here, at the boundary.
 
+mod common;
 mod features;
 mod simulate;
 

@@ -164,16 +164,17 @@ pub fn binarize(view: &RoiView, t: u8) -> Bitmap {
 /// [`majority3x3`]. Rows that are entirely background are flagged so later passes skip them.
 struct RawBits {
     bits: Bitmap,
-    row_has_ones: Vec<bool>,
+    /// Per row, the first and last data word (padded index) holding a pixel; `(1, 0)` when empty.
+    spans: Vec<(usize, usize)>,
 }
 
 fn threshold_bits(view: &RoiView, t: u8) -> RawBits {
     let (w, h) = (view.width, view.height);
     let mut bits = Bitmap::new(w, h);
-    let mut row_has_ones = vec![false; h];
+    let mut spans = vec![(1usize, 0usize); h];
     let ch = view.channels;
     let runs = w / 16;
-    for (y, has) in row_has_ones.iter_mut().enumerate() {
+    for (y, span) in spans.iter_mut().enumerate() {
         let src = view.row(y);
         let dst = bits.padded_row_mut(y);
         // Runs of 16 pixels. Gray ≤ max(R, G, B), so an RGB run with no byte above t is background
@@ -220,8 +221,17 @@ fn threshold_bits(view: &RoiView, t: u8) -> RawBits {
             };
             dst[1 + r / 4] |= run_bits << (16 * (r % 4));
         }
-        let any = dst.iter().any(|&x| x != 0);
-        *has = any;
+        let data = &dst[1..dst.len() - 1];
+        let any = match (
+            data.iter().position(|&x| x != 0),
+            data.iter().rposition(|&x| x != 0),
+        ) {
+            (Some(a), Some(b)) => {
+                *span = (a + 1, b + 1);
+                true
+            }
+            _ => false,
+        };
         if any && w > 0 {
             // Replicate the border columns into the padding (OpenCV's BORDER_REPLICATE).
             let first = dst[1] & 1;
@@ -230,7 +240,7 @@ fn threshold_bits(view: &RoiView, t: u8) -> RawBits {
             dst[1 + w / 64] |= last << (w % 64);
         }
     }
-    RawBits { bits, row_has_ones }
+    RawBits { bits, spans }
 }
 
 /// Bit i set where RGB pixel i of the run (at most 64 pixels) has a gray value above `t`.
@@ -346,25 +356,32 @@ fn majority3x3(raw: &RawBits) -> Bitmap {
     let mut h1 = vec![0u64; stride];
     for y in 0..h {
         let (yu, yd) = (y.saturating_sub(1), (y + 1).min(h - 1));
-        if !(raw.row_has_ones[yu] || raw.row_has_ones[y] || raw.row_has_ones[yd]) {
+        // Only words next to a thresholded pixel in the three rows can reach 5 of 9.
+        let (lo, hi) = [yu, y, yd].iter().fold((usize::MAX, 0), |(lo, hi), &r| {
+            let (a, b) = raw.spans[r];
+            if a <= b {
+                (lo.min(a), hi.max(b))
+            } else {
+                (lo, hi)
+            }
+        });
+        if lo > hi {
             continue;
         }
+        let (lo, hi) = (lo.saturating_sub(1).max(1), (hi + 1).min(words));
         let (up, cur, down) = (
             src.padded_row(yu as isize),
             src.padded_row(y as isize),
             src.padded_row(yd as isize),
         );
         // Column sums of the three rows as 2-bit numbers (h1 h0).
-        for j in 0..stride {
+        for j in lo - 1..=hi + 1 {
             let (a, b, c) = (up[j], cur[j], down[j]);
             h0[j] = a ^ b ^ c;
             h1[j] = (a & b) | (c & (a ^ b));
         }
         let dst = out.padded_row_mut(y);
-        for j in 1..=words {
-            if h0[j] | h1[j] | h0[j - 1] | h1[j - 1] | h0[j + 1] | h1[j + 1] == 0 {
-                continue;
-            }
+        for j in lo..=hi {
             let west = |v: &[u64]| (v[j] << 1) | (v[j - 1] >> 63);
             let east = |v: &[u64]| (v[j] >> 1) | (v[j + 1] << 63);
             let (x0, x1) = (h0[j], h1[j]);
