@@ -1,6 +1,7 @@
 //! Subcommands of the `flowtwin` binary. Each module parses its own arguments and calls the library;
 //! `anyhow` lives only here, at the boundary.
 
+mod calibrate;
 mod features;
 
 use clap::{Parser, Subcommand};
@@ -20,10 +21,13 @@ pub struct Cli {
 pub enum Command {
     /// Detect feature points on frames and print the paper's Table I per method.
     Features(features::FeaturesArgs),
+    /// Fit calibration.toml (the pixel → laser-plane homography) from point correspondences.
+    Calibrate(calibrate::CalibrateArgs),
 }
 
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Features(args) => features::run(args),
+        Command::Calibrate(args) => calibrate::run(args),
     }
 }

@@ -25,6 +25,16 @@ pub enum CalibrationError {
     Parse { path: PathBuf, reason: String },
     #[error("calibration: {0}")]
     Invalid(String),
+    #[error("{path}:{line}: {reason}")]
+    Points {
+        path: PathBuf,
+        line: usize,
+        reason: String,
+    },
+    #[error("calibration needs at least 4 point correspondences, got {0}")]
+    TooFewPoints(usize),
+    #[error("calibration points are degenerate: {0}")]
+    Degenerate(String),
 }
 
 /// OpenCV's pinhole intrinsics with the distortion `dist = [k1, k2, p1, p2, k3]`.
@@ -223,6 +233,263 @@ pub fn apply_homography(h: &Matrix3<f64>, a: f64, b: f64) -> Option<(f64, f64)> 
     (x.is_finite() && y.is_finite()).then_some((x, y))
 }
 
+/// One pixel ↔ laser-plane correspondence: a line `u,v,x_mm,y_mm` of the `calibrate --points` CSV.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Correspondence {
+    /// Full-frame pixel `(u, v)`.
+    pub pixel: (f64, f64),
+    /// `(x_mm, y_mm)` on the laser plane.
+    pub plane: (f64, f64),
+}
+
+/// A homography fitted by [`fit_homography`] and how well it reproduces its own points on the plane.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HomographyFit {
+    /// Pixel `(u, v, 1)` → `(x_mm, y_mm, w)`, scaled so that `h[(2, 2)] = 1` where possible.
+    pub image_to_plane: Matrix3<f64>,
+    /// Root-mean-square distance on the plane between the mapped pixels and their plane points.
+    pub rms_mm: f64,
+    /// The largest of those distances.
+    pub max_mm: f64,
+}
+
+/// The homography from `pixels[i]` to `plane[i]` by the normalised DLT (Hartley & Zisserman, Alg. 4.2):
+/// both point sets are moved to their centroid and scaled to a mean distance √2, the 2n × 9 system is
+/// solved by SVD (the right singular vector of the smallest singular value), and the normalisation
+/// is undone. Needs ≥ 4 finite correspondences that are not all collinear.
+pub fn fit_homography(
+    pixels: &[(f64, f64)],
+    plane: &[(f64, f64)],
+) -> Result<HomographyFit, CalibrationError> {
+    if pixels.len() != plane.len() {
+        return Err(CalibrationError::Invalid(format!(
+            "{} pixels but {} plane points",
+            pixels.len(),
+            plane.len()
+        )));
+    }
+    let n = pixels.len();
+    if n < 4 {
+        return Err(CalibrationError::TooFewPoints(n));
+    }
+    if let Some(i) = (0..n).find(|&i| {
+        ![pixels[i].0, pixels[i].1, plane[i].0, plane[i].1]
+            .iter()
+            .all(|v| v.is_finite())
+    }) {
+        return Err(CalibrationError::Invalid(format!(
+            "point {} has a non-finite coordinate",
+            i + 1
+        )));
+    }
+    let t_pix = normalizing_transform(pixels, "pixel")?;
+    let t_plane = normalizing_transform(plane, "plane")?;
+    // Zero rows pad the system to 9 × 9 for n = 4, so that the SVD yields the full right null space.
+    let rows = (2 * n).max(9);
+    let mut a = nalgebra::DMatrix::<f64>::zeros(rows, 9);
+    for (i, (&p, &q)) in pixels.iter().zip(plane).enumerate() {
+        let (x, y) = apply_affine(&t_pix, p);
+        let (xp, yp) = apply_affine(&t_plane, q);
+        let r = 2 * i;
+        for (c, v) in [-x, -y, -1.0, 0.0, 0.0, 0.0, xp * x, xp * y, xp]
+            .into_iter()
+            .enumerate()
+        {
+            a[(r, c)] = v;
+        }
+        for (c, v) in [0.0, 0.0, 0.0, -x, -y, -1.0, yp * x, yp * y, yp]
+            .into_iter()
+            .enumerate()
+        {
+            a[(r + 1, c)] = v;
+        }
+    }
+    let svd = a.svd(false, true);
+    let v_t = svd
+        .v_t
+        .ok_or_else(|| CalibrationError::Degenerate("the SVD did not converge".into()))?;
+    let mut order: Vec<usize> = (0..svd.singular_values.len()).collect();
+    order.sort_by(|&i, &j| svd.singular_values[i].total_cmp(&svd.singular_values[j]));
+    let (s_min2, s_max) = (
+        svd.singular_values[order[1]],
+        svd.singular_values[order[order.len() - 1]],
+    );
+    // A second (near-)zero singular value: the points do not pin down a single homography.
+    if !(s_min2 > 1e-10 * s_max) {
+        return Err(CalibrationError::Degenerate(
+            "the correspondences do not determine a homography (too many collinear points?)".into(),
+        ));
+    }
+    let h = v_t.row(order[0]);
+    let hn = Matrix3::new(h[0], h[1], h[2], h[3], h[4], h[5], h[6], h[7], h[8]);
+    let norm = hn.norm();
+    if !(hn.determinant().abs() > 1e-10 * norm.powi(3)) {
+        return Err(CalibrationError::Degenerate(
+            "the fitted homography is singular (are three of four points collinear?)".into(),
+        ));
+    }
+    let t_plane_inv = t_plane
+        .try_inverse()
+        .ok_or_else(|| CalibrationError::Degenerate("plane points coincide".into()))?;
+    let mut m = t_plane_inv * hn * t_pix;
+    let scale = if m[(2, 2)].abs() > 1e-12 * m.norm() {
+        m[(2, 2)]
+    } else {
+        m.norm()
+    };
+    m /= scale;
+    let mut sum2 = 0.0;
+    let mut max = 0.0f64;
+    for (&p, &q) in pixels.iter().zip(plane) {
+        let (x, y) = apply_homography(&m, p.0, p.1).ok_or_else(|| {
+            CalibrationError::Degenerate(format!("pixel ({}, {}) maps to infinity", p.0, p.1))
+        })?;
+        let d2 = (x - q.0).powi(2) + (y - q.1).powi(2);
+        sum2 += d2;
+        max = max.max(d2.sqrt());
+    }
+    Ok(HomographyFit {
+        image_to_plane: m,
+        rms_mm: (sum2 / n as f64).sqrt(),
+        max_mm: max,
+    })
+}
+
+/// Hartley's similarity: centroid to the origin, mean distance √2; an error for coincident or collinear sets.
+fn normalizing_transform(pts: &[(f64, f64)], what: &str) -> Result<Matrix3<f64>, CalibrationError> {
+    let n = pts.len() as f64;
+    let (cx, cy) = pts
+        .iter()
+        .fold((0.0, 0.0), |(sx, sy), &(x, y)| (sx + x / n, sy + y / n));
+    let mean_dist = pts
+        .iter()
+        .map(|&(x, y)| (x - cx).hypot(y - cy))
+        .sum::<f64>()
+        / n;
+    if !(mean_dist > 0.0) {
+        return Err(CalibrationError::Degenerate(format!(
+            "all {what} points coincide"
+        )));
+    }
+    let s = std::f64::consts::SQRT_2 / mean_dist;
+    // The 2 × 2 scatter of the normalised points: a vanishing small eigenvalue means collinear.
+    let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
+    for &(x, y) in pts {
+        let (dx, dy) = ((x - cx) * s, (y - cy) * s);
+        sxx += dx * dx / n;
+        sxy += dx * dy / n;
+        syy += dy * dy / n;
+    }
+    let half_tr = 0.5 * (sxx + syy);
+    let disc = (0.25 * (sxx - syy).powi(2) + sxy * sxy).sqrt();
+    if half_tr - disc < 1e-9 * (half_tr + disc) {
+        return Err(CalibrationError::Degenerate(format!(
+            "the {what} points are collinear"
+        )));
+    }
+    Ok(Matrix3::new(
+        s,
+        0.0,
+        -s * cx,
+        0.0,
+        s,
+        -s * cy,
+        0.0,
+        0.0,
+        1.0,
+    ))
+}
+
+fn apply_affine(t: &Matrix3<f64>, (x, y): (f64, f64)) -> (f64, f64) {
+    (
+        t[(0, 0)] * x + t[(0, 1)] * y + t[(0, 2)],
+        t[(1, 0)] * x + t[(1, 1)] * y + t[(1, 2)],
+    )
+}
+
+impl Calibration {
+    /// Fits and validates a calibration from correspondences of observed pixels. With a camera model the
+    /// pixels are undistorted first, as [`Calibration::pixel_to_plane`] does.
+    pub fn fit(
+        points: &[Correspondence],
+        roi: Roi,
+        camera: Option<CameraModel>,
+    ) -> Result<(Calibration, HomographyFit), CalibrationError> {
+        let pixels: Vec<(f64, f64)> = points
+            .iter()
+            .map(|c| match &camera {
+                Some(cam) => cam.undistort(c.pixel.0, c.pixel.1),
+                None => c.pixel,
+            })
+            .collect();
+        let plane: Vec<(f64, f64)> = points.iter().map(|c| c.plane).collect();
+        let fit = fit_homography(&pixels, &plane)?;
+        Ok((Calibration::new(fit.image_to_plane, roi, camera)?, fit))
+    }
+}
+
+/// Reads the `u,v,x_mm,y_mm` correspondences of a CSV file (see [`parse_correspondences`]).
+pub fn read_correspondences(path: &Path) -> Result<Vec<Correspondence>, CalibrationError> {
+    let text = std::fs::read_to_string(path).map_err(|source| CalibrationError::Read {
+        path: path.to_owned(),
+        source,
+    })?;
+    parse_correspondences(&text, path)
+}
+
+/// Parses correspondences, one per line. A header naming the columns `u`, `v`, `x_mm`, `y_mm` (any order,
+/// more columns allowed) is optional; without one the first four columns are taken in that order. Blank lines
+/// and lines starting with `#` are skipped. Errors name `path` and the 1-based line.
+pub fn parse_correspondences(
+    text: &str,
+    path: &Path,
+) -> Result<Vec<Correspondence>, CalibrationError> {
+    let err = |line: usize, reason: String| CalibrationError::Points {
+        path: path.to_owned(),
+        line,
+        reason,
+    };
+    let mut columns: Option<[usize; 4]> = None;
+    let mut out = Vec::new();
+    for (i, raw) in text.lines().enumerate() {
+        let line = i + 1;
+        let trimmed = raw.trim();
+        if trimmed.is_empty() || trimmed.starts_with('#') {
+            continue;
+        }
+        let fields: Vec<&str> = trimmed.split(',').map(str::trim).collect();
+        if columns.is_none() && out.is_empty() && fields.iter().any(|f| f.parse::<f64>().is_err()) {
+            let find = |name: &str| {
+                fields
+                    .iter()
+                    .position(|f| f.eq_ignore_ascii_case(name))
+                    .ok_or_else(|| err(line, format!("the header has no column `{name}`")))
+            };
+            columns = Some([find("u")?, find("v")?, find("x_mm")?, find("y_mm")?]);
+            continue;
+        }
+        let cols = columns.unwrap_or([0, 1, 2, 3]);
+        let mut vals = [0.0; 4];
+        for (k, &c) in cols.iter().enumerate() {
+            let name = ["u", "v", "x_mm", "y_mm"][k];
+            let f = fields
+                .get(c)
+                .ok_or_else(|| err(line, format!("missing column `{name}`")))?;
+            vals[k] = f
+                .parse::<f64>()
+                .ok()
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| err(line, format!("`{name}` = `{f}` is not a finite number")))?;
+        }
+        columns.get_or_insert(cols);
+        out.push(Correspondence {
+            pixel: (vals[0], vals[1]),
+            plane: (vals[2], vals[3]),
+        });
+    }
+    Ok(out)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -230,6 +497,87 @@ mod tests {
     fn sample() -> Calibration {
         let h = Matrix3::new(0.9, 0.01, -576.0, 0.002, -1.1, 420.0, 1e-6, 2e-5, 1.0);
         Calibration::new(h, Roi::PAPER, None).expect("valid")
+    }
+
+    fn grid_points(h: &Matrix3<f64>) -> (Vec<(f64, f64)>, Vec<(f64, f64)>) {
+        let mut pix = Vec::new();
+        let mut plane = Vec::new();
+        for &(u, v) in &[
+            (100.0, 200.0),
+            (1100.0, 180.0),
+            (1150.0, 650.0),
+            (150.0, 640.0),
+            (640.0, 400.0),
+            (300.0, 500.0),
+        ] {
+            pix.push((u, v));
+            plane.push(apply_homography(h, u, v).expect("finite"));
+        }
+        (pix, plane)
+    }
+
+    #[test]
+    fn dlt_recovers_the_matrix_from_exact_correspondences() {
+        let truth = sample().image_to_plane;
+        for n in [4, 6] {
+            let (pix, plane) = grid_points(&truth);
+            let fit = fit_homography(&pix[..n], &plane[..n]).expect("fits");
+            // Equal up to scale; both have h22 = 1.
+            let rel = (fit.image_to_plane - truth).norm() / truth.norm();
+            assert!(rel < 1e-9, "n = {n}: relative error {rel:e}");
+            assert!(fit.rms_mm < 1e-9, "{}", fit.rms_mm);
+        }
+    }
+
+    #[test]
+    fn dlt_reports_the_rms_of_noisy_points() {
+        let truth = sample().image_to_plane;
+        let (pix, mut plane) = grid_points(&truth);
+        for (i, p) in plane.iter_mut().enumerate() {
+            p.0 += if i % 2 == 0 { 0.5 } else { -0.5 };
+        }
+        let fit = fit_homography(&pix, &plane).expect("fits");
+        assert!(fit.rms_mm > 0.1 && fit.rms_mm < 0.6, "{}", fit.rms_mm);
+    }
+
+    #[test]
+    fn dlt_rejects_too_few_collinear_and_non_finite_points() {
+        let truth = sample().image_to_plane;
+        let (pix, plane) = grid_points(&truth);
+        assert!(matches!(
+            fit_homography(&pix[..3], &plane[..3]),
+            Err(CalibrationError::TooFewPoints(3))
+        ));
+        let line: Vec<(f64, f64)> = (0..6).map(|i| (10.0 * i as f64, 5.0 * i as f64)).collect();
+        assert!(matches!(
+            fit_homography(&line, &plane),
+            Err(CalibrationError::Degenerate(_))
+        ));
+        // Three of four collinear: no homography maps them onto a proper quadrilateral.
+        let three = [(0.0, 0.0), (10.0, 0.0), (20.0, 0.0), (0.0, 10.0)];
+        let quad = [(0.0, 0.0), (10.0, 0.0), (10.0, 10.0), (0.0, 10.0)];
+        assert!(fit_homography(&three, &quad).is_err());
+        let mut bad = pix.clone();
+        bad[2].0 = f64::NAN;
+        assert!(fit_homography(&bad, &plane).is_err());
+    }
+
+    #[test]
+    fn csv_errors_name_file_and_line() {
+        let path = Path::new("pts.csv");
+        let ok = parse_correspondences("u,v,x_mm,y_mm\n1,2,3,4\n\n# note\n5,6,7,8\n", path)
+            .expect("parses");
+        assert_eq!(ok.len(), 2);
+        assert_eq!(ok[1].pixel, (5.0, 6.0));
+        let reordered = parse_correspondences("x_mm,y_mm,u,v\n3,4,1,2\n", path).expect("parses");
+        assert_eq!(reordered[0].pixel, (1.0, 2.0));
+        let err = parse_correspondences("u,v,x_mm,y_mm\n1,2,3,4\n1,2,abc,4\n", path).unwrap_err();
+        assert_eq!(
+            err.to_string(),
+            "pts.csv:3: `x_mm` = `abc` is not a finite number"
+        );
+        let err = parse_correspondences("1,2,3\n", path).unwrap_err();
+        assert!(err.to_string().starts_with("pts.csv:1:"), "{err}");
     }
 
     #[test]
