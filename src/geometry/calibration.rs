@@ -315,7 +315,7 @@ pub fn fit_homography(
         svd.singular_values[order[order.len() - 1]],
     );
     // A second (near-)zero singular value: the points do not pin down a single homography.
-    if !(s_min2 > 1e-10 * s_max) {
+    if s_min2.is_nan() || s_min2 <= 1e-10 * s_max {
         return Err(CalibrationError::Degenerate(
             "the correspondences do not determine a homography (too many collinear points?)".into(),
         ));
@@ -323,7 +323,8 @@ pub fn fit_homography(
     let h = v_t.row(order[0]);
     let hn = Matrix3::new(h[0], h[1], h[2], h[3], h[4], h[5], h[6], h[7], h[8]);
     let norm = hn.norm();
-    if !(hn.determinant().abs() > 1e-10 * norm.powi(3)) {
+    let det = hn.determinant();
+    if det.is_nan() || det.abs() <= 1e-10 * norm.powi(3) {
         return Err(CalibrationError::Degenerate(
             "the fitted homography is singular (are three of four points collinear?)".into(),
         ));
@@ -366,7 +367,7 @@ fn normalizing_transform(pts: &[(f64, f64)], what: &str) -> Result<Matrix3<f64>,
         .map(|&(x, y)| (x - cx).hypot(y - cy))
         .sum::<f64>()
         / n;
-    if !(mean_dist > 0.0) {
+    if mean_dist.is_nan() || mean_dist <= 0.0 {
         return Err(CalibrationError::Degenerate(format!(
             "all {what} points coincide"
         )));
@@ -499,7 +500,9 @@ mod tests {
         Calibration::new(h, Roi::PAPER, None).expect("valid")
     }
 
-    fn grid_points(h: &Matrix3<f64>) -> (Vec<(f64, f64)>, Vec<(f64, f64)>) {
+    type Pairs = (Vec<(f64, f64)>, Vec<(f64, f64)>);
+
+    fn grid_points(h: &Matrix3<f64>) -> Pairs {
         let mut pix = Vec::new();
         let mut plane = Vec::new();
         for &(u, v) in &[
