@@ -9,3 +9,5 @@
 pub mod calibration;
 pub mod cloud;
 pub mod interpolate;
+pub mod mesh;
+pub mod quality;
