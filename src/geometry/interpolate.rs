@@ -9,6 +9,8 @@
 //!   station spacing `2/√3` of the row spacing: Delaunay over such rows gives near-equilateral triangles
 //!   (aspect ≈ 1.15) wherever the profile changes slowly along the belt. Interpolated rows blend the two
 //!   measured profiles linearly in z. Feature points where the profile turns sharply are kept as stations.
+//!   By default ([`InterpolationParams::keep_measured`]) the measured rows themselves are meshed as detected,
+//!   so the surface passes through every feature point; only the interpolated rows are resampled.
 
 use crate::geometry::cloud::{PlanePoint, Row, polyline_y_at};
 
@@ -35,6 +37,9 @@ pub struct InterpolationParams {
     pub method: InterpolationMethod,
     /// Resampled only: a point where the profile turns by more than this many degrees becomes a station.
     pub corner_deg: f64,
+    /// Resampled only: mesh the measured rows as detected (every feature point kept) and resample only the
+    /// interpolated rows. Keeps the detail of the measurement at the price of worse triangles next to it.
+    pub keep_measured: bool,
 }
 
 impl Default for InterpolationParams {
@@ -44,6 +49,7 @@ impl Default for InterpolationParams {
             c_f: 10.0,
             method: InterpolationMethod::default(),
             corner_deg: 20.0,
+            keep_measured: true,
         }
     }
 }
@@ -341,6 +347,7 @@ impl Interpolator {
         self.odd = false;
         match self.params.method {
             InterpolationMethod::Paper => cur.clone(),
+            InterpolationMethod::Resampled if self.params.keep_measured => cur.clone(),
             InterpolationMethod::Resampled => {
                 self.resampled(&cur.points, cur.z_mm, self.params.z_d * 5.0 / 6.0)
             }
@@ -370,7 +377,12 @@ impl Interpolator {
                         self.resampled(&blended, plane_z(prev.z_mm, cur.z_mm, n_z, i), h)
                     })
                     .collect();
-                let current = self.resampled(&cur.points, cur.z_mm, h);
+                let current = if self.params.keep_measured {
+                    self.odd = !self.odd;
+                    cur.clone()
+                } else {
+                    self.resampled(&cur.points, cur.z_mm, h)
+                };
                 StripRows {
                     interpolated,
                     current,
@@ -552,7 +564,10 @@ mod tests {
             z_mm: 100.0,
             ..prev.clone()
         };
-        let mut interp = Interpolator::new(InterpolationParams::default());
+        let mut interp = Interpolator::new(InterpolationParams {
+            keep_measured: false,
+            ..InterpolationParams::default()
+        });
         interp.first_row(&prev);
         let strip = interp.strip(&prev, &cur);
         assert_eq!(strip.interpolated.len(), 5);
@@ -585,7 +600,7 @@ mod tests {
 
         #[test]
         fn resampled_rows_are_sorted_and_keep_the_ends(prev in row_strategy(0.0), cur in row_strategy(100.0)) {
-            let mut interp = Interpolator::new(InterpolationParams::default());
+            let mut interp = Interpolator::new(InterpolationParams { keep_measured: false, ..InterpolationParams::default() });
             interp.first_row(&prev);
             let strip = interp.strip(&prev, &cur);
             for r in strip.rows() {

@@ -11,3 +11,5 @@ pub mod cloud;
 pub mod interpolate;
 pub mod mesh;
 pub mod quality;
+pub mod reconstruct;
+pub mod synthetic;

@@ -1,0 +1,92 @@
+//! The mesh-quality experiment of the paper's Figs. 9 and 11 on synthetic heaps: the shares of triangles
+//! with aspect ratio below 2 and above 5 for the paper's interpolation and the resampled one, at 100 mm
+//! (6 m/s) and 20 mm (1.2 m/s) between frames.
+//!
+//! `cargo run --release --example mesh_quality [FRAMES] [SEED]`
+
+use flowtwin::geometry::interpolate::{InterpolationMethod, InterpolationParams, Interpolator};
+use flowtwin::geometry::quality::{QualitySpace, mesh_quality};
+use flowtwin::geometry::reconstruct::{GeometryParams, Reconstructor};
+use flowtwin::geometry::synthetic::SyntheticHeap;
+
+fn main() {
+    let mut args = std::env::args().skip(1);
+    let frames: usize = args.next().and_then(|a| a.parse().ok()).unwrap_or(300);
+    let seed: u64 = args.next().and_then(|a| a.parse().ok()).unwrap_or(7);
+    println!(
+        "frames {frames}, seed {seed}; shares of triangles with aspect < 2 / > 5 (3-D surface; plan view)"
+    );
+    for (label, speed) in [("6 m/s, 100 mm", 6.0), ("1.2 m/s, 20 mm", 1.2)] {
+        for (name, method, z_d) in [
+            ("paper", InterpolationMethod::Paper, 20.0),
+            (
+                "paper, no interpolation",
+                InterpolationMethod::Paper,
+                f64::INFINITY,
+            ),
+            ("resampled", InterpolationMethod::Resampled, 20.0),
+            (
+                "resampled, keep measured",
+                InterpolationMethod::Resampled,
+                20.0,
+            ),
+        ] {
+            let keep_measured = name.ends_with("keep measured");
+            let params = GeometryParams {
+                interpolation: InterpolationParams {
+                    method,
+                    z_d,
+                    keep_measured,
+                    ..InterpolationParams::default()
+                },
+                ..GeometryParams::default()
+            };
+            let mut rec = Reconstructor::new(params);
+            let mut heap = SyntheticHeap::new(seed);
+            let mut features = 0;
+            let mut interpolated = 0;
+            for k in 0..frames {
+                let t = k as f64 / 60.0;
+                let z = 1000.0 * speed * t;
+                let row = heap.row(z);
+                let g = rec.push(t, speed, row.points).expect("geometry");
+                features += g.features;
+                interpolated += g.interpolated;
+            }
+            // How far the meshed measured rows are from the measured polylines (at the feature points).
+            let mut heap = SyntheticHeap::new(seed);
+            let mut interp = Interpolator::new(params.interpolation);
+            let (mut sum2, mut n, mut worst) = (0.0, 0usize, 0.0f64);
+            let mut prev = heap.row(0.0);
+            interp.first_row(&prev);
+            for k in 1..frames {
+                let cur = heap.row(1000.0 * speed * k as f64 / 60.0);
+                let strip = interp.strip(&prev, &cur);
+                for p in &cur.points {
+                    let d = strip.current.y_at(p.x).unwrap_or(0.0) - p.y;
+                    sum2 += d * d;
+                    n += 1;
+                    worst = worst.max(d.abs());
+                }
+                prev = cur;
+            }
+            let s = rec.surface();
+            let pos: Vec<[f64; 3]> = s.positions().collect();
+            let q3 = mesh_quality(&pos, s.triangles(), QualitySpace::Surface);
+            let qp = mesh_quality(&pos, s.triangles(), QualitySpace::Plan);
+            println!(
+                "{label:>15} | {name:<24} | {:>6} tri | <2: {:5.1}% >5: {:5.1}% median {:4.2} | plan <2: {:5.1}% >5: {:5.1}% | features/frame {:.1}, interpolated/frame {:.1} | measured rows as meshed: RMS {:.2} mm, max {:.1} mm",
+                q3.triangles,
+                100.0 * q3.share_below_2,
+                100.0 * q3.share_above_5,
+                q3.median,
+                100.0 * qp.share_below_2,
+                100.0 * qp.share_above_5,
+                features as f64 / frames as f64,
+                interpolated as f64 / frames as f64,
+                (sum2 / n.max(1) as f64).sqrt(),
+                worst,
+            );
+        }
+    }
+}
