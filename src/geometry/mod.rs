@@ -8,7 +8,9 @@
 
 pub mod calibration;
 pub mod cloud;
+pub mod export;
 pub mod interpolate;
+pub mod measure;
 pub mod mesh;
 pub mod quality;
 pub mod reconstruct;
