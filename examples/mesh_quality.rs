@@ -5,6 +5,7 @@
 //! `cargo run --release --example mesh_quality [FRAMES] [SEED]`
 
 use flowtwin::geometry::interpolate::{InterpolationMethod, InterpolationParams, Interpolator};
+use flowtwin::geometry::mesh::{SurfaceParams, Triangulator};
 use flowtwin::geometry::quality::{QualitySpace, mesh_quality};
 use flowtwin::geometry::reconstruct::{GeometryParams, Reconstructor};
 use flowtwin::geometry::synthetic::SyntheticHeap;
@@ -30,14 +31,30 @@ fn main() {
                 InterpolationMethod::Resampled,
                 20.0,
             ),
+            ("paper + zipper", InterpolationMethod::Paper, 20.0),
+            ("resampled + zipper", InterpolationMethod::Resampled, 20.0),
+            (
+                "resampled, keep, zipper",
+                InterpolationMethod::Resampled,
+                20.0,
+            ),
         ] {
-            let keep_measured = name.ends_with("keep measured");
+            let keep_measured = name.contains("keep");
+            let triangulator = if name.contains("zipper") {
+                Triangulator::Zipper
+            } else {
+                Triangulator::Delaunay
+            };
             let params = GeometryParams {
                 interpolation: InterpolationParams {
                     method,
                     z_d,
                     keep_measured,
                     ..InterpolationParams::default()
+                },
+                surface: SurfaceParams {
+                    triangulator,
+                    ..SurfaceParams::default()
                 },
                 ..GeometryParams::default()
             };

@@ -137,3 +137,102 @@ impl Reconstructor {
         Ok(out)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::interpolate::InterpolationMethod;
+    use crate::geometry::measure::{BeltProfile, FlowMeter, cross_section};
+    use crate::geometry::mesh::{Triangulator, triangulate_rows, zip_rows};
+    use crate::geometry::synthetic::SyntheticHeap;
+
+    fn sorted(mut v: Vec<[u32; 3]>) -> Vec<[u32; 3]> {
+        for t in v.iter_mut() {
+            let k = (0..3).min_by_key(|&k| t[k]).expect("3");
+            t.rotate_left(k);
+        }
+        v.sort();
+        v
+    }
+
+    /// On resampled strips of a heap the zipper is (almost) the Delaunay triangulation of the whole strip.
+    #[test]
+    fn zipper_equals_delaunay_on_resampled_heap_strips() {
+        let mut heap = SyntheticHeap::new(11);
+        let mut interp = Interpolator::new(InterpolationParams::default());
+        let mut prev = heap.row(0.0);
+        let mut prev_meshed = interp.first_row(&prev);
+        let (mut same, mut total) = (0, 0);
+        for k in 1..40 {
+            let cur = heap.row(100.0 * k as f64);
+            let strip = interp.strip(&prev, &cur);
+            let rows: Vec<&Row> = std::iter::once(&prev_meshed).chain(strip.rows()).collect();
+            let (mut dt, mut zip) = (Vec::new(), Vec::new());
+            triangulate_rows(rows.iter().copied(), &mut dt).expect("delaunay");
+            zip_rows(rows.iter().copied(), &mut zip).expect("zipper");
+            let dt: std::collections::HashSet<[u32; 3]> = sorted(dt).into_iter().collect();
+            let zip = sorted(zip);
+            total += zip.len();
+            same += zip.iter().filter(|t| dt.contains(*t)).count();
+            prev_meshed = strip.current.clone();
+            prev = cur;
+        }
+        assert!(
+            same * 100 >= total * 98,
+            "{same} of {total} triangles shared"
+        );
+        eprintln!("{same} of {total} triangles shared");
+    }
+
+    /// A prism (triangular section 200 mm × 80 mm, 8000 mm²) carried 1 m past the laser at 6 m/s: the
+    /// surface encloses its volume, and the flow meter on the cross-sections gives it exactly.
+    #[test]
+    fn prism_reconstructed_to_its_volume() {
+        for triangulator in [Triangulator::Zipper, Triangulator::Delaunay] {
+            for method in [InterpolationMethod::Resampled, InterpolationMethod::Paper] {
+                let mut params = GeometryParams::default();
+                params.interpolation.method = method;
+                params.surface.triangulator = triangulator;
+                let mut rec = Reconstructor::new(params);
+                let belt = BeltProfile::flat(0.0, -400.0, 400.0).expect("belt");
+                let mut meter = FlowMeter::new(None);
+                let section = [
+                    (-400.0, 0.0),
+                    (-100.0, 0.0),
+                    (0.0, 80.0),
+                    (100.0, 0.0),
+                    (400.0, 0.0),
+                ]
+                .map(|(x, y)| PlanePoint::new(x, y));
+                for k in 0..=10 {
+                    let t = k as f64 / 60.0;
+                    let g = rec.push(t, 6.0, section.to_vec()).expect("frame");
+                    meter.push(g.z_mm, cross_section(&section, &belt).area_mm2, 6.0);
+                }
+                let expect = 8000.0 * 1000.0;
+                let v = rec.surface().volume_above(|_| 0.0);
+                assert!(
+                    (v - expect).abs() < 0.01 * expect,
+                    "{method:?} {triangulator:?}: {v}"
+                );
+                assert!((meter.cumulative_volume_m3() - expect * 1e-9).abs() < 1e-12);
+            }
+        }
+    }
+
+    #[test]
+    fn frames_that_do_not_advance_are_not_meshed() {
+        let mut rec = Reconstructor::new(GeometryParams::default());
+        let row = vec![PlanePoint::new(-10.0, 0.0), PlanePoint::new(10.0, 5.0)];
+        assert!(!rec.push(0.0, 1.0, row.clone()).expect("first").skipped);
+        let g = rec.push(0.0005, 1.0, row.clone()).expect("second");
+        assert!(g.skipped && g.strip.triangles == 0, "{g:?}");
+        assert!(rec.push(0.001, 1.0, vec![]).expect("empty").skipped);
+        let g = rec.push(0.02, 1.0, row).expect("third");
+        assert!(
+            !g.skipped && g.strip.triangles > 0 && g.z_mm == 20.0,
+            "{g:?}"
+        );
+        assert!(rec.push(0.01, 1.0, vec![]).is_err());
+    }
+}
