@@ -2,7 +2,7 @@
 //! with aspect ratio below 2 and above 5 for the paper's interpolation and the resampled one, at 100 mm
 //! (6 m/s) and 20 mm (1.2 m/s) between frames.
 //!
-//! `cargo run --release --example mesh_quality [FRAMES] [SEED]`
+//! `cargo run --release --example mesh_quality [FRAMES] [SEED] [CLUSTER_SHARE]`
 
 use flowtwin::geometry::interpolate::{InterpolationMethod, InterpolationParams, Interpolator};
 use flowtwin::geometry::mesh::{SurfaceParams, Triangulator};
@@ -14,6 +14,12 @@ fn main() {
     let mut args = std::env::args().skip(1);
     let frames: usize = args.next().and_then(|a| a.parse().ok()).unwrap_or(300);
     let seed: u64 = args.next().and_then(|a| a.parse().ok()).unwrap_or(7);
+    let cluster_share: f64 = args.next().and_then(|a| a.parse().ok()).unwrap_or(0.0);
+    let heap_for = |seed| {
+        let mut heap = SyntheticHeap::new(seed);
+        heap.cluster_share = cluster_share;
+        heap
+    };
     println!(
         "frames {frames}, seed {seed}; shares of triangles with aspect < 2 / > 5 (3-D surface; plan view)"
     );
@@ -59,7 +65,7 @@ fn main() {
                 ..GeometryParams::default()
             };
             let mut rec = Reconstructor::new(params);
-            let mut heap = SyntheticHeap::new(seed);
+            let mut heap = heap_for(seed);
             let mut features = 0;
             let mut interpolated = 0;
             for k in 0..frames {
@@ -71,7 +77,7 @@ fn main() {
                 interpolated += g.interpolated;
             }
             // How far the meshed measured rows are from the measured polylines (at the feature points).
-            let mut heap = SyntheticHeap::new(seed);
+            let mut heap = heap_for(seed);
             let mut interp = Interpolator::new(params.interpolation);
             let (mut sum2, mut n, mut worst) = (0.0, 0usize, 0.0f64);
             let mut prev = heap.row(0.0);

@@ -16,7 +16,9 @@ impl PlanePoint {
     }
 
     pub fn distance(self, other: PlanePoint) -> f64 {
-        (self.x - other.x).hypot(self.y - other.y)
+        // Not `hypot`: millimetre coordinates cannot overflow, and sqrt is several times faster.
+        let (dx, dy) = (self.x - other.x, self.y - other.y);
+        (dx * dx + dy * dy).sqrt()
     }
 
     pub fn midpoint(self, other: PlanePoint) -> PlanePoint {

@@ -40,6 +40,9 @@ pub struct InterpolationParams {
     /// Resampled only: mesh the measured rows as detected (every feature point kept) and resample only the
     /// interpolated rows. Keeps the detail of the measurement at the price of worse triangles next to it.
     pub keep_measured: bool,
+    /// Resampled with `keep_measured`: a measured point closer than this (mm) to the last one kept is left out
+    /// of the mesh (clusters of feature points at a corner would give slivers); the row's ends always stay.
+    pub measured_min_gap_mm: f64,
 }
 
 impl Default for InterpolationParams {
@@ -50,6 +53,7 @@ impl Default for InterpolationParams {
             method: InterpolationMethod::default(),
             corner_deg: 20.0,
             keep_measured: true,
+            measured_min_gap_mm: 5.0,
         }
     }
 }
@@ -252,7 +256,7 @@ pub fn resample(
         for v in 1..points.len() - 1 {
             let (a, b, c) = (points[v - 1], points[v], points[v + 1]);
             let (ux, uy, wx, wy) = (b.x - a.x, b.y - a.y, c.x - b.x, c.y - b.y);
-            let norm = ux.hypot(uy) * wx.hypot(wy);
+            let norm = ((ux * ux + uy * uy) * (wx * wx + wy * wy)).sqrt();
             if norm <= 0.0 || (ux * wx + uy * wy) / norm > cos_max {
                 continue;
             }
@@ -306,6 +310,30 @@ pub fn resample(
     }
 }
 
+/// The row without points closer than `min_gap` (Euclidean) to the last kept one; both ends are kept
+/// (the last point replaces a kept point too close to it). A subset of the measured points, none moved.
+pub fn thin_close(row: &Row, min_gap: f64) -> Row {
+    let mut points: Vec<PlanePoint> = Vec::with_capacity(row.len());
+    let n = row.points.len();
+    for (i, &p) in row.points.iter().enumerate() {
+        let kept = points.len();
+        match points.last() {
+            Some(last) if last.distance(p) < min_gap => {
+                if i == n - 1 && kept > 1 {
+                    points[kept - 1] = p;
+                } else if i == n - 1 {
+                    points.push(p);
+                }
+            }
+            _ => points.push(p),
+        }
+    }
+    Row {
+        z_mm: row.z_mm,
+        points,
+    }
+}
+
 /// The rows one frame adds to the surface: the interpolated rows, then the current row as meshed.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct StripRows {
@@ -347,7 +375,9 @@ impl Interpolator {
         self.odd = false;
         match self.params.method {
             InterpolationMethod::Paper => cur.clone(),
-            InterpolationMethod::Resampled if self.params.keep_measured => cur.clone(),
+            InterpolationMethod::Resampled if self.params.keep_measured => {
+                thin_close(cur, self.params.measured_min_gap_mm)
+            }
             InterpolationMethod::Resampled => {
                 self.resampled(&cur.points, cur.z_mm, self.params.z_d * 5.0 / 6.0)
             }
@@ -379,7 +409,7 @@ impl Interpolator {
                     .collect();
                 let current = if self.params.keep_measured {
                     self.odd = !self.odd;
-                    cur.clone()
+                    thin_close(cur, self.params.measured_min_gap_mm)
                 } else {
                     self.resampled(&cur.points, cur.z_mm, h)
                 };
@@ -531,6 +561,25 @@ mod tests {
             half.iter().any(|q| (q.x - 5.0).abs() < 1e-9)
                 && half.iter().any(|q| (q.x + 5.0).abs() < 1e-9)
         );
+    }
+
+    #[test]
+    fn thin_close_keeps_a_subset_and_the_ends() {
+        let row = Row::new(
+            0.0,
+            vec![
+                p(0.0, 0.0),
+                p(2.0, 0.0),
+                p(4.0, 0.0),
+                p(6.0, 0.0),
+                p(20.0, 0.0),
+                p(22.0, 0.0),
+            ],
+        );
+        let thin = thin_close(&row, 5.0);
+        assert_eq!(thin.points, vec![p(0.0, 0.0), p(6.0, 0.0), p(22.0, 0.0)]);
+        let two = Row::new(0.0, vec![p(0.0, 0.0), p(1.0, 0.0)]);
+        assert_eq!(thin_close(&two, 5.0).points, two.points);
     }
 
     #[test]

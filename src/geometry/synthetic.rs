@@ -14,6 +14,8 @@ pub struct SyntheticHeap {
     pub features_per_row: usize,
     /// Amplitude (mm) of the gravel roughness on the heap.
     pub roughness_mm: f64,
+    /// Share of gaps between feature points that are only 2–5 mm (clusters, as a detector leaves at corners).
+    pub cluster_share: f64,
 }
 
 impl SyntheticHeap {
@@ -23,6 +25,7 @@ impl SyntheticHeap {
             half_width_mm: 400.0,
             features_per_row: 50,
             roughness_mm: 2.0,
+            cluster_share: 0.0,
         }
     }
 
@@ -49,7 +52,8 @@ impl SyntheticHeap {
         }
     }
 
-    /// The feature points of the row at `z`: irregular gaps of 0.25–1.75 × the mean spacing, both ends included.
+    /// The feature points of the row at `z`: irregular gaps of 0.25–1.75 × the mean spacing (or, with
+    /// [`SyntheticHeap::cluster_share`], 2–5 mm), both ends included.
     pub fn row(&mut self, z_mm: f64) -> Row {
         let width = 2.0 * self.half_width_mm;
         let mean_gap = width / self.features_per_row.max(1) as f64;
@@ -77,7 +81,11 @@ impl SyntheticHeap {
         let mut x = -self.half_width_mm;
         while x < self.half_width_mm {
             points.push(PlanePoint::new(x, profile(x)));
-            x += mean_gap * (0.25 + 1.5 * self.uniform());
+            x += if self.uniform() < self.cluster_share {
+                2.0 + 3.0 * self.uniform()
+            } else {
+                mean_gap * (0.25 + 1.5 * self.uniform())
+            };
         }
         points.push(PlanePoint::new(
             self.half_width_mm,
