@@ -93,12 +93,55 @@ fn main() {
                 }
                 prev = cur;
             }
+            // Between rows, on the smooth heap (no roughness): interpolated vertices against the true surface,
+            // and the floor the row spacing sets (the true rows blended linearly in z at the same (x, z)).
+            let mut smooth = heap_for(seed);
+            smooth.roughness_mm = 0.0;
+            let mut rec_smooth = Reconstructor::new(params);
+            let (mut e2, mut f2, mut d2, mut m) = (0.0, 0.0, 0.0, 0usize);
+            let mut z_prev = 0.0;
+            let mut row_prev = flowtwin::geometry::cloud::Row::default();
+            for k in 0..frames {
+                let t = k as f64 / 60.0;
+                let z = 1000.0 * speed * t;
+                let row = smooth.row(z);
+                let g = rec_smooth
+                    .push(t, speed, row.points.clone())
+                    .expect("geometry");
+                for r in &g.interpolated_rows {
+                    let w = (r.z_mm - z_prev) / (z - z_prev);
+                    for p in &r.points {
+                        let truth = SyntheticHeap::height(p.x, r.z_mm);
+                        let floor = (1.0 - w) * SyntheticHeap::height(p.x, z_prev)
+                            + w * SyntheticHeap::height(p.x, z);
+                        // The data's own floor: the measured polylines blended linearly in z.
+                        let data = (1.0 - w) * row_prev.y_at(p.x).unwrap_or(0.0)
+                            + w * row.y_at(p.x).unwrap_or(0.0);
+                        e2 += (p.y - truth).powi(2);
+                        f2 += (floor - truth).powi(2);
+                        d2 += (data - truth).powi(2);
+                        m += 1;
+                    }
+                }
+                z_prev = z;
+                row_prev = row;
+            }
+            let between = if m > 0 {
+                format!(
+                    "between rows: RMS {:.3} mm vs floor {:.3} mm (true rows), {:.3} mm (measured polylines)",
+                    (e2 / m as f64).sqrt(),
+                    (f2 / m as f64).sqrt(),
+                    (d2 / m as f64).sqrt()
+                )
+            } else {
+                "between rows: -".to_string()
+            };
             let s = rec.surface();
             let pos: Vec<[f64; 3]> = s.positions().collect();
             let q3 = mesh_quality(&pos, s.triangles(), QualitySpace::Surface);
             let qp = mesh_quality(&pos, s.triangles(), QualitySpace::Plan);
             println!(
-                "{label:>15} | {name:<24} | {:>6} tri | <2: {:5.1}% >5: {:5.1}% median {:4.2} | plan <2: {:5.1}% >5: {:5.1}% | features/frame {:.1}, interpolated/frame {:.1} | measured rows as meshed: RMS {:.2} mm, max {:.1} mm",
+                "{label:>15} | {name:<24} | {:>6} tri | <2: {:5.1}% >5: {:5.1}% median {:4.2} | plan <2: {:5.1}% >5: {:5.1}% | features/frame {:.1}, interpolated/frame {:.1} | measured rows as meshed: RMS {:.2} mm, max {:.1} mm | {between}",
                 q3.triangles,
                 100.0 * q3.share_below_2,
                 100.0 * q3.share_above_5,
