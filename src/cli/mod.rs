@@ -1,6 +1,7 @@
 //! Subcommands of the `flowtwin` binary. Each module parses its own arguments and calls the library;
 //! `anyhow` lives only here, at the boundary.
 
+mod calibrate;
 mod common;
 mod features;
 mod simulate;
@@ -24,11 +25,14 @@ pub enum Command {
     Features(features::FeaturesArgs),
     /// Write a simulated conveyor scene (frames, frames.csv, calibration.toml, truth.json).
     Simulate(simulate::SimulateArgs),
+    /// Fit calibration.toml (the pixel → laser-plane homography) from point correspondences.
+    Calibrate(calibrate::CalibrateArgs),
 }
 
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Features(args) => features::run(args),
         Command::Simulate(args) => simulate::run(args),
+        Command::Calibrate(args) => calibrate::run(args),
     }
 }
