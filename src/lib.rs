@@ -6,9 +6,11 @@
 //! - [`image`]: frame → ROI → binary → skeleton → feature points (§III),
 //! - [`geometry`]: calibration, point cloud, interpolation, meshing, measurements (§IV),
 //! - [`sim`]: a laser-line camera simulator with ground truth (the default input and the test bench),
-//! - [`io`]: frame sequences on disk.
+//! - [`io`]: frame sequences on disk,
+//! - [`pipeline`]: threads and channels from the frame source to the outputs.
 
 pub mod geometry;
 pub mod image;
 pub mod io;
+pub mod pipeline;
 pub mod sim;
