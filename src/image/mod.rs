@@ -71,7 +71,7 @@ impl Frame {
 }
 
 /// The region of interest in full-frame pixels (paper §III-A: "the ROI is artificially defined").
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 pub struct Roi {
     pub x: u32,
     pub y: u32,
