@@ -17,7 +17,7 @@ pub struct FeaturesArgs {
     /// The frame-sequence directory (images and frames.csv).
     #[arg(long)]
     pub frames: PathBuf,
-    /// Feature detector(s) to compare; repeat the flag or separate by commas (default: all four).
+    /// Feature detector(s) to compare; repeat the flag or separate by commas (default: all).
     #[arg(long, value_enum, value_delimiter = ',')]
     pub method: Vec<Method>,
     /// Calibration file (default: DIR/calibration.toml when present); gives the ROI and error areas in mm².
@@ -165,14 +165,10 @@ pub fn run(args: FeaturesArgs) -> anyhow::Result<()> {
             };
             skel.push(out.skeleton.len() as f64);
             feats.push(out.features.len() as f64);
-            area_px.push(measure::error_area_px(&out.skeleton, &out.features));
+            // The contour line the features stand for: the skeleton, or the sub-pixel centres.
+            area_px.push(measure::error_area_px(&out.dense, &out.features));
             if let Some(cal) = &calibration {
-                area_mm.push(measure::error_area_mm2(
-                    &out.skeleton,
-                    &out.features,
-                    roi,
-                    cal,
-                ));
+                area_mm.push(measure::error_area_mm2(&out.dense, &out.features, roi, cal));
             }
             times.push(out.timings.total_us() / 1000.0);
         }
@@ -196,7 +192,6 @@ pub fn run(args: FeaturesArgs) -> anyhow::Result<()> {
             time_median_ms: sorted.get(sorted.len() / 2).copied().unwrap_or(0.0),
         });
     }
-    let _ = measure::refining_rate; // the per-frame rate; the table reports the pooled one
 
     if args.json {
         let out = serde_json::json!({ "frames_dir": args.frames, "roi": roi, "methods": rows });

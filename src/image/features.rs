@@ -241,36 +241,36 @@ impl Default for SimplifyParams {
 /// is a function of the column after pruning, the vertical error is exactly what the paper's error
 /// area integrates.
 pub fn simplify(skeleton: &Skeleton, params: &SimplifyParams) -> Vec<PixelPoint> {
-    let pts: Vec<(i32, i32)> = skeleton
+    let pts: Vec<PixelPoint> = skeleton
         .pixels()
-        .map(|(u, v)| (u as i32, v as i32))
+        .map(|(u, v)| PixelPoint::new(u as f32, v as f32))
         .collect();
     simplify_points(&pts, params)
-        .into_iter()
-        .map(|(u, v)| PixelPoint::new(u as f32, v as f32))
-        .collect()
 }
 
-fn simplify_points(pts: &[(i32, i32)], params: &SimplifyParams) -> Vec<(i32, i32)> {
+/// [`simplify`] over any points with increasing `u` (e.g. sub-pixel stripe centres): the vertices
+/// are a subset of the points.
+pub fn simplify_points(pts: &[PixelPoint], params: &SimplifyParams) -> Vec<PixelPoint> {
     let n = pts.len();
     if n <= 2 {
         return pts.to_vec();
     }
     let eps = params.epsilon.max(0.0);
+    let max_step = params.max_gap as f64 + 1.0;
     let mut out = vec![pts[0]];
     let mut i = 0;
     while i < n - 1 {
-        let (ui, vi) = (pts[i].0 as f64, pts[i].1 as f64);
+        let (ui, vi) = (pts[i].u as f64, pts[i].v as f64);
         let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
         let mut best = i + 1;
         for j in i + 1..n {
-            if (pts[j].0 - pts[j - 1].0) as u32 > params.max_gap + 1 {
-                // A gap: the line ends at the pixel before it (or crosses it from the anchor).
+            if (pts[j].u - pts[j - 1].u) as f64 > max_step {
+                // A gap: the line ends at the point before it (or crosses it from the anchor).
                 best = if j - 1 > i { best.min(j - 1) } else { j };
                 break;
             }
-            let du = pts[j].0 as f64 - ui;
-            let dv = pts[j].1 as f64 - vi;
+            let du = pts[j].u as f64 - ui;
+            let dv = pts[j].v as f64 - vi;
             let slope = dv / du;
             if slope >= lo - 1e-12 && slope <= hi + 1e-12 {
                 best = j;

@@ -46,7 +46,7 @@ fn triangle_area(a: (f64, f64), b: (f64, f64), c: (f64, f64)) -> f64 {
 /// Sums the strips between the skeleton and the polyline, each strip's corners passed through `map`
 /// (pixel → output plane). `None` from `map` skips the strip.
 fn error_area_with(
-    skeleton: &Skeleton,
+    line: &[PixelPoint],
     features: &[PixelPoint],
     map: impl Fn(f64, f64) -> Option<(f64, f64)>,
 ) -> f64 {
@@ -56,9 +56,9 @@ fn error_area_with(
     let mut seg = 0;
     let mut total = 0.0;
     let mut prev: Option<(f64, f64, f64)> = None; // (u, skeleton v, polyline v)
-    for (u, v) in skeleton.pixels() {
-        let u = u as f64;
-        let here = polyline_at(features, &mut seg, u).map(|p| (u, v as f64, p));
+    for q in line {
+        let u = q.u as f64;
+        let here = polyline_at(features, &mut seg, u).map(|p| (u, q.v as f64, p));
         if let (Some((u0, s0, p0)), Some((u1, s1, p1))) = (prev, here)
             && u1 - u0 == 1.0
         {
@@ -94,22 +94,31 @@ fn error_area_with(
     total
 }
 
-/// The error area in px² (ROI pixels).
-pub fn error_area_px(skeleton: &Skeleton, features: &[PixelPoint]) -> f64 {
-    error_area_with(skeleton, features, |u, v| Some((u, v)))
+/// The error area in px² (ROI pixels) between the polyline through `features` and the `line`
+/// (one point per column, increasing u: the pruned skeleton, or sub-pixel centres).
+pub fn error_area_px(line: &[PixelPoint], features: &[PixelPoint]) -> f64 {
+    error_area_with(line, features, |u, v| Some((u, v)))
 }
 
 /// The error area in mm² on the laser plane; `roi` places the ROI pixels in the full frame.
 pub fn error_area_mm2(
-    skeleton: &Skeleton,
+    line: &[PixelPoint],
     features: &[PixelPoint],
     roi: Roi,
     calibration: &Calibration,
 ) -> f64 {
     let (ox, oy) = (roi.x as f64, roi.y as f64);
-    error_area_with(skeleton, features, |u, v| {
+    error_area_with(line, features, |u, v| {
         calibration.pixel_to_plane(u + ox, v + oy)
     })
+}
+
+/// The pruned skeleton as a line of points.
+pub fn skeleton_line(skeleton: &Skeleton) -> Vec<PixelPoint> {
+    skeleton
+        .pixels()
+        .map(|(u, v)| PixelPoint::new(u as f32, v as f32))
+        .collect()
 }
 
 #[cfg(test)]
@@ -117,8 +126,11 @@ mod tests {
     use super::*;
     use nalgebra::Matrix3;
 
-    fn skel(rows: &[u16]) -> Skeleton {
-        Skeleton::from_rows(100, &rows.iter().map(|&r| Some(r)).collect::<Vec<_>>())
+    fn skel(rows: &[u16]) -> Vec<PixelPoint> {
+        skeleton_line(&Skeleton::from_rows(
+            100,
+            &rows.iter().map(|&r| Some(r)).collect::<Vec<_>>(),
+        ))
     }
 
     #[test]

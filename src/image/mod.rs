@@ -3,7 +3,7 @@
 //! The stages, in order, each a plain function from one data type to the next:
 //! [`preprocess`] (ROI, grayscale, 3×3 median, global threshold) → [`thin`] (Zhang–Suen) →
 //! [`prune`] (topmost pixel per column) → [`features`] (Algorithm 1 and the project's own detector) or
-//! [`corners`] (the Harris and FAST baselines). [`measure`] holds the paper's quality measures and
+//! [`corners`] (the Harris and FAST baselines); [`subpixel`] refines the line beyond the paper. [`measure`] holds the paper's quality measures and
 //! [`stage`] chains everything for one frame.
 
 pub mod bitmap;
@@ -13,6 +13,7 @@ pub mod measure;
 pub mod preprocess;
 pub mod prune;
 pub mod stage;
+pub mod subpixel;
 pub mod thin;
 
 use serde::{Deserialize, Serialize};

@@ -7,6 +7,7 @@ use super::corners::{self, FastParams, HarrisParams};
 use super::features::{self, PaperParams, PixelPoint, SimplifyParams};
 use super::preprocess::{self, PreprocessError, PreprocessParams, RoiView};
 use super::prune::{self, Skeleton};
+use super::subpixel::{self, SubpixelParams};
 use super::thin;
 use super::{Frame, Roi};
 
@@ -23,14 +24,18 @@ pub enum Method {
     Fast,
     /// The project's error-bounded polyline simplification of the skeleton.
     Simplify,
+    /// The project's best: sub-pixel stripe centres per skeleton column, then the same
+    /// error-bounded simplification over them.
+    Subpixel,
 }
 
 impl Method {
-    pub const ALL: [Method; 4] = [
+    pub const ALL: [Method; 5] = [
         Method::Paper,
         Method::Harris,
         Method::Fast,
         Method::Simplify,
+        Method::Subpixel,
     ];
 
     pub fn name(self) -> &'static str {
@@ -39,6 +44,7 @@ impl Method {
             Method::Harris => "harris",
             Method::Fast => "fast",
             Method::Simplify => "simplify",
+            Method::Subpixel => "subpixel",
         }
     }
 }
@@ -58,6 +64,7 @@ pub struct ImageParams {
     pub simplify: SimplifyParams,
     pub harris: HarrisParams,
     pub fast: FastParams,
+    pub subpixel: SubpixelParams,
     /// Keep the binary image in the result (for the debug layer); costs a copy.
     pub keep_binary: bool,
 }
@@ -86,6 +93,9 @@ pub struct FrameFeatures {
     pub skeleton: Skeleton,
     /// Feature points in ROI pixels, left to right.
     pub features: Vec<PixelPoint>,
+    /// The full-resolution line, one point per skeleton column (sub-pixel centres with
+    /// [`Method::Subpixel`], the skeleton pixels otherwise): what areas and volumes are computed from.
+    pub dense: Vec<PixelPoint>,
     pub timings: StageTimings,
 }
 
@@ -101,13 +111,28 @@ pub fn detect(view: &RoiView, params: &ImageParams) -> FrameFeatures {
     let t2 = Instant::now();
     let skeleton = prune::topmost_per_column(&thinned);
     let t3 = Instant::now();
-    let features = detect_on_skeleton(&skeleton, params);
+    let (features, dense) = if params.method == Method::Subpixel {
+        let dense = subpixel::refine(
+            view,
+            &skeleton,
+            params.preprocess.threshold,
+            &params.subpixel,
+        );
+        (features::simplify_points(&dense, &params.simplify), dense)
+    } else {
+        let dense = skeleton
+            .pixels()
+            .map(|(u, v)| PixelPoint::new(u as f32, v as f32))
+            .collect();
+        (detect_on_skeleton(&skeleton, params), dense)
+    };
     let t4 = Instant::now();
     let us = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e6;
     FrameFeatures {
         binary: kept,
         skeleton,
         features,
+        dense,
         timings: StageTimings {
             binarize_us: us(t0, t1),
             thin_us: us(t1, t2),
@@ -117,13 +142,14 @@ pub fn detect(view: &RoiView, params: &ImageParams) -> FrameFeatures {
     }
 }
 
-/// The chosen detector on an already pruned skeleton.
+/// The chosen detector on an already pruned skeleton ([`Method::Subpixel`] needs the gray image
+/// and falls back to [`Method::Simplify`] here).
 pub fn detect_on_skeleton(skeleton: &Skeleton, params: &ImageParams) -> Vec<PixelPoint> {
     match params.method {
         Method::Paper => features::paper(skeleton, &params.paper),
         Method::Harris => corners::harris(skeleton, &params.harris),
         Method::Fast => corners::fast(skeleton, &params.fast),
-        Method::Simplify => features::simplify(skeleton, &params.simplify),
+        Method::Simplify | Method::Subpixel => features::simplify(skeleton, &params.simplify),
     }
 }
 
@@ -178,7 +204,7 @@ mod tests {
                 f.windows(2).all(|w| w[0].u < w[1].u),
                 "{method}: sorted along the line"
             );
-            if matches!(method, Method::Paper | Method::Simplify) {
+            if matches!(method, Method::Paper | Method::Simplify | Method::Subpixel) {
                 assert!(
                     f.len() >= 2 && f.len() < out.skeleton.len() / 4,
                     "{method}: {}",
