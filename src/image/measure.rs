@@ -173,10 +173,10 @@ mod tests {
         };
         assert!((error_area_mm2(&s, &f, roi, &cal) - 9.0 * 0.25).abs() < 1e-9);
         // A missing column removes the two strips around it (areas 2.5 and 2.5 of the tent).
-        let gap = Skeleton::from_rows(
+        let gap = skeleton_line(&Skeleton::from_rows(
             100,
             &[Some(0), Some(1), Some(2), None, Some(2), Some(1), Some(0)],
-        );
+        ));
         assert!((error_area_px(&gap, &f) - 4.0).abs() < 1e-9);
         assert_eq!(refining_rate(2, 7), 2.0 / 7.0);
         assert_eq!(refining_rate(0, 0), 0.0);
