@@ -45,3 +45,331 @@ pub struct FrameOutput {
     /// Warnings about this frame (bad input, skipped stages), already phrased for a person.
     pub warnings: Vec<String>,
 }
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::time::Instant;
+
+use crossbeam_channel::bounded;
+
+use crate::geometry::calibration::Calibration;
+use crate::geometry::cloud::{PixelOrigin, project_pixels};
+use crate::geometry::measure::{BeltProfile, FlowMeter, cross_section};
+use crate::geometry::reconstruct::{GeometryParams, Reconstructor};
+use crate::image::Frame;
+use crate::image::preprocess::{RoiView, grayscale};
+use crate::image::stage::{self, FrameFeatures, ImageParams};
+use crate::io::frames::{self, FrameList};
+use crate::sim::Simulator;
+
+#[derive(Debug, thiserror::Error)]
+pub enum PipelineError {
+    #[error("the input has no frames")]
+    NoFrames,
+    #[error("a pipeline thread failed: {0}")]
+    Thread(String),
+}
+
+/// Where frames come from.
+#[derive(Debug, Clone)]
+pub enum Source {
+    /// Rendered in memory by the simulator (its ROI-sized buffers).
+    Simulator(Arc<Simulator>),
+    /// A frame-sequence directory, decoded by the workers.
+    Sequence(Arc<FrameList>),
+}
+
+impl Source {
+    pub fn len(&self) -> usize {
+        match self {
+            Source::Simulator(s) => s.frame_count(),
+            Source::Sequence(l) => l.records.len(),
+        }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Capture time and belt speed of frame `k`.
+    pub fn meta(&self, k: usize) -> (f64, f64) {
+        match self {
+            Source::Simulator(s) => (s.timestamp_s(k), s.belt_speed_m_s(k)),
+            Source::Sequence(l) => (l.records[k].timestamp_s, l.records[k].belt_speed_m_s),
+        }
+    }
+
+    /// Frame `k` and the ROI to read in it (the simulator renders the ROI alone).
+    fn load(&self, k: usize, roi: Roi) -> Result<(Frame, Roi), String> {
+        match self {
+            Source::Simulator(s) => s
+                .try_frame(k)
+                .map(|f| (f.roi_image, Roi::full(roi.width, roi.height)))
+                .map_err(|e| format!("frame {k}: {e}")),
+            Source::Sequence(l) => {
+                let path = l.path_of(&l.records[k]);
+                frames::load_frame(&path)
+                    .map(|f| (f, roi))
+                    .map_err(|e| format!("frame {k}: {e}"))
+            }
+        }
+    }
+}
+
+/// Everything the pipeline needs besides its input.
+#[derive(Debug, Clone)]
+pub struct PipelineConfig {
+    pub image: ImageParams,
+    pub geometry: GeometryParams,
+    pub calibration: Calibration,
+    /// The empty belt, for cross-sections and volume.
+    pub belt: Option<BeltProfile>,
+    /// Bulk density (kg/m³) for mass flow.
+    pub bulk_density_kg_m3: Option<f64>,
+    /// Put the grayscale ROI in every N-th frame's output (0: never).
+    pub image_every: usize,
+    /// Put the skeleton in the outputs (a debug layer).
+    pub keep_skeleton: bool,
+    /// Image-stage worker threads (≥ 1).
+    pub workers: usize,
+    /// Process at most this many frames.
+    pub limit: Option<usize>,
+}
+
+/// What a run did.
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct RunSummary {
+    pub frames: usize,
+    /// Warnings raised on the way (unreadable frames, bad timestamps, …).
+    pub warnings: usize,
+    pub features: usize,
+    pub triangles: usize,
+    pub cumulative_volume_m3: f64,
+    pub belt_travel_mm: f64,
+    pub wall_s: f64,
+    pub stopped_early: bool,
+}
+
+/// One frame out of an image-stage worker.
+struct Detected {
+    index: usize,
+    result: Result<(FrameFeatures, Option<::image::GrayImage>), String>,
+}
+
+/// What the sink says after each frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Flow {
+    Continue,
+    Stop,
+}
+
+/// Runs source → image stage (parallel, results put back in frame order) → geometry (sequential) →
+/// `sink` (on the calling thread). Bounded queues keep memory flat; `stop` (e.g. Ctrl-C) ends the
+/// input early, and everything already read still reaches the sink. A frame that fails (unreadable
+/// image, time going backwards) becomes a warning in the next output; the stream goes on.
+pub fn run(
+    source: &Source,
+    config: &PipelineConfig,
+    stop: &AtomicBool,
+    mut sink: impl FnMut(FrameOutput) -> Flow,
+) -> Result<(RunSummary, Reconstructor), PipelineError> {
+    let n = config.limit.map_or(source.len(), |l| l.min(source.len()));
+    if n == 0 {
+        return Err(PipelineError::NoFrames);
+    }
+    let started = Instant::now();
+    let roi = config.calibration.roi;
+    let workers = config.workers.max(1);
+    let next = AtomicUsize::new(0);
+    let sink_stop = AtomicBool::new(false);
+    let (det_tx, det_rx) = bounded::<Detected>(4 * workers);
+    let (out_tx, out_rx) = bounded::<FrameOutput>(16);
+
+    let result = std::thread::scope(|scope| {
+        for _ in 0..workers {
+            let det_tx = det_tx.clone();
+            let (next, sink_stop) = (&next, &sink_stop);
+            scope.spawn(move || {
+                loop {
+                    if stop.load(Ordering::Relaxed) || sink_stop.load(Ordering::Relaxed) {
+                        break;
+                    }
+                    let k = next.fetch_add(1, Ordering::Relaxed);
+                    if k >= n {
+                        break;
+                    }
+                    let result = source.load(k, roi).and_then(|(frame, roi)| {
+                        let view =
+                            RoiView::new(&frame, roi).map_err(|e| format!("frame {k}: {e}"))?;
+                        let gray = (config.image_every > 0 && k % config.image_every == 0)
+                            .then(|| grayscale(&view));
+                        Ok((stage::detect(&view, &config.image), gray))
+                    });
+                    if det_tx.send(Detected { index: k, result }).is_err() {
+                        break;
+                    }
+                }
+            });
+        }
+        drop(det_tx);
+
+        let geometry = scope.spawn(move || geometry_loop(source, config, det_rx, out_tx));
+
+        let mut summary = RunSummary::default();
+        for out in out_rx.iter() {
+            summary.frames += 1;
+            summary.features += out.features_px.len();
+            summary.triangles += out.metrics.triangles;
+            summary.cumulative_volume_m3 = out.metrics.cumulative_volume_m3;
+            summary.belt_travel_mm = out.z_mm;
+            summary.warnings += out.warnings.len();
+            if sink(out) == Flow::Stop {
+                sink_stop.store(true, Ordering::Relaxed);
+                break;
+            }
+        }
+        drop(out_rx);
+        let recon = geometry
+            .join()
+            .map_err(|_| PipelineError::Thread("the geometry thread panicked".into()))?;
+        Ok::<_, PipelineError>((summary, recon))
+    });
+    let (mut summary, recon) = result?;
+    summary.wall_s = started.elapsed().as_secs_f64();
+    summary.stopped_early = summary.frames < n;
+    Ok((summary, recon))
+}
+
+/// The sequential half: reorders the workers' results, reconstructs, measures.
+fn geometry_loop(
+    source: &Source,
+    config: &PipelineConfig,
+    det_rx: crossbeam_channel::Receiver<Detected>,
+    out_tx: crossbeam_channel::Sender<FrameOutput>,
+) -> Reconstructor {
+    let mut recon = Reconstructor::new(config.geometry);
+    let mut flow = FlowMeter::new(config.bulk_density_kg_m3);
+    let mut pending: BTreeMap<usize, Detected> = BTreeMap::new();
+    let mut expected = 0usize;
+    let t_first = source.meta(0).0;
+    for det in det_rx.iter() {
+        pending.insert(det.index, det);
+        while let Some(det) = pending.remove(&expected) {
+            expected += 1;
+            let k = det.index;
+            let (t, v) = source.meta(k);
+            // A frame that could not be read still moves the belt: it is pushed without points.
+            let (features, gray, warning) = match det.result {
+                Ok((f, g)) => (f, g, None),
+                Err(e) => (
+                    FrameFeatures::empty(),
+                    None,
+                    Some(format!("{e}; frame skipped")),
+                ),
+            };
+            let mut out = frame_output(
+                config, &mut recon, &mut flow, k, t, t_first, v, features, gray,
+            );
+            out.warnings.splice(0..0, warning);
+            if out_tx.send(out).is_err() {
+                return recon;
+            }
+        }
+    }
+    recon
+}
+
+/// The geometry of one frame, and the record of everything it produced.
+#[allow(clippy::too_many_arguments)]
+fn frame_output(
+    config: &PipelineConfig,
+    recon: &mut Reconstructor,
+    flow: &mut FlowMeter,
+    k: usize,
+    t: f64,
+    t_first: f64,
+    v: f64,
+    detected: FrameFeatures,
+    gray: Option<::image::GrayImage>,
+) -> FrameOutput {
+    let cal = &config.calibration;
+    let t0 = Instant::now();
+    let pixels: Vec<(f64, f64)> = detected
+        .features
+        .iter()
+        .map(|p| (p.u as f64, p.v as f64))
+        .collect();
+    let mut warnings = Vec::new();
+    let geo = match recon.push_pixels(cal, &pixels, PixelOrigin::Roi, t, v) {
+        Ok(g) => Some(g),
+        Err(e) => {
+            warnings.push(format!("frame {k}: {e}; no rows added"));
+            None
+        }
+    };
+    let z_mm = geo.as_ref().map_or(recon.travel().z_mm(), |g| g.z_mm);
+    let profile = project_pixels(cal, &pixels, PixelOrigin::Roi);
+    let section = config.belt.as_ref().map(|belt| {
+        let dense: Vec<(f64, f64)> = detected
+            .dense
+            .iter()
+            .map(|p| (p.u as f64, p.v as f64))
+            .collect();
+        cross_section(&project_pixels(cal, &dense, PixelOrigin::Roi), belt)
+    });
+    let area = section.map_or(0.0, |s| s.area_mm2);
+    let sample = if geo.is_some() {
+        flow.push(z_mm, area, v)
+    } else {
+        flow.push(z_mm, 0.0, 0.0)
+    };
+    let geometry_us = t0.elapsed().as_secs_f64() * 1e6;
+    let (interpolated, strip) = match geo {
+        Some(g) => {
+            let rows = g
+                .interpolated_rows
+                .into_iter()
+                .map(|r| (r.z_mm, r.points))
+                .collect();
+            (rows, g.strip)
+        }
+        None => (Vec::new(), Default::default()),
+    };
+    let skeleton_px = detected.skeleton.len();
+    let interpolated_points = interpolated
+        .iter()
+        .map(|(_, p): &(f64, Vec<PlanePoint>)| p.len())
+        .sum();
+    FrameOutput {
+        index: k as u64,
+        capture_time_s: t - t_first,
+        belt_speed_m_s: v,
+        z_mm,
+        roi: cal.roi,
+        roi_gray: gray,
+        binary: detected.binary,
+        skeleton: config.keep_skeleton.then_some(detected.skeleton),
+        features_px: detected.features,
+        profile,
+        interpolated,
+        mesh: (!strip.chunk.is_empty()).then_some(strip.chunk),
+        cross_section: section,
+        mass_flow_t_h: config.bulk_density_kg_m3.map(|_| sample.mass_flow_t_h),
+        metrics: FrameMetrics {
+            frame: k as u64,
+            timestamp_s: t,
+            z_mm,
+            skeleton_px: skeleton_px,
+            features: pixels.len(),
+            interpolated: interpolated_points,
+            triangles: strip.triangles,
+            area_mm2: area,
+            volume_flow_m3_h: sample.volume_flow_m3_h,
+            cumulative_volume_m3: sample.cumulative_volume_m3,
+            image_stage_us: detected.timings.total_us(),
+            geometry_stage_us: geometry_us,
+        },
+        warnings,
+    }
+}

@@ -4,6 +4,7 @@
 mod calibrate;
 mod common;
 mod features;
+mod run;
 mod simulate;
 
 use clap::{Parser, Subcommand};
@@ -21,6 +22,8 @@ pub struct Cli {
 
 #[derive(Debug, Subcommand)]
 pub enum Command {
+    /// The main job: frames (simulated by default) → feature points → 3-D surface → outputs.
+    Run(Box<run::RunArgs>),
     /// Detect feature points on frames and print the paper's Table I per method.
     Features(features::FeaturesArgs),
     /// Write a simulated conveyor scene (frames, frames.csv, calibration.toml, truth.json).
@@ -31,6 +34,7 @@ pub enum Command {
 
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
+        Command::Run(args) => run::run(*args),
         Command::Features(args) => features::run(args),
         Command::Simulate(args) => simulate::run(args),
         Command::Calibrate(args) => calibrate::run(args),

@@ -99,6 +99,19 @@ pub struct FrameFeatures {
     pub timings: StageTimings,
 }
 
+impl FrameFeatures {
+    /// The result for a frame that could not be read: no skeleton, no features.
+    pub fn empty() -> FrameFeatures {
+        FrameFeatures {
+            binary: None,
+            skeleton: Skeleton::from_rows(0, &[]),
+            features: Vec::new(),
+            dense: Vec::new(),
+            timings: StageTimings::default(),
+        }
+    }
+}
+
 /// Runs the image stage on a ROI view.
 pub fn detect(view: &RoiView, params: &ImageParams) -> FrameFeatures {
     let t0 = Instant::now();
