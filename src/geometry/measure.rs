@@ -349,6 +349,44 @@ impl FlowMeter {
     }
 }
 
+/// Per-frame measurement of the load: the cross-section of a frame's dense profile above the belt and the
+/// flow figures. Without an empty-belt profile every area is 0 (CONTRACT.md: `area_mm2` is 0 where no belt
+/// profile is known).
+#[derive(Debug, Clone, Default)]
+pub struct LoadMeter {
+    belt: Option<BeltProfile>,
+    flow: FlowMeter,
+}
+
+impl LoadMeter {
+    pub fn new(belt: Option<BeltProfile>, bulk_density_kg_m3: Option<f64>) -> Self {
+        LoadMeter {
+            belt,
+            flow: FlowMeter::new(bulk_density_kg_m3),
+        }
+    }
+
+    pub fn belt(&self) -> Option<&BeltProfile> {
+        self.belt.as_ref()
+    }
+
+    /// The frame at belt position `z_mm`, belt at `v_m_s`, with its dense profile on the laser plane.
+    pub fn push(
+        &mut self,
+        z_mm: f64,
+        v_m_s: f64,
+        dense: &[PlanePoint],
+    ) -> (CrossSection, FlowSample) {
+        let section = self
+            .belt
+            .as_ref()
+            .map(|b| cross_section(dense, b))
+            .unwrap_or_default();
+        let flow = self.flow.push(z_mm, section.area_mm2, v_m_s);
+        (section, flow)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -438,6 +476,19 @@ mod tests {
             assert!((last.mass_flow_t_h - last.volume_flow_m3_h * 1.6).abs() < 1e-9);
             assert!((last.cumulative_mass_t - expect_m3 * 1.6).abs() < 1e-12);
         }
+    }
+
+    #[test]
+    fn load_meter_is_zero_without_a_belt() {
+        let p = pts(&[(-100.0, 0.0), (0.0, 80.0), (100.0, 0.0)]);
+        let (s, f) = LoadMeter::new(None, None).push(0.0, 1.0, &p);
+        assert_eq!((s.area_mm2, f.volume_flow_m3_h), (0.0, 0.0));
+        let mut meter = LoadMeter::new(Some(flat()), Some(1600.0));
+        meter.push(0.0, 1.0, &p);
+        let (s, f) = meter.push(100.0, 1.0, &p);
+        assert!((s.area_mm2 - 8000.0).abs() < 1e-9);
+        assert!((f.cumulative_volume_m3 - 8000.0 * 100.0 * 1e-9).abs() < 1e-15);
+        assert!((f.volume_flow_m3_h - 8000.0e-6 * 3600.0).abs() < 1e-9);
     }
 
     #[test]
