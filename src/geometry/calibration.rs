@@ -565,6 +565,29 @@ mod tests {
         assert!(fit_homography(&bad, &plane).is_err());
     }
 
+    proptest::proptest! {
+        #[test]
+        fn dlt_recovers_random_homographies(
+            persp in (-2e-4..2e-4f64, -2e-4..2e-4f64),
+            scale in 0.5..2.0f64,
+            angle in -0.3..0.3f64,
+            shift in (-700.0..700.0f64, -700.0..700.0f64),
+            pixels in proptest::collection::vec((0.0..1280.0f64, 0.0..720.0f64), 8..20),
+        ) {
+            let (c, s) = (angle.cos() * scale, angle.sin() * scale);
+            let truth = Matrix3::new(c, -s, shift.0, s, c, shift.1, persp.0 * 0.1, persp.1 * 0.1, 1.0);
+            let plane: Option<Vec<(f64, f64)>> =
+                pixels.iter().map(|&(u, v)| apply_homography(&truth, u, v)).collect();
+            let plane = plane.expect("finite");
+            // Random points may be (nearly) collinear; the fit may refuse them, but never return a wrong H.
+            if let Ok(fit) = fit_homography(&pixels, &plane) {
+                let rel = (fit.image_to_plane - truth).norm() / truth.norm();
+                proptest::prop_assert!(rel < 1e-6, "relative error {rel:e}");
+                proptest::prop_assert!(fit.rms_mm < 1e-6);
+            }
+        }
+    }
+
     #[test]
     fn csv_errors_name_file_and_line() {
         let path = Path::new("pts.csv");

@@ -457,8 +457,18 @@ impl Surface {
 
     /// The whole kept surface as one mesh.
     pub fn to_mesh(&self) -> MeshChunk {
+        self.to_mesh_shifted(0.0)
+    }
+
+    /// The kept surface with `z_origin_mm` subtracted from every z: f32 positions resolve 1 mm only up to
+    /// ~16 km of belt travel, so long streams should export relative to a recent origin.
+    pub fn to_mesh_shifted(&self, z_origin_mm: f64) -> MeshChunk {
         MeshChunk {
-            positions: self.positions.iter().map(|p| p.map(|v| v as f32)).collect(),
+            positions: self
+                .positions
+                .iter()
+                .map(|p| [p[0] as f32, p[1] as f32, (p[2] - z_origin_mm) as f32])
+                .collect(),
             indices: self.triangles().map(|t| t.map(|i| i as u32)).collect(),
             colors: self.colors.iter().copied().collect(),
         }
