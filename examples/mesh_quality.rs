@@ -33,14 +33,14 @@ fn main() {
             ),
             ("resampled", InterpolationMethod::Resampled, 20.0),
             (
-                "resampled, keep measured",
+                "resampled, keep measured (default, spade)",
                 InterpolationMethod::Resampled,
                 20.0,
             ),
             ("paper + zipper", InterpolationMethod::Paper, 20.0),
             ("resampled + zipper", InterpolationMethod::Resampled, 20.0),
             (
-                "resampled, keep, zipper",
+                "default: resampled, keep measured, zipper",
                 InterpolationMethod::Resampled,
                 20.0,
             ),
@@ -141,7 +141,7 @@ fn main() {
             let q3 = mesh_quality(&pos, s.triangles(), QualitySpace::Surface);
             let qp = mesh_quality(&pos, s.triangles(), QualitySpace::Plan);
             println!(
-                "{label:>15} | {name:<24} | {:>6} tri | <2: {:5.1}% >5: {:5.1}% median {:4.2} | plan <2: {:5.1}% >5: {:5.1}% | features/frame {:.1}, interpolated/frame {:.1} | measured rows as meshed: RMS {:.2} mm, max {:.1} mm | {between}",
+                "{label:>15} | {name:<42} | {:>6} tri | <2: {:5.1}% >5: {:5.1}% median {:4.2} | plan <2: {:5.1}% >5: {:5.1}% | features/frame {:.1}, interpolated/frame {:.1} | measured rows as meshed: RMS {:.2} mm, max {:.1} mm | {between}",
                 q3.triangles,
                 100.0 * q3.share_below_2,
                 100.0 * q3.share_above_5,
