@@ -24,6 +24,20 @@ pub enum InterpolationMethod {
     Resampled,
 }
 
+impl std::str::FromStr for InterpolationMethod {
+    type Err = String;
+    /// `paper` or `resampled` (for command-line options).
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s.to_ascii_lowercase().as_str() {
+            "paper" => Ok(InterpolationMethod::Paper),
+            "resampled" => Ok(InterpolationMethod::Resampled),
+            other => Err(format!(
+                "unknown interpolation `{other}` (paper, resampled)"
+            )),
+        }
+    }
+}
+
 /// Coefficients of the interpolation (paper §IV-B and §V: `z_d = 20`, `c_f = 10`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct InterpolationParams {

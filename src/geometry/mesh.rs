@@ -83,6 +83,18 @@ pub enum Triangulator {
     Zipper,
 }
 
+impl std::str::FromStr for Triangulator {
+    type Err = String;
+    /// `delaunay` or `zipper` (for command-line options).
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s.to_ascii_lowercase().as_str() {
+            "delaunay" => Ok(Triangulator::Delaunay),
+            "zipper" => Ok(Triangulator::Zipper),
+            other => Err(format!("unknown triangulator `{other}` (delaunay, zipper)")),
+        }
+    }
+}
+
 /// How a [`Surface`] triangulates, colours and keeps its triangles.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SurfaceParams {
@@ -603,6 +615,17 @@ mod tests {
         assert!(upward(&mesh));
         check_watertight(&mesh, &seams);
         assert_eq!(s.vertex_count(), 21 + 5 * 34 + 3 * 34 + 2 * 21);
+    }
+
+    #[test]
+    fn triangulator_and_method_names_parse() {
+        assert_eq!("Zipper".parse::<Triangulator>(), Ok(Triangulator::Zipper));
+        assert!("spade".parse::<Triangulator>().is_err());
+        use crate::geometry::interpolate::InterpolationMethod;
+        assert_eq!(
+            "paper".parse::<InterpolationMethod>(),
+            Ok(InterpolationMethod::Paper)
+        );
     }
 
     #[test]
