@@ -83,6 +83,18 @@ pub enum Triangulator {
     Zipper,
 }
 
+impl std::str::FromStr for Triangulator {
+    type Err = String;
+    /// `delaunay` or `zipper` (for command-line options).
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s.to_ascii_lowercase().as_str() {
+            "delaunay" => Ok(Triangulator::Delaunay),
+            "zipper" => Ok(Triangulator::Zipper),
+            other => Err(format!("unknown triangulator `{other}` (delaunay, zipper)")),
+        }
+    }
+}
+
 /// How a [`Surface`] triangulates, colours and keeps its triangles.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SurfaceParams {
@@ -457,8 +469,18 @@ impl Surface {
 
     /// The whole kept surface as one mesh.
     pub fn to_mesh(&self) -> MeshChunk {
+        self.to_mesh_shifted(0.0)
+    }
+
+    /// The kept surface with `z_origin_mm` subtracted from every z: f32 positions resolve 1 mm only up to
+    /// ~16 km of belt travel, so long streams should export relative to a recent origin.
+    pub fn to_mesh_shifted(&self, z_origin_mm: f64) -> MeshChunk {
         MeshChunk {
-            positions: self.positions.iter().map(|p| p.map(|v| v as f32)).collect(),
+            positions: self
+                .positions
+                .iter()
+                .map(|p| [p[0] as f32, p[1] as f32, (p[2] - z_origin_mm) as f32])
+                .collect(),
             indices: self.triangles().map(|t| t.map(|i| i as u32)).collect(),
             colors: self.colors.iter().copied().collect(),
         }
@@ -593,6 +615,17 @@ mod tests {
         assert!(upward(&mesh));
         check_watertight(&mesh, &seams);
         assert_eq!(s.vertex_count(), 21 + 5 * 34 + 3 * 34 + 2 * 21);
+    }
+
+    #[test]
+    fn triangulator_and_method_names_parse() {
+        assert_eq!("Zipper".parse::<Triangulator>(), Ok(Triangulator::Zipper));
+        assert!("spade".parse::<Triangulator>().is_err());
+        use crate::geometry::interpolate::InterpolationMethod;
+        assert_eq!(
+            "paper".parse::<InterpolationMethod>(),
+            Ok(InterpolationMethod::Paper)
+        );
     }
 
     #[test]
