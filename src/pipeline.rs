@@ -360,7 +360,7 @@ fn frame_output(
             frame: k as u64,
             timestamp_s: t,
             z_mm,
-            skeleton_px: skeleton_px,
+            skeleton_px,
             features: pixels.len(),
             interpolated: interpolated_points,
             triangles: strip.triangles,
