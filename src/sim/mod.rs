@@ -170,9 +170,10 @@ impl Simulator {
             CameraSide::Upstream => (-16.0, z_last + margin),
         };
         let field = HeightField::build(&cfg, seed, z_lo, z_hi)?;
+        // The fields cover the ROI (plus the offset margin): only the ROI is ever rendered.
         let noise = NoiseFields::new(
-            cfg.camera.width,
-            cfg.camera.height,
+            cfg.camera.roi.width,
+            cfg.camera.roi.height,
             &cfg.image,
             &cfg.laser,
             seed,
@@ -383,9 +384,9 @@ impl Simulator {
             CameraSide::Upstream => 1.0,
         };
         let reach = (cam.distance_mm * self.field.max_height / cam.height_mm).min(cam.distance_mm);
-        let ymax = self.field.max_between(z, z + dir * (reach + 1.0));
+        let thick = self.field.max_between(z, z + dir * (reach + 1.0));
         let seen: Vec<bool> = (0..n)
-            .map(|i| self.camera_sees(x0 + i as f64 * PROFILE_STEP_MM, y[i], z, ymax))
+            .map(|i| self.camera_sees(x0 + i as f64 * PROFILE_STEP_MM, y[i], z, thick))
             .collect();
         let visible = lit.iter().zip(&seen).map(|(&l, &s)| l && s).collect();
         TrueProfile {
@@ -430,10 +431,13 @@ impl Simulator {
     }
 
     /// Whether the camera's ray to the plane point `(x, y)` at belt coordinate `z` is clear.
-    /// `ymax` bounds the surface between the plane and the camera.
-    fn camera_sees(&self, x: f64, y: f64, z: f64, ymax: f64) -> bool {
+    /// `thick` bounds the material thickness between the plane and the camera.
+    fn camera_sees(&self, x: f64, y: f64, z: f64, thick: f64) -> bool {
         let cam = &self.config.camera;
         let (hc, d) = (cam.height_mm, cam.distance_mm);
+        // The ray's x runs from 0 (camera) to x: the belt under it is highest at x (the trough
+        // rises outwards), so nothing along it is higher than this.
+        let ymax = thick + self.field.belt.y(x);
         if ymax <= y || hc <= y {
             return true;
         }
@@ -465,8 +469,10 @@ impl Simulator {
             .map(|m| m.unwrap_or(0.0))
             .fold(0.0f64, f64::max);
             let belt_max = self.field.belt.y(xa).max(self.field.belt.y(xb));
-            if bmax.max(belt_max) > yb {
-                let mut s = w;
+            if bmax + belt_max > yb {
+                // Above `bmax + belt_max` nothing can block: start where the ray sinks below it.
+                let w_enter = d * (bmax + belt_max - y) / (hc - y);
+                let mut s = w.min(w_enter);
                 while s >= w_lo {
                     let (xr, yr) = ray(s);
                     if self.field.height_at(xr, z + dir * s) > yr + 0.02 {
@@ -483,7 +489,7 @@ impl Simulator {
         true
     }
 
-    /// Renders frame `k` into the window `(x0, y0, w, h)` of the full frame.
+    /// Renders frame `k` into the window `(x0, y0, w, h)` of the full frame (inside the ROI).
     fn render_into(&self, k: usize, x0: u32, y0: u32, w: u32, h: u32, buf: &mut Vec<u8>) {
         let mut rng = Rng::stream(self.seed, STREAM_FRAME, k as u64);
         let field = rng.below(self.noise.fields.len() as u64) as usize;
@@ -496,12 +502,14 @@ impl Simulator {
             rng.below(noise::SPECKLE_H as u64) as usize,
         );
         let rshift = rng.below(self.reflectance.len() as u64) as usize;
+        // Field coordinates are relative to the ROI's corner.
+        let roi = self.calibration.roi;
         self.noise.copy_window(
             field,
             ox,
             oy,
-            x0 as usize,
-            y0 as usize,
+            (x0 - roi.x) as usize,
+            (y0 - roi.y) as usize,
             w as usize,
             h as usize,
             buf,

@@ -48,10 +48,23 @@ pub fn spans_from_polyline(points: &[(f64, f64, f32)], sigma: f32, out: &mut Vec
             }
             let va_c = va + (vb - va) * (lo - ua) / du;
             let vb_c = va + (vb - va) * (hi - ua) / du;
+            let (v_lo, v_hi) = (va_c.min(vb_c) as f32, va_c.max(vb_c) as f32);
+            // Consecutive pieces of the line in one column that touch merge into one span.
+            if let Some(last) = out.last_mut()
+                && last.col == c as i32
+                && last.sigma == sigma
+                && v_lo <= last.v_hi + 0.01
+                && v_hi >= last.v_lo - 0.01
+            {
+                last.v_lo = last.v_lo.min(v_lo);
+                last.v_hi = last.v_hi.max(v_hi);
+                last.gain = 0.5 * (last.gain + gain);
+                continue;
+            }
             out.push(Span {
                 col: c as i32,
-                v_lo: va_c.min(vb_c) as f32,
-                v_hi: va_c.max(vb_c) as f32,
+                v_lo,
+                v_hi,
                 gain,
                 sigma,
             });
@@ -132,7 +145,7 @@ pub fn paint_spans(
         if lc < 0 || lc >= target.w {
             continue;
         }
-        let reach = luts.iter().map(|l| l.reach()).fold(0.0f32, f32::max);
+        let reach = group.iter().map(|s| 4.0 * s.sigma).fold(0.0f32, f32::max);
         let lo = group.iter().map(|s| s.v_lo).fold(f32::INFINITY, f32::min) - reach;
         let hi = group
             .iter()

@@ -17,7 +17,7 @@ const QUANTUM_MM: f64 = 0.01;
 /// Largest surface height the grid can hold, mm.
 pub const MAX_HEIGHT_MM: f64 = 650.0;
 /// Side of the blocks of the max-pooled grid used to skip empty space when ray marching, in cells.
-pub const BLOCK: usize = 8;
+pub const BLOCK: usize = 16;
 /// Most grid cells the simulator will allocate (2 bytes each).
 const MAX_CELLS: usize = 160_000_000;
 /// Free belt beyond each belt edge covered by the grid, mm.
@@ -114,9 +114,10 @@ pub struct HeightField {
     pub nz: usize,
     /// Heights in 1/100 mm, row-major by z (each row one cross-section).
     cells: Vec<u16>,
-    /// Max height (mm) over each BLOCK×BLOCK block, node-inclusive, for ray marching.
+    /// Max material thickness above the empty belt (mm) over each BLOCK×BLOCK block, node-inclusive,
+    /// for ray marching.
     block_max: Vec<f32>,
-    /// Max over each row of blocks (all x), mm.
+    /// Max material thickness over each row of blocks (all x), mm.
     row_max: Vec<f32>,
     pub nbx: usize,
     pub nbz: usize,
@@ -317,19 +318,21 @@ impl HeightField {
         }
         let nbx = (nx - 1).div_ceil(BLOCK).max(1);
         let nbz = (nz - 1).div_ceil(BLOCK).max(1);
+        // Material thickness (above the empty belt) per node, maxed per block.
+        let belt_q: Vec<f64> = belt_row.iter().map(|b| b / QUANTUM_MM).collect();
         let mut block_max = vec![0.0f32; nbx * nbz];
         for bz in 0..nbz {
             let r1 = ((bz + 1) * BLOCK).min(nz - 1);
             for bx in 0..nbx {
                 let c1 = ((bx + 1) * BLOCK).min(nx - 1);
-                let mut m = 0u16;
+                let mut m = 0.0f64;
                 for r in bz * BLOCK..=r1 {
                     let row = &cells[r * nx..];
-                    for &q in &row[bx * BLOCK..=c1] {
-                        m = m.max(q);
+                    for c in bx * BLOCK..=c1 {
+                        m = m.max(f64::from(row[c]) - belt_q[c]);
                     }
                 }
-                block_max[bz * nbx + bx] = (f64::from(m) * QUANTUM_MM) as f32 + 0.01;
+                block_max[bz * nbx + bx] = (m * QUANTUM_MM) as f32 + 0.02;
             }
         }
         let row_max = block_max
@@ -378,7 +381,8 @@ impl HeightField {
         (top + (bottom - top) * tz) * QUANTUM_MM
     }
 
-    /// Max height over the belt coordinates `[z_a, z_b]` (whole block rows), mm.
+    /// Max material thickness (above the empty belt) over belt coordinates `[z_a, z_b]` (whole block
+    /// rows), mm.
     pub fn max_between(&self, z_a: f64, z_b: f64) -> f64 {
         let (lo, hi) = if z_a <= z_b { (z_a, z_b) } else { (z_b, z_a) };
         let size = GRID_MM * BLOCK as f64;
@@ -386,12 +390,13 @@ impl HeightField {
         let b1 = ((hi - self.z0) / size).floor().max(0.0) as usize;
         let b1 = b1.min(self.nbz - 1);
         if b0 > b1 {
-            return self.belt.y(self.belt.half_extent);
+            return 0.0;
         }
         self.row_max[b0..=b1].iter().copied().fold(0.0f32, f32::max) as f64
     }
 
-    /// Max height over the block holding `(x, z)`, or `None` outside the grid (empty belt there).
+    /// Max material thickness over the block holding `(x, z)`, or `None` outside the grid (empty belt
+    /// there).
     #[inline]
     pub fn block_max_at(&self, x: f64, z: f64) -> Option<f64> {
         let fx = (x - self.x0) / (GRID_MM * BLOCK as f64);
