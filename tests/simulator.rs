@@ -523,3 +523,75 @@ fn readme_pictures() {
         assert!(len < 300_000, "{name} is {len} bytes");
     }
 }
+
+/// A tall heap that has just passed the laser plane, between it and a downstream camera.
+fn passed_heap(side: flowtwin::sim::CameraSide) -> (Simulator, usize) {
+    let mut cfg = bare(30).noise_free();
+    cfg.camera.side = side;
+    let (mass, a, h, p) = (2.0, 100.0, 150.0, 1.5);
+    let c = mass / 1600.0 * 1e9 * (p + 1.0) / (std::f64::consts::PI * a * h);
+    let k = 20; // z = 400 mm
+    // Downstream cameras see material that has passed: belt coordinates below z_k.
+    cfg.material.heaps = vec![HeapConfig {
+        z_mm: 400.0 - c - 10.0,
+        mass_kg: mass,
+        height_mm: h,
+        width_mm: 2.0 * a,
+        shape_exponent: p,
+        ..Default::default()
+    }];
+    (Simulator::new(&cfg, 1).expect("builds"), k)
+}
+
+#[test]
+fn material_between_camera_and_plane_hides_the_line() {
+    let (sim, k) = passed_heap(flowtwin::sim::CameraSide::Downstream);
+    let truth = sim.truth_profile(k);
+    assert!(
+        truth.y_mm.iter().all(|&y| y == 0.0),
+        "the plane cuts bare belt"
+    );
+    let hidden: Vec<f64> = (0..truth.len())
+        .filter(|&i| !truth.visible[i])
+        .map(|i| truth.x_mm(i))
+        .collect();
+    assert!(hidden.len() > 100, "{} hidden samples", hidden.len());
+    assert!(
+        hidden.iter().all(|x| x.abs() < 110.0),
+        "hidden only behind the heap"
+    );
+    // The image agrees: dark where hidden, bright where seen.
+    let frame = sim.frame(k);
+    let img = rgb(&frame.roi_image);
+    let roi = sim.calibration().roi;
+    let column_max = |x: f64| -> u8 {
+        let (u, _) = sim.project_plane(x, 0.0).expect("visible");
+        let c = (u.round() as i64 - roi.x as i64) as u32;
+        (0..roi.height)
+            .map(|r| gray(&img.get_pixel(c, r).0))
+            .max()
+            .unwrap_or(0)
+    };
+    assert!(column_max(0.0) < 60, "the line is hidden behind the heap");
+    assert!(column_max(300.0) > 150, "the line is seen beside it");
+}
+
+#[test]
+fn an_upstream_camera_is_not_blocked_by_material_that_has_passed() {
+    let (sim, k) = passed_heap(flowtwin::sim::CameraSide::Upstream);
+    let truth = sim.truth_profile(k);
+    assert!(truth.visible.iter().all(|&v| v));
+}
+
+#[test]
+fn the_owning_frame_source_yields_every_frame_in_order() {
+    let sim = Simulator::new(&bare(5), 2).expect("builds");
+    let expected: Vec<_> = sim.iter().collect();
+    let frames = sim.into_frames();
+    assert_eq!(frames.len(), 5);
+    let handle = std::thread::spawn(move || frames.collect::<Vec<_>>());
+    let got = handle.join().expect("thread");
+    assert_eq!(got, expected);
+    assert_eq!(got[4].index, 4);
+    assert!((got[4].z_mm - 80.0).abs() < 0.01);
+}

@@ -80,6 +80,37 @@ pub struct SimFrame {
     pub roi_image: Frame,
 }
 
+/// An owning iterator over a simulator's frames (see [`Simulator::into_frames`]); the simulator
+/// stays reachable for ground truth through [`SimFrames::simulator`].
+#[derive(Debug, Clone)]
+pub struct SimFrames {
+    sim: std::sync::Arc<Simulator>,
+    next: usize,
+}
+
+impl SimFrames {
+    pub fn simulator(&self) -> &std::sync::Arc<Simulator> {
+        &self.sim
+    }
+}
+
+impl Iterator for SimFrames {
+    type Item = SimFrame;
+
+    fn next(&mut self) -> Option<SimFrame> {
+        let frame = self.sim.try_frame(self.next).ok()?;
+        self.next += 1;
+        Some(frame)
+    }
+
+    fn size_hint(&self) -> (usize, Option<usize>) {
+        let left = self.sim.frame_count().saturating_sub(self.next);
+        (left, Some(left))
+    }
+}
+
+impl ExactSizeIterator for SimFrames {}
+
 /// Spacing of the ground-truth profile samples, mm.
 pub const PROFILE_STEP_MM: f64 = 1.0;
 
@@ -305,6 +336,15 @@ impl Simulator {
     /// All frames in order (ROI images).
     pub fn iter(&self) -> impl Iterator<Item = SimFrame> + '_ {
         (0..self.frame_count()).map(|k| self.frame(k))
+    }
+
+    /// An owning frame source (`Send`): the in-memory input of `flowtwin run`, e.g. moved into a
+    /// producer thread.
+    pub fn into_frames(self) -> SimFrames {
+        SimFrames {
+            sim: std::sync::Arc::new(self),
+            next: 0,
+        }
     }
 
     fn check(&self, k: usize) -> Result<(), SimError> {

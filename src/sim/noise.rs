@@ -12,8 +12,8 @@ pub const SPECKLE_W: usize = 512;
 /// Height of the speckle tile (a power of two).
 pub const SPECKLE_H: usize = 32;
 
-/// Background fields covering the full frame plus [`MARGIN`], RGB interleaved.
-#[derive(Debug, Clone)]
+/// Background fields covering the ROI plus [`MARGIN`], RGB interleaved.
+#[derive(Clone)]
 pub struct NoiseFields {
     pub width: usize,
     pub height: usize,
@@ -22,6 +22,16 @@ pub struct NoiseFields {
     /// Multiplicative speckle, mean ≈ 1: a `SPECKLE_W × SPECKLE_H` tile (small enough to stay in
     /// cache), wrapped around.
     pub speckle: Vec<f32>,
+}
+
+impl std::fmt::Debug for NoiseFields {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("NoiseFields")
+            .field("width", &self.width)
+            .field("height", &self.height)
+            .field("fields", &self.fields.len())
+            .finish_non_exhaustive()
+    }
 }
 
 /// An approximately standard normal value from one 64-bit draw (sum of four 16-bit uniforms).
@@ -33,6 +43,7 @@ fn quick_normal(rng: &mut Rng) -> f64 {
 }
 
 impl NoiseFields {
+    /// Fields for a `frame_w × frame_h` window (the ROI).
     pub fn new(
         frame_w: u32,
         frame_h: u32,

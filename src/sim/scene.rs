@@ -103,7 +103,7 @@ impl PlacedHeap {
 }
 
 /// The rasterised surface.
-#[derive(Debug, Clone)]
+#[derive(Clone)]
 pub struct HeightField {
     pub belt: BeltProfile,
     /// x of grid column 0, mm.
@@ -127,6 +127,21 @@ pub struct HeightField {
     pub max_height: f64,
     pub particles: Vec<Particle>,
     pub heaps: Vec<PlacedHeap>,
+}
+
+impl std::fmt::Debug for HeightField {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("HeightField")
+            .field("belt", &self.belt)
+            .field("x0", &self.x0)
+            .field("z0", &self.z0)
+            .field("nx", &self.nx)
+            .field("nz", &self.nz)
+            .field("max_height", &self.max_height)
+            .field("particles", &self.particles.len())
+            .field("heaps", &self.heaps)
+            .finish_non_exhaustive()
+    }
 }
 
 impl HeightField {
