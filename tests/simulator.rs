@@ -595,3 +595,50 @@ fn the_owning_frame_source_yields_every_frame_in_order() {
     assert_eq!(got[4].index, 4);
     assert!((got[4].z_mm - 80.0).abs() < 0.01);
 }
+
+#[test]
+fn secondary_reflections_appear_below_the_line_and_dust_anywhere() {
+    let mut cfg = bare(3).noise_free();
+    cfg.image.reflection_probability = 1.0;
+    cfg.image.reflection_offset_px = 25.0;
+    cfg.image.reflection_strength = 0.45;
+    let sim = Simulator::new(&cfg, 3).expect("builds");
+    let img = rgb(&sim.frame(1).roi_image).clone();
+    let roi = sim.calibration().roi;
+    let (_, v_line) = sim.project_plane(0.0, 0.0).expect("visible");
+    let v_line = v_line - roi.y as f64;
+    let (mut with_reflection, mut above) = (0, 0);
+    for c in 0..roi.width {
+        let lit = |dv: std::ops::Range<i64>| {
+            dv.into_iter().any(|d| {
+                let r = v_line.round() as i64 + d;
+                (0..roi.height as i64).contains(&r) && gray(&img.get_pixel(c, r as u32).0) > 60
+            })
+        };
+        if lit(15..36) {
+            with_reflection += 1;
+        }
+        if lit(-60..-8) {
+            above += 1;
+        }
+    }
+    assert!(
+        with_reflection > 100,
+        "{with_reflection} columns with a reflection"
+    );
+    assert_eq!(
+        above, 0,
+        "nothing bright above the line of a flat empty belt"
+    );
+    // Dust: bright blobs away from the line.
+    let mut dusty = bare(3).noise_free();
+    dusty.image.dust_per_frame = 20.0;
+    let sim = Simulator::new(&dusty, 3).expect("builds");
+    let img = rgb(&sim.frame(1).roi_image).clone();
+    let bright_far = (0..roi.height)
+        .filter(|&r| (r as f64 - v_line).abs() > 20.0)
+        .flat_map(|r| (0..roi.width).map(move |c| (c, r)))
+        .filter(|&(c, r)| gray(&img.get_pixel(c, r).0) > 60)
+        .count();
+    assert!(bright_far > 10, "{bright_far} dust pixels");
+}
