@@ -456,13 +456,18 @@ fn clean_presets_binarise_cleanly_at_threshold_60() {
                 }
             }
             let (mut far_bright, mut far_total, mut core_cols, mut core_ok) = (0, 0, 0, 0);
+            let mut thickness = Vec::new();
             for c in 0..roi.width {
                 let col_line = line_v[c as usize];
                 let mut col_max = 0u8;
+                let mut above_threshold = 0;
                 for r in 0..roi.height {
                     let g = gray(&img.get_pixel(c, r).0);
                     match col_line {
-                        Some(v) if (r as f64 - v).abs() < 12.0 => col_max = col_max.max(g),
+                        Some(v) if (r as f64 - v).abs() < 12.0 => {
+                            col_max = col_max.max(g);
+                            above_threshold += usize::from(g > 60);
+                        }
                         _ => {
                             far_total += 1;
                             if g > 60 {
@@ -472,6 +477,7 @@ fn clean_presets_binarise_cleanly_at_threshold_60() {
                     }
                 }
                 if col_line.is_some() {
+                    thickness.push(above_threshold);
                     core_cols += 1;
                     if col_max > 150 {
                         core_ok += 1;
@@ -479,6 +485,12 @@ fn clean_presets_binarise_cleanly_at_threshold_60() {
                 }
             }
             assert!(core_cols > 500, "{name} {k}: {core_cols}");
+            thickness.sort_unstable();
+            let median = thickness[thickness.len() / 2];
+            assert!(
+                (4..=8).contains(&median),
+                "{name} {k}: binarised stripe {median} px thick"
+            );
             assert!(
                 core_ok as f64 > 0.98 * core_cols as f64,
                 "{name} {k}: stripe core above 150 in {core_ok}/{core_cols} columns"

@@ -65,7 +65,8 @@ impl BeltProfile {
 }
 
 /// One particle: an ellipsoid, semi-axes `a` (across, before rotation), `b` (along), `c` (up),
-/// rotated by `angle` about the vertical, centred at `(x, y, z)`; only its top half shows.
+/// rotated by `angle` about the vertical, centred at `(x, y, z)`, sheared onto its base plane's
+/// tilt; only its top half shows.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Particle {
     pub x: f64,
@@ -75,6 +76,10 @@ pub struct Particle {
     pub b: f64,
     pub c: f64,
     pub angle: f64,
+    /// Slope of the particle's base plane across (`dy/dx`) and along (`dy/dz`): a particle lying on
+    /// a slope is tilted with it (0 on a flat belt).
+    pub tilt_x: f64,
+    pub tilt_z: f64,
 }
 
 impl Particle {
@@ -243,6 +248,17 @@ impl HeightField {
             if base.is_nan() || base - belt.y(x) < 0.5 * c {
                 continue; // off the grid, or too thin a layer to hold a particle
             }
+            let slope = |d1: f64, d2: f64, dx: f64, dz: f64| -> f64 {
+                let (h1, h2) = (
+                    grid.at(x + d1 * dx, z + d1 * dz),
+                    grid.at(x + d2 * dx, z + d2 * dz),
+                );
+                if h1.is_nan() || h2.is_nan() {
+                    0.0
+                } else {
+                    ((h2 - h1) / (d2 - d1)).clamp(-1.5, 1.5)
+                }
+            };
             placed.push(Particle {
                 x,
                 y: base - embed * c,
@@ -251,6 +267,8 @@ impl HeightField {
                 b,
                 c,
                 angle,
+                tilt_x: slope(-3.0, 3.0, 1.0, 0.0),
+                tilt_z: slope(-3.0, 3.0, 0.0, 1.0),
             });
         }
         for (si, sc) in mat.scatter.iter().enumerate() {
@@ -283,6 +301,8 @@ impl HeightField {
                         b,
                         c,
                         angle,
+                        tilt_x: 0.0,
+                        tilt_z: 0.0,
                     });
                 }
             }
@@ -601,7 +621,7 @@ impl Raster {
                 let lz = (-s * dx + co * dz) / p.b;
                 let q = lx * lx + lz * lz;
                 if q < 1.0 {
-                    let y = (p.y + p.c * (1.0 - q).sqrt()) as f32;
+                    let y = (p.y + p.tilt_x * dx + p.tilt_z * dz + p.c * (1.0 - q).sqrt()) as f32;
                     let cell = &mut self.h[r * self.nx + c];
                     *cell = cell.max(y);
                 }
