@@ -654,3 +654,36 @@ fn secondary_reflections_appear_below_the_line_and_dust_anywhere() {
         .count();
     assert!(bright_far > 10, "{bright_far} dust pixels");
 }
+
+#[test]
+fn truth_json_describes_every_frame() {
+    let mut cfg = SceneConfig::preset("low-speed").expect("preset");
+    cfg.frames = 3;
+    let sim = Simulator::new(&cfg, 1).expect("builds");
+    let dir = tempfile::tempdir().expect("tempdir");
+    write_sequence(&sim, dir.path(), ImageFormat::Pgm, |_| {}).expect("writes");
+    let text = std::fs::read_to_string(dir.path().join("truth.json")).expect("reads");
+    let v: serde_json::Value = serde_json::from_str(&text).expect("json");
+    assert_eq!(v["format"], "flowtwin-sim-truth/1");
+    let count = v["x_mm"]["count"].as_u64().expect("count") as usize;
+    assert_eq!(count, 801);
+    assert_eq!(v["belt_y_mm"].as_array().expect("array").len(), count);
+    let frames = v["frame_list"].as_array().expect("frames");
+    assert_eq!(frames.len(), 3);
+    for (k, f) in frames.iter().enumerate() {
+        assert_eq!(f["file"], format!("frame_{k:05}.pgm"));
+        assert!((f["z_mm"].as_f64().expect("z") - sim.z_mm(k)).abs() < 1e-3);
+        assert_eq!(f["y_mm"].as_array().expect("y").len(), count);
+        assert_eq!(f["visible"].as_str().expect("mask").len(), count);
+        let p = sim.truth_profile(k);
+        let y100 = f["y_mm"][100].as_f64().expect("y");
+        assert!((y100 - p.y_mm[100]).abs() <= 0.0005 + 1e-9);
+    }
+    let total = v["total_volume_mm3"].as_f64().expect("volume");
+    assert!((total - sim.total_volume_mm3()).abs() < 0.01);
+    // The images are the gray frames the list names, full size.
+    let list = flowtwin::io::frames::read_frame_list(dir.path()).expect("reads");
+    let img = flowtwin::io::frames::load_frame(&list.path_of(&list.records[2])).expect("loads");
+    assert!(matches!(img, Frame::Gray(_)));
+    assert_eq!((img.width(), img.height()), (1280, 720));
+}
