@@ -28,6 +28,10 @@ pub fn spans_from_polyline(points: &[(f64, f64, f32)], sigma: f32, out: &mut Vec
             (u1, v1, u0, v0)
         };
         let du = ub - ua;
+        let sane = du.is_finite() && du < 256.0 && va.is_finite() && vb.is_finite();
+        if !sane {
+            continue; // a jump across the image (near the horizon): not one piece of the line
+        }
         if du < 1e-9 {
             out.push(Span {
                 col: ua.round() as i32,
