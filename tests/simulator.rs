@@ -456,13 +456,18 @@ fn clean_presets_binarise_cleanly_at_threshold_60() {
                 }
             }
             let (mut far_bright, mut far_total, mut core_cols, mut core_ok) = (0, 0, 0, 0);
+            let mut thickness = Vec::new();
             for c in 0..roi.width {
                 let col_line = line_v[c as usize];
                 let mut col_max = 0u8;
+                let mut above_threshold = 0;
                 for r in 0..roi.height {
                     let g = gray(&img.get_pixel(c, r).0);
                     match col_line {
-                        Some(v) if (r as f64 - v).abs() < 12.0 => col_max = col_max.max(g),
+                        Some(v) if (r as f64 - v).abs() < 12.0 => {
+                            col_max = col_max.max(g);
+                            above_threshold += usize::from(g > 60);
+                        }
                         _ => {
                             far_total += 1;
                             if g > 60 {
@@ -472,6 +477,7 @@ fn clean_presets_binarise_cleanly_at_threshold_60() {
                     }
                 }
                 if col_line.is_some() {
+                    thickness.push(above_threshold);
                     core_cols += 1;
                     if col_max > 150 {
                         core_ok += 1;
@@ -479,6 +485,12 @@ fn clean_presets_binarise_cleanly_at_threshold_60() {
                 }
             }
             assert!(core_cols > 500, "{name} {k}: {core_cols}");
+            thickness.sort_unstable();
+            let median = thickness[thickness.len() / 2];
+            assert!(
+                (4..=8).contains(&median),
+                "{name} {k}: binarised stripe {median} px thick"
+            );
             assert!(
                 core_ok as f64 > 0.98 * core_cols as f64,
                 "{name} {k}: stripe core above 150 in {core_ok}/{core_cols} columns"
@@ -522,4 +534,156 @@ fn readme_pictures() {
         let len = std::fs::metadata(dir.join(name)).expect("exists").len();
         assert!(len < 300_000, "{name} is {len} bytes");
     }
+}
+
+/// A tall heap that has just passed the laser plane, between it and a downstream camera.
+fn passed_heap(side: flowtwin::sim::CameraSide) -> (Simulator, usize) {
+    let mut cfg = bare(30).noise_free();
+    cfg.camera.side = side;
+    let (mass, a, h, p) = (2.0, 100.0, 150.0, 1.5);
+    let c = mass / 1600.0 * 1e9 * (p + 1.0) / (std::f64::consts::PI * a * h);
+    let k = 20; // z = 400 mm
+    // Downstream cameras see material that has passed: belt coordinates below z_k.
+    cfg.material.heaps = vec![HeapConfig {
+        z_mm: 400.0 - c - 10.0,
+        mass_kg: mass,
+        height_mm: h,
+        width_mm: 2.0 * a,
+        shape_exponent: p,
+        ..Default::default()
+    }];
+    (Simulator::new(&cfg, 1).expect("builds"), k)
+}
+
+#[test]
+fn material_between_camera_and_plane_hides_the_line() {
+    let (sim, k) = passed_heap(flowtwin::sim::CameraSide::Downstream);
+    let truth = sim.truth_profile(k);
+    assert!(
+        truth.y_mm.iter().all(|&y| y == 0.0),
+        "the plane cuts bare belt"
+    );
+    let hidden: Vec<f64> = (0..truth.len())
+        .filter(|&i| !truth.visible[i])
+        .map(|i| truth.x_mm(i))
+        .collect();
+    assert!(hidden.len() > 100, "{} hidden samples", hidden.len());
+    assert!(
+        hidden.iter().all(|x| x.abs() < 110.0),
+        "hidden only behind the heap"
+    );
+    // The image agrees: dark where hidden, bright where seen.
+    let frame = sim.frame(k);
+    let img = rgb(&frame.roi_image);
+    let roi = sim.calibration().roi;
+    let column_max = |x: f64| -> u8 {
+        let (u, _) = sim.project_plane(x, 0.0).expect("visible");
+        let c = (u.round() as i64 - roi.x as i64) as u32;
+        (0..roi.height)
+            .map(|r| gray(&img.get_pixel(c, r).0))
+            .max()
+            .unwrap_or(0)
+    };
+    assert!(column_max(0.0) < 60, "the line is hidden behind the heap");
+    assert!(column_max(300.0) > 150, "the line is seen beside it");
+}
+
+#[test]
+fn an_upstream_camera_is_not_blocked_by_material_that_has_passed() {
+    let (sim, k) = passed_heap(flowtwin::sim::CameraSide::Upstream);
+    let truth = sim.truth_profile(k);
+    assert!(truth.visible.iter().all(|&v| v));
+}
+
+#[test]
+fn the_owning_frame_source_yields_every_frame_in_order() {
+    let sim = Simulator::new(&bare(5), 2).expect("builds");
+    let expected: Vec<_> = sim.iter().collect();
+    let frames = sim.into_frames();
+    assert_eq!(frames.len(), 5);
+    let handle = std::thread::spawn(move || frames.collect::<Vec<_>>());
+    let got = handle.join().expect("thread");
+    assert_eq!(got, expected);
+    assert_eq!(got[4].index, 4);
+    assert!((got[4].z_mm - 80.0).abs() < 0.01);
+}
+
+#[test]
+fn secondary_reflections_appear_below_the_line_and_dust_anywhere() {
+    let mut cfg = bare(3).noise_free();
+    cfg.image.reflection_probability = 1.0;
+    cfg.image.reflection_offset_px = 25.0;
+    cfg.image.reflection_strength = 0.45;
+    let sim = Simulator::new(&cfg, 3).expect("builds");
+    let img = rgb(&sim.frame(1).roi_image).clone();
+    let roi = sim.calibration().roi;
+    let (_, v_line) = sim.project_plane(0.0, 0.0).expect("visible");
+    let v_line = v_line - roi.y as f64;
+    let (mut with_reflection, mut above) = (0, 0);
+    for c in 0..roi.width {
+        let lit = |dv: std::ops::Range<i64>| {
+            dv.into_iter().any(|d| {
+                let r = v_line.round() as i64 + d;
+                (0..roi.height as i64).contains(&r) && gray(&img.get_pixel(c, r as u32).0) > 60
+            })
+        };
+        if lit(15..36) {
+            with_reflection += 1;
+        }
+        if lit(-60..-8) {
+            above += 1;
+        }
+    }
+    assert!(
+        with_reflection > 100,
+        "{with_reflection} columns with a reflection"
+    );
+    assert_eq!(
+        above, 0,
+        "nothing bright above the line of a flat empty belt"
+    );
+    // Dust: bright blobs away from the line.
+    let mut dusty = bare(3).noise_free();
+    dusty.image.dust_per_frame = 20.0;
+    let sim = Simulator::new(&dusty, 3).expect("builds");
+    let img = rgb(&sim.frame(1).roi_image).clone();
+    let bright_far = (0..roi.height)
+        .filter(|&r| (r as f64 - v_line).abs() > 20.0)
+        .flat_map(|r| (0..roi.width).map(move |c| (c, r)))
+        .filter(|&(c, r)| gray(&img.get_pixel(c, r).0) > 60)
+        .count();
+    assert!(bright_far > 10, "{bright_far} dust pixels");
+}
+
+#[test]
+fn truth_json_describes_every_frame() {
+    let mut cfg = SceneConfig::preset("low-speed").expect("preset");
+    cfg.frames = 3;
+    let sim = Simulator::new(&cfg, 1).expect("builds");
+    let dir = tempfile::tempdir().expect("tempdir");
+    write_sequence(&sim, dir.path(), ImageFormat::Pgm, |_| {}).expect("writes");
+    let text = std::fs::read_to_string(dir.path().join("truth.json")).expect("reads");
+    let v: serde_json::Value = serde_json::from_str(&text).expect("json");
+    assert_eq!(v["format"], "flowtwin-sim-truth/1");
+    let count = v["x_mm"]["count"].as_u64().expect("count") as usize;
+    assert_eq!(count, 801);
+    assert_eq!(v["belt_y_mm"].as_array().expect("array").len(), count);
+    let frames = v["frame_list"].as_array().expect("frames");
+    assert_eq!(frames.len(), 3);
+    for (k, f) in frames.iter().enumerate() {
+        assert_eq!(f["file"], format!("frame_{k:05}.pgm"));
+        assert!((f["z_mm"].as_f64().expect("z") - sim.z_mm(k)).abs() < 1e-3);
+        assert_eq!(f["y_mm"].as_array().expect("y").len(), count);
+        assert_eq!(f["visible"].as_str().expect("mask").len(), count);
+        let p = sim.truth_profile(k);
+        let y100 = f["y_mm"][100].as_f64().expect("y");
+        assert!((y100 - p.y_mm[100]).abs() <= 0.0005 + 1e-9);
+    }
+    let total = v["total_volume_mm3"].as_f64().expect("volume");
+    assert!((total - sim.total_volume_mm3()).abs() < 0.01);
+    // The images are the gray frames the list names, full size.
+    let list = flowtwin::io::frames::read_frame_list(dir.path()).expect("reads");
+    let img = flowtwin::io::frames::load_frame(&list.path_of(&list.records[2])).expect("loads");
+    assert!(matches!(img, Frame::Gray(_)));
+    assert_eq!((img.width(), img.height()), (1280, 720));
 }
