@@ -248,11 +248,9 @@ fn geometry_loop(
     det_rx: crossbeam_channel::Receiver<Detected>,
     out_tx: crossbeam_channel::Sender<FrameOutput>,
 ) -> Reconstructor {
-    let mut recon = Reconstructor::new(config.geometry);
-    let mut flow = FlowMeter::new(config.bulk_density_kg_m3);
+    let mut geometry = GeometryStage::new(config, source.meta(0).0);
     let mut pending: BTreeMap<usize, Detected> = BTreeMap::new();
     let mut expected = 0usize;
-    let t_first = source.meta(0).0;
     for det in det_rx.iter() {
         pending.insert(det.index, det);
         while let Some(det) = pending.remove(&expected) {
@@ -268,16 +266,64 @@ fn geometry_loop(
                     Some(format!("{e}; frame skipped")),
                 ),
             };
-            let mut out = frame_output(
-                config, &mut recon, &mut flow, k, t, t_first, v, features, gray,
-            );
+            let mut out = geometry.process(config, k, t, v, features, gray);
             out.warnings.splice(0..0, warning);
             if out_tx.send(out).is_err() {
-                return recon;
+                break;
             }
         }
     }
-    recon
+    geometry.into_reconstructor()
+}
+
+/// The geometry stage's state: the reconstruction (previous row, belt travel, surface) and the
+/// flow meter. Everything else is a plain function of the frame.
+pub struct GeometryStage {
+    recon: Reconstructor,
+    flow: FlowMeter,
+    t_first: f64,
+}
+
+impl GeometryStage {
+    /// `t_first`: the first frame's timestamp (the `capture_time` origin).
+    pub fn new(config: &PipelineConfig, t_first: f64) -> GeometryStage {
+        GeometryStage {
+            recon: Reconstructor::new(config.geometry),
+            flow: FlowMeter::new(config.bulk_density_kg_m3),
+            t_first,
+        }
+    }
+
+    pub fn reconstructor(&self) -> &Reconstructor {
+        &self.recon
+    }
+
+    pub fn into_reconstructor(self) -> Reconstructor {
+        self.recon
+    }
+
+    /// Frame `k` (captured at `t` s with the belt at `v` m/s) through the geometry stage.
+    pub fn process(
+        &mut self,
+        config: &PipelineConfig,
+        k: usize,
+        t: f64,
+        v: f64,
+        detected: FrameFeatures,
+        gray: Option<::image::GrayImage>,
+    ) -> FrameOutput {
+        frame_output(
+            config,
+            &mut self.recon,
+            &mut self.flow,
+            k,
+            t,
+            self.t_first,
+            v,
+            detected,
+            gray,
+        )
+    }
 }
 
 /// The geometry of one frame, and the record of everything it produced.

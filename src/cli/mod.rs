@@ -1,6 +1,7 @@
 //! Subcommands of the `flowtwin` binary. Each module parses its own arguments and calls the library;
 //! `anyhow` lives only here, at the boundary.
 
+mod bench;
 mod calibrate;
 mod common;
 mod features;
@@ -24,6 +25,8 @@ pub struct Cli {
 pub enum Command {
     /// The main job: frames (simulated by default) → feature points → 3-D surface → outputs.
     Run(Box<run::RunArgs>),
+    /// Time the image stage and the geometry per frame on frames held in memory (JSON with --json).
+    Bench(Box<bench::BenchArgs>),
     /// Detect feature points on frames and print the paper's Table I per method.
     Features(features::FeaturesArgs),
     /// Write a simulated conveyor scene (frames, frames.csv, calibration.toml, truth.json).
@@ -35,6 +38,7 @@ pub enum Command {
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Run(args) => run::run(*args),
+        Command::Bench(args) => bench::run(*args),
         Command::Features(args) => features::run(args),
         Command::Simulate(args) => simulate::run(args),
         Command::Calibrate(args) => calibrate::run(args),

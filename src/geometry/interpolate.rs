@@ -348,6 +348,33 @@ pub fn thin_close(row: &Row, min_gap: f64) -> Row {
     }
 }
 
+/// The row with extra points on every segment longer than `max_len`, evenly spaced along it. The
+/// new points lie on the measured polyline, so the row's shape is unchanged; they only give the
+/// triangles next to a long straight stretch (a flat belt edge) the row spacing's proportions.
+pub fn subdivide(row: &Row, max_len: f64) -> Row {
+    if max_len.is_nan() || max_len <= 0.0 || row.points.len() < 2 {
+        return row.clone();
+    }
+    let mut points = Vec::with_capacity(row.points.len() * 2);
+    for w in row.points.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        points.push(a);
+        let pieces = (a.distance(b) / max_len).ceil() as usize;
+        for i in 1..pieces {
+            let t = i as f64 / pieces as f64;
+            points.push(PlanePoint::new(
+                a.x + t * (b.x - a.x),
+                a.y + t * (b.y - a.y),
+            ));
+        }
+    }
+    points.extend(row.points.last().copied());
+    Row {
+        z_mm: row.z_mm,
+        points,
+    }
+}
+
 /// The rows one frame adds to the surface: the interpolated rows, then the current row as meshed.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct StripRows {
@@ -390,7 +417,8 @@ impl Interpolator {
         match self.params.method {
             InterpolationMethod::Paper => cur.clone(),
             InterpolationMethod::Resampled if self.params.keep_measured => {
-                thin_close(cur, self.params.measured_min_gap_mm)
+                let spacing = self.spacing(self.params.z_d);
+                subdivide(&thin_close(cur, self.params.measured_min_gap_mm), spacing)
             }
             InterpolationMethod::Resampled => {
                 self.resampled(&cur.points, cur.z_mm, self.params.z_d * 5.0 / 6.0)
@@ -423,7 +451,10 @@ impl Interpolator {
                     .collect();
                 let current = if self.params.keep_measured {
                     self.odd = !self.odd;
-                    thin_close(cur, self.params.measured_min_gap_mm)
+                    subdivide(
+                        &thin_close(cur, self.params.measured_min_gap_mm),
+                        self.spacing(h),
+                    )
                 } else {
                     self.resampled(&cur.points, cur.z_mm, h)
                 };
@@ -435,10 +466,15 @@ impl Interpolator {
         }
     }
 
+    /// The station spacing for a row spacing `h`: `2h/√3` (equilateral triangles), at least `c_f / 2`.
+    fn spacing(&self, h: f64) -> f64 {
+        (h * 2.0 / 3f64.sqrt()).max(0.5 * self.params.c_f)
+    }
+
     /// Resamples for a row spacing `h`: stations `2h/√3` apart (equilateral), at least `c_f / 2`.
     fn resampled(&mut self, points: &[PlanePoint], z_mm: f64, h: f64) -> Row {
         self.odd = !self.odd;
-        let spacing = (h * 2.0 / 3f64.sqrt()).max(0.5 * self.params.c_f);
+        let spacing = self.spacing(h);
         let mut out = Vec::with_capacity(points.len() + (800.0 / spacing) as usize);
         let phase = if self.odd { 0.5 } else { 0.0 };
         resample(points, spacing, phase, self.params.corner_deg, &mut out);
@@ -575,6 +611,38 @@ mod tests {
             half.iter().any(|q| (q.x - 5.0).abs() < 1e-9)
                 && half.iter().any(|q| (q.x + 5.0).abs() < 1e-9)
         );
+    }
+
+    #[test]
+    fn subdivide_adds_points_on_long_segments_only() {
+        // (0,0)→(30,0) is 30 long: with max 10 it gets points at 10 and 20; (30,0)→(33,4) is 5 long.
+        let row = Row {
+            z_mm: 7.0,
+            points: vec![p(0.0, 0.0), p(30.0, 0.0), p(33.0, 4.0)],
+        };
+        let out = subdivide(&row, 10.0);
+        assert_eq!(
+            out.points,
+            vec![
+                p(0.0, 0.0),
+                p(10.0, 0.0),
+                p(20.0, 0.0),
+                p(30.0, 0.0),
+                p(33.0, 4.0)
+            ]
+        );
+        assert_eq!(out.z_mm, 7.0);
+        // 25 long with max 10: three pieces of 8.33.
+        let out = subdivide(
+            &Row {
+                z_mm: 0.0,
+                points: vec![p(0.0, 0.0), p(0.0, 25.0)],
+            },
+            10.0,
+        );
+        assert_eq!(out.points.len(), 4);
+        assert!((out.points[1].y - 25.0 / 3.0).abs() < 1e-12);
+        assert_eq!(subdivide(&row, 0.0), row);
     }
 
     #[test]
