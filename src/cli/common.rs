@@ -12,14 +12,17 @@ pub struct ImageArgs {
     #[arg(long, default_value_t = 2)]
     pub c2: u32,
     /// Algorithm 1, step 3: collinearity tolerance (px) to the neighbours' line (paper: 0.5).
-    #[arg(long, default_value_t = 0.5)]
+    #[arg(long, default_value_t = 0.5, allow_negative_numbers = true)]
     pub c31: f64,
     /// Algorithm 1, step 3: Manhattan distance (px) after which a point is always kept (paper: 30).
     #[arg(long, default_value_t = 30)]
     pub c32: u32,
     /// `simplify` method: the largest vertical distance (px) of the polyline from the skeleton.
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = 1.5, allow_negative_numbers = true)]
     pub epsilon: f64,
+    /// `subpixel` method: the largest vertical distance (px) of the polyline from the sub-pixel line.
+    #[arg(long, default_value_t = 0.5, allow_negative_numbers = true)]
+    pub subpixel_epsilon: f64,
 }
 
 impl ImageArgs {
@@ -44,6 +47,12 @@ impl ImageArgs {
         p.paper.c31 = self.c31;
         p.paper.c32 = self.c32;
         p.simplify.epsilon = self.epsilon;
+        anyhow::ensure!(
+            self.subpixel_epsilon.is_finite() && self.subpixel_epsilon >= 0.0,
+            "--subpixel-epsilon {}: must be a finite number ≥ 0",
+            self.subpixel_epsilon
+        );
+        p.subpixel.epsilon = self.subpixel_epsilon;
         Ok(p)
     }
 }
@@ -176,10 +185,10 @@ impl Input {
 #[derive(Debug, Clone, clap::Args)]
 pub struct GeometryArgs {
     /// Interpolation: the largest distance (mm) between rows before rows are inserted (paper: z_d = 20).
-    #[arg(long, default_value_t = 20.0)]
+    #[arg(long, default_value_t = 20.0, allow_negative_numbers = true)]
     pub zd: f64,
     /// Interpolation: interpolated points closer than this (mm) are merged (paper: c_f = 10).
-    #[arg(long, default_value_t = 10.0)]
+    #[arg(long, default_value_t = 10.0, allow_negative_numbers = true)]
     pub cf: f64,
     /// Interpolation method: `paper` (eqs. 3–8) or `resampled` (uniform stations, better triangles).
     #[arg(long, value_parser = ["paper", "resampled"], default_value = "resampled")]
@@ -188,7 +197,7 @@ pub struct GeometryArgs {
     #[arg(long, value_parser = ["delaunay", "zipper"], default_value = "zipper")]
     pub triangulation: String,
     /// Keep only the latest N metres of surface in memory (default: all).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub keep_m: Option<f64>,
     /// Height colour range, mm above the calibration's datum, as LOW,HIGH.
     #[arg(long, default_value = "0,150", value_parser = parse_range)]

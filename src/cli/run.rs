@@ -32,7 +32,7 @@ pub struct RunArgs {
     #[arg(long)]
     pub belt: Option<PathBuf>,
     /// Bulk density (kg/m³) for mass flow, e.g. 1600 for gravel.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub density: Option<f64>,
     /// Write one CSV row of metrics per frame to this file.
     #[arg(long)]
@@ -176,7 +176,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
     } else {
         println!(
             "{}: {} frames in {:.2} s ({fps:.0} frames/s), {:.1} features/frame, {} triangles, belt travel {:.1} m, \
-             volume {:.4} m³{}{}",
+             volume {:.4} m³{}{}{}",
             input.name,
             summary.frames,
             summary.wall_s,
@@ -184,6 +184,11 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
             summary.triangles,
             summary.belt_travel_mm / 1000.0,
             summary.cumulative_volume_m3,
+            if config.belt.is_none() {
+                " (no empty-belt profile: give --belt belt.toml)"
+            } else {
+                ""
+            },
             if summary.warnings > 0 {
                 format!(", {} warnings", summary.warnings)
             } else {

@@ -228,7 +228,7 @@ pub struct SimplifyParams {
 impl Default for SimplifyParams {
     fn default() -> Self {
         SimplifyParams {
-            epsilon: 1.0,
+            epsilon: 1.5,
             max_gap: 3,
         }
     }

@@ -131,7 +131,13 @@ pub fn detect(view: &RoiView, params: &ImageParams) -> FrameFeatures {
             params.preprocess.threshold,
             &params.subpixel,
         );
-        (features::simplify_points(&dense, &params.simplify), dense)
+        {
+            let simplify = SimplifyParams {
+                epsilon: params.subpixel.epsilon,
+                ..params.simplify
+            };
+            (features::simplify_points(&dense, &simplify), dense)
+        }
     } else {
         let dense = skeleton
             .pixels()

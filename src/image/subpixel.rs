@@ -15,11 +15,17 @@ use super::prune::Skeleton;
 pub struct SubpixelParams {
     /// How far (rows) above and below the skeleton pixel the run may extend.
     pub half_window: u16,
+    /// The feature points' largest vertical distance (rows) from the sub-pixel line: smaller than
+    /// `simplify`'s, since this method is the one the accuracy goals are held to.
+    pub epsilon: f64,
 }
 
 impl Default for SubpixelParams {
     fn default() -> Self {
-        SubpixelParams { half_window: 8 }
+        SubpixelParams {
+            half_window: 8,
+            epsilon: 0.5,
+        }
     }
 }
 
