@@ -223,6 +223,9 @@ pub struct SimplifyParams {
     /// Columns without skeleton across which a segment may run; a longer gap ends the line
     /// (its two sides become vertices).
     pub max_gap: u32,
+    /// Move the vertices up or down (columns kept) to the least-squares fit of the line, which
+    /// averages out the pixel staircase instead of following one of its steps.
+    pub fit: bool,
 }
 
 impl Default for SimplifyParams {
@@ -230,6 +233,7 @@ impl Default for SimplifyParams {
         SimplifyParams {
             epsilon: 1.5,
             max_gap: 3,
+            fit: true,
         }
     }
 }
@@ -246,6 +250,61 @@ pub fn simplify(skeleton: &Skeleton, params: &SimplifyParams) -> Vec<PixelPoint>
         .map(|(u, v)| PixelPoint::new(u as f32, v as f32))
         .collect();
     simplify_points(&pts, params)
+}
+
+/// Least-squares vertex heights: with the vertices' columns fixed, the heights that minimise the
+/// summed squared vertical distance between the polyline and `line` (both increasing in u, every
+/// vertex column a column of `line`). The polyline is linear in the heights (hat functions), so the
+/// normal equations are tridiagonal and solved in one sweep.
+pub fn fit_heights(line: &[PixelPoint], vertices: &mut [PixelPoint]) {
+    let k = vertices.len();
+    if k < 2 {
+        return;
+    }
+    let (mut diag, mut off, mut rhs) = (vec![0f64; k], vec![0f64; k], vec![0f64; k]);
+    let mut seg = 0;
+    for p in line {
+        let u = p.u as f64;
+        while seg + 2 < k && u >= vertices[seg + 1].u as f64 {
+            seg += 1;
+        }
+        let (ua, ub) = (vertices[seg].u as f64, vertices[seg + 1].u as f64);
+        if u < ua || u > ub || ub <= ua {
+            continue;
+        }
+        let t = (u - ua) / (ub - ua);
+        let v = p.v as f64;
+        diag[seg] += (1.0 - t) * (1.0 - t);
+        diag[seg + 1] += t * t;
+        off[seg] += t * (1.0 - t);
+        rhs[seg] += (1.0 - t) * v;
+        rhs[seg + 1] += t * v;
+    }
+    // Thomas algorithm; if a pivot vanishes (a vertex without data) the heights stay as they are.
+    let (mut c, mut d) = (vec![0f64; k], vec![0f64; k]);
+    for i in 0..k {
+        let (lower, c_prev, d_prev) = if i > 0 {
+            (off[i - 1], c[i - 1], d[i - 1])
+        } else {
+            (0.0, 0.0, 0.0)
+        };
+        let denom = diag[i] - lower * c_prev;
+        if denom.abs() < 1e-12 {
+            return;
+        }
+        c[i] = off[i] / denom;
+        d[i] = (rhs[i] - lower * d_prev) / denom;
+    }
+    let mut h = vec![0f64; k];
+    h[k - 1] = d[k - 1];
+    for i in (0..k - 1).rev() {
+        h[i] = d[i] - c[i] * h[i + 1];
+    }
+    if h.iter().all(|v| v.is_finite()) {
+        for (vert, hv) in vertices.iter_mut().zip(h) {
+            vert.v = hv as f32;
+        }
+    }
 }
 
 /// [`simplify`] over any points with increasing `u` (e.g. sub-pixel stripe centres): the vertices
@@ -283,6 +342,9 @@ pub fn simplify_points(pts: &[PixelPoint], params: &SimplifyParams) -> Vec<Pixel
         }
         out.push(pts[best]);
         i = best;
+    }
+    if params.fit {
+        fit_heights(pts, &mut out);
     }
     out
 }
@@ -422,6 +484,56 @@ mod tests {
     }
 
     #[test]
+    fn fit_heights_on_a_hand_worked_tent() {
+        // Line (0,0) (1,1) (2,0), vertices at u = 0 and 2: by symmetry h0 = h2 = h and the squared
+        // error 2h² + (h − 1)² is least at h = 1/3.
+        let line = [
+            PixelPoint::new(0.0, 0.0),
+            PixelPoint::new(1.0, 1.0),
+            PixelPoint::new(2.0, 0.0),
+        ];
+        let mut v = [PixelPoint::new(0.0, 0.0), PixelPoint::new(2.0, 0.0)];
+        fit_heights(&line, &mut v);
+        assert!(
+            (v[0].v - 1.0 / 3.0).abs() < 1e-6 && (v[1].v - 1.0 / 3.0).abs() < 1e-6,
+            "{v:?}"
+        );
+        // With the apex as a vertex the fit is exact.
+        let mut v3 = [
+            PixelPoint::new(0.0, 5.0),
+            PixelPoint::new(1.0, 5.0),
+            PixelPoint::new(2.0, 5.0),
+        ];
+        fit_heights(&line, &mut v3);
+        for (a, b) in v3.iter().zip(&line) {
+            assert!((a.v - b.v).abs() < 1e-6, "{v3:?}");
+        }
+    }
+
+    #[test]
+    fn fitted_vertices_average_out_a_pixel_staircase() {
+        // A line of slope 0.3 rounded to whole rows: the fitted two-point polyline lies within
+        // 0.1 px of the true line at its ends, the unfitted one up to 0.5 px off.
+        let rows: Vec<Option<u16>> = (0..200)
+            .map(|u| Some((10.0 + 0.3 * u as f64).round() as u16))
+            .collect();
+        let s = Skeleton::from_rows(100, &rows);
+        let f = simplify(
+            &s,
+            &SimplifyParams {
+                epsilon: 1.0,
+                max_gap: 3,
+                fit: true,
+            },
+        );
+        assert_eq!(f.len(), 2, "{f:?}");
+        assert!(
+            (f[0].v - 10.0).abs() < 0.1 && (f[1].v - (10.0 + 0.3 * 199.0)).abs() < 0.1,
+            "{f:?}"
+        );
+    }
+
+    #[test]
     fn simplify_bounds_the_vertical_error() {
         // A parabola sampled per column: every skeleton pixel lies within epsilon of the polyline.
         let rows: Vec<Option<u16>> = (0..300)
@@ -431,6 +543,7 @@ mod tests {
         let params = SimplifyParams {
             epsilon: 1.0,
             max_gap: 3,
+            fit: false,
         };
         let f = simplify(&s, &params);
         assert!(f.len() < 40, "{} points", f.len());

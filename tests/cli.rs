@@ -1,0 +1,162 @@
+//! The command line end to end on a small simulated sequence: `simulate` → `features`, `run`, `bench`.
+
+use std::path::Path;
+use std::process::Command;
+
+fn flowtwin(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_flowtwin"))
+        .args(args)
+        .output()
+        .expect("flowtwin runs")
+}
+
+fn simulate(dir: &Path, preset: &str, frames: usize) {
+    let out = flowtwin(&[
+        "simulate",
+        "--out",
+        dir.to_str().unwrap(),
+        "--preset",
+        preset,
+        "--frames",
+        &frames.to_string(),
+        "--seed",
+        "41",
+        "-q",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+#[test]
+fn features_prints_table_one_for_every_method() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    simulate(dir.path(), "low-speed", 12);
+    let out = flowtwin(&[
+        "features",
+        "--frames",
+        dir.path().to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let json: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    let rows = json["methods"].as_array().expect("rows");
+    let names: Vec<&str> = rows
+        .iter()
+        .map(|r| r["method"].as_str().unwrap_or(""))
+        .collect();
+    assert_eq!(names, ["paper", "harris", "fast", "simplify", "subpixel"]);
+    for r in rows {
+        assert_eq!(r["frames"], 12);
+        // The same skeleton for every method; features fewer than skeleton pixels; mm² known.
+        assert_eq!(r["skeleton_px"]["mean"], rows[0]["skeleton_px"]["mean"]);
+        let (f, s) = (
+            r["features"]["mean"].as_f64().unwrap(),
+            r["skeleton_px"]["mean"].as_f64().unwrap(),
+        );
+        assert!(f > 0.0 && f < s, "{r}");
+        assert!(r["error_area_mm2"]["mean"].as_f64().is_some(), "{r}");
+    }
+    // The project's detector beats Algorithm 1 on this scene: fewer points, smaller error area.
+    let by = |m: &str| rows.iter().find(|r| r["method"] == m).expect("row");
+    let (paper, mine) = (by("paper"), by("simplify"));
+    assert!(mine["features"]["mean"].as_f64() <= paper["features"]["mean"].as_f64());
+    assert!(mine["error_area_px2"]["mean"].as_f64() < paper["error_area_px2"]["mean"].as_f64());
+}
+
+#[test]
+fn run_writes_the_contract_outputs() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let frames = dir.path().join("frames");
+    simulate(&frames, "high-speed", 10);
+    let (metrics, features, mesh) = (
+        dir.path().join("m.csv"),
+        dir.path().join("f.csv"),
+        dir.path().join("s.ply"),
+    );
+    let out = flowtwin(&[
+        "run",
+        "--frames",
+        frames.to_str().unwrap(),
+        "--metrics",
+        metrics.to_str().unwrap(),
+        "--features",
+        features.to_str().unwrap(),
+        "--export-mesh",
+        mesh.to_str().unwrap(),
+        "-q",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let m = std::fs::read_to_string(&metrics).expect("metrics");
+    let lines: Vec<&str> = m.lines().collect();
+    assert_eq!(lines[0], flowtwin::geometry::export::METRICS_HEADER);
+    assert_eq!(lines.len(), 11, "a header and one row per frame");
+    // z grows by 100 mm a frame at 6 m/s and 60 fps.
+    let z: Vec<f64> = lines[1..]
+        .iter()
+        .map(|l| l.split(',').nth(2).unwrap().parse().unwrap())
+        .collect();
+    assert!(
+        z.windows(2).all(|w| (w[1] - w[0] - 100.0).abs() < 0.01),
+        "{z:?}"
+    );
+    let f = std::fs::read_to_string(&features).expect("features");
+    assert_eq!(f.lines().next(), Some("frame,u,v,x_mm,y_mm"));
+    assert!(f.lines().count() > 10 * 5);
+    let ply = std::fs::read(&mesh).expect("mesh");
+    assert!(ply.starts_with(b"ply\nformat binary_little_endian 1.0"));
+}
+
+#[test]
+fn bench_prints_the_contract_json() {
+    let out = flowtwin(&["bench", "--preset", "high-speed", "--frames", "8", "--json"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let json: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    for key in [
+        "frames",
+        "image_stage_ms",
+        "geometry_stage_ms",
+        "frame_ms",
+        "features_per_frame",
+        "skeleton_px_per_frame",
+        "triangles",
+    ] {
+        assert!(json.get(key).is_some(), "missing {key}: {json}");
+    }
+    assert_eq!(json["frames"], 8);
+    assert!(json["triangles"].as_u64().unwrap() > 0);
+}
+
+#[test]
+fn bad_input_is_one_clear_line_not_a_panic() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let missing = dir.path().join("nothing-here");
+    let out = flowtwin(&["run", "--frames", missing.to_str().unwrap()]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("frames.csv") && err.contains("No such file"),
+        "{err}"
+    );
+    assert!(!err.contains("panicked"), "{err}");
+    let out = flowtwin(&["run", "--preset", "no-such-preset"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("low-speed"), "{err}");
+    let out = flowtwin(&["run", "--frames", "5", "--zd", "-3"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("--zd -3"), "{err}");
+}
