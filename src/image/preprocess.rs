@@ -23,7 +23,12 @@ pub enum PreprocessError {
     RoiOutside { roi: Roi, width: u32, height: u32 },
     #[error("the frame is empty ({width}x{height})")]
     EmptyFrame { width: u32, height: u32 },
+    #[error("the ROI {roi} is too tall: at most {max} rows are supported")]
+    TooTall { roi: Roi, max: u32 },
 }
+
+/// The tallest ROI the pruned skeleton can index (rows are stored as `u16`, one value reserved).
+pub const MAX_ROI_HEIGHT: u32 = u16::MAX as u32 - 1;
 
 /// Parameters of preprocessing.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -59,6 +64,9 @@ impl<'a> RoiView<'a> {
         }
         if !roi.fits(width, height) {
             return Err(PreprocessError::RoiOutside { roi, width, height });
+        }
+        if roi.height > MAX_ROI_HEIGHT {
+            return Err(PreprocessError::TooTall { roi, max: MAX_ROI_HEIGHT });
         }
         let channels = frame.channels();
         let stride = width as usize * channels;
