@@ -32,6 +32,9 @@ pub struct FrameOutput {
     pub features_px: Vec<PixelPoint>,
     /// The same feature points on the laser plane (x, y mm), with the frame's z.
     pub profile: Vec<PlanePoint>,
+    /// The full-resolution line (`FrameFeatures::dense`) on the laser plane: what cross-sections, the
+    /// volume and `flowtwin tare` are computed from.
+    pub dense_profile: Vec<PlanePoint>,
     /// The interpolated rows between the previous frame and this one: (z mm, points).
     pub interpolated: Vec<(f64, Vec<PlanePoint>)>,
     /// The height-coloured mesh strip this frame appended (logged once), if any.
@@ -310,14 +313,16 @@ fn frame_output(
     };
     let z_mm = geo.as_ref().map_or(recon.travel().z_mm(), |g| g.z_mm);
     let profile = project_pixels(cal, &pixels, PixelOrigin::Roi);
-    let section = config.belt.as_ref().map(|belt| {
-        let dense: Vec<(f64, f64)> = detected
-            .dense
-            .iter()
-            .map(|p| (p.u as f64, p.v as f64))
-            .collect();
-        cross_section(&project_pixels(cal, &dense, PixelOrigin::Roi), belt)
-    });
+    let dense: Vec<(f64, f64)> = detected
+        .dense
+        .iter()
+        .map(|p| (p.u as f64, p.v as f64))
+        .collect();
+    let dense_profile = project_pixels(cal, &dense, PixelOrigin::Roi);
+    let section = config
+        .belt
+        .as_ref()
+        .map(|belt| cross_section(&dense_profile, belt));
     let area = section.map_or(0.0, |s| s.area_mm2);
     let sample = if geo.is_some() {
         flow.push(z_mm, area, v)
@@ -352,6 +357,7 @@ fn frame_output(
         skeleton: config.keep_skeleton.then_some(detected.skeleton),
         features_px: detected.features,
         profile,
+        dense_profile,
         interpolated,
         mesh: (!strip.chunk.is_empty()).then_some(strip.chunk),
         cross_section: section,
