@@ -7,10 +7,14 @@
 //! - [`geometry`]: calibration, point cloud, interpolation, meshing, measurements (§IV),
 //! - [`sim`]: a laser-line camera simulator with ground truth (the default input and the test bench),
 //! - [`io`]: frame sequences on disk,
-//! - [`pipeline`]: threads and channels from the frame source to the outputs.
+//! - [`pipeline`]: threads and channels from the frame source to the outputs,
+//! - [`tare`]: the empty belt's profile from a recording of it (`flowtwin tare`),
+//! - [`eval`]: the reconstruction against the simulator's ground truth.
 
+pub mod eval;
 pub mod geometry;
 pub mod image;
 pub mod io;
 pub mod pipeline;
 pub mod sim;
+pub mod tare;

@@ -6,6 +6,7 @@ mod common;
 mod features;
 mod run;
 mod simulate;
+mod tare;
 
 use clap::{Parser, Subcommand};
 
@@ -30,6 +31,8 @@ pub enum Command {
     Simulate(simulate::SimulateArgs),
     /// Fit calibration.toml (the pixel → laser-plane homography) from point correspondences.
     Calibrate(calibrate::CalibrateArgs),
+    /// Learn the empty belt's cross-section (belt.toml) from a recording of the empty belt.
+    Tare(tare::TareArgs),
 }
 
 pub fn run(cli: Cli) -> anyhow::Result<()> {
@@ -38,5 +41,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Features(args) => features::run(args),
         Command::Simulate(args) => simulate::run(args),
         Command::Calibrate(args) => calibrate::run(args),
+        Command::Tare(args) => tare::run(args),
     }
 }

@@ -1,0 +1,55 @@
+//! Issue 4's accuracy figures on simulated scenes: rows, between rows against the floor, volume, mesh quality,
+//! with the belt tared first from the simulated empty belt (same camera, same method).
+//!
+//! `cargo run --example accuracy -- [PRESET] [METHOD] [SEED...]` (default: both presets, paper and
+//! subpixel, seed 101); `FRAMES=N` renders only the first N frames.
+
+use flowtwin::eval::{EvalOptions, evaluate_preset};
+use flowtwin::geometry::reconstruct::GeometryParams;
+use flowtwin::image::stage::{ImageParams, Method};
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let presets: Vec<String> = match args.first() {
+        Some(p) if p != "all" => vec![p.clone()],
+        _ => vec!["low-speed".into(), "high-speed".into()],
+    };
+    let methods: Vec<Method> = match args.get(1).map(String::as_str) {
+        Some("all") | None => vec![Method::Paper, Method::Subpixel],
+        Some(m) => match Method::ALL.iter().find(|x| x.name() == m) {
+            Some(&x) => vec![x],
+            None => {
+                eprintln!("unknown method `{m}`");
+                std::process::exit(2);
+            }
+        },
+    };
+    let seeds: Vec<u64> = if args.len() > 2 {
+        args[2..].iter().filter_map(|s| s.parse().ok()).collect()
+    } else {
+        vec![101]
+    };
+    let frames = std::env::var("FRAMES").ok().and_then(|f| f.parse().ok());
+    for preset in &presets {
+        for &method in &methods {
+            for &seed in &seeds {
+                let image = ImageParams {
+                    method,
+                    ..Default::default()
+                };
+                let t = std::time::Instant::now();
+                match evaluate_preset(
+                    preset,
+                    seed,
+                    frames,
+                    image,
+                    GeometryParams::default(),
+                    &EvalOptions::default(),
+                ) {
+                    Ok(r) => println!("{} [{:.1} s]", r.summary(), t.elapsed().as_secs_f64()),
+                    Err(e) => eprintln!("{preset} {method} seed {seed}: {e}"),
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,101 @@
+//! `flowtwin tare`: learns the empty belt's cross-section from a recording of the empty belt and writes
+//! `belt.toml`, which `flowtwin run --belt belt.toml` measures the load above.
+
+use std::path::PathBuf;
+use std::sync::atomic::AtomicBool;
+
+use anyhow::Context;
+
+use flowtwin::geometry::reconstruct::GeometryParams;
+use flowtwin::image::stage::Method;
+use flowtwin::pipeline::PipelineConfig;
+use flowtwin::tare::{self, tare_source};
+
+use super::common::{ImageArgs, InputArgs};
+
+#[derive(Debug, clap::Args)]
+pub struct TareArgs {
+    #[command(flatten)]
+    pub input: InputArgs,
+    /// Feature detector (use the one `run` will use): paper, harris, fast, simplify or subpixel.
+    #[arg(long, value_enum, default_value_t = Method::Paper)]
+    pub method: Method,
+    #[command(flatten)]
+    pub image: ImageArgs,
+    /// Where to write the empty-belt profile (belt.toml).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Spacing (mm) of the profile's points across the belt.
+    #[arg(long, default_value_t = tare::DEFAULT_STEP_MM)]
+    pub step: f64,
+    /// Image-stage worker threads (default: the number of cores).
+    #[arg(long)]
+    pub workers: Option<usize>,
+    /// Print nothing but errors and the result line.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+pub fn run(mut args: TareArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        args.step.is_finite() && args.step > 0.0,
+        "--step {}: must be a positive number of mm",
+        args.step
+    );
+    // Without a recording the simulated empty belt is tared (not the default loaded scene).
+    let is_dir = args
+        .input
+        .frames
+        .as_deref()
+        .is_some_and(|f| f.parse::<usize>().is_err() || std::path::Path::new(f).is_dir());
+    if args.input.preset.is_none() && !is_dir {
+        args.input.preset = Some("empty-belt".into());
+    }
+    let input = args.input.resolve()?;
+    for w in &input.warnings {
+        eprintln!("flowtwin tare: warning: {w}");
+    }
+    let config = PipelineConfig {
+        image: args.image.params(args.method)?,
+        geometry: GeometryParams::default(),
+        calibration: input.calibration.clone(),
+        belt: None,
+        bulk_density_kg_m3: None,
+        image_every: 0,
+        keep_skeleton: false,
+        workers: args
+            .workers
+            .unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()))
+            .max(1),
+        limit: None,
+    };
+    let stop = AtomicBool::new(false);
+    let outcome = tare_source(&input.source, &config, args.step, &stop)
+        .with_context(|| format!("{}: no empty-belt profile", input.name))?;
+    if !args.quiet {
+        for w in &outcome.warnings {
+            eprintln!("flowtwin tare: warning: {w}");
+        }
+    }
+    outcome.belt.save(&args.out)?;
+    let pts = outcome.belt.points();
+    let (x0, x1) = (
+        pts.first().map_or(f64::NAN, |p| p.x),
+        pts.last().map_or(f64::NAN, |p| p.x),
+    );
+    let (y0, y1) = pts.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+        (a.min(p.y), b.max(p.y))
+    });
+    println!(
+        "{}: {} of {} frames of `{}` averaged ({}); belt x {x0:.1} … {x1:.1} mm ({:.1} mm wide, {} points every {} mm), y {y0:.2} … {y1:.2} mm",
+        args.out.display(),
+        outcome.frames_used,
+        outcome.frames,
+        input.name,
+        args.method,
+        x1 - x0,
+        pts.len(),
+        args.step,
+    );
+    Ok(())
+}

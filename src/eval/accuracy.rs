@@ -1,0 +1,716 @@
+//! Accuracy against the simulator's ground truth (issue 4, "What it must show").
+//!
+//! What is measured, and over what:
+//! - **Rows** ([`row_error`]): each frame's measured profile — the polyline through its feature points on the
+//!   laser plane (or the full-resolution line) — against the frame's true profile, at the true samples (every
+//!   1 mm across the belt) that the camera sees (`visible`), that lie inside the polyline's x-span, and that
+//!   are on the *loaded belt*: the true height above the empty belt exceeds [`EvalOptions::loaded_mm`]
+//!   (2 mm by default; `f64::NEG_INFINITY` gives the whole belt width).
+//! - **Between rows** ([`between_rows`]): the mesh height at `(x, z)` between consecutive measured rows against
+//!   the true surface `sim.height_at(x, z)`, and beside it the *floor* the row spacing sets: the exact true
+//!   profiles at the two rows' z joined linearly in z, at the same `(x, z)`. Samples every
+//!   [`EvalOptions::z_step_mm`] along z (strictly between the rows) and every [`EvalOptions::x_step`] true
+//!   samples across, where both rows' true profiles are visible, x is inside both measured rows' x-spans and
+//!   the true surface at `(x, z)` is loaded (as above). Occluded stretches are left out: there the rows are
+//!   bridged by the measurement, not by the mesh.
+//! - **Volume** ([`VolumeError`]): the cumulative volume above the tared belt (the flow meter over the
+//!   full-resolution cross-sections, what `flowtwin run` reports) against `sim.true_volume_between(z_first,
+//!   z_last)`; the mesh's own volume above the same belt beside it.
+//! - **Mesh quality** ([`QualityShares`]): shares of triangles with aspect ratio below 2 and above 5 (the 3-D
+//!   surface triangles, as the paper's Figs. 9 and 11; the plan view beside it).
+
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+
+use serde::Serialize;
+
+use crate::geometry::cloud::{PlanePoint, Row, polyline_y_at};
+use crate::geometry::measure::BeltProfile;
+use crate::geometry::mesh::Surface;
+use crate::geometry::quality::{MeshQuality, QualitySpace, mesh_quality};
+use crate::geometry::reconstruct::GeometryParams;
+use crate::image::stage::ImageParams;
+use crate::pipeline::{self, Flow, PipelineConfig, PipelineError, Source};
+use crate::sim::{SceneConfig, SimError, Simulator, TrueProfile};
+use crate::tare::{self, TareError};
+
+/// The empty-belt recording of [`evaluate_preset`] uses the scene's seed plus this (another recording).
+pub const TARE_SEED_OFFSET: u64 = 1000;
+
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    #[error(transparent)]
+    Sim(#[from] SimError),
+    #[error(transparent)]
+    Pipeline(#[from] PipelineError),
+    #[error("tare on the empty belt: {0}")]
+    Tare(#[from] TareError),
+    #[error("{0}")]
+    Invalid(String),
+}
+
+/// How the comparison samples.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct EvalOptions {
+    /// A true sample is on the loaded belt when its height above the empty belt exceeds this (mm).
+    pub loaded_mm: f64,
+    /// Between rows: spacing of the sampled z (mm); at least the midpoint is sampled.
+    pub z_step_mm: f64,
+    /// Between rows: use every `x_step`-th true sample across the belt (1 mm apart).
+    pub x_step: usize,
+    /// Spacing (mm) of the belt profile learned by the tare.
+    pub tare_step_mm: f64,
+}
+
+impl Default for EvalOptions {
+    fn default() -> Self {
+        EvalOptions {
+            loaded_mm: 2.0,
+            z_step_mm: 5.0,
+            x_step: 2,
+            tare_step_mm: tare::DEFAULT_STEP_MM,
+        }
+    }
+}
+
+/// A sum of squared errors and its count.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct SquaredError {
+    pub sum_sq: f64,
+    pub n: usize,
+}
+
+impl SquaredError {
+    pub fn add(&mut self, e: f64) {
+        self.sum_sq += e * e;
+        self.n += 1;
+    }
+
+    pub fn merge(&mut self, other: SquaredError) {
+        self.sum_sq += other.sum_sq;
+        self.n += other.n;
+    }
+
+    /// The root mean square; `None` without samples.
+    pub fn rmse(&self) -> Option<f64> {
+        (self.n > 0).then(|| (self.sum_sq / self.n as f64).sqrt())
+    }
+}
+
+/// The squared error of a measured profile (points on the plane, any order; the polyline through them)
+/// against the true profile: over the visible true samples inside the polyline's x-span whose height above
+/// the empty belt exceeds `loaded_mm`. Empty for fewer than 2 points.
+pub fn row_error(profile: &[PlanePoint], truth: &TrueProfile, loaded_mm: f64) -> SquaredError {
+    let row = Row::new(truth.z_mm, profile.to_vec());
+    let mut e = SquaredError::default();
+    let (Some(first), Some(last)) = (row.points.first(), row.points.last()) else {
+        return e;
+    };
+    if row.len() < 2 {
+        return e;
+    }
+    for i in 0..truth.len() {
+        let x = truth.x_mm(i);
+        if x < first.x
+            || x > last.x
+            || !truth.visible.get(i).copied().unwrap_or(false)
+            || truth.y_mm[i] - truth.belt_y_mm.get(i).copied().unwrap_or(0.0) <= loaded_mm
+        {
+            continue;
+        }
+        if let Some(y) = polyline_y_at(&row.points, x) {
+            e.add(y - truth.y_mm[i]);
+        }
+    }
+    e
+}
+
+/// Height queries on a triangulated height field `y(x, z)`: triangles binned on a plan-view grid.
+#[derive(Debug, Clone)]
+pub struct MeshHeight {
+    positions: Vec<[f64; 3]>,
+    triangles: Vec<[usize; 3]>,
+    x0: f64,
+    z0: f64,
+    cell_mm: f64,
+    nx: usize,
+    nz: usize,
+    /// Compressed rows: the triangles of cell `c` are `items[start[c]..start[c + 1]]`.
+    start: Vec<usize>,
+    items: Vec<u32>,
+}
+
+impl MeshHeight {
+    pub fn new(surface: &Surface) -> Self {
+        Self::from_mesh(surface.positions().collect(), surface.triangles().collect())
+    }
+
+    /// Triangles with an index out of range or a non-finite vertex are left out.
+    pub fn from_mesh(positions: Vec<[f64; 3]>, triangles: Vec<[usize; 3]>) -> Self {
+        let triangles: Vec<[usize; 3]> = triangles
+            .into_iter()
+            .filter(|t| {
+                t.iter()
+                    .all(|&i| i < positions.len() && positions[i].iter().all(|c| c.is_finite()))
+            })
+            .collect();
+        let (mut x0, mut x1, mut z0, mut z1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+        for t in &triangles {
+            for &i in t {
+                let p = positions[i];
+                x0 = x0.min(p[0]);
+                x1 = x1.max(p[0]);
+                z0 = z0.min(p[2]);
+                z1 = z1.max(p[2]);
+            }
+        }
+        let mut cell_mm = 20.0;
+        let (mut nx, mut nz) = (0, 0);
+        if !triangles.is_empty() {
+            loop {
+                nx = ((x1 - x0) / cell_mm).floor() as usize + 1;
+                nz = ((z1 - z0) / cell_mm).floor() as usize + 1;
+                if nx.saturating_mul(nz) <= 4_000_000 {
+                    break;
+                }
+                cell_mm *= 2.0;
+            }
+        }
+        let mut me = MeshHeight {
+            positions,
+            triangles,
+            x0,
+            z0,
+            cell_mm,
+            nx,
+            nz,
+            start: vec![0; nx * nz + 1],
+            items: Vec::new(),
+        };
+        let ranges: Vec<(usize, usize, usize, usize)> =
+            me.triangles.iter().map(|t| me.cell_range(t)).collect();
+        for &(ia, ib, ja, jb) in &ranges {
+            for j in ja..=jb {
+                for i in ia..=ib {
+                    me.start[j * nx + i + 1] += 1;
+                }
+            }
+        }
+        for c in 0..nx * nz {
+            me.start[c + 1] += me.start[c];
+        }
+        let mut fill = me.start.clone();
+        me.items = vec![0; me.start[nx * nz]];
+        for (k, &(ia, ib, ja, jb)) in ranges.iter().enumerate() {
+            for j in ja..=jb {
+                for i in ia..=ib {
+                    let c = j * nx + i;
+                    me.items[fill[c]] = k as u32;
+                    fill[c] += 1;
+                }
+            }
+        }
+        me
+    }
+
+    fn cell_of(&self, x: f64, z: f64) -> (usize, usize) {
+        let i = (((x - self.x0) / self.cell_mm).floor().max(0.0) as usize).min(self.nx - 1);
+        let j = (((z - self.z0) / self.cell_mm).floor().max(0.0) as usize).min(self.nz - 1);
+        (i, j)
+    }
+
+    fn cell_range(&self, t: &[usize; 3]) -> (usize, usize, usize, usize) {
+        let p = t.map(|i| self.positions[i]);
+        let (xa, xb) = (
+            p[0][0].min(p[1][0]).min(p[2][0]),
+            p[0][0].max(p[1][0]).max(p[2][0]),
+        );
+        let (za, zb) = (
+            p[0][2].min(p[1][2]).min(p[2][2]),
+            p[0][2].max(p[1][2]).max(p[2][2]),
+        );
+        let (ia, ja) = self.cell_of(xa, za);
+        let (ib, jb) = self.cell_of(xb, zb);
+        (ia, ib, ja, jb)
+    }
+
+    /// The mesh height at `(x, z)` (linear on the triangle containing it in the plan view); `None` outside.
+    pub fn height_at(&self, x: f64, z: f64) -> Option<f64> {
+        if self.nx == 0 || !x.is_finite() || !z.is_finite() {
+            return None;
+        }
+        let eps = 1e-9;
+        if x < self.x0 - eps
+            || z < self.z0 - eps
+            || x > self.x0 + self.nx as f64 * self.cell_mm
+            || z > self.z0 + self.nz as f64 * self.cell_mm
+        {
+            return None;
+        }
+        let (i, j) = self.cell_of(x, z);
+        let c = j * self.nx + i;
+        for &k in &self.items[self.start[c]..self.start[c + 1]] {
+            let [a, b, cc] = self.triangles[k as usize].map(|v| self.positions[v]);
+            let d = (b[0] - a[0]) * (cc[2] - a[2]) - (cc[0] - a[0]) * (b[2] - a[2]);
+            if d.abs() < 1e-12 {
+                continue;
+            }
+            let la = ((b[0] - x) * (cc[2] - z) - (cc[0] - x) * (b[2] - z)) / d;
+            let lb = ((cc[0] - x) * (a[2] - z) - (a[0] - x) * (cc[2] - z)) / d;
+            let lc = 1.0 - la - lb;
+            if la >= -eps && lb >= -eps && lc >= -eps {
+                return Some(la * a[1] + lb * b[1] + lc * cc[1]);
+            }
+        }
+        None
+    }
+}
+
+/// One measured row: the frame, its belt position, the polyline through its feature points (sorted by x)
+/// and the frame's true profile.
+#[derive(Debug, Clone)]
+pub struct MeasuredRow {
+    pub index: usize,
+    pub z_mm: f64,
+    pub points: Vec<PlanePoint>,
+    pub truth: TrueProfile,
+}
+
+/// The mesh between rows against the truth, and the floor.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct BetweenRows {
+    /// Mesh height − true height.
+    pub mesh: SquaredError,
+    /// (True rows joined linearly in z) − true height, at the same samples.
+    pub floor: SquaredError,
+    /// Samples where the mesh has no triangle (holes; left out of both figures).
+    pub missed: usize,
+    /// Pairs of consecutive measured rows sampled.
+    pub pairs: usize,
+}
+
+impl BetweenRows {
+    /// Mesh RMSE over the floor's.
+    pub fn ratio(&self) -> Option<f64> {
+        Some(self.mesh.rmse()? / self.floor.rmse().filter(|f| *f > 0.0)?)
+    }
+}
+
+/// The mesh between consecutive measured `rows` (increasing z) against the simulator's surface, and the floor
+/// the row spacing sets (see the module documentation for the samples).
+pub fn between_rows(
+    mesh: &MeshHeight,
+    sim: &Simulator,
+    rows: &[MeasuredRow],
+    options: &EvalOptions,
+) -> BetweenRows {
+    let mut out = BetweenRows::default();
+    let x_step = options.x_step.max(1);
+    let z_step = if options.z_step_mm > 0.0 {
+        options.z_step_mm
+    } else {
+        5.0
+    };
+    for w in rows.windows(2) {
+        let (a, b) = (&w[0], &w[1]);
+        let dz = b.z_mm - a.z_mm;
+        let (Some(a0), Some(a1), Some(b0), Some(b1)) = (
+            a.points.first(),
+            a.points.last(),
+            b.points.first(),
+            b.points.last(),
+        ) else {
+            continue;
+        };
+        if a.points.len() < 2 || b.points.len() < 2 || dz.is_nan() || dz <= 0.0 {
+            continue;
+        }
+        let (lo, hi) = (a0.x.max(b0.x), a1.x.min(b1.x));
+        out.pairs += 1;
+        let n = ((dz / z_step).ceil() as usize).max(2);
+        let samples = a.truth.len().min(b.truth.len());
+        for j in 1..n {
+            let t = j as f64 / n as f64;
+            let z = a.z_mm + t * dz;
+            for i in (0..samples).step_by(x_step) {
+                let x = a.truth.x_mm(i);
+                if x < lo || x > hi || !a.truth.visible[i] || !b.truth.visible[i] {
+                    continue;
+                }
+                let h = sim.height_at(x, z);
+                if h - sim.belt_y(x) <= options.loaded_mm {
+                    continue;
+                }
+                let Some(m) = mesh.height_at(x, z) else {
+                    out.missed += 1;
+                    continue;
+                };
+                out.mesh.add(m - h);
+                out.floor
+                    .add((1.0 - t) * a.truth.y_mm[i] + t * b.truth.y_mm[i] - h);
+            }
+        }
+    }
+    out
+}
+
+/// Volume over a pass.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct VolumeError {
+    pub z_first_mm: f64,
+    pub z_last_mm: f64,
+    /// `sim.true_volume_between(z_first, z_last)`, mm³.
+    pub true_mm3: f64,
+    /// The flow meter's cumulative volume above the tared belt (full-resolution cross-sections), mm³.
+    pub measured_mm3: f64,
+    /// The reconstructed surface's volume above the same belt, mm³.
+    pub mesh_mm3: f64,
+}
+
+impl VolumeError {
+    /// Signed error of the measured volume, % of the truth.
+    pub fn error_pct(&self) -> f64 {
+        100.0 * (self.measured_mm3 - self.true_mm3) / self.true_mm3
+    }
+
+    /// Signed error of the mesh volume, % of the truth.
+    pub fn mesh_error_pct(&self) -> f64 {
+        100.0 * (self.mesh_mm3 - self.true_mm3) / self.true_mm3
+    }
+}
+
+/// The paper's mesh-quality figures.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct QualityShares {
+    pub triangles: usize,
+    /// Share (0–1) of triangles with aspect ratio below 2.
+    pub below_2: f64,
+    /// Share (0–1) above 5.
+    pub above_5: f64,
+    pub median: f64,
+}
+
+impl From<&MeshQuality> for QualityShares {
+    fn from(q: &MeshQuality) -> Self {
+        QualityShares {
+            triangles: q.triangles,
+            below_2: q.share_below_2,
+            above_5: q.share_above_5,
+            median: q.median,
+        }
+    }
+}
+
+/// Everything measured on one scene.
+#[derive(Debug, Clone, Serialize)]
+pub struct AccuracyReport {
+    pub scene: String,
+    pub seed: u64,
+    pub method: String,
+    pub frames: usize,
+    pub features_per_frame: f64,
+    pub options: EvalOptions,
+    /// Polylines through the feature points, over the loaded belt.
+    pub rows: SquaredError,
+    /// The same over the whole belt width (the visible samples in the polyline's span).
+    pub rows_whole_belt: SquaredError,
+    /// The full-resolution lines, over the loaded belt.
+    pub dense_rows: SquaredError,
+    /// Each frame's measured cross-section (above the tared belt) against the true one (occluded parts
+    /// included), mm²; empty without a belt.
+    pub area: SquaredError,
+    pub between: BetweenRows,
+    pub volume: Option<VolumeError>,
+    /// 3-D surface triangles.
+    pub quality: QualityShares,
+    /// Their plan view.
+    pub plan_quality: QualityShares,
+    /// The largest |pipeline z − simulator z| over the frames (mm): the belt travel agrees.
+    pub z_mismatch_mm: f64,
+    /// Frames of the empty-belt recording used for the tare (0 if the belt was given).
+    pub tare_frames: usize,
+}
+
+impl AccuracyReport {
+    pub fn row_rmse_mm(&self) -> f64 {
+        self.rows.rmse().unwrap_or(f64::NAN)
+    }
+
+    pub fn dense_row_rmse_mm(&self) -> f64 {
+        self.dense_rows.rmse().unwrap_or(f64::NAN)
+    }
+
+    pub fn between_rmse_mm(&self) -> f64 {
+        self.between.mesh.rmse().unwrap_or(f64::NAN)
+    }
+
+    pub fn floor_rmse_mm(&self) -> f64 {
+        self.between.floor.rmse().unwrap_or(f64::NAN)
+    }
+
+    pub fn between_ratio(&self) -> f64 {
+        self.between.ratio().unwrap_or(f64::NAN)
+    }
+
+    pub fn volume_error_pct(&self) -> f64 {
+        self.volume.map_or(f64::NAN, |v| v.error_pct())
+    }
+
+    /// One line for logs and test output.
+    pub fn summary(&self) -> String {
+        let (vol, mesh_vol) = self.volume.map_or((f64::NAN, f64::NAN), |v| {
+            (v.error_pct(), v.mesh_error_pct())
+        });
+        format!(
+            "{} seed {} {}: {} frames, {:.1} features/frame | rows RMSE {:.3} mm (n {}; whole belt {:.3}; dense line {:.3}) \
+             | between rows {:.3} mm vs floor {:.3} mm = {:.3}x (n {}, missed {}) | volume {:+.3}% (mesh {:+.3}%) \
+             | area RMSE {:.0} mm² | triangles {}: <2 {:.1}% >5 {:.1}% median {:.2} (plan <2 {:.1}% >5 {:.1}%)",
+            self.scene,
+            self.seed,
+            self.method,
+            self.frames,
+            self.features_per_frame,
+            self.row_rmse_mm(),
+            self.rows.n,
+            self.rows_whole_belt.rmse().unwrap_or(f64::NAN),
+            self.dense_row_rmse_mm(),
+            self.between_rmse_mm(),
+            self.floor_rmse_mm(),
+            self.between_ratio(),
+            self.between.mesh.n,
+            self.between.missed,
+            vol,
+            mesh_vol,
+            self.area.rmse().unwrap_or(f64::NAN),
+            self.quality.triangles,
+            100.0 * self.quality.below_2,
+            100.0 * self.quality.above_5,
+            self.quality.median,
+            100.0 * self.plan_quality.below_2,
+            100.0 * self.plan_quality.above_5,
+        )
+    }
+}
+
+/// Runs the simulated scene through [`pipeline::run`] with `config` (its calibration, image and geometry
+/// parameters; its belt for the volume) and compares everything with the truth.
+pub fn evaluate(
+    sim: &Arc<Simulator>,
+    config: &PipelineConfig,
+    options: &EvalOptions,
+) -> Result<AccuracyReport, EvalError> {
+    let source = Source::Simulator(sim.clone());
+    let stop = AtomicBool::new(false);
+    let (mut rows_err, mut whole, mut dense, mut area) = Default::default();
+    let mut rows: Vec<MeasuredRow> = Vec::new();
+    let mut z_mismatch = 0.0f64;
+    let mut features = 0usize;
+    let mut z_range: Option<(f64, f64)> = None;
+    let mut cumulative_m3 = 0.0;
+    let (summary, recon) = pipeline::run(&source, config, &stop, |out| {
+        let k = out.index as usize;
+        if k < sim.frame_count() {
+            z_mismatch = z_mismatch.max((out.z_mm - sim.z_mm(k)).abs());
+        }
+        let truth = sim.profile_at(k, out.z_mm);
+        SquaredError::merge(&mut rows_err, row_error(&out.profile, &truth, options.loaded_mm));
+        SquaredError::merge(
+            &mut whole,
+            row_error(&out.profile, &truth, f64::NEG_INFINITY),
+        );
+        SquaredError::merge(
+            &mut dense,
+            row_error(&out.dense_profile, &truth, options.loaded_mm),
+        );
+        if let Some(s) = &out.cross_section {
+            SquaredError::add(&mut area, s.area_mm2 - truth.area_mm2());
+        }
+        features += out.profile.len();
+        z_range = Some(z_range.map_or((out.z_mm, out.z_mm), |(a, _)| (a, out.z_mm)));
+        cumulative_m3 = out.metrics.cumulative_volume_m3;
+        rows.push(MeasuredRow {
+            index: k,
+            z_mm: out.z_mm,
+            points: Row::new(out.z_mm, out.profile).points,
+            truth,
+        });
+        Flow::Continue
+    })?;
+    let surface = recon.surface();
+    let lookup = MeshHeight::new(surface);
+    let between = between_rows(&lookup, sim, &rows, options);
+    let volume = match (&config.belt, z_range) {
+        (Some(belt), Some((z0, z1))) => Some(volume_error(
+            sim,
+            belt,
+            surface,
+            z0,
+            z1,
+            cumulative_m3 * 1e9,
+        )),
+        _ => None,
+    };
+    let pos: Vec<[f64; 3]> = surface.positions().collect();
+    let quality = mesh_quality(&pos, surface.triangles(), QualitySpace::Surface);
+    let plan = mesh_quality(&pos, surface.triangles(), QualitySpace::Plan);
+    Ok(AccuracyReport {
+        scene: sim.config().name.clone(),
+        seed: sim.seed(),
+        method: config.image.method.name().to_string(),
+        frames: summary.frames,
+        features_per_frame: features as f64 / summary.frames.max(1) as f64,
+        options: *options,
+        rows: rows_err,
+        rows_whole_belt: whole,
+        dense_rows: dense,
+        area,
+        between,
+        volume,
+        quality: (&quality).into(),
+        plan_quality: (&plan).into(),
+        z_mismatch_mm: z_mismatch,
+        tare_frames: 0,
+    })
+}
+
+fn volume_error(
+    sim: &Simulator,
+    belt: &BeltProfile,
+    surface: &Surface,
+    z0: f64,
+    z1: f64,
+    measured_mm3: f64,
+) -> VolumeError {
+    VolumeError {
+        z_first_mm: z0,
+        z_last_mm: z1,
+        true_mm3: sim.true_volume_between(z0, z1),
+        measured_mm3,
+        mesh_mm3: surface.volume_above(|x| belt.y_at(x)),
+    }
+}
+
+/// A whole evaluation as a user would run it: the preset (its first `frames` frames, if given) with `seed`,
+/// the belt tared first from the `empty-belt` preset (seed + [`TARE_SEED_OFFSET`]) with the same camera
+/// calibration and image parameters, then the scene measured above that belt.
+pub fn evaluate_preset(
+    preset: &str,
+    seed: u64,
+    frames: Option<usize>,
+    image: ImageParams,
+    geometry: GeometryParams,
+    options: &EvalOptions,
+) -> Result<AccuracyReport, EvalError> {
+    let mut scene = SceneConfig::preset(preset)?;
+    if let Some(n) = frames {
+        scene.frames = n;
+    }
+    let sim = Arc::new(Simulator::new(&scene, seed)?);
+    let empty = Simulator::from_preset("empty-belt", seed.wrapping_add(TARE_SEED_OFFSET))?;
+    if empty.calibration() != sim.calibration() {
+        return Err(EvalError::Invalid(format!(
+            "the empty-belt preset's camera differs from `{preset}`'s: a tare needs the same camera"
+        )));
+    }
+    let mut config = PipelineConfig {
+        image,
+        geometry,
+        calibration: sim.calibration().clone(),
+        belt: None,
+        bulk_density_kg_m3: None,
+        image_every: 0,
+        keep_skeleton: false,
+        workers: std::thread::available_parallelism().map_or(2, |n| n.get()),
+        limit: None,
+    };
+    let stop = AtomicBool::new(false);
+    let tared = tare::tare_source(
+        &Source::Simulator(Arc::new(empty)),
+        &config,
+        options.tare_step_mm,
+        &stop,
+    )?;
+    config.belt = Some(tared.belt);
+    let mut report = evaluate(&sim, &config, options)?;
+    report.tare_frames = tared.frames_used;
+    Ok(report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn profile(y: impl Fn(f64) -> f64) -> TrueProfile {
+        let n = 201;
+        let x0 = -100.0;
+        let ys: Vec<f64> = (0..n).map(|i| y(x0 + i as f64)).collect();
+        TrueProfile {
+            index: 0,
+            z_mm: 0.0,
+            x0_mm: x0,
+            dx_mm: 1.0,
+            y_mm: ys,
+            belt_y_mm: vec![0.0; n],
+            lit: vec![true; n],
+            seen: vec![true; n],
+            visible: vec![true; n],
+        }
+    }
+
+    #[test]
+    fn row_error_counts_loaded_visible_samples_in_the_span() {
+        // A tent 0 → 50 → 0 over [−50, 50]; the measured polyline is 1 mm too high everywhere.
+        let truth = profile(|x| (50.0 - x.abs()).max(0.0));
+        let measured: Vec<PlanePoint> = [(-100.0, 1.0), (-50.0, 1.0), (0.0, 51.0), (50.0, 1.0)]
+            .iter()
+            .map(|&(x, y)| PlanePoint::new(x, y))
+            .collect();
+        let e = row_error(&measured, &truth, 2.0);
+        // Loaded: |x| < 48 → x ∈ [−47, 47], 95 samples, each 1 mm off.
+        assert_eq!(e.n, 95);
+        assert!((e.rmse().expect("samples") - 1.0).abs() < 1e-12);
+        // Whole belt: the span [−100, 50] holds 151 samples.
+        let e = row_error(&measured, &truth, f64::NEG_INFINITY);
+        assert_eq!(e.n, 151);
+        // Invisible samples are left out; fewer than 2 points give nothing.
+        let mut hidden = truth.clone();
+        hidden.visible[100] = false;
+        assert_eq!(row_error(&measured, &hidden, 2.0).n, 94);
+        assert_eq!(row_error(&measured[..1], &truth, 2.0).n, 0);
+    }
+
+    #[test]
+    fn mesh_height_interpolates_inside_and_misses_outside() {
+        // Two triangles over [0, 10] × [0, 10] of the plane y = x + 2z.
+        let pos = vec![
+            [0.0, 0.0, 0.0],
+            [10.0, 10.0, 0.0],
+            [10.0, 30.0, 10.0],
+            [0.0, 20.0, 10.0],
+        ];
+        let m = MeshHeight::from_mesh(pos, vec![[0, 1, 2], [0, 2, 3], [0, 1, 9]]);
+        for &(x, z) in &[(1.0, 1.0), (9.0, 2.0), (2.0, 9.0), (0.0, 0.0), (10.0, 10.0)] {
+            let y = m.height_at(x, z).expect("inside");
+            assert!((y - (x + 2.0 * z)).abs() < 1e-9, "({x}, {z}): {y}");
+        }
+        assert_eq!(m.height_at(-0.5, 5.0), None);
+        assert_eq!(m.height_at(5.0, 10.5), None);
+        assert_eq!(m.height_at(f64::NAN, 5.0), None);
+        assert_eq!(
+            MeshHeight::from_mesh(Vec::new(), Vec::new()).height_at(0.0, 0.0),
+            None
+        );
+    }
+
+    #[test]
+    fn squared_errors_merge() {
+        let mut a = SquaredError::default();
+        assert_eq!(a.rmse(), None);
+        a.add(3.0);
+        let mut b = SquaredError::default();
+        b.add(-4.0);
+        a.merge(b);
+        assert_eq!(a.n, 2);
+        assert!((a.rmse().expect("2") - 12.5f64.sqrt()).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,84 @@
+//! Learning the empty belt (`flowtwin tare`): a recording of the empty belt runs through the same pipeline
+//! as `flowtwin run` (same image stage, same calibration), and the full-resolution line of every frame
+//! (`FrameOutput::dense_profile`) is averaged into a [`BeltProfile`] with [`Tare`].
+
+use std::sync::atomic::AtomicBool;
+
+use crate::geometry::measure::{BeltProfile, MeasureError, Tare};
+use crate::pipeline::{self, Flow, PipelineConfig, PipelineError, Source};
+
+/// Spacing (mm) of the points of a learned belt profile.
+pub const DEFAULT_STEP_MM: f64 = 5.0;
+
+#[derive(Debug, thiserror::Error)]
+pub enum TareError {
+    #[error(transparent)]
+    Pipeline(#[from] PipelineError),
+    #[error(
+        "none of the {frames} frames shows the laser line{first}: no belt profile (check the threshold and the calibration's ROI)"
+    )]
+    NoLine { frames: usize, first: String },
+    #[error("the empty-belt profile: {0}")]
+    Belt(#[from] MeasureError),
+}
+
+/// What a tare produced.
+#[derive(Debug, Clone)]
+pub struct TareOutcome {
+    pub belt: BeltProfile,
+    /// Frames read.
+    pub frames: usize,
+    /// Frames whose line went into the average.
+    pub frames_used: usize,
+    /// Frames that could not be read or showed no line, phrased for a person (they name the frame).
+    pub warnings: Vec<String>,
+}
+
+/// Runs `source` (an empty belt) through the pipeline with `config` (its belt is ignored) and averages the
+/// frames' full-resolution lines on the grid `x = k · step_mm`.
+pub fn tare_source(
+    source: &Source,
+    config: &PipelineConfig,
+    step_mm: f64,
+    stop: &AtomicBool,
+) -> Result<TareOutcome, TareError> {
+    let mut tare = Tare::new(step_mm)?;
+    let config = PipelineConfig {
+        belt: None,
+        image_every: 0,
+        keep_skeleton: false,
+        ..config.clone()
+    };
+    let mut warnings = Vec::new();
+    let mut used = 0usize;
+    let (summary, _) = pipeline::run(source, &config, stop, |out| {
+        let had_warnings = !out.warnings.is_empty();
+        warnings.extend(out.warnings);
+        if out.dense_profile.len() >= 2 {
+            tare.add(&out.dense_profile);
+            used += 1;
+        } else if !had_warnings {
+            warnings.push(format!(
+                "frame {}: no laser line found; frame not used",
+                out.index
+            ));
+        }
+        Flow::Continue
+    })?;
+    if used == 0 {
+        let first = warnings
+            .first()
+            .map(|w| format!(" (first problem: {w})"))
+            .unwrap_or_default();
+        return Err(TareError::NoLine {
+            frames: summary.frames,
+            first,
+        });
+    }
+    Ok(TareOutcome {
+        belt: tare.finish()?,
+        frames: summary.frames,
+        frames_used: used,
+        warnings,
+    })
+}

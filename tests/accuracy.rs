@@ -1,0 +1,186 @@
+//! Issue 4's proof of accuracy on simulated scenes nobody tuned on (fresh seeds, not 1–11), for the paper's
+//! features and the project's best (sub-pixel), with the default geometry. Each scene is tared first from a
+//! simulated empty belt with the same camera and method (as a user would), then measured above that belt.
+//! Every figure is printed (`cargo test --test accuracy -- --nocapture`).
+//!
+//! Targets (issue 4): rows ≤ 1.0 mm RMSE (paper) / ≤ 0.5 mm (sub-pixel) over the loaded belt; the mesh between
+//! rows ≤ 1.2× the floor the row spacing sets; volume within 1% over the pass; triangles at 6 m/s ≥ 60% below
+//! aspect 2 and ≤ 5% above 5, at 1.2 m/s better than the paper's 23% and 25%.
+
+use std::sync::OnceLock;
+
+use flowtwin::eval::{AccuracyReport, EvalOptions, evaluate_preset};
+use flowtwin::geometry::reconstruct::GeometryParams;
+use flowtwin::image::stage::{ImageParams, Method};
+
+/// Fresh seeds: the developers looked at 1–11.
+const SEED_LOW: u64 = 2026;
+const SEED_HIGH: u64 = 3031;
+
+fn report(preset: &str, method: Method) -> &'static AccuracyReport {
+    static CELLS: [OnceLock<AccuracyReport>; 4] = [const { OnceLock::new() }; 4];
+    let (i, seed) = match (preset, method) {
+        ("low-speed", Method::Paper) => (0, SEED_LOW),
+        ("low-speed", _) => (1, SEED_LOW),
+        (_, Method::Paper) => (2, SEED_HIGH),
+        _ => (3, SEED_HIGH),
+    };
+    CELLS[i].get_or_init(|| {
+        let image = ImageParams {
+            method,
+            ..Default::default()
+        };
+        let r = evaluate_preset(
+            preset,
+            seed,
+            None,
+            image,
+            GeometryParams::default(),
+            &EvalOptions::default(),
+        )
+        .unwrap_or_else(|e| panic!("{preset} {method} seed {seed}: {e}"));
+        eprintln!("{}", r.summary());
+        r
+    })
+}
+
+fn rows(preset: &str, method: Method, limit_mm: f64) {
+    let r = report(preset, method);
+    assert!(r.rows.n > 10_000, "too few row samples: {}", r.summary());
+    assert!(r.tare_frames > 0 && r.z_mismatch_mm < 1e-6, "{}", r.summary());
+    assert!(
+        r.row_rmse_mm() <= limit_mm,
+        "row RMSE {:.3} mm > {limit_mm} mm: {}",
+        r.row_rmse_mm(),
+        r.summary()
+    );
+}
+
+fn between(preset: &str, method: Method) {
+    let r = report(preset, method);
+    assert!(
+        r.between.mesh.n > 10_000 && r.between.missed * 100 < r.between.mesh.n,
+        "{}",
+        r.summary()
+    );
+    assert!(
+        r.between_ratio() <= 1.2,
+        "between rows {:.3} mm = {:.3}× the floor {:.3} mm: {}",
+        r.between_rmse_mm(),
+        r.between_ratio(),
+        r.floor_rmse_mm(),
+        r.summary()
+    );
+}
+
+fn volume(preset: &str, method: Method) {
+    let r = report(preset, method);
+    let v = r.volume.unwrap_or_else(|| panic!("no volume: {}", r.summary()));
+    assert!(v.true_mm3 > 1e7, "{}", r.summary());
+    assert!(
+        r.volume_error_pct().abs() <= 1.0,
+        "volume error {:+.3}%: {}",
+        r.volume_error_pct(),
+        r.summary()
+    );
+}
+
+fn quality(preset: &str, method: Method, min_below_2: f64, max_above_5: f64) {
+    let r = report(preset, method);
+    let q = r.quality;
+    assert!(q.triangles > 1000, "{}", r.summary());
+    assert!(
+        q.below_2 >= min_below_2 && q.above_5 <= max_above_5,
+        "triangles below 2: {:.1}% (≥ {:.0}%), above 5: {:.1}% (≤ {:.0}%): {}",
+        100.0 * q.below_2,
+        100.0 * min_below_2,
+        100.0 * q.above_5,
+        100.0 * max_above_5,
+        r.summary()
+    );
+}
+
+// 1.2 m/s, 20 mm between frames.
+
+#[test]
+fn low_speed_paper_rows() {
+    rows("low-speed", Method::Paper, 1.0);
+}
+
+#[test]
+fn low_speed_subpixel_rows() {
+    rows("low-speed", Method::Subpixel, 0.5);
+}
+
+#[test]
+fn low_speed_paper_between_rows() {
+    between("low-speed", Method::Paper);
+}
+
+#[test]
+fn low_speed_subpixel_between_rows() {
+    between("low-speed", Method::Subpixel);
+}
+
+#[test]
+fn low_speed_paper_volume() {
+    volume("low-speed", Method::Paper);
+}
+
+#[test]
+fn low_speed_subpixel_volume() {
+    volume("low-speed", Method::Subpixel);
+}
+
+/// Better than the paper's 23% below 2 and 25% above 5.
+#[test]
+fn low_speed_paper_mesh_quality() {
+    quality("low-speed", Method::Paper, 0.23 + 1e-9, 0.25 - 1e-9);
+}
+
+#[test]
+fn low_speed_subpixel_mesh_quality() {
+    quality("low-speed", Method::Subpixel, 0.23 + 1e-9, 0.25 - 1e-9);
+}
+
+// 6 m/s, 100 mm between frames.
+
+#[test]
+fn high_speed_paper_rows() {
+    rows("high-speed", Method::Paper, 1.0);
+}
+
+#[test]
+fn high_speed_subpixel_rows() {
+    rows("high-speed", Method::Subpixel, 0.5);
+}
+
+#[test]
+fn high_speed_paper_between_rows() {
+    between("high-speed", Method::Paper);
+}
+
+#[test]
+fn high_speed_subpixel_between_rows() {
+    between("high-speed", Method::Subpixel);
+}
+
+#[test]
+fn high_speed_paper_volume() {
+    volume("high-speed", Method::Paper);
+}
+
+#[test]
+fn high_speed_subpixel_volume() {
+    volume("high-speed", Method::Subpixel);
+}
+
+#[test]
+fn high_speed_paper_mesh_quality() {
+    quality("high-speed", Method::Paper, 0.60, 0.05);
+}
+
+#[test]
+fn high_speed_subpixel_mesh_quality() {
+    quality("high-speed", Method::Subpixel, 0.60, 0.05);
+}
