@@ -2,7 +2,8 @@
 //! with the belt tared first from the simulated empty belt (same camera, same method).
 //!
 //! `cargo run --example accuracy -- [PRESET] [METHOD] [SEED...]` (default: both presets, paper and
-//! subpixel, seed 101); `FRAMES=N` renders only the first N frames.
+//! subpixel, seed 101); `FRAMES=N` renders only the first N frames, `EPSILON=PX` sets the
+//! simplification tolerance of `simplify`/`subpixel`.
 
 use flowtwin::eval::{EvalOptions, evaluate_preset};
 use flowtwin::geometry::reconstruct::GeometryParams;
@@ -33,10 +34,13 @@ fn main() {
     for preset in &presets {
         for &method in &methods {
             for &seed in &seeds {
-                let image = ImageParams {
+                let mut image = ImageParams {
                     method,
                     ..Default::default()
                 };
+                if let Some(eps) = std::env::var("EPSILON").ok().and_then(|e| e.parse().ok()) {
+                    image.simplify.epsilon = eps;
+                }
                 let t = std::time::Instant::now();
                 match evaluate_preset(
                     preset,

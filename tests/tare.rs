@@ -35,7 +35,11 @@ fn last_metric(path: &Path, column: &str) -> f64 {
         .position(|h| *h == column)
         .unwrap_or_else(|| panic!("no column {column} in {header:?}"));
     let last = lines.last().expect("rows");
-    last.split(',').nth(i).expect("field").parse().expect("number")
+    last.split(',')
+        .nth(i)
+        .expect("field")
+        .parse()
+        .expect("number")
 }
 
 fn metric_column(path: &Path, column: &str) -> Vec<f64> {
@@ -52,13 +56,32 @@ fn metric_column(path: &Path, column: &str) -> Vec<f64> {
 fn tare_from_an_empty_belt_recording_then_run_measures_above_it() {
     let tmp = tempfile::tempdir().expect("tempdir");
     let (empty, scene) = (tmp.path().join("empty"), tmp.path().join("scene"));
-    let (empty_s, scene_s) = (empty.to_str().expect("utf-8"), scene.to_str().expect("utf-8"));
+    let (empty_s, scene_s) = (
+        empty.to_str().expect("utf-8"),
+        scene.to_str().expect("utf-8"),
+    );
     ok(&[
-        "simulate", "--out", empty_s, "--preset", "empty-belt", "--frames", "12", "--seed", "417",
+        "simulate",
+        "--out",
+        empty_s,
+        "--preset",
+        "empty-belt",
+        "--frames",
+        "12",
+        "--seed",
+        "417",
         "--quiet",
     ]);
     ok(&[
-        "simulate", "--out", scene_s, "--preset", "low-speed", "--frames", "90", "--seed", "418",
+        "simulate",
+        "--out",
+        scene_s,
+        "--preset",
+        "low-speed",
+        "--frames",
+        "90",
+        "--seed",
+        "418",
         "--quiet",
     ]);
 
@@ -85,14 +108,32 @@ fn tare_from_an_empty_belt_recording_then_run_measures_above_it() {
     let with = tmp.path().join("with.csv");
     let without = tmp.path().join("without.csv");
     ok(&[
-        "run", "--frames", scene_s, "--method", "subpixel", "--belt", belt_s, "--metrics",
-        with.to_str().expect("utf-8"), "--quiet",
+        "run",
+        "--frames",
+        scene_s,
+        "--method",
+        "subpixel",
+        "--belt",
+        belt_s,
+        "--metrics",
+        with.to_str().expect("utf-8"),
+        "--quiet",
     ]);
     ok(&[
-        "run", "--frames", scene_s, "--method", "subpixel", "--metrics",
-        without.to_str().expect("utf-8"), "--quiet",
+        "run",
+        "--frames",
+        scene_s,
+        "--method",
+        "subpixel",
+        "--metrics",
+        without.to_str().expect("utf-8"),
+        "--quiet",
     ]);
-    assert!(metric_column(&without, "area_mm2").iter().all(|&a| a == 0.0));
+    assert!(
+        metric_column(&without, "area_mm2")
+            .iter()
+            .all(|&a| a == 0.0)
+    );
     let areas = metric_column(&with, "area_mm2");
     assert!(areas.iter().any(|&a| a > 1000.0), "{areas:?}");
 
@@ -112,7 +153,14 @@ fn tare_from_an_empty_belt_recording_then_run_measures_above_it() {
     // The simulated empty belt directly, and its help.
     let preset_belt = tmp.path().join("preset.toml");
     let stdout = ok(&[
-        "tare", "--preset", "empty-belt", "--frames", "6", "--seed", "419", "--out",
+        "tare",
+        "--preset",
+        "empty-belt",
+        "--frames",
+        "6",
+        "--seed",
+        "419",
+        "--out",
         preset_belt.to_str().expect("utf-8"),
     ]);
     assert!(stdout.contains("6 of 6 frames"), "{stdout}");
@@ -125,7 +173,15 @@ fn tare_errors_name_the_file_and_the_reason() {
     let dir = tmp.path().join("rec");
     let dir_s = dir.to_str().expect("utf-8");
     ok(&[
-        "simulate", "--out", dir_s, "--preset", "empty-belt", "--frames", "2", "--seed", "420",
+        "simulate",
+        "--out",
+        dir_s,
+        "--preset",
+        "empty-belt",
+        "--frames",
+        "2",
+        "--seed",
+        "420",
         "--quiet",
     ]);
     // Every listed frame is missing: nothing to average, and the message names the file.
@@ -136,7 +192,11 @@ fn tare_errors_name_the_file_and_the_reason() {
     .expect("write");
     let out_path = tmp.path().join("belt.toml");
     let out = flowtwin(&[
-        "tare", "--frames", dir_s, "--out", out_path.to_str().expect("utf-8"),
+        "tare",
+        "--frames",
+        dir_s,
+        "--out",
+        out_path.to_str().expect("utf-8"),
     ]);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success());
@@ -149,15 +209,26 @@ fn tare_errors_name_the_file_and_the_reason() {
     // A frame without a line (all dark) is skipped with a warning naming it; an unwritable output is an error.
     let dark = tmp.path().join("dark");
     ok(&[
-        "simulate", "--out", dark.to_str().expect("utf-8"), "--preset", "empty-belt", "--frames",
-        "3", "--seed", "421", "--quiet",
+        "simulate",
+        "--out",
+        dark.to_str().expect("utf-8"),
+        "--preset",
+        "empty-belt",
+        "--frames",
+        "3",
+        "--seed",
+        "421",
+        "--quiet",
     ]);
     let black = image::RgbImage::new(1280, 720);
     black
         .save(dark.join("frame_00001.png"))
         .expect("overwrite frame 1");
     let out = flowtwin(&[
-        "tare", "--frames", dark.to_str().expect("utf-8"), "--out",
+        "tare",
+        "--frames",
+        dark.to_str().expect("utf-8"),
+        "--out",
         out_path.to_str().expect("utf-8"),
     ]);
     let stderr = String::from_utf8_lossy(&out.stderr);
@@ -167,15 +238,34 @@ fn tare_errors_name_the_file_and_the_reason() {
     assert!(stdout.contains("2 of 3 frames"), "{stdout}");
 
     let out = flowtwin(&[
-        "tare", "--preset", "empty-belt", "--frames", "2", "--out",
-        tmp.path().join("no/such/dir/belt.toml").to_str().expect("utf-8"),
+        "tare",
+        "--preset",
+        "empty-belt",
+        "--frames",
+        "2",
+        "--out",
+        tmp.path()
+            .join("no/such/dir/belt.toml")
+            .to_str()
+            .expect("utf-8"),
     ]);
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success() && stderr.contains("no/such/dir/belt.toml"), "{stderr}");
+    assert!(
+        !out.status.success() && stderr.contains("no/such/dir/belt.toml"),
+        "{stderr}"
+    );
 
     let help = flowtwin(&["tare", "--help"]);
     let help = String::from_utf8_lossy(&help.stdout);
-    for flag in ["--frames", "--preset", "--seed", "--out", "--method", "--threshold", "--step"] {
+    for flag in [
+        "--frames",
+        "--preset",
+        "--seed",
+        "--out",
+        "--method",
+        "--threshold",
+        "--step",
+    ] {
         assert!(help.contains(flag), "--help lacks {flag}: {help}");
     }
 }

@@ -77,15 +77,21 @@ pub fn run(mut args: TareArgs) -> anyhow::Result<()> {
             eprintln!("flowtwin tare: warning: {w}");
         }
     }
-    outcome.belt.save(&args.out)?;
+    // The error names the file and the reason; its source would only repeat the reason.
+    outcome
+        .belt
+        .save(&args.out)
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
     let pts = outcome.belt.points();
     let (x0, x1) = (
         pts.first().map_or(f64::NAN, |p| p.x),
         pts.last().map_or(f64::NAN, |p| p.x),
     );
-    let (y0, y1) = pts.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
-        (a.min(p.y), b.max(p.y))
-    });
+    let (y0, y1) = pts
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+            (a.min(p.y), b.max(p.y))
+        });
     println!(
         "{}: {} of {} frames of `{}` averaged ({}); belt x {x0:.1} … {x1:.1} mm ({:.1} mm wide, {} points every {} mm), y {y0:.2} … {y1:.2} mm",
         args.out.display(),

@@ -513,7 +513,10 @@ pub fn evaluate(
             z_mismatch = z_mismatch.max((out.z_mm - sim.z_mm(k)).abs());
         }
         let truth = sim.profile_at(k, out.z_mm);
-        SquaredError::merge(&mut rows_err, row_error(&out.profile, &truth, options.loaded_mm));
+        SquaredError::merge(
+            &mut rows_err,
+            row_error(&out.profile, &truth, options.loaded_mm),
+        );
         SquaredError::merge(
             &mut whole,
             row_error(&out.profile, &truth, f64::NEG_INFINITY),
