@@ -80,6 +80,37 @@ pub struct SimFrame {
     pub roi_image: Frame,
 }
 
+/// An owning iterator over a simulator's frames (see [`Simulator::into_frames`]); the simulator
+/// stays reachable for ground truth through [`SimFrames::simulator`].
+#[derive(Debug, Clone)]
+pub struct SimFrames {
+    sim: std::sync::Arc<Simulator>,
+    next: usize,
+}
+
+impl SimFrames {
+    pub fn simulator(&self) -> &std::sync::Arc<Simulator> {
+        &self.sim
+    }
+}
+
+impl Iterator for SimFrames {
+    type Item = SimFrame;
+
+    fn next(&mut self) -> Option<SimFrame> {
+        let frame = self.sim.try_frame(self.next).ok()?;
+        self.next += 1;
+        Some(frame)
+    }
+
+    fn size_hint(&self) -> (usize, Option<usize>) {
+        let left = self.sim.frame_count().saturating_sub(self.next);
+        (left, Some(left))
+    }
+}
+
+impl ExactSizeIterator for SimFrames {}
+
 /// Spacing of the ground-truth profile samples, mm.
 pub const PROFILE_STEP_MM: f64 = 1.0;
 
@@ -170,9 +201,10 @@ impl Simulator {
             CameraSide::Upstream => (-16.0, z_last + margin),
         };
         let field = HeightField::build(&cfg, seed, z_lo, z_hi)?;
+        // The fields cover the ROI (plus the offset margin): only the ROI is ever rendered.
         let noise = NoiseFields::new(
-            cfg.camera.width,
-            cfg.camera.height,
+            cfg.camera.roi.width,
+            cfg.camera.roi.height,
             &cfg.image,
             &cfg.laser,
             seed,
@@ -306,6 +338,15 @@ impl Simulator {
         (0..self.frame_count()).map(|k| self.frame(k))
     }
 
+    /// An owning frame source (`Send`): the in-memory input of `flowtwin run`, e.g. moved into a
+    /// producer thread.
+    pub fn into_frames(self) -> SimFrames {
+        SimFrames {
+            sim: std::sync::Arc::new(self),
+            next: 0,
+        }
+    }
+
     fn check(&self, k: usize) -> Result<(), SimError> {
         if k < self.frame_count() {
             Ok(())
@@ -383,9 +424,9 @@ impl Simulator {
             CameraSide::Upstream => 1.0,
         };
         let reach = (cam.distance_mm * self.field.max_height / cam.height_mm).min(cam.distance_mm);
-        let ymax = self.field.max_between(z, z + dir * (reach + 1.0));
+        let thick = self.field.max_between(z, z + dir * (reach + 1.0));
         let seen: Vec<bool> = (0..n)
-            .map(|i| self.camera_sees(x0 + i as f64 * PROFILE_STEP_MM, y[i], z, ymax))
+            .map(|i| self.camera_sees(x0 + i as f64 * PROFILE_STEP_MM, y[i], z, thick))
             .collect();
         let visible = lit.iter().zip(&seen).map(|(&l, &s)| l && s).collect();
         TrueProfile {
@@ -430,10 +471,13 @@ impl Simulator {
     }
 
     /// Whether the camera's ray to the plane point `(x, y)` at belt coordinate `z` is clear.
-    /// `ymax` bounds the surface between the plane and the camera.
-    fn camera_sees(&self, x: f64, y: f64, z: f64, ymax: f64) -> bool {
+    /// `thick` bounds the material thickness between the plane and the camera.
+    fn camera_sees(&self, x: f64, y: f64, z: f64, thick: f64) -> bool {
         let cam = &self.config.camera;
         let (hc, d) = (cam.height_mm, cam.distance_mm);
+        // The ray's x runs from 0 (camera) to x: the belt under it is highest at x (the trough
+        // rises outwards), so nothing along it is higher than this.
+        let ymax = thick + self.field.belt.y(x);
         if ymax <= y || hc <= y {
             return true;
         }
@@ -465,8 +509,10 @@ impl Simulator {
             .map(|m| m.unwrap_or(0.0))
             .fold(0.0f64, f64::max);
             let belt_max = self.field.belt.y(xa).max(self.field.belt.y(xb));
-            if bmax.max(belt_max) > yb {
-                let mut s = w;
+            if bmax + belt_max > yb {
+                // Above `bmax + belt_max` nothing can block: start where the ray sinks below it.
+                let w_enter = d * (bmax + belt_max - y) / (hc - y);
+                let mut s = w.min(w_enter);
                 while s >= w_lo {
                     let (xr, yr) = ray(s);
                     if self.field.height_at(xr, z + dir * s) > yr + 0.02 {
@@ -483,7 +529,7 @@ impl Simulator {
         true
     }
 
-    /// Renders frame `k` into the window `(x0, y0, w, h)` of the full frame.
+    /// Renders frame `k` into the window `(x0, y0, w, h)` of the full frame (inside the ROI).
     fn render_into(&self, k: usize, x0: u32, y0: u32, w: u32, h: u32, buf: &mut Vec<u8>) {
         let mut rng = Rng::stream(self.seed, STREAM_FRAME, k as u64);
         let field = rng.below(self.noise.fields.len() as u64) as usize;
@@ -496,12 +542,14 @@ impl Simulator {
             rng.below(noise::SPECKLE_H as u64) as usize,
         );
         let rshift = rng.below(self.reflectance.len() as u64) as usize;
+        // Field coordinates are relative to the ROI's corner.
+        let roi = self.calibration.roi;
         self.noise.copy_window(
             field,
             ox,
             oy,
-            x0 as usize,
-            y0 as usize,
+            (x0 - roi.x) as usize,
+            (y0 - roi.y) as usize,
             w as usize,
             h as usize,
             buf,
