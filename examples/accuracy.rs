@@ -40,6 +40,7 @@ fn main() {
                 };
                 if let Some(eps) = std::env::var("EPSILON").ok().and_then(|e| e.parse().ok()) {
                     image.simplify.epsilon = eps;
+                    image.subpixel.epsilon = eps;
                 }
                 let t = std::time::Instant::now();
                 match evaluate_preset(
