@@ -66,7 +66,10 @@ impl<'a> RoiView<'a> {
             return Err(PreprocessError::RoiOutside { roi, width, height });
         }
         if roi.height > MAX_ROI_HEIGHT {
-            return Err(PreprocessError::TooTall { roi, max: MAX_ROI_HEIGHT });
+            return Err(PreprocessError::TooTall {
+                roi,
+                max: MAX_ROI_HEIGHT,
+            });
         }
         let channels = frame.channels();
         let stride = width as usize * channels;
