@@ -7,10 +7,12 @@
 //! - [`geometry`]: calibration, point cloud, interpolation, meshing, measurements (§IV),
 //! - [`sim`]: a laser-line camera simulator with ground truth (the default input and the test bench),
 //! - [`io`]: frame sequences on disk,
-//! - [`pipeline`]: threads and channels from the frame source to the outputs.
+//! - [`pipeline`]: threads and channels from the frame source to the outputs,
+//! - [`viz`]: the Rerun recording (file and live viewers) and its default blueprint.
 
 pub mod geometry;
 pub mod image;
 pub mod io;
 pub mod pipeline;
 pub mod sim;
+pub mod viz;
