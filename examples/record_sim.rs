@@ -51,10 +51,6 @@ fn shifted(base: &FrameOutput, k: u64, cycle: u64, dz: f64, dt: f64) -> FrameOut
             p[2] += off as f32;
         }
     }
-    if cycle > 0 {
-        f.roi_gray = None;
-        f.binary = None;
-    }
     f
 }
 
@@ -75,6 +71,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "--no-save" => opts.save = None,
             "--layers" => opts.layers = val()?.parse::<Layers>()?,
             "--image-every" => opts.image_every = val()?.parse()?,
+            "--image-floor" => opts.image_floor = val()?.parse()?,
             "--conveyor-mm" => opts.conveyor_length_mm = val()?.parse()?,
             "--spawn" => opts.spawn = true,
             "--serve" => opts.serve = true,

@@ -115,7 +115,7 @@ fn synthetic(k: u64) -> FrameOutput {
         capture_time_s: k as f64 / 60.0,
         belt_speed_m_s: 1.2,
         z_mm: z,
-        roi_gray: (k % 2 == 0).then(|| ::image::GrayImage::new(20, 16)),
+        roi_gray: k.is_multiple_of(2).then(|| ::image::GrayImage::new(20, 16)),
         skeleton: Some(Skeleton::from_rows(16, &rows)),
         features_px: vec![
             PixelPoint::new(0.0, 10.0),

@@ -130,6 +130,7 @@ pub fn default_blueprint(layers: Layers) -> Blueprint {
         .with_time_panel(
             TimePanel::new()
                 .with_timeline(paths::TIMELINE_FRAME)
+                .with_play_state(rerun::blueprint::components::PlayState::Following)
                 .with_state(rerun::blueprint::components::PanelState::Collapsed),
         )
 }

@@ -4,7 +4,8 @@
 //! # Layout
 //! Application id `flowtwin`; timelines `frame` (sequence) and `capture_time` (a duration: seconds since
 //! the first frame). Entities (all but the static ones on both timelines):
-//! - `camera/roi` (Image, L8, every `image_every`-th frame), `camera/binary` (Image, L8 0/255, same frames),
+//! - `camera/roi` (Image, L8, every `image_every`-th frame; pixels below `image_floor` logged as 0 so
+//!   that the file compresses), `camera/binary` (Image, L8 0/255, same frames),
 //!   `camera/skeleton`, `camera/features` (Points2D), `camera/polyline` (LineStrips2D): ROI pixels, so they
 //!   overlay the ROI image. Rerun puts a pixel's centre at +0.5, the contract at 0: points are logged at
 //!   `(u + 0.5, v + 0.5)` so that they sit on their pixels.
@@ -129,6 +130,10 @@ pub struct RecorderOptions {
     pub layers: Layers,
     /// Log the ROI (and binary) image on every `image_every`-th frame (≥ 1).
     pub image_every: usize,
+    /// ROI pixels darker than this are logged as 0 (0: the exact image). The dark background is sensor
+    /// noise below the binarisation threshold; flattening it lets the recording's LZ4 compression shrink
+    /// an image several-fold at the cost of one pass over it.
+    pub image_floor: u8,
     /// Scanner to discharge (mm): mesh chunks further than this past the scanner are cleared.
     pub conveyor_length_mm: f64,
     /// Per-frame mesh strips merged into one chunk entity (≥ 1).
@@ -151,6 +156,7 @@ impl RecorderOptions {
             serve_port: rerun::DEFAULT_SERVER_PORT,
             layers: Layers::default(),
             image_every: 10,
+            image_floor: 40,
             conveyor_length_mm: 10_000.0,
             mesh_chunk_frames: 6,
             live_queue_frames: 64,
@@ -597,7 +603,7 @@ impl Recorder {
         };
         self.last_frame = items.frame;
         self.last_time_s = f.capture_time_s;
-        let image_frame = f.index % self.opts.image_every as u64 == 0;
+        let image_frame = f.index.is_multiple_of(self.opts.image_every as u64);
 
         // The 2-D camera layers.
         if layers.contains(Layer::Roi)
@@ -605,10 +611,18 @@ impl Recorder {
             && let Some(img) = &f.roi_gray
         {
             let (w, h) = img.dimensions();
+            let floor = self.opts.image_floor;
+            let bytes: Vec<u8> = if floor == 0 {
+                img.as_raw().clone()
+            } else {
+                img.as_raw()
+                    .iter()
+                    .map(|&v| if v < floor { 0 } else { v })
+                    .collect()
+            };
             items.push(
                 &p.roi,
-                &Image::from_l8(img.as_raw().clone(), [w, h])
-                    .with_draw_order(DrawOrder(0.0.into())),
+                &Image::from_l8(bytes, [w, h]).with_draw_order(DrawOrder(0.0.into())),
                 true,
             );
             self.summary.images += 1;
@@ -798,7 +812,7 @@ impl Recorder {
 
     /// Sends a frame's items to the file (all) and the live queue (decimated when it is behind).
     fn dispatch(&mut self, items: FrameItems) -> Result<(), VizError> {
-        let live_result = self.live.is_some().then(|| self.to_live(&items));
+        let live_result = self.live.is_some().then(|| self.queue_live(&items));
         if let Some(f) = &self.file {
             sink::log_items(f, &items)?;
         }
@@ -809,7 +823,7 @@ impl Recorder {
     }
 
     /// Queues `items` for the live view. Err: a notice for the operator (the view fell behind).
-    fn to_live(&mut self, items: &FrameItems) -> Result<(), String> {
+    fn queue_live(&mut self, items: &FrameItems) -> Result<(), String> {
         let Some(live) = &self.live else {
             return Ok(());
         };
@@ -819,7 +833,7 @@ impl Recorder {
         let keep_debug = if backlog < cap / 4 {
             true
         } else if backlog < cap / 2 {
-            items.frame % 4 == 0
+            items.frame.rem_euclid(4) == 0
         } else {
             false
         };

@@ -136,7 +136,10 @@ pub fn normalize_url(url: &str) -> String {
     }
 }
 
-fn live_sinks(t: &LiveTargets) -> Result<(Vec<Box<dyn LogSink>>, Vec<String>), VizError> {
+/// The live sinks and their URLs.
+type Sinks = (Vec<Box<dyn LogSink>>, Vec<String>);
+
+fn live_sinks(t: &LiveTargets) -> Result<Sinks, VizError> {
     let mut sinks: Vec<Box<dyn LogSink>> = Vec::new();
     let mut urls = Vec::new();
     if t.serve {

@@ -62,7 +62,9 @@ impl SimDriver {
         };
         let ff = detect(&view, &params);
         let image_us = t0.elapsed().as_secs_f64() * 1e6;
-        let roi_gray = (k as u64 % self.image_every == 0).then(|| grayscale(&view));
+        let roi_gray = (k as u64)
+            .is_multiple_of(self.image_every)
+            .then(|| grayscale(&view));
         let pixels: Vec<(f64, f64)> = ff
             .features
             .iter()
