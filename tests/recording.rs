@@ -219,6 +219,13 @@ fn simulated_run_matches_the_reconstruction() {
     for k in 0..n {
         let f = drv.frame(k);
         triangles += f.mesh.as_ref().map_or(0, |m| m.indices.len() as u64);
+        // Heights are heights: the strips' shared boundary rows once came out with y = z.
+        if let Some(m) = &f.mesh {
+            assert!(
+                m.positions.iter().all(|p| p[1] > -200.0 && p[1] < 1000.0),
+                "frame {k}: a mesh vertex far off the belt"
+            );
+        }
         rec.log_frame(&f).unwrap();
     }
     let summary = rec.finish().unwrap();

@@ -340,7 +340,7 @@ impl Surface {
                 b.points.extend(
                     self.positions
                         .range(start..start + len)
-                        .map(|p| crate::geometry::cloud::PlanePoint::new(p[0], p[2])),
+                        .map(|p| crate::geometry::cloud::PlanePoint::new(p[0], p[1])),
                 );
                 (Some(b), first, &rows[..])
             }
