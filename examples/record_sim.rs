@@ -10,6 +10,7 @@
 //! ```
 //! Prints frames, the wall time of `log_frame` per frame, the process CPU time per frame while logging
 //! (all threads: the batcher and the file writer included), the file size and MB per minute at 60 fps.
+//! `FLOWTWIN_BBOX=1` also prints the bounds of the mesh chunks.
 
 #[path = "../tests/support/sim_frames.rs"]
 mod sim_frames;
@@ -91,6 +92,22 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "{n_sim} {preset} frames through the stages in {:.1} s",
         t.elapsed().as_secs_f64()
     );
+    if std::env::var_os("FLOWTWIN_BBOX").is_some() {
+        let mut lo = [f32::MAX; 3];
+        let mut hi = [f32::MIN; 3];
+        for m in base.iter().filter_map(|f| f.mesh.as_ref()) {
+            for p in &m.positions {
+                for i in 0..3 {
+                    lo[i] = lo[i].min(p[i]);
+                    hi[i] = hi[i].max(p[i]);
+                }
+            }
+        }
+        eprintln!(
+            "mesh bounds {lo:?} .. {hi:?}; scene {:?}",
+            SceneInfo::from_calibration(drv.sim.calibration())
+        );
+    }
     let n = frames.unwrap_or(n_sim as u64);
     let last = base.last().ok_or("the preset has no frames")?;
     let fps = if last.capture_time_s > 0.0 {
