@@ -10,6 +10,7 @@
 //! - [`pipeline`]: threads and channels from the frame source to the outputs,
 //! - [`tare`]: the empty belt's profile from a recording of it (`flowtwin tare`),
 //! - [`eval`]: the reconstruction against the simulator's ground truth.
+//! - [`viz`]: the Rerun recording (file and live viewers) and its default blueprint.
 
 pub mod eval;
 pub mod geometry;
@@ -18,3 +19,4 @@ pub mod io;
 pub mod pipeline;
 pub mod sim;
 pub mod tare;
+pub mod viz;

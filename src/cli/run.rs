@@ -4,15 +4,18 @@
 use std::io::Write;
 use std::path::PathBuf;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use anyhow::Context;
 
+use flowtwin::eval::accuracy::TARE_SEED_OFFSET;
 use flowtwin::geometry::export::{self, MetricsWriter};
 use flowtwin::geometry::measure::BeltProfile;
 use flowtwin::image::stage::Method;
-use flowtwin::pipeline::{self, Flow, PipelineConfig};
+use flowtwin::pipeline::{self, Flow, PipelineConfig, Source};
+use flowtwin::sim::Simulator;
+use flowtwin::tare;
+use flowtwin::viz::{Interrupt, Layer, Layers, Recorder, RecorderOptions, SceneInfo};
 
 use super::common::{GeometryArgs, ImageArgs, InputArgs};
 
@@ -46,12 +49,73 @@ pub struct RunArgs {
     /// Image-stage worker threads (default: the number of cores).
     #[arg(long)]
     pub workers: Option<usize>,
+    /// Save the Rerun recording here (default: recordings/<name>.rrd).
+    #[arg(long)]
+    pub save: Option<PathBuf>,
+    /// Do not save a recording (live viewing only, or no Rerun output at all).
+    #[arg(long, conflicts_with = "save")]
+    pub no_save: bool,
+    /// Spawn a Rerun viewer (the `rerun` program on PATH) and stream to it live.
+    #[arg(long)]
+    pub spawn: bool,
+    /// Stream live to a Rerun viewer at this URL (e.g. rerun+http://127.0.0.1:9876/proxy).
+    #[arg(long)]
+    pub connect: Option<String>,
+    /// Serve the recording over gRPC; viewers connect with `rerun --connect`.
+    #[arg(long)]
+    pub serve: bool,
+    /// Debug layers to record: roi, binary, skeleton, features, polyline, profiles, interpolated, mesh,
+    /// metrics, log, or all / default / none; `-name` removes one (default: all but binary).
+    #[arg(long, default_value = "default")]
+    pub layers: Layers,
+    /// Log the ROI image (and the binary one) on every N-th frame.
+    #[arg(long, default_value_t = 10)]
+    pub image_every: usize,
+    /// Length of the conveyor from the scanner to the discharge (m): mesh chunks past it are cleared.
+    #[arg(long, default_value_t = 10.0)]
+    pub conveyor_m: f64,
     /// Print the summary as JSON on stdout.
     #[arg(long)]
     pub json: bool,
     /// No progress line.
     #[arg(long, short)]
     pub quiet: bool,
+}
+
+/// The belt of a simulated scene, tared from the `empty-belt` preset when it has the same camera.
+fn tare_simulated_belt(
+    sim: &Simulator,
+    config: &PipelineConfig,
+    quiet: bool,
+) -> Option<BeltProfile> {
+    let seed = sim.seed().wrapping_add(TARE_SEED_OFFSET);
+    let empty = Simulator::from_preset("empty-belt", seed).ok()?;
+    if empty.calibration() != sim.calibration() {
+        return None;
+    }
+    let never = std::sync::atomic::AtomicBool::new(false);
+    match tare::tare_source(
+        &Source::Simulator(Arc::new(empty)),
+        config,
+        tare::DEFAULT_STEP_MM,
+        &never,
+    ) {
+        Ok(t) => {
+            if !quiet {
+                eprintln!(
+                    "flowtwin run: belt tared on the simulated empty belt ({} frames)",
+                    t.frames_used
+                );
+            }
+            Some(t.belt)
+        }
+        Err(e) => {
+            eprintln!(
+                "flowtwin run: warning: cannot tare the simulated empty belt: {e}; no cross-sections"
+            );
+            None
+        }
+    }
 }
 
 pub fn run(args: RunArgs) -> anyhow::Result<()> {
@@ -67,24 +131,64 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
             "--density {d}: must be a positive number of kg/m³"
         );
     }
-    let belt = match &args.belt {
-        Some(p) => Some(BeltProfile::load(p)?),
-        None => input.simulated_belt(),
-    };
+    let belt = args.belt.as_deref().map(BeltProfile::load).transpose()?;
     let workers = args
         .workers
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()))
         .max(1);
+    anyhow::ensure!(args.image_every >= 1, "--image-every 0: must be at least 1");
+    anyhow::ensure!(
+        args.conveyor_m.is_finite() && args.conveyor_m > 0.0,
+        "--conveyor-m {}: must be a positive number of metres",
+        args.conveyor_m
+    );
+    let mut rec_opts = RecorderOptions::new(input.name.clone());
+    rec_opts.save = match (&args.save, args.no_save) {
+        (Some(p), _) => Some(p.clone()),
+        (None, false) => Some(RecorderOptions::default_save_path(&input.name)),
+        (None, true) => None,
+    };
+    rec_opts.spawn = args.spawn;
+    rec_opts.connect = args.connect.clone();
+    rec_opts.serve = args.serve;
+    rec_opts.layers = args.layers;
+    rec_opts.image_every = args.image_every;
+    rec_opts.conveyor_length_mm = args.conveyor_m * 1000.0;
+    let recording =
+        rec_opts.save.is_some() || rec_opts.spawn || rec_opts.connect.is_some() || rec_opts.serve;
+    let mut image = image;
+    image.keep_binary = recording && args.layers.contains(Layer::Binary);
     let config = PipelineConfig {
         image,
         geometry,
         calibration: input.calibration.clone(),
         belt,
         bulk_density_kg_m3: args.density,
-        image_every: 0,
-        keep_skeleton: false,
+        image_every: if recording && args.layers.contains(Layer::Roi) {
+            args.image_every
+        } else {
+            0
+        },
+        keep_skeleton: recording && args.layers.contains(Layer::Skeleton),
         workers,
         limit: None,
+    };
+    let mut config = config;
+    if config.belt.is_none()
+        && let Some(sim) = &input.simulator
+    {
+        // A simulated scene is measured as a user would: above a tare of the simulated empty belt,
+        // same camera and method (the image stage's bias cancels as it does on a real belt).
+        config.belt = tare_simulated_belt(sim, &config, args.quiet);
+    }
+    let mut recorder = if recording {
+        let rec = Recorder::new(&rec_opts, &SceneInfo::from_calibration(&config.calibration))?;
+        for url in rec.live_urls() {
+            eprintln!("flowtwin run: live at {url}");
+        }
+        Some(rec)
+    } else {
+        None
     };
 
     let mut metrics = args
@@ -104,25 +208,26 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         None => None,
     };
 
-    let stop = Arc::new(AtomicBool::new(false));
-    {
-        let stop = stop.clone();
-        // A second Ctrl-C while finishing kills the process the usual way.
-        let _ = ctrlc::set_handler(move || {
-            if stop.swap(true, Ordering::SeqCst) {
-                std::process::exit(130);
-            }
-            eprintln!("\nflowtwin run: stopping: finishing the frames already read…");
-        });
-    }
+    // Ctrl-C (or SIGTERM) stops the input; the frames already read are still written and the
+    // recording is finished. A second one exits at once.
+    let interrupt = Interrupt::install().unwrap_or_else(|e| {
+        eprintln!("flowtwin run: warning: Ctrl-C will not finish the recording cleanly: {e}");
+        Interrupt::never()
+    });
 
     let total = input.source.len();
     let started = Instant::now();
     let mut last_progress = Instant::now();
     let mut io_error: Option<anyhow::Error> = None;
-    let (summary, recon) = pipeline::run(&input.source, &config, &stop, |out| {
+    let (summary, recon) = pipeline::run(&input.source, &config, interrupt.flag(), |out| {
         for w in &out.warnings {
             eprintln!("flowtwin run: warning: {w}");
+        }
+        if let Some(rec) = recorder.as_mut()
+            && let Err(e) = rec.log_frame(&out)
+        {
+            io_error = Some(anyhow::anyhow!("recording: {e}"));
+            return Flow::Stop;
         }
         if let Some(m) = metrics.as_mut()
             && let Err(e) = m.write(&out.metrics)
@@ -167,6 +272,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
     if let Some(path) = &args.export_mesh {
         export::export_mesh(path, &recon.surface().to_mesh())?;
     }
+    let recorded = recorder.map(|r| r.finish()).transpose()?;
     if let Some(e) = io_error {
         return Err(e);
     }
@@ -204,6 +310,17 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
             println!(
                 "  simulator truth: volume {:.4} m³ over the whole scene",
                 sim.total_volume_mm3() * 1e-9
+            );
+        }
+        if let Some(r) = &recorded
+            && let Some(path) = &r.save
+        {
+            println!(
+                "  recording: {} ({:.1} MB, {} mesh chunks); open it with `rerun {}`",
+                path.display(),
+                r.file_bytes.unwrap_or(0) as f64 / 1e6,
+                r.mesh_chunks,
+                path.display()
             );
         }
     }
