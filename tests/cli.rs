@@ -80,6 +80,7 @@ fn run_writes_the_contract_outputs() {
         dir.path().join("f.csv"),
         dir.path().join("s.ply"),
     );
+    let rrd = dir.path().join("r.rrd");
     let out = flowtwin(&[
         "run",
         "--frames",
@@ -90,6 +91,8 @@ fn run_writes_the_contract_outputs() {
         features.to_str().unwrap(),
         "--export-mesh",
         mesh.to_str().unwrap(),
+        "--save",
+        rrd.to_str().unwrap(),
         "-q",
     ]);
     assert!(
@@ -115,6 +118,8 @@ fn run_writes_the_contract_outputs() {
     assert!(f.lines().count() > 10 * 5);
     let ply = std::fs::read(&mesh).expect("mesh");
     assert!(ply.starts_with(b"ply\nformat binary_little_endian 1.0"));
+    // The Rerun recording is written and finished (the recording tests decode its contents).
+    assert!(std::fs::metadata(&rrd).expect("recording").len() > 10_000);
 }
 
 #[test]

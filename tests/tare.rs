@@ -118,6 +118,7 @@ fn tare_from_an_empty_belt_recording_then_run_measures_above_it() {
         "--metrics",
         with.to_str().expect("utf-8"),
         "--quiet",
+        "--no-save",
     ]);
     ok(&[
         "run",
@@ -128,6 +129,7 @@ fn tare_from_an_empty_belt_recording_then_run_measures_above_it() {
         "--metrics",
         without.to_str().expect("utf-8"),
         "--quiet",
+        "--no-save",
     ]);
     assert!(
         metric_column(&without, "area_mm2")

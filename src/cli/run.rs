@@ -308,8 +308,8 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         );
         if let Some(sim) = &input.simulator {
             println!(
-                "  simulator truth: volume {:.4} m³ over the whole scene",
-                sim.total_volume_mm3() * 1e-9
+                "  simulator truth: volume {:.4} m³ over the same belt travel",
+                sim.true_volume_between(0.0, summary.belt_travel_mm) * 1e-9
             );
         }
         if let Some(r) = &recorded
