@@ -207,7 +207,8 @@ pub fn tare<'a>(
 /// The load in one cross-section, above the empty belt.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct CrossSection {
-    /// Area (mm²) between the profile and the belt where the profile is above it.
+    /// Area (mm²) between the profile and the belt: the signed integral of the height above the belt,
+    /// clamped at 0 (noise below the belt cancels noise above it).
     pub area_mm2: f64,
     /// The area-weighted centroid x (mm): the load's offset from the belt centre line (x = 0); 0 if no load.
     pub centre_offset_mm: f64,
@@ -257,13 +258,14 @@ pub fn cross_section(profile: &[PlanePoint], belt: &BeltProfile) -> CrossSection
     let (mut i, mut j) = (0, belt_pts.partition_point(|p| p.x <= first.x));
     let mut prev: Option<(f64, f64)> = None;
     let mut out = CrossSection::default();
-    let mut moment = 0.0;
+    let (mut moment, mut positive, mut signed) = (0.0, 0.0, 0.0);
     let mut push = |x: f64, h: f64, out: &mut CrossSection| {
         if let Some((xa, ha)) = prev {
             let (a, m, w) = positive_part(xa, ha, x, h);
-            out.area_mm2 += a;
+            positive += a;
             moment += m;
             out.loaded_width_mm += w;
+            signed += 0.5 * (ha + h) * (x - xa);
         }
         out.peak_height_mm = out.peak_height_mm.max(h);
         prev = Some((x, h));
@@ -280,8 +282,13 @@ pub fn cross_section(profile: &[PlanePoint], belt: &BeltProfile) -> CrossSection
             i += 1;
         }
     }
-    if out.area_mm2 > 0.0 {
-        out.centre_offset_mm = moment / out.area_mm2;
+    // The area is the signed integral, clamped at 0: measurement noise around an empty belt then
+    // cancels instead of adding its positive half frame after frame (over a long empty stretch the
+    // clipped integral reads several percent of a pass's volume). Centroid and width are of the part
+    // above the belt.
+    out.area_mm2 = signed.max(0.0);
+    if positive > 0.0 {
+        out.centre_offset_mm = moment / positive;
     }
     out
 }
@@ -450,9 +457,19 @@ mod tests {
         // ∫(15 − |x|/10) over [−50, 50] = 1500 − 250 = 1250; outside, 10 × 300 = 3000.
         assert!((s.area_mm2 - 4250.0).abs() < 1e-9, "{s:?}");
         assert!((s.peak_height_mm - 15.0).abs() < 1e-12);
-        // A profile dipping below the belt counts only where it is above: (−10,−10)→(10,10): 50.
+        // A profile dipping below the belt: what is below cancels what is above ((−10,−10)→(10,10):
+        // +50 − 50 = 0) and the loaded width is the part above (10); (−10,−5)→(10,15): the signed
+        // integral 0.5 · (−5 + 15) · 20 = 100.
         let s = cross_section(&pts(&[(-10.0, -10.0), (10.0, 10.0)]), &flat());
-        assert!((s.area_mm2 - 50.0).abs() < 1e-12 && (s.loaded_width_mm - 10.0).abs() < 1e-12);
+        assert!(
+            s.area_mm2.abs() < 1e-12 && (s.loaded_width_mm - 10.0).abs() < 1e-12,
+            "{s:?}"
+        );
+        let s = cross_section(&pts(&[(-10.0, -5.0), (10.0, 15.0)]), &flat());
+        assert!((s.area_mm2 - 100.0).abs() < 1e-12, "{s:?}");
+        // Entirely below: 0, not negative.
+        let s = cross_section(&pts(&[(-10.0, -3.0), (10.0, -1.0)]), &flat());
+        assert_eq!(s.area_mm2, 0.0);
     }
 
     #[test]
