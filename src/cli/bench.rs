@@ -10,17 +10,14 @@ use flowtwin::image::stage::{self, Method};
 use flowtwin::io::frames;
 use flowtwin::pipeline::{GeometryStage, PipelineConfig, Source};
 
-use super::common::{GeometryArgs, ImageArgs, InputArgs};
+use super::common::{DetectorArgs, GeometryArgs, InputArgs};
 
 #[derive(Debug, clap::Args)]
 pub struct BenchArgs {
     #[command(flatten)]
     pub input: InputArgs,
-    /// Feature detector: paper (Algorithm 1), harris, fast, simplify or subpixel.
-    #[arg(long, value_enum, default_value_t = Method::Paper)]
-    pub method: Method,
     #[command(flatten)]
-    pub image: ImageArgs,
+    pub detector: DetectorArgs,
     #[command(flatten)]
     pub geometry: GeometryArgs,
     /// Run the whole sequence this many times (medians over all runs).
@@ -65,7 +62,7 @@ fn percentile(v: &mut [f64], q: f64) -> f64 {
 pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     let input = args.input.resolve()?;
     let config = PipelineConfig {
-        image: args.image.params(args.method)?,
+        image: args.detector.params()?,
         geometry: args.geometry.params()?,
         calibration: input.calibration.clone(),
         belt: input.simulated_belt(),
@@ -141,7 +138,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     let quality = quality.unwrap_or_default();
     let report = BenchReport {
         frames: loaded.len(),
-        method: args.method,
+        method: args.detector.method,
         image_stage_ms: median(&mut image_ms),
         geometry_stage_ms: median(&mut geometry_ms),
         frame_ms: frame_median,

@@ -25,6 +25,22 @@ pub struct ImageArgs {
     pub subpixel_epsilon: f64,
 }
 
+/// The feature detector and its options, shared by `run`, `bench` and `tare`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct DetectorArgs {
+    /// Feature detector: paper (Algorithm 1), harris, fast, simplify or subpixel (tare with the one `run` uses).
+    #[arg(long, value_enum, default_value_t = Method::Paper)]
+    pub method: Method,
+    #[command(flatten)]
+    pub image: ImageArgs,
+}
+
+impl DetectorArgs {
+    pub fn params(&self) -> anyhow::Result<ImageParams> {
+        self.image.params(self.method)
+    }
+}
+
 impl ImageArgs {
     /// The image-stage parameters for one detector.
     pub fn params(&self, method: Method) -> anyhow::Result<ImageParams> {

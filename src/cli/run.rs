@@ -11,23 +11,19 @@ use anyhow::Context;
 use flowtwin::eval::accuracy::TARE_SEED_OFFSET;
 use flowtwin::geometry::export::{self, MetricsWriter};
 use flowtwin::geometry::measure::BeltProfile;
-use flowtwin::image::stage::Method;
 use flowtwin::pipeline::{self, Flow, PipelineConfig, Source};
 use flowtwin::sim::Simulator;
 use flowtwin::tare;
 use flowtwin::viz::{Interrupt, Layer, Layers, Recorder, RecorderOptions, SceneInfo};
 
-use super::common::{GeometryArgs, ImageArgs, InputArgs};
+use super::common::{DetectorArgs, GeometryArgs, InputArgs};
 
 #[derive(Debug, clap::Args)]
 pub struct RunArgs {
     #[command(flatten)]
     pub input: InputArgs,
-    /// Feature detector: paper (Algorithm 1), harris, fast, simplify or subpixel.
-    #[arg(long, value_enum, default_value_t = Method::Paper)]
-    pub method: Method,
     #[command(flatten)]
-    pub image: ImageArgs,
+    pub detector: DetectorArgs,
     #[command(flatten)]
     pub geometry: GeometryArgs,
     /// Empty-belt profile (belt.toml from `flowtwin tare`) for cross-sections and volume; simulated
@@ -123,7 +119,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
     for w in &input.warnings {
         eprintln!("flowtwin run: warning: {w}");
     }
-    let image = args.image.params(args.method)?;
+    let image = args.detector.params()?;
     let geometry = args.geometry.params()?;
     if let Some(d) = args.density {
         anyhow::ensure!(

@@ -7,21 +7,17 @@ use std::sync::atomic::AtomicBool;
 use anyhow::Context;
 
 use flowtwin::geometry::reconstruct::GeometryParams;
-use flowtwin::image::stage::Method;
 use flowtwin::pipeline::PipelineConfig;
 use flowtwin::tare::{self, tare_source};
 
-use super::common::{ImageArgs, InputArgs};
+use super::common::{DetectorArgs, InputArgs};
 
 #[derive(Debug, clap::Args)]
 pub struct TareArgs {
     #[command(flatten)]
     pub input: InputArgs,
-    /// Feature detector (use the one `run` will use): paper, harris, fast, simplify or subpixel.
-    #[arg(long, value_enum, default_value_t = Method::Paper)]
-    pub method: Method,
     #[command(flatten)]
-    pub image: ImageArgs,
+    pub detector: DetectorArgs,
     /// Where to write the empty-belt profile (belt.toml).
     #[arg(long)]
     pub out: PathBuf,
@@ -56,7 +52,7 @@ pub fn run(mut args: TareArgs) -> anyhow::Result<()> {
         eprintln!("flowtwin tare: warning: {w}");
     }
     let config = PipelineConfig {
-        image: args.image.params(args.method)?,
+        image: args.detector.params()?,
         geometry: GeometryParams::default(),
         calibration: input.calibration.clone(),
         belt: None,
@@ -98,7 +94,7 @@ pub fn run(mut args: TareArgs) -> anyhow::Result<()> {
         outcome.frames_used,
         outcome.frames,
         input.name,
-        args.method,
+        args.detector.method,
         x1 - x0,
         pts.len(),
         args.step,
