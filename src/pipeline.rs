@@ -349,8 +349,10 @@ fn frame_output(
         .iter()
         .map(|p| (p.u as f64, p.v as f64))
         .collect();
+    // Projected once: the row the reconstruction meshes and the profile the outputs show.
+    let profile = project_pixels(cal, &pixels, PixelOrigin::Roi);
     let mut warnings = Vec::new();
-    let geo = match recon.push_pixels(cal, &pixels, PixelOrigin::Roi, t, v) {
+    let geo = match recon.push(t, v, profile.clone()) {
         Ok(g) => Some(g),
         Err(e) => {
             warnings.push(format!("frame {k}: {e}; no rows added"));
@@ -358,7 +360,6 @@ fn frame_output(
         }
     };
     let z_mm = geo.as_ref().map_or(recon.travel().z_mm(), |g| g.z_mm);
-    let profile = project_pixels(cal, &pixels, PixelOrigin::Roi);
     let dense: Vec<(f64, f64)> = detected
         .dense
         .iter()

@@ -20,6 +20,9 @@ pub struct BenchArgs {
     pub detector: DetectorArgs,
     #[command(flatten)]
     pub geometry: GeometryArgs,
+    /// Empty-belt profile (belt.toml) for the cross-sections (simulated scenes: their own belt).
+    #[arg(long)]
+    pub belt: Option<std::path::PathBuf>,
     /// Run the whole sequence this many times (medians over all runs).
     #[arg(long, default_value_t = 1)]
     pub repeat: usize,
@@ -65,7 +68,10 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         image: args.detector.params()?,
         geometry: args.geometry.params()?,
         calibration: input.calibration.clone(),
-        belt: input.simulated_belt(),
+        belt: match &args.belt {
+            Some(p) => Some(flowtwin::geometry::measure::BeltProfile::load(p)?),
+            None => input.simulated_belt(),
+        },
         bulk_density_kg_m3: None,
         image_every: 0,
         keep_skeleton: false,
