@@ -32,7 +32,7 @@ pub struct FrameOutput {
     pub features_px: Vec<PixelPoint>,
     /// The same feature points on the laser plane (x, y mm), with the frame's z.
     pub profile: Vec<PlanePoint>,
-    /// The full-resolution line (`FrameFeatures::dense`) on the laser plane: what cross-sections, the
+    /// The full-resolution centre line (`FrameFeatures::centre_line`) on the laser plane: what cross-sections, the
     /// volume and `flowtwin tare` are computed from.
     pub dense_profile: Vec<PlanePoint>,
     /// The interpolated rows between the previous frame and this one: (z mm, points).
@@ -47,6 +47,9 @@ pub struct FrameOutput {
     pub metrics: FrameMetrics,
     /// Warnings about this frame (bad input, skipped stages), already phrased for a person.
     pub warnings: Vec<String>,
+    /// When the source delivered the frame (a live camera's capture; see [`PipelineConfig::realtime`]):
+    /// the origin of the capture-to-viewer latency.
+    pub captured: Option<Instant>,
 }
 
 use std::collections::BTreeMap;
@@ -138,6 +141,9 @@ pub struct PipelineConfig {
     pub workers: usize,
     /// Process at most this many frames.
     pub limit: Option<usize>,
+    /// Play the input at its capture rate, as a live camera delivers it: frame k is released no earlier
+    /// than `t_k − t_0` after the start (for live demos and latency measurements).
+    pub realtime: bool,
 }
 
 /// What a run did.
@@ -157,6 +163,7 @@ pub struct RunSummary {
 /// One frame out of an image-stage worker.
 struct Detected {
     index: usize,
+    captured: Instant,
     result: Result<(FrameFeatures, Option<::image::GrayImage>), String>,
 }
 
@@ -182,6 +189,7 @@ pub fn run(
         return Err(PipelineError::NoFrames);
     }
     let started = Instant::now();
+    let t_first = source.meta(0).0;
     let roi = config.calibration.roi;
     let workers = config.workers.max(1);
     let next = AtomicUsize::new(0);
@@ -202,6 +210,16 @@ pub fn run(
                     if k >= n {
                         break;
                     }
+                    if config.realtime {
+                        let due = (source.meta(k).0 - t_first).max(0.0);
+                        if let Some(wait) = std::time::Duration::try_from_secs_f64(due)
+                            .ok()
+                            .and_then(|d| (started + d).checked_duration_since(Instant::now()))
+                        {
+                            std::thread::sleep(wait);
+                        }
+                    }
+                    let captured = Instant::now();
                     let result = source.load(k, roi).and_then(|(frame, roi)| {
                         let view =
                             RoiView::new(&frame, roi).map_err(|e| format!("frame {k}: {e}"))?;
@@ -209,7 +227,12 @@ pub fn run(
                             .then(|| grayscale(&view));
                         Ok((stage::detect(&view, &config.image), gray))
                     });
-                    if det_tx.send(Detected { index: k, result }).is_err() {
+                    let det = Detected {
+                        index: k,
+                        captured,
+                        result,
+                    };
+                    if det_tx.send(det).is_err() {
                         break;
                     }
                 }
@@ -260,6 +283,7 @@ fn geometry_loop(
             expected += 1;
             let k = det.index;
             let (t, v) = source.meta(k);
+            let captured = det.captured;
             // A frame that could not be read still moves the belt: it is pushed without points.
             let (features, gray, warning) = match det.result {
                 Ok((f, g)) => (f, g, None),
@@ -271,6 +295,7 @@ fn geometry_loop(
             };
             let mut out = geometry.process(config, k, t, v, features, gray);
             out.warnings.splice(0..0, warning);
+            out.captured = Some(captured);
             if out_tx.send(out).is_err() {
                 break;
             }
@@ -361,7 +386,7 @@ fn frame_output(
     };
     let z_mm = geo.as_ref().map_or(recon.travel().z_mm(), |g| g.z_mm);
     let dense: Vec<(f64, f64)> = detected
-        .dense
+        .centre_line
         .iter()
         .map(|p| (p.u as f64, p.v as f64))
         .collect();
@@ -424,5 +449,6 @@ fn frame_output(
             geometry_stage_us: geometry_us,
         },
         warnings,
+        captured: None,
     }
 }

@@ -109,7 +109,7 @@ fn quality(preset: &str, method: Method, min_below_2: f64, max_above_5: f64) {
 // 1.2 m/s, 20 mm between frames.
 
 #[test]
-#[ignore = "issue 4 target not met: row RMSE 5.05 mm > 1.0 (seed 2026; 25 features/frame, their dense line 0.63 mm): Algorithm 1 step 2 drops every S1 point of the same eq.-2 class as the previous one, so on the one-pixel-per-column skeleton monotone stretches become 100+ mm segments that cut the bends"]
+#[ignore = "issue 4 target not met: row RMSE 5.05 mm > 1.0 (seed 2026; 25 features/frame; the points themselves are 0.71 mm off, the centre line 0.19 mm): Algorithm 1 step 2 drops every S1 point of the same eq.-2 class as the previous one, so on the one-pixel-per-column skeleton monotone stretches become 100+ mm segments that cut the bends"]
 fn low_speed_paper_rows() {
     rows("low-speed", Method::Paper, 1.0);
 }
@@ -131,7 +131,6 @@ fn low_speed_subpixel_between_rows() {
 }
 
 #[test]
-#[ignore = "issue 4 target not met: volume -1.38% (seed 2026): the pixel skeleton reads +0.82 mm high on the flat belt but only +0.1 to +0.4 mm on the sloped load, so the tare removes too much"]
 fn low_speed_paper_volume() {
     volume("low-speed", Method::Paper);
 }
@@ -155,7 +154,7 @@ fn low_speed_subpixel_mesh_quality() {
 // 6 m/s, 100 mm between frames.
 
 #[test]
-#[ignore = "issue 4 target not met: row RMSE 4.71 mm > 1.0 (seed 3031; 27 features/frame, their dense line 0.62 mm): Algorithm 1 step 2 leaves 100+ mm segments on the pruned skeleton"]
+#[ignore = "issue 4 target not met: row RMSE 4.71 mm > 1.0 (seed 3031; 27 features/frame; the points themselves 0.72 mm off): Algorithm 1 step 2 leaves 100+ mm segments on the pruned skeleton"]
 fn high_speed_paper_rows() {
     rows("high-speed", Method::Paper, 1.0);
 }
@@ -177,7 +176,6 @@ fn high_speed_subpixel_between_rows() {
 }
 
 #[test]
-#[ignore = "issue 4 target not met: volume -1.29% (seed 3031): as on low-speed, the tare of the pixel skeleton removes too much; it was -0.99% while areas clipped noise below the belt at 0, a positive bias that grows over every empty metre (+5.6% over a 60 m pass) and is now gone"]
 fn high_speed_paper_volume() {
     volume("high-speed", Method::Paper);
 }

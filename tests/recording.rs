@@ -135,6 +135,8 @@ fn synthetic(k: u64) -> FrameOutput {
             colors: vec![[10, 20, 30]; 4],
         }),
         mass_flow_t_h: Some(12.0),
+        // Frames from a source carry their capture instant; these synthetic ones on even frames only.
+        captured: k.is_multiple_of(2).then(std::time::Instant::now),
         warnings: if k == 3 {
             vec!["frame 3: something odd".into()]
         } else {
@@ -197,6 +199,7 @@ fn synthetic_frames_decode_with_every_layer() {
     assert!(d.static_entities.contains("world/conveyor/scanner"));
     assert_eq!(d.rows["camera/roi"], 5);
     assert_eq!(d.rows["log"], 2);
+    assert_eq!(d.rows["metrics/pipeline_latency_ms"], 5);
     assert_eq!(d.frames, (0..n as i64).collect::<BTreeSet<_>>());
     assert_eq!(d.capture_times_ns.len(), n as usize);
     assert!(d.timelines.contains("capture_time"));

@@ -77,6 +77,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         keep_skeleton: false,
         workers: 1,
         limit: None,
+        realtime: false,
     };
     anyhow::ensure!(args.repeat >= 1, "--repeat 0: at least one run is needed");
     // Everything into memory first: (frame, the ROI to read in it, timestamp, speed).

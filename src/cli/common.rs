@@ -1,6 +1,6 @@
 //! Options shared by the commands that run the image stage (`features`, later `run`, `bench`, `eval`).
 
-use flowtwin::image::stage::{ImageParams, Method};
+use flowtwin::image::stage::{CentreLine, ImageParams, Method};
 
 /// The image-stage options of `../shared/CONTRACT.md` (`--method`, `--threshold`, `--c2`, …).
 #[derive(Debug, Clone, clap::Args)]
@@ -23,6 +23,10 @@ pub struct ImageArgs {
     /// `subpixel` method: the largest vertical distance (px) of the polyline from the sub-pixel line.
     #[arg(long, default_value_t = 0.5, allow_negative_numbers = true)]
     pub subpixel_epsilon: f64,
+    /// The full-resolution line cross-sections and volume are measured on: skeleton (the paper's pixels),
+    /// run (binary stripe midpoints) or gray (stripe centroids, the default); `subpixel` uses its own.
+    #[arg(long, value_enum, default_value_t = CentreLine::Gray)]
+    pub centre_line: CentreLine,
 }
 
 /// The feature detector and its options, shared by `run`, `bench` and `tare`.
@@ -59,6 +63,7 @@ impl ImageArgs {
             ..Default::default()
         };
         p.preprocess.threshold = self.threshold;
+        p.centre_line = self.centre_line;
         p.paper.c2 = self.c2;
         p.paper.c31 = self.c31;
         p.paper.c32 = self.c32;

@@ -45,6 +45,9 @@ pub struct RunArgs {
     /// Image-stage worker threads (default: the number of cores).
     #[arg(long)]
     pub workers: Option<usize>,
+    /// Play the input at its capture rate (frame k after t_k − t_0 s), as a live camera delivers it.
+    #[arg(long)]
+    pub realtime: bool,
     /// Save the Rerun recording here (default: recordings/<name>.rrd).
     #[arg(long)]
     pub save: Option<PathBuf>,
@@ -168,6 +171,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         keep_skeleton: recording && args.layers.contains(Layer::Skeleton),
         workers,
         limit: None,
+        realtime: args.realtime,
     };
     let mut config = config;
     if config.belt.is_none()

@@ -64,6 +64,7 @@ pub fn run(mut args: TareArgs) -> anyhow::Result<()> {
             .unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()))
             .max(1),
         limit: None,
+        realtime: false,
     };
     let stop = AtomicBool::new(false);
     let outcome = tare_source(&input.source, &config, args.step, &stop)

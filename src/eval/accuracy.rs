@@ -125,6 +125,31 @@ pub fn row_error(profile: &[PlanePoint], truth: &TrueProfile, loaded_mm: f64) ->
     e
 }
 
+/// The squared error of the measured points themselves (not the polyline between them) against the true
+/// profile at their x (linear between the 1 mm samples), where both neighbouring samples are visible and
+/// loaded by more than `loaded_mm`.
+pub fn point_error(profile: &[PlanePoint], truth: &TrueProfile, loaded_mm: f64) -> SquaredError {
+    let mut e = SquaredError::default();
+    let n = truth.len();
+    for p in profile {
+        let f = (p.x - truth.x0_mm) / truth.dx_mm;
+        if !f.is_finite() || f < 0.0 || n < 2 {
+            continue;
+        }
+        let i = (f.floor() as usize).min(n - 2);
+        let ok = |j: usize| {
+            truth.visible.get(j).copied().unwrap_or(false)
+                && truth.y_mm[j] - truth.belt_y_mm.get(j).copied().unwrap_or(0.0) > loaded_mm
+        };
+        if f > (n - 1) as f64 || !ok(i) || !ok(i + 1) {
+            continue;
+        }
+        let t = f - i as f64;
+        e.add(p.y - ((1.0 - t) * truth.y_mm[i] + t * truth.y_mm[i + 1]));
+    }
+    e
+}
+
 /// Height queries on a triangulated height field `y(x, z)`: triangles binned on a plan-view grid.
 #[derive(Debug, Clone)]
 pub struct MeshHeight {
@@ -414,6 +439,8 @@ pub struct AccuracyReport {
     pub rows: SquaredError,
     /// The same over the whole belt width (the visible samples in the polyline's span).
     pub rows_whole_belt: SquaredError,
+    /// The feature points themselves (not the polyline between them), over the loaded belt.
+    pub at_points: SquaredError,
     /// The full-resolution lines, over the loaded belt.
     pub dense_rows: SquaredError,
     /// Each frame's measured cross-section (above the tared belt) against the true one (occluded parts
@@ -462,7 +489,7 @@ impl AccuracyReport {
             (v.error_pct(), v.mesh_error_pct())
         });
         format!(
-            "{} seed {} {}: {} frames, {:.1} features/frame | rows RMSE {:.3} mm (n {}; whole belt {:.3}; dense line {:.3}) \
+            "{} seed {} {}: {} frames, {:.1} features/frame | rows RMSE {:.3} mm (n {}; whole belt {:.3}; at the points {:.3}; dense line {:.3}) \
              | between rows {:.3} mm vs floor {:.3} mm = {:.3}x (n {}, missed {}) | volume {:+.3}% (mesh {:+.3}%) \
              | area RMSE {:.0} mm² | triangles {}: <2 {:.1}% >5 {:.1}% median {:.2} (plan <2 {:.1}% >5 {:.1}%)",
             self.scene,
@@ -473,6 +500,7 @@ impl AccuracyReport {
             self.row_rmse_mm(),
             self.rows.n,
             self.rows_whole_belt.rmse().unwrap_or(f64::NAN),
+            self.at_points.rmse().unwrap_or(f64::NAN),
             self.dense_row_rmse_mm(),
             self.between_rmse_mm(),
             self.floor_rmse_mm(),
@@ -501,7 +529,7 @@ pub fn evaluate(
 ) -> Result<AccuracyReport, EvalError> {
     let source = Source::Simulator(sim.clone());
     let stop = AtomicBool::new(false);
-    let (mut rows_err, mut whole, mut dense, mut area) = Default::default();
+    let (mut rows_err, mut whole, mut dense, mut area, mut at_points) = Default::default();
     let mut rows: Vec<MeasuredRow> = Vec::new();
     let mut z_mismatch = 0.0f64;
     let mut features = 0usize;
@@ -520,6 +548,10 @@ pub fn evaluate(
         SquaredError::merge(
             &mut whole,
             row_error(&out.profile, &truth, f64::NEG_INFINITY),
+        );
+        SquaredError::merge(
+            &mut at_points,
+            point_error(&out.profile, &truth, options.loaded_mm),
         );
         SquaredError::merge(
             &mut dense,
@@ -565,6 +597,7 @@ pub fn evaluate(
         options: *options,
         rows: rows_err,
         rows_whole_belt: whole,
+        at_points,
         dense_rows: dense,
         area,
         between,
@@ -625,6 +658,7 @@ pub fn evaluate_preset(
         keep_skeleton: false,
         workers: std::thread::available_parallelism().map_or(2, |n| n.get()),
         limit: None,
+        realtime: false,
     };
     let stop = AtomicBool::new(false);
     let tared = tare::tare_source(

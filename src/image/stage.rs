@@ -67,6 +67,28 @@ pub struct ImageParams {
     pub subpixel: SubpixelParams,
     /// Keep the binary image in the result (for the debug layer); costs a copy.
     pub keep_binary: bool,
+    /// The full-resolution line areas and volume are measured on (issue 4: "compute areas and volume
+    /// from the full-resolution profile").
+    pub centre_line: CentreLine,
+}
+
+/// Which full-resolution line cross-sections and volume are computed from, for the detectors that work
+/// on the integer skeleton (`subpixel` always uses its own sub-pixel line).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CentreLine {
+    /// The pruned skeleton's pixels (the paper's line). Zhang–Suen puts it about half a pixel above
+    /// the stripe's centre on a flat belt and less on slopes, a bias a tare removes only in part
+    /// (volume −1.2 to −1.4 % on the simulator's scenes).
+    Skeleton,
+    /// The midpoint of the binary stripe's run in each skeleton column (half-pixel steps, unbiased;
+    /// a few bit tests per column, +11 % instructions over `skeleton`).
+    Run,
+    /// The gray-weighted centroid of the stripe's run in each skeleton column, as `subpixel` computes
+    /// it: the most accurate (line 0.19 mm RMSE against 0.30 for `run` and 0.62 for `skeleton`, volume
+    /// within 0.07 %), +20 % instructions over `skeleton`.
+    #[default]
+    Gray,
 }
 
 /// Wall time of each step, microseconds.
@@ -93,9 +115,13 @@ pub struct FrameFeatures {
     pub skeleton: Skeleton,
     /// Feature points in ROI pixels, left to right.
     pub features: Vec<PixelPoint>,
-    /// The full-resolution line, one point per skeleton column (sub-pixel centres with
-    /// [`Method::Subpixel`], the skeleton pixels otherwise): what areas and volumes are computed from.
+    /// The full-resolution line the features stand for, one point per skeleton column (sub-pixel
+    /// centres with [`Method::Subpixel`], the skeleton pixels otherwise): what the error area of
+    /// Table I is measured against.
     pub dense: Vec<PixelPoint>,
+    /// The full-resolution stripe centre line ([`ImageParams::centre_line`]), one point per skeleton
+    /// column: what cross-sections, volume and the tare are computed from.
+    pub centre_line: Vec<PixelPoint>,
     pub timings: StageTimings,
 }
 
@@ -107,6 +133,7 @@ impl FrameFeatures {
             skeleton: Skeleton::from_rows(0, &[]),
             features: Vec::new(),
             dense: Vec::new(),
+            centre_line: Vec::new(),
             timings: StageTimings::default(),
         }
     }
@@ -118,6 +145,9 @@ pub fn detect(view: &RoiView, params: &ImageParams) -> FrameFeatures {
     let binary = preprocess::binarize(view, params.preprocess.threshold);
     let t1 = Instant::now();
     let kept = params.keep_binary.then(|| binary.clone());
+    // The centre line's run midpoints need the stripe before thinning.
+    let unthinned =
+        (params.centre_line == CentreLine::Run && !params.keep_binary).then(|| binary.clone());
     let mut thinned = binary;
     thin::thin_in_place(&mut thinned);
     thin::remove_staircases(&mut thinned);
@@ -131,19 +161,30 @@ pub fn detect(view: &RoiView, params: &ImageParams) -> FrameFeatures {
             params.preprocess.threshold,
             &params.subpixel,
         );
-        {
-            let simplify = SimplifyParams {
-                epsilon: params.subpixel.epsilon,
-                ..params.simplify
-            };
-            (features::simplify_points(&dense, &simplify), dense)
-        }
+        let simplify = SimplifyParams {
+            epsilon: params.subpixel.epsilon,
+            ..params.simplify
+        };
+        (features::simplify_points(&dense, &simplify), dense)
     } else {
         let dense = skeleton
             .pixels()
             .map(|(u, v)| PixelPoint::new(u as f32, v as f32))
             .collect();
         (detect_on_skeleton(&skeleton, params), dense)
+    };
+    let centre_line = match (params.method, params.centre_line) {
+        (Method::Subpixel, _) | (_, CentreLine::Skeleton) => dense.clone(),
+        (_, CentreLine::Gray) => subpixel::refine(
+            view,
+            &skeleton,
+            params.preprocess.threshold,
+            &params.subpixel,
+        ),
+        (_, CentreLine::Run) => match unthinned.as_ref().or(kept.as_ref()) {
+            Some(binary) => subpixel::run_centres(binary, &skeleton, params.subpixel.half_window),
+            None => dense.clone(),
+        },
     };
     let t4 = Instant::now();
     let us = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e6;
@@ -152,6 +193,7 @@ pub fn detect(view: &RoiView, params: &ImageParams) -> FrameFeatures {
         skeleton,
         features,
         dense,
+        centre_line,
         timings: StageTimings {
             binarize_us: us(t0, t1),
             thin_us: us(t1, t2),
@@ -262,5 +304,48 @@ mod tests {
         );
         let empty = Frame::Gray(::image::GrayImage::new(0, 0));
         assert!(process_frame(&empty, Roi::full(0, 0), &ImageParams::default()).is_err());
+    }
+
+    #[test]
+    fn the_run_centre_line_has_no_half_pixel_bias_on_an_even_stripe() {
+        // A flat 6-px stripe on rows 40..=45: its centre is row 42.5; the skeleton sits on a middle row.
+        let frame = Frame::Gray(::image::GrayImage::from_fn(120, 80, |_, y| {
+            ::image::Luma([if (40..=45).contains(&y) { 220 } else { 15 }])
+        }));
+        let view = RoiView::full(&frame).expect("view");
+        let inner = |pts: &[PixelPoint]| -> Vec<f32> {
+            pts.iter()
+                .filter(|p| (5.0..115.0).contains(&p.u))
+                .map(|p| p.v)
+                .collect()
+        };
+        let run = detect(
+            &view,
+            &ImageParams {
+                centre_line: CentreLine::Run,
+                ..Default::default()
+            },
+        );
+        let rows = inner(&run.centre_line);
+        assert!(rows.len() > 100, "{} columns", rows.len());
+        assert!(rows.iter().all(|&v| v == 42.5), "{rows:?}");
+        let skeleton = detect(
+            &view,
+            &ImageParams {
+                centre_line: CentreLine::Skeleton,
+                ..Default::default()
+            },
+        );
+        let rows = inner(&skeleton.centre_line);
+        assert!(rows.iter().all(|&v| v == 42.0 || v == 43.0), "{rows:?}");
+        let gray = detect(&view, &ImageParams::default());
+        assert!(
+            inner(&gray.centre_line)
+                .iter()
+                .all(|&v| (v - 42.5).abs() < 1e-4)
+        );
+        // The features and the line they stand for do not depend on the measuring line.
+        assert_eq!(run.features, skeleton.features);
+        assert_eq!(run.dense, skeleton.dense);
     }
 }

@@ -6,6 +6,7 @@
 //! the centre (the usual estimator for a saturating Gaussian stripe; a parabola fit to a clipped peak
 //! is biased). Only the top run is used, so a reflection below the line is ignored like pruning does.
 
+use super::bitmap::Bitmap;
 use super::features::PixelPoint;
 use super::preprocess::{RoiView, luma};
 use super::prune::Skeleton;
@@ -88,6 +89,35 @@ pub fn refine(
         .collect()
 }
 
+/// The centre of the binary stripe in every skeleton column: the midpoint of the run of foreground
+/// pixels (before thinning) that holds the skeleton pixel, at most `half_window` rows either way.
+///
+/// Zhang–Suen leaves the skeleton of an even-width band on one of its two middle rows (the upper one
+/// on these stripes), so the pixel skeleton reads about half a pixel high on a flat belt and less on
+/// slopes; a tare cannot remove a bias that depends on the slope. The run's midpoint has no such bias
+/// and needs only the binary image (no gray values), so it costs a few bit tests per column.
+pub fn run_centres(binary: &Bitmap, skeleton: &Skeleton, half_window: u16) -> Vec<PixelPoint> {
+    let reach = half_window as isize;
+    skeleton
+        .pixels()
+        .map(|(u, v0)| {
+            let (x, y0) = (u as isize, v0 as isize);
+            if !binary.get(x, y0) {
+                return PixelPoint::new(u as f32, v0 as f32);
+            }
+            let mut top = y0;
+            while top > y0 - reach && binary.get(x, top - 1) {
+                top -= 1;
+            }
+            let mut bottom = y0;
+            while bottom < y0 + reach && binary.get(x, bottom + 1) {
+                bottom += 1;
+            }
+            PixelPoint::new(u as f32, 0.5 * (top + bottom) as f32)
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -128,5 +158,24 @@ mod tests {
         let skel = Skeleton::from_rows(30, &[Some(10)]);
         let p = refine(&view, &skel, 60, &SubpixelParams::default());
         assert!((p[0].v - 10.0).abs() < 1e-6, "{:?}", p);
+    }
+
+    #[test]
+    fn run_centre_is_the_midpoint_of_the_stripe_run() {
+        // Column 0: an even-width run 10..=15 (centre 12.5) and a reflection at 19..=20 below it;
+        // column 1: an odd run 3..=7 (centre 5); column 2: the skeleton pixel is not in the binary.
+        let b = Bitmap::from_fn(3, 24, |x, y| match x {
+            0 => (10..=15).contains(&y) || (19..=20).contains(&y),
+            1 => (3..=7).contains(&y),
+            _ => false,
+        });
+        let skel = Skeleton::from_rows(24, &[Some(12), Some(4), Some(9)]);
+        let c = run_centres(&b, &skel, 8);
+        assert_eq!(c.len(), 3);
+        assert_eq!((c[0].u, c[0].v), (0.0, 12.5));
+        assert_eq!((c[1].u, c[1].v), (1.0, 5.0));
+        assert_eq!((c[2].u, c[2].v), (2.0, 9.0));
+        // The window bounds the run: 2 rows either way of row 12 → 10..=14.
+        assert_eq!(run_centres(&b, &skel, 2)[0].v, 12.0);
     }
 }

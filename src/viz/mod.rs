@@ -346,6 +346,7 @@ struct Paths {
     m_peak: EntityPath,
     m_mass: EntityPath,
     m_speed: EntityPath,
+    m_latency: EntityPath,
 }
 
 impl Paths {
@@ -374,6 +375,7 @@ impl Paths {
             m_peak: p(paths::METRIC_PEAK_HEIGHT),
             m_mass: p(paths::METRIC_MASS_FLOW),
             m_speed: p(paths::METRIC_BELT_SPEED),
+            m_latency: p(paths::METRIC_PIPELINE_LATENCY),
         }
     }
 }
@@ -762,6 +764,10 @@ impl Recorder {
             scalar(&mut items, &self.paths.m_image_us, m.image_stage_us);
             scalar(&mut items, &self.paths.m_geometry_us, m.geometry_stage_us);
             scalar(&mut items, &self.paths.m_speed, f.belt_speed_m_s);
+            if let Some(c) = f.captured {
+                let ms = c.elapsed().as_secs_f64() * 1e3;
+                scalar(&mut items, &self.paths.m_latency, ms);
+            }
             if let Some(cs) = &f.cross_section {
                 scalar(&mut items, &self.paths.m_offset, cs.centre_offset_mm);
                 scalar(&mut items, &self.paths.m_peak, cs.peak_height_mm);

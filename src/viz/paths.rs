@@ -37,6 +37,8 @@ pub const METRIC_LOAD_OFFSET: &str = "metrics/load_offset_mm";
 pub const METRIC_PEAK_HEIGHT: &str = "metrics/peak_height_mm";
 pub const METRIC_MASS_FLOW: &str = "metrics/mass_flow_t_h";
 pub const METRIC_BELT_SPEED: &str = "metrics/belt_speed_m_s";
+/// Milliseconds from the frame's capture (the source delivering it) to its logging.
+pub const METRIC_PIPELINE_LATENCY: &str = "metrics/pipeline_latency_ms";
 
 /// Warnings, as a text log.
 pub const LOG: &str = "log";

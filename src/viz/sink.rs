@@ -218,7 +218,9 @@ impl Live {
         capacity: usize,
     ) -> Result<Live, VizError> {
         let (sinks, urls) = live_sinks(targets)?;
+        // A set of sinks batches like the slowest of them (200 ms); a live view wants every frame now.
         let rec = builder(name, recording_id, layers)
+            .batcher_config(rerun::log::ChunkBatcherConfig::LOW_LATENCY)
             .set_sinks(sinks)
             .map_err(|source| VizError::Live {
                 urls: urls.join(", "),

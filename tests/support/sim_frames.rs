@@ -41,6 +41,7 @@ impl SimDriver {
             keep_skeleton: true,
             workers: 1,
             limit: None,
+            realtime: false,
         };
         let geometry = GeometryStage::new(&config, sim.timestamp_s(0));
         SimDriver {
