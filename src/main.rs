@@ -5,7 +5,22 @@ mod cli;
 use clap::Parser;
 
 fn main() -> std::process::ExitCode {
-    let args = cli::Cli::parse();
+    let args = match cli::Cli::try_parse() {
+        Ok(a) => a,
+        // A bad value is one line naming the value and why (clap adds a `--help` hint line).
+        Err(e)
+            if matches!(
+                e.kind(),
+                clap::error::ErrorKind::InvalidValue | clap::error::ErrorKind::ValueValidation
+            ) =>
+        {
+            let text = e.to_string();
+            let line = text.lines().next().unwrap_or("invalid value");
+            eprintln!("flowtwin: {line}");
+            return std::process::ExitCode::from(2);
+        }
+        Err(e) => e.exit(),
+    };
     match cli::run(args) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(err) => {

@@ -49,9 +49,12 @@ pub struct FrameOutput {
     pub warnings: Vec<String>,
 }
 
+pub mod faults;
+
 use std::collections::BTreeMap;
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::panic::AssertUnwindSafe;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use crossbeam_channel::bounded;
@@ -63,16 +66,58 @@ use crate::geometry::reconstruct::{GeometryParams, Reconstructor};
 use crate::image::Frame;
 use crate::image::preprocess::{RoiView, grayscale};
 use crate::image::stage::{self, FrameFeatures, ImageParams};
-use crate::io::frames::{self, FrameList};
+use crate::io::FrameStream;
+use crate::io::frames::{self, FrameList, ImageShape};
 use crate::sim::Simulator;
+use faults::{Episodes, Kind, TimeCheck};
 
 #[derive(Debug, thiserror::Error)]
 pub enum PipelineError {
     #[error("the input has no frames")]
     NoFrames,
+    #[error("{0}: the stream was already read (a stream source can be run once)")]
+    StreamUsed(String),
     #[error("a pipeline thread failed: {0}")]
     Thread(String),
 }
+
+/// A stream source (a video, a camera): read once, from one thread.
+pub struct StreamSource {
+    name: String,
+    /// Frames per second, when the stream states it (for the gap check).
+    fps: Option<f64>,
+    stream: Mutex<Option<Box<dyn FrameStream>>>,
+}
+
+impl StreamSource {
+    pub fn new(stream: Box<dyn FrameStream>, fps: Option<f64>) -> StreamSource {
+        StreamSource {
+            name: stream.name().to_owned(),
+            fps,
+            stream: Mutex::new(Some(stream)),
+        }
+    }
+
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn take(&self) -> Option<Box<dyn FrameStream>> {
+        self.stream.lock().ok().and_then(|mut s| s.take())
+    }
+}
+
+impl std::fmt::Debug for StreamSource {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("StreamSource")
+            .field("name", &self.name)
+            .field("fps", &self.fps)
+            .finish_non_exhaustive()
+    }
+}
+
+/// A loaded frame, the ROI to read in it, and remarks on it (kind, message).
+type Loaded = (Frame, Roi, Vec<(Kind, String)>);
 
 /// Where frames come from.
 #[derive(Debug, Clone)]
@@ -81,41 +126,104 @@ pub enum Source {
     Simulator(Arc<Simulator>),
     /// A frame-sequence directory, decoded by the workers.
     Sequence(Arc<FrameList>),
+    /// A stream of unknown length (a video or camera through ffmpeg), read by one thread and
+    /// handed to the workers decoded. After decoding, the same path as the other sources.
+    Stream(Arc<StreamSource>),
 }
 
 impl Source {
-    pub fn len(&self) -> usize {
+    /// A stream source.
+    pub fn stream(stream: Box<dyn FrameStream>, fps: Option<f64>) -> Source {
+        Source::Stream(Arc::new(StreamSource::new(stream, fps)))
+    }
+
+    /// The number of frames, when known in advance (not for streams).
+    pub fn len(&self) -> Option<usize> {
         match self {
-            Source::Simulator(s) => s.frame_count(),
-            Source::Sequence(l) => l.records.len(),
+            Source::Simulator(s) => Some(s.frame_count()),
+            Source::Sequence(l) => Some(l.records.len()),
+            Source::Stream(_) => None,
         }
     }
 
     pub fn is_empty(&self) -> bool {
-        self.len() == 0
+        self.len() == Some(0)
     }
 
-    /// Capture time and belt speed of frame `k`.
-    pub fn meta(&self, k: usize) -> (f64, f64) {
+    /// Capture time and belt speed of frame `k` (sources of known length).
+    pub fn meta(&self, k: usize) -> Option<(f64, f64)> {
         match self {
-            Source::Simulator(s) => (s.timestamp_s(k), s.belt_speed_m_s(k)),
-            Source::Sequence(l) => (l.records[k].timestamp_s, l.records[k].belt_speed_m_s),
+            Source::Simulator(s) => {
+                (k < s.frame_count()).then(|| (s.timestamp_s(k), s.belt_speed_m_s(k)))
+            }
+            Source::Sequence(l) => l.records.get(k).map(|r| (r.timestamp_s, r.belt_speed_m_s)),
+            Source::Stream(_) => None,
         }
     }
 
-    /// Frame `k` and the ROI to read in it (the simulator renders the ROI alone).
-    fn load(&self, k: usize, roi: Roi) -> Result<(Frame, Roi), String> {
+    /// The frame rate the input states (for the gap check): the simulator's, a stream's.
+    fn stated_fps(&self) -> Option<f64> {
+        match self {
+            Source::Simulator(s) => Some(s.config().motion.fps),
+            Source::Sequence(l) => l.fps,
+            Source::Stream(s) => s.fps,
+        }
+    }
+
+    /// Frame `k` of a source of known length and the ROI to read in it (the simulator renders the
+    /// ROI alone), with the remarks on it (another layout or file format than the sequence's).
+    fn load(&self, k: usize, roi: Roi) -> Result<Loaded, (Kind, String)> {
         match self {
             Source::Simulator(s) => s
                 .try_frame(k)
-                .map(|f| (f.roi_image, Roi::full(roi.width, roi.height)))
-                .map_err(|e| format!("frame {k}: {e}")),
+                .map(|f| (f.roi_image, Roi::full(roi.width, roi.height), Vec::new()))
+                .map_err(|e| (Kind::Unreadable, format!("frame {k}: {e}"))),
             Source::Sequence(l) => {
-                let path = l.path_of(&l.records[k]);
-                frames::load_frame(&path)
-                    .map(|f| (f, roi))
-                    .map_err(|e| format!("frame {k}: {e}"))
+                let Some(record) = l.records.get(k) else {
+                    return Err((Kind::Unreadable, format!("frame {k}: not in the list")));
+                };
+                let path = l.path_of(record);
+                let (frame, format) = frames::load_frame_and_format(&path)
+                    .map_err(|e| (Kind::Unreadable, format!("frame {k}: {e}")))?;
+                let mut notes = Vec::new();
+                if let Some(reference) = &l.reference {
+                    let shape = ImageShape {
+                        format,
+                        ..ImageShape::of_frame(&frame)
+                    };
+                    if (shape.width, shape.height) != (reference.width, reference.height) {
+                        return Err((
+                            Kind::OtherSize,
+                            format!(
+                                "frame {k}: {}: {}x{}, the sequence's frames are {}x{}",
+                                path.display(),
+                                shape.width,
+                                shape.height,
+                                reference.width,
+                                reference.height
+                            ),
+                        ));
+                    }
+                    let other_format =
+                        matches!((format, reference.format), (Some(a), Some(b)) if a != b);
+                    if shape.channels != reference.channels || other_format {
+                        notes.push((
+                            Kind::OtherLayout,
+                            format!(
+                                "frame {k}: {}: {}, the sequence's frames are {}; processed as it is",
+                                path.display(),
+                                shape.describe(),
+                                reference.describe()
+                            ),
+                        ));
+                    }
+                }
+                Ok((frame, roi, notes))
             }
+            Source::Stream(s) => Err((
+                Kind::Unreadable,
+                format!("frame {k}: {} is a stream, not read by index", s.name()),
+            )),
         }
     }
 }
@@ -152,12 +260,33 @@ pub struct RunSummary {
     pub belt_travel_mm: f64,
     pub wall_s: f64,
     pub stopped_early: bool,
+    /// Warnings that belong to no single frame, raised at the end: the summaries of faults still
+    /// going on at the last frame, the input's own end (a decoder's exit status). Not in `warnings`.
+    pub closing_warnings: Vec<String>,
+}
+
+/// One frame for the workers: its index, time, speed, remarks, and the frame or how to get it.
+struct Job {
+    index: usize,
+    t: f64,
+    v: f64,
+    /// Warnings the input attached to the frame.
+    warnings: Vec<String>,
+    /// `None`: the worker loads frame `index` from the source; `Some`: read by the stream's thread.
+    frame: Option<Result<Frame, String>>,
 }
 
 /// One frame out of an image-stage worker.
 struct Detected {
     index: usize,
-    result: Result<(FrameFeatures, Option<::image::GrayImage>), String>,
+    t: f64,
+    v: f64,
+    /// Faults and remarks (kind, message) found on the way.
+    notes: Vec<(Kind, String)>,
+    /// Warnings the input attached to the frame, told as they are.
+    input_warnings: Vec<String>,
+    /// `None`: the frame was skipped (the reason is in `notes`).
+    result: Option<(FrameFeatures, Option<::image::GrayImage>)>,
 }
 
 /// What the sink says after each frame.
@@ -168,58 +297,60 @@ pub enum Flow {
 }
 
 /// Runs source → image stage (parallel, results put back in frame order) → geometry (sequential) →
-/// `sink` (on the calling thread). Bounded queues keep memory flat; `stop` (e.g. Ctrl-C) ends the
-/// input early, and everything already read still reaches the sink. A frame that fails (unreadable
-/// image, time going backwards) becomes a warning in the next output; the stream goes on.
+/// `sink` (on the calling thread). A feeder thread reads the input (frame indices of a sequence, or a
+/// stream's decoded frames) into a bounded queue; workers decode and detect; bounded queues keep memory
+/// flat. `stop` (e.g. Ctrl-C) ends the input early, and everything already read still reaches the
+/// sink. A frame that fails (unreadable image, time going backwards, no laser line) becomes a warning
+/// in its output (see [`faults`]: long faults are told at their start and summed up at their end);
+/// the stream goes on.
 pub fn run(
     source: &Source,
     config: &PipelineConfig,
     stop: &AtomicBool,
     mut sink: impl FnMut(FrameOutput) -> Flow,
 ) -> Result<(RunSummary, Reconstructor), PipelineError> {
-    let n = config.limit.map_or(source.len(), |l| l.min(source.len()));
-    if n == 0 {
+    let n = match (source.len(), config.limit) {
+        (Some(len), Some(l)) => Some(len.min(l)),
+        (Some(len), None) => Some(len),
+        (None, l) => l,
+    };
+    if n == Some(0) {
         return Err(PipelineError::NoFrames);
     }
+    let stream = match source {
+        Source::Stream(s) => Some(
+            s.take()
+                .ok_or_else(|| PipelineError::StreamUsed(s.name().to_owned()))?,
+        ),
+        _ => None,
+    };
     let started = Instant::now();
     let roi = config.calibration.roi;
     let workers = config.workers.max(1);
-    let next = AtomicUsize::new(0);
     let sink_stop = AtomicBool::new(false);
+    let (job_tx, job_rx) = bounded::<Job>(2 * workers);
     let (det_tx, det_rx) = bounded::<Detected>(4 * workers);
     let (out_tx, out_rx) = bounded::<FrameOutput>(16);
 
     let result = std::thread::scope(|scope| {
+        let sink_stop = &sink_stop;
+        let feeder = scope.spawn(move || feed(source, stream, n, stop, sink_stop, job_tx));
         for _ in 0..workers {
-            let det_tx = det_tx.clone();
-            let (next, sink_stop) = (&next, &sink_stop);
+            let (job_rx, det_tx) = (job_rx.clone(), det_tx.clone());
             scope.spawn(move || {
-                loop {
-                    if stop.load(Ordering::Relaxed) || sink_stop.load(Ordering::Relaxed) {
-                        break;
-                    }
-                    let k = next.fetch_add(1, Ordering::Relaxed);
-                    if k >= n {
-                        break;
-                    }
-                    let result = source.load(k, roi).and_then(|(frame, roi)| {
-                        let view =
-                            RoiView::new(&frame, roi).map_err(|e| format!("frame {k}: {e}"))?;
-                        let gray = (config.image_every > 0 && k % config.image_every == 0)
-                            .then(|| grayscale(&view));
-                        Ok((stage::detect(&view, &config.image), gray))
-                    });
-                    if det_tx.send(Detected { index: k, result }).is_err() {
+                for job in job_rx.iter() {
+                    if det_tx.send(detect_job(source, config, roi, job)).is_err() {
                         break;
                     }
                 }
             });
         }
-        drop(det_tx);
+        drop((job_rx, det_tx));
 
         let geometry = scope.spawn(move || geometry_loop(source, config, det_rx, out_tx));
 
         let mut summary = RunSummary::default();
+        let mut read_all = true;
         for out in out_rx.iter() {
             summary.frames += 1;
             summary.features += out.features_px.len();
@@ -229,54 +360,259 @@ pub fn run(
             summary.warnings += out.warnings.len();
             if sink(out) == Flow::Stop {
                 sink_stop.store(true, Ordering::Relaxed);
+                read_all = false;
                 break;
             }
         }
         drop(out_rx);
-        let recon = geometry
+        let (recon, closing) = geometry
             .join()
             .map_err(|_| PipelineError::Thread("the geometry thread panicked".into()))?;
-        Ok::<_, PipelineError>((summary, recon))
+        let (fed, input_notes) = feeder
+            .join()
+            .map_err(|_| PipelineError::Thread("the input thread panicked".into()))?;
+        summary.closing_warnings.extend(closing);
+        summary.closing_warnings.extend(input_notes);
+        let early = !read_all || stop.load(Ordering::Relaxed) || n.is_some_and(|n| fed < n);
+        Ok::<_, PipelineError>((summary, recon, early))
     });
-    let (mut summary, recon) = result?;
+    let (mut summary, recon, early) = result?;
     summary.wall_s = started.elapsed().as_secs_f64();
-    summary.stopped_early = summary.frames < n;
+    summary.stopped_early = early;
+    if summary.frames == 0 && !early {
+        return Err(PipelineError::NoFrames);
+    }
     Ok((summary, recon))
 }
 
-/// The sequential half: reorders the workers' results, reconstructs, measures.
+/// The feeder: frame indices with their time and speed (sources of known length), or a stream's
+/// frames, into the workers' queue. Returns the frames fed and the stream's closing remarks.
+fn feed(
+    source: &Source,
+    mut stream: Option<Box<dyn FrameStream>>,
+    n: Option<usize>,
+    stop: &AtomicBool,
+    sink_stop: &AtomicBool,
+    job_tx: crossbeam_channel::Sender<Job>,
+) -> (usize, Vec<String>) {
+    let mut k = 0usize;
+    let stopped = || stop.load(Ordering::Relaxed) || sink_stop.load(Ordering::Relaxed);
+    loop {
+        if stopped() || n.is_some_and(|n| k >= n) {
+            break;
+        }
+        let job = match stream.as_mut() {
+            Some(s) => match s.next_frame() {
+                Some(f) => Job {
+                    index: k,
+                    t: f.timestamp_s,
+                    v: f.belt_speed_m_s,
+                    warnings: f.warnings,
+                    frame: Some(f.frame),
+                },
+                None => break,
+            },
+            None => match source.meta(k) {
+                Some((t, v)) => Job {
+                    index: k,
+                    t,
+                    v,
+                    warnings: Vec::new(),
+                    frame: None,
+                },
+                None => break,
+            },
+        };
+        if job_tx.send(job).is_err() {
+            break;
+        }
+        k += 1;
+    }
+    let notes = stream.as_mut().map(|s| s.close()).unwrap_or_default();
+    (k, notes)
+}
+
+/// A worker's part: the frame (loaded here or handed over), its checks and the image stage.
+fn detect_job(source: &Source, config: &PipelineConfig, roi: Roi, job: Job) -> Detected {
+    let k = job.index;
+    let mut det = Detected {
+        index: k,
+        t: job.t,
+        v: job.v,
+        notes: Vec::new(),
+        // A stream's remarks are told as they are (not grouped into episodes).
+        input_warnings: job.warnings,
+        result: None,
+    };
+    let loaded = match job.frame {
+        Some(Ok(frame)) => Ok((frame, roi, Vec::new())),
+        Some(Err(e)) => Err((Kind::Unreadable, format!("{e}; frame skipped"))),
+        None => source
+            .load(k, roi)
+            .map_err(|(kind, e)| (kind, format!("{e}; frame skipped"))),
+    };
+    let (frame, roi, notes) = match loaded {
+        Ok(l) => l,
+        Err(fault) => {
+            det.notes.push(fault);
+            return det;
+        }
+    };
+    det.notes.extend(notes);
+    let view = match RoiView::new(&frame, roi) {
+        Ok(v) => v,
+        Err(e) => {
+            det.notes
+                .push((Kind::Roi, format!("frame {k}: {e}; frame skipped")));
+            return det;
+        }
+    };
+    let threshold = config.image.preprocess.threshold;
+    let share = faults::bright_share(&view, threshold);
+    let gray =
+        (config.image_every > 0 && k.is_multiple_of(config.image_every)).then(|| grayscale(&view));
+    if share > faults::SATURATED_SHARE {
+        det.notes.push((
+            Kind::Saturated,
+            format!(
+                "frame {k}: saturated: {:.0} % of the ROI is above the threshold {threshold} (a laser line covers ~2 %): no row",
+                100.0 * share
+            ),
+        ));
+        det.result = Some((FrameFeatures::empty(), gray));
+        return det;
+    }
+    // A bug in the image stage on one odd frame must not end the stream.
+    match std::panic::catch_unwind(AssertUnwindSafe(|| stage::detect(&view, &config.image))) {
+        Ok(features) => {
+            if features.skeleton.is_empty() {
+                det.notes.push((
+                    Kind::NoLine,
+                    format!(
+                        "frame {k}: no laser line found (nothing above the threshold {threshold} in the ROI): no row"
+                    ),
+                ));
+            } else {
+                let specks = faults::dust_specks(&features.skeleton);
+                if specks >= faults::DUSTY_SPECKS {
+                    det.notes.push((
+                        Kind::Dust,
+                        format!(
+                            "frame {k}: dusty: {specks} bright specks above the laser line were taken for the line"
+                        ),
+                    ));
+                }
+            }
+            det.result = Some((features, gray));
+        }
+        Err(panic) => {
+            let what = panic
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| panic.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "a panic".into());
+            det.notes.push((
+                Kind::StageFailed,
+                format!("frame {k}: the image stage failed ({what}); frame skipped"),
+            ));
+        }
+    }
+    det
+}
+
+/// The sequential half: reorders the workers' results, checks the timing, reconstructs, measures.
+/// Returns the reconstruction and the warnings left at the end (faults still going on).
 fn geometry_loop(
     source: &Source,
     config: &PipelineConfig,
     det_rx: crossbeam_channel::Receiver<Detected>,
     out_tx: crossbeam_channel::Sender<FrameOutput>,
-) -> Reconstructor {
-    let mut geometry = GeometryStage::new(config, source.meta(0).0);
+) -> (Reconstructor, Vec<String>) {
+    let mut geometry: Option<GeometryStage> = None;
     let mut pending: BTreeMap<usize, Detected> = BTreeMap::new();
     let mut expected = 0usize;
-    for det in det_rx.iter() {
+    let mut timing = TimeCheck::new(source.stated_fps());
+    let mut episodes = Episodes::default();
+    'frames: for det in det_rx.iter() {
         pending.insert(det.index, det);
         while let Some(det) = pending.remove(&expected) {
             expected += 1;
-            let k = det.index;
-            let (t, v) = source.meta(k);
+            let Detected {
+                index: k,
+                t,
+                v,
+                mut notes,
+                input_warnings,
+                result,
+            } = det;
+            let stage = geometry.get_or_insert_with(|| {
+                GeometryStage::new(config, if t.is_finite() { t } else { 0.0 })
+            });
+            let verdict = timing.check(k, t, v);
+            notes.extend(verdict.faults);
             // A frame that could not be read still moves the belt: it is pushed without points.
-            let (features, gray, warning) = match det.result {
-                Ok((f, g)) => (f, g, None),
-                Err(e) => (
-                    FrameFeatures::empty(),
-                    None,
-                    Some(format!("{e}; frame skipped")),
-                ),
-            };
-            let mut out = geometry.process(config, k, t, v, features, gray);
-            out.warnings.splice(0..0, warning);
+            let (features, gray) = result.unwrap_or_else(|| (FrameFeatures::empty(), None));
+            let mut out = stage.process(config, k, t, v, features, gray);
+            if verdict.rejected {
+                // The reconstruction's own message says the same as the time check's.
+                out.warnings.clear();
+            }
+            let mut warnings = input_warnings;
+            warnings.extend(episodes.frame(k as u64, notes));
+            warnings.append(&mut out.warnings);
+            out.warnings = warnings;
             if out_tx.send(out).is_err() {
-                break;
+                break 'frames;
             }
         }
     }
-    geometry.into_reconstructor()
+    let recon = geometry
+        .map(GeometryStage::into_reconstructor)
+        .unwrap_or_else(|| Reconstructor::new(config.geometry));
+    (recon, episodes.finish())
+}
+
+/// Reads the frames of `source` one after the other on the calling thread (no image stage), for
+/// callers that want them in memory (`flowtwin bench`): `each(k, t, v, frame and ROI or why not)`.
+/// Returns the input's closing remarks.
+pub fn read_frames(
+    source: &Source,
+    roi: Roi,
+    limit: Option<usize>,
+    mut each: impl FnMut(usize, f64, f64, Result<(Frame, Roi), String>) -> Flow,
+) -> Result<Vec<String>, PipelineError> {
+    let mut stream = match source {
+        Source::Stream(s) => Some(
+            s.take()
+                .ok_or_else(|| PipelineError::StreamUsed(s.name().to_owned()))?,
+        ),
+        _ => None,
+    };
+    let mut k = 0usize;
+    while limit.is_none_or(|l| k < l) {
+        let (t, v, frame) = match stream.as_mut() {
+            Some(s) => match s.next_frame() {
+                Some(f) => (f.timestamp_s, f.belt_speed_m_s, f.frame.map(|fr| (fr, roi))),
+                None => break,
+            },
+            None => match source.meta(k) {
+                Some((t, v)) => (
+                    t,
+                    v,
+                    source
+                        .load(k, roi)
+                        .map(|(f, r, _)| (f, r))
+                        .map_err(|(_, e)| e),
+                ),
+                None => break,
+            },
+        };
+        if each(k, t, v, frame) == Flow::Stop {
+            break;
+        }
+        k += 1;
+    }
+    Ok(stream.as_mut().map(|s| s.close()).unwrap_or_default())
 }
 
 /// The geometry stage's state: the reconstruction (previous row, belt travel, surface) and the

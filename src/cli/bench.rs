@@ -7,8 +7,7 @@ use flowtwin::geometry::quality::{QualitySpace, mesh_quality};
 use flowtwin::image::Frame;
 use flowtwin::image::preprocess::RoiView;
 use flowtwin::image::stage::{self, Method};
-use flowtwin::io::frames;
-use flowtwin::pipeline::{GeometryStage, PipelineConfig, Source};
+use flowtwin::pipeline::{self, Flow, GeometryStage, PipelineConfig};
 
 use super::common::{DetectorArgs, GeometryArgs, InputArgs};
 
@@ -81,25 +80,16 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     anyhow::ensure!(args.repeat >= 1, "--repeat 0: at least one run is needed");
     // Everything into memory first: (frame, the ROI to read in it, timestamp, speed).
     let roi = config.calibration.roi;
-    let mut loaded: Vec<(Frame, flowtwin::image::Roi, f64, f64)> =
-        Vec::with_capacity(input.source.len());
-    for k in 0..input.source.len() {
-        let (t, v) = input.source.meta(k);
-        match &input.source {
-            Source::Simulator(sim) => {
-                let f = sim.try_frame(k)?;
-                loaded.push((
-                    f.roi_image,
-                    flowtwin::image::Roi::full(roi.width, roi.height),
-                    t,
-                    v,
-                ));
-            }
-            Source::Sequence(list) => match frames::load_frame(&list.path_of(&list.records[k])) {
-                Ok(f) => loaded.push((f, roi, t, v)),
-                Err(e) => eprintln!("flowtwin bench: warning: frame {k}: {e}; left out"),
-            },
+    let mut loaded: Vec<(Frame, flowtwin::image::Roi, f64, f64)> = Vec::new();
+    let notes = pipeline::read_frames(&input.source, roi, input.limit, |k, t, v, frame| {
+        match frame {
+            Ok((f, roi)) => loaded.push((f, roi, t, v)),
+            Err(e) => eprintln!("flowtwin bench: warning: {e} (frame {k} left out)"),
         }
+        Flow::Continue
+    })?;
+    for n in notes {
+        eprintln!("flowtwin bench: warning: {n}");
     }
     anyhow::ensure!(!loaded.is_empty(), "no frame could be loaded");
 

@@ -6,16 +6,16 @@ use flowtwin::image::stage::{ImageParams, Method};
 #[derive(Debug, Clone, clap::Args)]
 pub struct ImageArgs {
     /// Binarisation threshold (0–255): a pixel is laser when its gray value is above it.
-    #[arg(long, default_value_t = 60)]
+    #[arg(long, default_value_t = 60, allow_negative_numbers = true, value_parser = parse_threshold)]
     pub threshold: u8,
     /// Algorithm 1, step 2: minimum Manhattan distance (px) between retained points (paper: 2).
-    #[arg(long, default_value_t = 2)]
+    #[arg(long, default_value_t = 2, allow_negative_numbers = true, value_parser = parse_count)]
     pub c2: u32,
     /// Algorithm 1, step 3: collinearity tolerance (px) to the neighbours' line (paper: 0.5).
     #[arg(long, default_value_t = 0.5, allow_negative_numbers = true)]
     pub c31: f64,
     /// Algorithm 1, step 3: Manhattan distance (px) after which a point is always kept (paper: 30).
-    #[arg(long, default_value_t = 30)]
+    #[arg(long, default_value_t = 30, allow_negative_numbers = true, value_parser = parse_count)]
     pub c32: u32,
     /// `simplify` method: the largest vertical distance (px) of the polyline from the skeleton.
     #[arg(long, default_value_t = 1.5, allow_negative_numbers = true)]
@@ -23,6 +23,24 @@ pub struct ImageArgs {
     /// `subpixel` method: the largest vertical distance (px) of the polyline from the sub-pixel line.
     #[arg(long, default_value_t = 0.5, allow_negative_numbers = true)]
     pub subpixel_epsilon: f64,
+}
+
+/// `--threshold`: a gray level.
+fn parse_threshold(s: &str) -> Result<u8, String> {
+    match s.trim().parse::<i64>() {
+        Ok(v) if (0..=255).contains(&v) => Ok(v as u8),
+        Ok(v) => Err(format!("{v} is outside 0–255 (a gray level)")),
+        Err(_) => Err(format!("`{s}` is not a whole number from 0 to 255")),
+    }
+}
+
+/// A whole number of pixels ≥ 0.
+fn parse_count(s: &str) -> Result<u32, String> {
+    match s.trim().parse::<i64>() {
+        Ok(v) if v >= 0 && v <= i64::from(u32::MAX) => Ok(v as u32),
+        Ok(v) => Err(format!("{v}: must be a whole number of pixels ≥ 0")),
+        Err(_) => Err(format!("`{s}` is not a whole number of pixels")),
+    }
 }
 
 /// The feature detector and its options, shared by `run`, `bench` and `tare`.
@@ -73,7 +91,7 @@ impl ImageArgs {
     }
 }
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use anyhow::Context;
@@ -85,25 +103,51 @@ use flowtwin::geometry::measure::BeltProfile;
 use flowtwin::geometry::mesh::Triangulator;
 use flowtwin::geometry::reconstruct::GeometryParams;
 use flowtwin::io::frames;
+use flowtwin::io::speed::{self, SpeedModel};
+use flowtwin::io::video::{self, VideoOptions, VideoStream};
 use flowtwin::pipeline::Source;
 use flowtwin::sim::{self, Simulator};
 
-/// Where the frames come from: a simulated preset (the default) or a frame-sequence directory.
+/// Where the frames come from: a simulated preset (the default), a frame-sequence directory or a video.
 #[derive(Debug, Clone, clap::Args)]
 pub struct InputArgs {
     /// Simulated scene to run on when no directory is given: low-speed, high-speed, empty-belt, harsh.
     #[arg(long)]
     pub preset: Option<String>,
-    /// A frame-sequence directory (images + frames.csv), or with a preset the number of frames to render.
+    /// A frame-sequence directory (images + frames.csv), or with a preset or video the number of frames.
     #[arg(long, value_name = "DIR|N")]
     pub frames: Option<String>,
     /// Random seed of the simulated scene.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Calibration file (default: DIR/calibration.toml; the simulator's own for presets).
+    /// Calibration file (default: DIR/calibration.toml; the simulator's own for presets; needed for --video).
     #[arg(long)]
     pub calib: Option<PathBuf>,
+    /// A video file, stream URL or camera read through ffmpeg (raw gray frames), e.g. belt.mkv, rtsp://…
+    #[arg(long, value_name = "PATH_OR_URL", conflicts_with = "preset")]
+    pub video: Option<String>,
+    /// Frames per second of a video or of a directory of images without frames.csv (default for a video: the stream's).
+    #[arg(long, allow_negative_numbers = true)]
+    pub fps: Option<f64>,
+    /// Constant belt speed (m/s) for a video or a directory of images without frames.csv (overrides frames.csv).
+    #[arg(long, allow_negative_numbers = true, conflicts_with = "speed_csv")]
+    pub speed: Option<f64>,
+    /// Belt speed log, CSV `timestamp_s,belt_speed_m_s`, interpolated to the frame times (overrides frames.csv).
+    #[arg(long, value_name = "FILE")]
+    pub speed_csv: Option<PathBuf>,
+    /// Frame size of the video as WIDTHxHEIGHT (default: from ffprobe; other sizes are scaled to it).
+    #[arg(long, value_name = "WxH")]
+    pub video_size: Option<String>,
+    /// ffmpeg's input format for --video (`-f`), e.g. v4l2 for /dev/video0.
+    #[arg(long, value_name = "FMT")]
+    pub video_format: Option<String>,
+    /// The ffmpeg program for --video (ffprobe is looked for beside it).
+    #[arg(long, value_name = "PATH", default_value = "ffmpeg")]
+    pub ffmpeg: PathBuf,
 }
+
+/// Frames probed for the sequence's size and layout before giving up.
+const PROBE_TRIES: usize = 10;
 
 /// A resolved input.
 pub struct Input {
@@ -115,46 +159,213 @@ pub struct Input {
     pub simulator: Option<Arc<Simulator>>,
     /// Warnings found while reading the input's index.
     pub warnings: Vec<String>,
+    /// The most frames to process (`--frames N` with a video).
+    pub limit: Option<usize>,
 }
 
 impl InputArgs {
+    /// The belt speed given on the command line, if any.
+    fn speed_model(&self) -> anyhow::Result<Option<(SpeedModel, Vec<String>)>> {
+        if let Some(path) = &self.speed_csv {
+            let (log, warnings) = speed::read_speed_csv(path)?;
+            return Ok(Some((SpeedModel::Log(log), warnings)));
+        }
+        match self.speed {
+            Some(v) => {
+                anyhow::ensure!(
+                    v.is_finite() && v >= 0.0,
+                    "--speed {v}: must be a belt speed ≥ 0 m/s (a belt running backwards builds nothing)"
+                );
+                Ok(Some((SpeedModel::constant(v)?, Vec::new())))
+            }
+            None => Ok(None),
+        }
+    }
+
+    fn check_fps(&self) -> anyhow::Result<()> {
+        if let Some(f) = self.fps {
+            anyhow::ensure!(
+                f.is_finite() && f > 0.0,
+                "--fps {f}: must be a positive number of frames per second"
+            );
+        }
+        Ok(())
+    }
+
+    /// The calibration of recorded input: `--calib`, else `DIR/calibration.toml`.
+    fn recorded_calibration(&self, dir: Option<&Path>) -> anyhow::Result<Calibration> {
+        let path = match (&self.calib, dir) {
+            (Some(p), _) => p.clone(),
+            (None, Some(d)) => d.join("calibration.toml"),
+            (None, None) => anyhow::bail!(
+                "--video {}: a calibration is needed: give --calib FILE (calibration.toml)",
+                self.video.as_deref().unwrap_or("")
+            ),
+        };
+        if self.calib.is_none() && !path.exists() {
+            anyhow::bail!(
+                "{}: no calibration (give --calib FILE or put calibration.toml there)",
+                path.display()
+            );
+        }
+        Ok(Calibration::load(&path)?)
+    }
+
+    fn calibration_path(&self, dir: Option<&Path>) -> String {
+        match (&self.calib, dir) {
+            (Some(p), _) => p.display().to_string(),
+            (None, Some(d)) => d.join("calibration.toml").display().to_string(),
+            (None, None) => "the calibration".into(),
+        }
+    }
+
+    fn resolve_video(&self, url: &str) -> anyhow::Result<Input> {
+        anyhow::ensure!(
+            self.frames
+                .as_deref()
+                .is_none_or(|f| f.parse::<usize>().is_ok()),
+            "--video and --frames DIR: give one input (with --video, --frames N limits the frames)"
+        );
+        self.check_fps()?;
+        let limit = match self.frames.as_deref().map(str::parse::<usize>) {
+            Some(Ok(0)) => anyhow::bail!("--frames 0: at least one frame is needed"),
+            Some(Ok(n)) => Some(n),
+            _ => None,
+        };
+        let Some((speed, mut warnings)) = self.speed_model()? else {
+            anyhow::bail!(
+                "--video {url}: the belt speed is needed: give --speed M/S or --speed-csv FILE"
+            );
+        };
+        let calibration = self.recorded_calibration(None)?;
+        let mut opts = VideoOptions::new(url);
+        opts.size = self
+            .video_size
+            .as_deref()
+            .map(video::parse_size)
+            .transpose()?;
+        opts.fps = self.fps;
+        opts.format = self.video_format.clone();
+        opts.ffmpeg = self.ffmpeg.clone();
+        let stream = VideoStream::open(&opts, speed)?;
+        let (w, h) = stream.size();
+        anyhow::ensure!(
+            calibration.roi.fits(w, h),
+            "{}: the ROI {} lies outside the {w}x{h} frames of {url}",
+            self.calibration_path(None),
+            calibration.roi
+        );
+        let fps = stream.fps();
+        let name = Path::new(url)
+            .file_stem()
+            .map(|n| n.to_string_lossy().into_owned())
+            .filter(|n| !n.is_empty() && !url.contains("://"))
+            .unwrap_or_else(|| "video".into());
+        if self.fps.is_none() {
+            warnings.push(format!(
+                "{url}: {w}x{h} at {fps:.3} frames/s (the stream's rate; frame k is at k / {fps:.3} s)"
+            ))
+        }
+        Ok(Input {
+            source: Source::stream(Box::new(stream), Some(fps)),
+            calibration,
+            name,
+            simulator: None,
+            warnings,
+            limit,
+        })
+    }
+
+    fn resolve_dir(&self, dir: &Path) -> anyhow::Result<Input> {
+        self.check_fps()?;
+        let speed = self.speed_model()?;
+        let has_csv = dir.join(frames::FRAMES_CSV).is_file();
+        let mut warnings = Vec::new();
+        let mut list = if has_csv {
+            let mut list = frames::read_frame_list(dir)?;
+            if self.fps.is_some() {
+                warnings.push(format!(
+                    "--fps is not used: {} gives the timestamps",
+                    dir.join(frames::FRAMES_CSV).display()
+                ));
+            }
+            if let Some((model, w)) = &speed {
+                warnings.extend(w.iter().cloned());
+                frames::apply_speed(&mut list, model);
+            }
+            list
+        } else {
+            match (self.fps, &speed) {
+                (Some(fps), Some((model, w))) => {
+                    warnings.extend(w.iter().cloned());
+                    frames::frame_list_from_images(dir, fps, model)?
+                }
+                _ => {
+                    // The contract's error (no frames.csv), with what else would work.
+                    let e = frames::read_frame_list(dir)
+                        .err()
+                        .map_or_else(|| "no frames.csv".to_string(), |e| e.to_string());
+                    anyhow::bail!(
+                        "{e} (a directory of images without frames.csv needs --fps and --speed or --speed-csv)"
+                    );
+                }
+            }
+        };
+        warnings.splice(0..0, list.warnings.drain(..));
+        anyhow::ensure!(
+            !list.records.is_empty(),
+            "{}: frames.csv lists no frame",
+            dir.display()
+        );
+        let calibration = self.recorded_calibration(Some(dir))?;
+        warnings.extend(frames::probe_reference(&mut list, PROBE_TRIES));
+        if let Some(shape) = &list.reference {
+            anyhow::ensure!(
+                calibration.roi.fits(shape.width, shape.height),
+                "{}: the ROI {} lies outside the {}x{} frames of {}",
+                self.calibration_path(Some(dir)),
+                calibration.roi,
+                shape.width,
+                shape.height,
+                dir.display()
+            );
+        }
+        let name = dir
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "frames".into());
+        Ok(Input {
+            source: Source::Sequence(Arc::new(list)),
+            calibration,
+            name,
+            simulator: None,
+            warnings,
+            limit: None,
+        })
+    }
+
     pub fn resolve(&self) -> anyhow::Result<Input> {
+        if let Some(url) = &self.video {
+            return self.resolve_video(url);
+        }
         let dir = self
             .frames
             .as_deref()
             .filter(|f| self.preset.is_none() || f.parse::<usize>().is_err());
-        if let Some(dir) =
-            dir.filter(|d| d.parse::<usize>().is_err() || std::path::Path::new(d).is_dir())
-        {
-            let dir = PathBuf::from(dir);
-            let list = frames::read_frame_list(&dir)?;
-            let calib = self
-                .calib
-                .clone()
-                .unwrap_or_else(|| dir.join("calibration.toml"));
-            let calibration = Calibration::load(&calib).with_context(|| {
-                format!(
-                    "{}: a calibration is needed (give --calib FILE or put calibration.toml there)",
-                    dir.display()
-                )
-            })?;
+        if let Some(dir) = dir.filter(|d| d.parse::<usize>().is_err() || Path::new(d).is_dir()) {
+            return self.resolve_dir(Path::new(dir));
+        }
+        for (given, flag) in [
+            (self.fps.is_some(), "--fps"),
+            (self.speed.is_some(), "--speed"),
+            (self.speed_csv.is_some(), "--speed-csv"),
+            (self.video_size.is_some(), "--video-size"),
+            (self.video_format.is_some(), "--video-format"),
+        ] {
             anyhow::ensure!(
-                !list.records.is_empty(),
-                "{}: frames.csv lists no frame",
-                dir.display()
+                !given,
+                "{flag} is for recorded input (--frames DIR or --video), not for a simulated scene"
             );
-            let name = dir
-                .file_name()
-                .map(|n| n.to_string_lossy().into_owned())
-                .unwrap_or_else(|| "frames".into());
-            let warnings = list.warnings.clone();
-            return Ok(Input {
-                source: Source::Sequence(Arc::new(list)),
-                calibration,
-                name,
-                simulator: None,
-                warnings,
-            });
         }
         let preset = self
             .preset
@@ -179,6 +390,7 @@ impl InputArgs {
             name: preset,
             simulator: Some(simulator),
             warnings: Vec::new(),
+            limit: None,
         })
     }
 }

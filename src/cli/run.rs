@@ -116,9 +116,6 @@ fn tare_simulated_belt(
 
 pub fn run(args: RunArgs) -> anyhow::Result<()> {
     let input = args.input.resolve()?;
-    for w in &input.warnings {
-        eprintln!("flowtwin run: warning: {w}");
-    }
     let image = args.detector.params()?;
     let geometry = args.geometry.params()?;
     if let Some(d) = args.density {
@@ -167,7 +164,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         },
         keep_skeleton: recording && args.layers.contains(Layer::Skeleton),
         workers,
-        limit: None,
+        limit: input.limit,
     };
     let mut config = config;
     if config.belt.is_none()
@@ -186,6 +183,18 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
     } else {
         None
     };
+    // What the input's index said (skipped frames.csv rows, …): on the console and in the log.
+    let warn_outside = |recorder: &mut Option<Recorder>, frame: u64, w: &str| {
+        eprintln!("flowtwin run: warning: {w}");
+        if let Some(rec) = recorder.as_mut()
+            && let Err(e) = rec.log_warning(frame, w)
+        {
+            eprintln!("flowtwin run: warning: recording: {e}");
+        }
+    };
+    for w in &input.warnings {
+        warn_outside(&mut recorder, 0, w);
+    }
 
     let mut metrics = args
         .metrics
@@ -211,7 +220,12 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         Interrupt::never()
     });
 
-    let total = input.source.len();
+    let total = input
+        .source
+        .len()
+        .map(|n| input.limit.map_or(n, |l| l.min(n)))
+        .or(input.limit)
+        .map_or_else(|| "?".to_string(), |n| n.to_string());
     let started = Instant::now();
     let mut last_progress = Instant::now();
     let mut io_error: Option<anyhow::Error> = None;
@@ -256,6 +270,20 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
     })?;
     if !args.quiet {
         eprintln!();
+    }
+    let last_frame = summary.frames.saturating_sub(1) as u64;
+    for w in &summary.closing_warnings {
+        warn_outside(&mut recorder, last_frame, w);
+    }
+    if interrupt.is_set() {
+        warn_outside(
+            &mut recorder,
+            last_frame,
+            &format!(
+                "interrupted after {} frames: the recording, metrics and mesh hold the frames processed so far",
+                summary.frames
+            ),
+        );
     }
     // Whatever happened above, what was recorded is flushed and kept.
     if let Some(m) = metrics.as_mut() {

@@ -44,7 +44,7 @@ pub fn run(mut args: TareArgs) -> anyhow::Result<()> {
         .frames
         .as_deref()
         .is_some_and(|f| f.parse::<usize>().is_err() || std::path::Path::new(f).is_dir());
-    if args.input.preset.is_none() && !is_dir {
+    if args.input.preset.is_none() && args.input.video.is_none() && !is_dir {
         args.input.preset = Some("empty-belt".into());
     }
     let input = args.input.resolve()?;
@@ -63,7 +63,7 @@ pub fn run(mut args: TareArgs) -> anyhow::Result<()> {
             .workers
             .unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()))
             .max(1),
-        limit: None,
+        limit: input.limit,
     };
     let stop = AtomicBool::new(false);
     let outcome = tare_source(&input.source, &config, args.step, &stop)

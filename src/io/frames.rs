@@ -37,12 +37,57 @@ pub struct FrameRecord {
     pub belt_speed_m_s: f64,
 }
 
-/// A parsed `frames.csv`: the good rows, and one warning per row that was skipped.
+/// A parsed `frames.csv` (or a directory of images with constant timing): the good rows, one warning
+/// per row that was skipped, and the shape every frame is expected to have.
 #[derive(Debug, Clone, Default)]
 pub struct FrameList {
     pub dir: PathBuf,
     pub records: Vec<FrameRecord>,
     pub warnings: Vec<String>,
+    /// The size and layout of the sequence's frames (of its first readable image), once probed.
+    pub reference: Option<ImageShape>,
+    /// The frame rate the timestamps were made from (a directory of images without `frames.csv`).
+    pub fps: Option<f64>,
+}
+
+/// An image's size and pixel layout, read from its header.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ImageShape {
+    pub width: u32,
+    pub height: u32,
+    /// 1 (gray) or 3 (RGB): the layout the frame decodes to (see `Frame::from_dynamic`).
+    pub channels: usize,
+    /// The file format, when known.
+    pub format: Option<::image::ImageFormat>,
+}
+
+impl ImageShape {
+    /// The shape of a decoded frame (format unknown).
+    pub fn of_frame(frame: &Frame) -> ImageShape {
+        ImageShape {
+            width: frame.width(),
+            height: frame.height(),
+            channels: frame.channels(),
+            format: None,
+        }
+    }
+
+    /// `1280x720 RGB PNG`.
+    pub fn describe(&self) -> String {
+        let layout = if self.channels == 1 { "gray" } else { "RGB" };
+        match self.format {
+            Some(f) => format!("{}x{} {layout} {}", self.width, self.height, format_name(f)),
+            None => format!("{}x{} {layout}", self.width, self.height),
+        }
+    }
+}
+
+/// `PNG`, `JPEG`, … for messages.
+pub fn format_name(f: ::image::ImageFormat) -> String {
+    f.extensions_str()
+        .first()
+        .map_or_else(|| format!("{f:?}"), |e| e.to_ascii_uppercase())
+        .replace("JPG", "JPEG")
 }
 
 impl FrameList {
@@ -87,6 +132,7 @@ fn parse_frame_list(dir: &Path, path: &Path, text: &str) -> Result<FrameList, Fr
         dir: dir.to_owned(),
         ..Default::default()
     };
+    let mut seen_files = std::collections::HashSet::new();
     for (index, line) in lines {
         let fields: Vec<&str> = line.split(',').map(str::trim).collect();
         let line_no = index + 1;
@@ -110,6 +156,13 @@ fn parse_frame_list(dir: &Path, path: &Path, text: &str) -> Result<FrameList, Fr
                 belt_speed_m_s: number(i_v, "belt_speed_m_s")?,
             })
         })();
+        let row = row.and_then(|r| {
+            if seen_files.insert(r.file.clone()) {
+                Ok(r)
+            } else {
+                Err(format!("`{}` is listed again", r.file.display()))
+            }
+        });
         match row {
             Ok(r) => list.records.push(r),
             Err(reason) => list.warnings.push(format!(
@@ -119,6 +172,192 @@ fn parse_frame_list(dir: &Path, path: &Path, text: &str) -> Result<FrameList, Fr
         }
     }
     Ok(list)
+}
+
+/// The extensions of the images a sequence may hold (lower case).
+pub const IMAGE_EXTENSIONS: [&str; 7] = ["png", "jpg", "jpeg", "bmp", "pgm", "ppm", "pnm"];
+
+/// Compares names as people number files: runs of digits by their value (`f2` before `f10`).
+pub fn natural_cmp(a: &str, b: &str) -> std::cmp::Ordering {
+    let (mut a, mut b) = (a, b);
+    loop {
+        let (Some(ca), Some(cb)) = (a.chars().next(), b.chars().next()) else {
+            return a.len().cmp(&b.len());
+        };
+        if ca.is_ascii_digit() && cb.is_ascii_digit() {
+            let ea = a.find(|c: char| !c.is_ascii_digit()).unwrap_or(a.len());
+            let eb = b.find(|c: char| !c.is_ascii_digit()).unwrap_or(b.len());
+            let (da, db) = (
+                a[..ea].trim_start_matches('0'),
+                b[..eb].trim_start_matches('0'),
+            );
+            let ord = da.len().cmp(&db.len()).then_with(|| da.cmp(db));
+            if ord != std::cmp::Ordering::Equal {
+                return ord;
+            }
+            (a, b) = (&a[ea..], &b[eb..]);
+        } else {
+            if ca != cb {
+                return ca.cmp(&cb);
+            }
+            (a, b) = (&a[ca.len_utf8()..], &b[cb.len_utf8()..]);
+        }
+    }
+}
+
+/// The image files of `dir` (by extension), in natural order of their names.
+pub fn list_images(dir: &Path) -> Result<Vec<PathBuf>, FramesError> {
+    let entries = std::fs::read_dir(dir).map_err(|source| FramesError::Read {
+        path: dir.to_owned(),
+        source,
+    })?;
+    let mut names: Vec<String> = Vec::new();
+    for e in entries {
+        let e = e.map_err(|source| FramesError::Read {
+            path: dir.to_owned(),
+            source,
+        })?;
+        let name = e.file_name().to_string_lossy().into_owned();
+        let ext = Path::new(&name)
+            .extension()
+            .map(|x| x.to_string_lossy().to_ascii_lowercase());
+        if ext.is_some_and(|x| IMAGE_EXTENSIONS.contains(&x.as_str())) && !e.path().is_dir() {
+            names.push(name);
+        }
+    }
+    names.sort_by(|a, b| natural_cmp(a, b));
+    Ok(names.into_iter().map(PathBuf::from).collect())
+}
+
+/// The number in a file name's stem that counts frames: its last run of digits.
+fn frame_number(name: &Path) -> Option<u64> {
+    let stem = name.file_stem()?.to_string_lossy();
+    let end = stem.rfind(|c: char| c.is_ascii_digit())? + 1;
+    let start = stem[..end]
+        .rfind(|c: char| !c.is_ascii_digit())
+        .map_or(0, |i| i + 1);
+    stem[start..end].parse().ok()
+}
+
+/// A frame list for a directory of images without `frames.csv`: the images in natural order, taken at
+/// `fps` frames per second. When every name carries a distinct increasing frame number
+/// (`img_0007.png`), frame `n` is at `(n − n₀) / fps`, so a missing number is a gap in time; otherwise
+/// the k-th image is at `k / fps`. Speeds come from `speed` at those times.
+pub fn frame_list_from_images(
+    dir: &Path,
+    fps: f64,
+    speed: &crate::io::speed::SpeedModel,
+) -> Result<FrameList, FramesError> {
+    if !(fps.is_finite() && fps > 0.0) {
+        return Err(FramesError::Format {
+            path: dir.to_owned(),
+            reason: format!("--fps {fps}: must be a positive number of frames per second"),
+        });
+    }
+    let files = list_images(dir)?;
+    if files.is_empty() {
+        return Err(FramesError::Format {
+            path: dir.to_owned(),
+            reason: format!(
+                "no frames.csv and no image ({}) in the directory",
+                IMAGE_EXTENSIONS.join(", ")
+            ),
+        });
+    }
+    let numbers: Option<Vec<u64>> = files.iter().map(|f| frame_number(f)).collect();
+    let numbered = numbers
+        .as_ref()
+        .filter(|n| n.windows(2).all(|w| w[1] > w[0]));
+    let mut list = FrameList {
+        dir: dir.to_owned(),
+        fps: Some(fps),
+        ..Default::default()
+    };
+    let mut coverage = crate::io::speed::CoverageWarner::default();
+    for (k, file) in files.into_iter().enumerate() {
+        let t = match numbered {
+            Some(n) => (n[k] - n[0]) as f64 / fps,
+            None => k as f64 / fps,
+        };
+        let (v, note) = coverage.check(speed, k, t);
+        list.warnings.extend(note);
+        list.records.push(FrameRecord {
+            file,
+            timestamp_s: t,
+            belt_speed_m_s: v,
+        });
+    }
+    Ok(list)
+}
+
+/// Replaces the listed belt speeds with `speed` at each frame's timestamp (a speed log overriding
+/// the one in `frames.csv`).
+pub fn apply_speed(list: &mut FrameList, speed: &crate::io::speed::SpeedModel) {
+    let mut coverage = crate::io::speed::CoverageWarner::default();
+    for (k, r) in list.records.iter_mut().enumerate() {
+        let (v, note) = coverage.check(speed, k, r.timestamp_s);
+        r.belt_speed_m_s = v;
+        list.warnings.extend(note);
+    }
+}
+
+/// Reads an image's size, layout and format from its header (without decoding the pixels).
+pub fn probe_image(path: &Path) -> Result<ImageShape, FramesError> {
+    use ::image::ImageDecoder;
+    let decode_err = |reason: String| FramesError::Decode {
+        path: path.to_owned(),
+        reason,
+    };
+    let reader = ::image::ImageReader::open(path)
+        .map_err(|source| FramesError::Read {
+            path: path.to_owned(),
+            source,
+        })?
+        .with_guessed_format()
+        .map_err(|source| FramesError::Read {
+            path: path.to_owned(),
+            source,
+        })?;
+    let format = reader.format();
+    let decoder = reader
+        .into_decoder()
+        .map_err(|e| decode_err(e.to_string()))?;
+    let (width, height) = decoder.dimensions();
+    if width == 0 || height == 0 {
+        return Err(decode_err("the image has zero size".into()));
+    }
+    use ::image::ColorType as C;
+    let channels = match decoder.color_type() {
+        C::L8 | C::L16 | C::La8 | C::La16 => 1,
+        _ => 3,
+    };
+    Ok(ImageShape {
+        width,
+        height,
+        channels,
+        format,
+    })
+}
+
+/// Probes the listed images in order until one can be read: that one's shape is the sequence's.
+/// Returns the warnings for the images that could not be probed on the way (at most `max_tries`).
+pub fn probe_reference(list: &mut FrameList, max_tries: usize) -> Vec<String> {
+    let mut notes = Vec::new();
+    for (k, r) in list.records.iter().enumerate().take(max_tries) {
+        match probe_image(&list.dir.join(&r.file)) {
+            Ok(shape) => {
+                list.reference = Some(shape);
+                break;
+            }
+            Err(e) => notes.push(format!("frame {k}: {e}")),
+        }
+    }
+    notes
+}
+
+/// The file format a decoded image's bytes are in.
+pub fn guess_format(bytes: &[u8]) -> Option<::image::ImageFormat> {
+    ::image::guess_format(bytes).ok()
 }
 
 /// Writes `DIR/frames.csv` for the given rows.
@@ -140,11 +379,19 @@ pub fn write_frame_list(dir: &Path, records: &[FrameRecord]) -> Result<(), Frame
 
 /// Decodes one image (PNG, JPEG, BMP, PGM/PPM) into a gray or RGB frame.
 pub fn load_frame(path: &Path) -> Result<Frame, FramesError> {
+    load_frame_and_format(path).map(|(f, _)| f)
+}
+
+/// Decodes one image and says which file format it was in.
+pub fn load_frame_and_format(
+    path: &Path,
+) -> Result<(Frame, Option<::image::ImageFormat>), FramesError> {
     let bytes = std::fs::read(path).map_err(|source| FramesError::Read {
         path: path.to_owned(),
         source,
     })?;
-    decode_frame(path, &bytes)
+    let format = guess_format(&bytes);
+    decode_frame(path, &bytes).map(|f| (f, format))
 }
 
 /// Decodes image bytes; `path` only names the source in errors.
@@ -196,6 +443,58 @@ mod tests {
             list.warnings[0].contains("frames.csv:3") && list.warnings[0].contains("timestamp_s")
         );
         assert!(list.warnings[1].contains("frames.csv:4") && list.warnings[1].contains("`x`"));
+    }
+
+    #[test]
+    fn a_file_listed_twice_is_skipped_the_second_time() {
+        let text = "file,timestamp_s,belt_speed_m_s\na.png,0.0,1.2\na.png,0.1,1.2\n";
+        let list = parse_frame_list(Path::new("d"), Path::new("d/frames.csv"), text).unwrap();
+        assert_eq!(list.records.len(), 1);
+        assert!(list.warnings[0].contains("frames.csv:3") && list.warnings[0].contains("again"));
+    }
+
+    #[test]
+    fn natural_order_counts_digit_runs() {
+        let mut v = vec![
+            "f10.png", "f2.png", "f1.png", "f02b.png", "e9.png", "f010.png",
+        ];
+        v.sort_by(|a, b| natural_cmp(a, b));
+        assert_eq!(
+            v,
+            [
+                "e9.png", "f1.png", "f2.png", "f02b.png", "f10.png", "f010.png"
+            ]
+        );
+        assert_eq!(frame_number(Path::new("cam1_img_0042.png")), Some(42));
+        assert_eq!(frame_number(Path::new("img.png")), None);
+    }
+
+    #[test]
+    fn images_without_a_csv_get_times_from_their_numbers() {
+        use crate::io::speed::SpeedModel;
+        let dir = tempfile::tempdir().expect("tempdir");
+        let img = Frame::Gray(::image::GrayImage::new(4, 3));
+        for n in [0, 1, 2, 5, 10] {
+            save_frame(&dir.path().join(format!("img_{n}.png")), &img).expect("saves");
+        }
+        std::fs::write(dir.path().join("notes.txt"), "x").unwrap();
+        let list = frame_list_from_images(dir.path(), 10.0, &SpeedModel::Constant(2.0)).unwrap();
+        let t: Vec<f64> = list.records.iter().map(|r| r.timestamp_s).collect();
+        assert_eq!(t, [0.0, 0.1, 0.2, 0.5, 1.0]);
+        assert_eq!(list.records[3].file, PathBuf::from("img_5.png"));
+        assert!(list.records.iter().all(|r| r.belt_speed_m_s == 2.0));
+        // Unnumbered names: one frame interval apart in natural order.
+        std::fs::write(dir.path().join("extra.png"), b"").unwrap();
+        let list = frame_list_from_images(dir.path(), 10.0, &SpeedModel::Constant(2.0)).unwrap();
+        assert_eq!(list.records.len(), 6);
+        assert!((list.records[5].timestamp_s - 0.5).abs() < 1e-12);
+        let mut list = list;
+        let notes = probe_reference(&mut list, 3);
+        assert_eq!(notes.len(), 1, "extra.png is empty: {notes:?}");
+        assert_eq!(
+            list.reference.as_ref().map(|s| s.describe()),
+            Some("4x3 gray PNG".to_owned())
+        );
     }
 
     #[test]

@@ -61,6 +61,7 @@ use crate::pipeline::FrameOutput;
 
 pub use interrupt::Interrupt;
 pub use layers::{Layer, Layers, UnknownLayer};
+pub use sink::LinkState;
 use sink::{FrameItems, Item, Live, LiveTargets};
 
 /// What can go wrong while recording.
@@ -404,7 +405,22 @@ pub struct Recorder {
     last_time_s: f64,
     summary: RecordingSummary,
     finished: bool,
+    /// What the operator was last told about each live viewer link (and when the recorder started).
+    links_told: Vec<LinkTold>,
+    started: Instant,
 }
+
+/// What was told about a live viewer link.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum LinkTold {
+    Nothing,
+    StillConnecting,
+    Connected,
+    Gone,
+}
+
+/// A live viewer not connected after this long gets a warning (rerun keeps trying).
+const CONNECT_PATIENCE: Duration = Duration::from_secs(5);
 
 impl std::fmt::Debug for Recorder {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -463,7 +479,10 @@ impl Recorder {
             live_urls: live.as_ref().map(|l| l.urls.clone()).unwrap_or_default(),
             ..Default::default()
         };
+        let links = live.as_ref().map_or(0, |l| l.links.len());
         let rec = Recorder {
+            links_told: vec![LinkTold::Nothing; links],
+            started: Instant::now(),
             opts: opts.clone(),
             scene: *scene,
             file,
@@ -563,11 +582,69 @@ impl Recorder {
     /// Logs one frame (the layers chosen in the options). Never waits for a live viewer.
     pub fn log_frame(&mut self, f: &FrameOutput) -> Result<(), VizError> {
         let t0 = Instant::now();
-        let items = self.frame_items(f);
+        let mut items = self.frame_items(f);
+        for text in self.link_notices() {
+            eprintln!("flowtwin: warning: {text}");
+            if self.opts.layers.contains(Layer::Log) {
+                items.push(
+                    &self.paths.log,
+                    &TextLog::new(text.as_str()).with_level(TextLogLevel::WARN),
+                    false,
+                );
+                self.summary.warnings += 1;
+            }
+        }
         let r = self.dispatch(items);
         self.summary.frames += 1;
         self.summary.log_time_s += t0.elapsed().as_secs_f64();
         r
+    }
+
+    /// What changed on the live viewer links since the last call, for the operator: a viewer that went
+    /// away mid-stream (the file goes on), or one that has not answered for a while.
+    fn link_notices(&mut self) -> Vec<String> {
+        let Some(live) = &self.live else {
+            return Vec::new();
+        };
+        let keeps = match &self.opts.save {
+            Some(p) => format!("the recording to {} goes on", p.display()),
+            None => "nothing is being saved (no --save)".into(),
+        };
+        let mut out = Vec::new();
+        for (link, told) in live.links.iter().zip(self.links_told.iter_mut()) {
+            let state = link
+                .state
+                .lock()
+                .map(|s| s.clone())
+                .unwrap_or(LinkState::Connecting);
+            match state {
+                LinkState::Connected => *told = LinkTold::Connected,
+                LinkState::Connecting
+                    if *told == LinkTold::Nothing && self.started.elapsed() > CONNECT_PATIENCE =>
+                {
+                    *told = LinkTold::StillConnecting;
+                    out.push(format!(
+                        "live viewer at {}: not connected after {} s (rerun keeps trying); {keeps}",
+                        link.url,
+                        CONNECT_PATIENCE.as_secs()
+                    ));
+                }
+                LinkState::Disconnected(reason) if *told != LinkTold::Gone => {
+                    let was = if *told == LinkTold::Connected {
+                        "went away"
+                    } else {
+                        "could not be reached"
+                    };
+                    *told = LinkTold::Gone;
+                    out.push(format!(
+                        "live viewer at {} {was} ({reason}): live streaming to it stopped; {keeps}",
+                        link.url
+                    ));
+                }
+                _ => {}
+            }
+        }
+        out
     }
 
     /// Logs a warning on the `log` entity at `frame` (the time of that frame if it was the last one logged).

@@ -6,6 +6,7 @@
 //! single recording.
 
 use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
@@ -136,12 +137,83 @@ pub fn normalize_url(url: &str) -> String {
     }
 }
 
-/// The live sinks and their URLs.
-type Sinks = (Vec<Box<dyn LogSink>>, Vec<String>);
+/// The state of the connection to a viewer we stream to (`--spawn`, `--connect`).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum LinkState {
+    Connecting,
+    Connected,
+    /// The viewer went away (or never answered); rerun makes no new attempt.
+    Disconnected(String),
+}
+
+/// A viewer link as the recorder sees it: its URL, its state, and when we started.
+#[derive(Debug, Clone)]
+pub(crate) struct Link {
+    pub url: String,
+    pub state: Arc<Mutex<LinkState>>,
+}
+
+/// A [`GrpcSink`] that publishes its connection state after every message, so the recorder can tell
+/// the operator when the viewer went away (rerun's SDK itself only writes that to its log, which
+/// nobody reads, and silently drops what is sent after it).
+struct WatchedGrpcSink {
+    inner: GrpcSink,
+    state: Arc<Mutex<LinkState>>,
+}
+
+impl WatchedGrpcSink {
+    fn publish(&self) {
+        use rerun::sink::GrpcSinkConnectionState as S;
+        let now = match self.inner.status() {
+            S::Connecting { .. } => LinkState::Connecting,
+            S::Connected => LinkState::Connected,
+            S::Disconnected(Ok(())) => {
+                LinkState::Disconnected("the viewer closed the connection".into())
+            }
+            S::Disconnected(Err(e)) => LinkState::Disconnected(e.to_string()),
+        };
+        if let Ok(mut s) = self.state.lock() {
+            *s = now;
+        }
+    }
+}
+
+impl LogSink for WatchedGrpcSink {
+    fn send(&self, msg: rerun::log::LogMsg) {
+        self.inner.send(msg);
+        self.publish();
+    }
+
+    fn flush_blocking(&self, timeout: Duration) -> Result<(), rerun::sink::SinkFlushError> {
+        let r = self.inner.flush_blocking(timeout);
+        self.publish();
+        r
+    }
+
+    fn default_batcher_config(&self) -> rerun::log::ChunkBatcherConfig {
+        self.inner.default_batcher_config()
+    }
+}
+
+fn watched(url: &str, links: &mut Vec<Link>) -> Result<Box<dyn LogSink>, VizError> {
+    let state = Arc::new(Mutex::new(LinkState::Connecting));
+    links.push(Link {
+        url: url.to_owned(),
+        state: state.clone(),
+    });
+    Ok(Box::new(WatchedGrpcSink {
+        inner: grpc_sink(url)?,
+        state,
+    }))
+}
+
+/// The live sinks, their URLs and the watched viewer links.
+type Sinks = (Vec<Box<dyn LogSink>>, Vec<String>, Vec<Link>);
 
 fn live_sinks(t: &LiveTargets) -> Result<Sinks, VizError> {
     let mut sinks: Vec<Box<dyn LogSink>> = Vec::new();
     let mut urls = Vec::new();
+    let mut links = Vec::new();
     if t.serve {
         if t.spawn && t.spawn_port == t.serve_port {
             return Err(VizError::Options(format!(
@@ -176,15 +248,15 @@ fn live_sinks(t: &LiveTargets) -> Result<Sinks, VizError> {
         };
         let info = rerun::spawn(&opts).map_err(VizError::Spawn)?;
         let url = format!("rerun+http://127.0.0.1:{}/proxy", info.port);
-        sinks.push(Box::new(grpc_sink(&url)?));
+        sinks.push(watched(&url, &mut links)?);
         urls.push(url);
     }
     if let Some(url) = &t.connect {
         let url = normalize_url(url);
-        sinks.push(Box::new(grpc_sink(&url)?));
+        sinks.push(watched(&url, &mut links)?);
         urls.push(url);
     }
-    Ok((sinks, urls))
+    Ok((sinks, urls, links))
 }
 
 fn grpc_sink(url: &str) -> Result<GrpcSink, VizError> {
@@ -207,6 +279,8 @@ pub(crate) struct Live {
     worker: Option<JoinHandle<()>>,
     done: Receiver<()>,
     pub urls: Vec<String>,
+    /// The viewers streamed to, watched for going away.
+    pub links: Vec<Link>,
 }
 
 impl Live {
@@ -217,7 +291,7 @@ impl Live {
         layers: super::Layers,
         capacity: usize,
     ) -> Result<Live, VizError> {
-        let (sinks, urls) = live_sinks(targets)?;
+        let (sinks, urls, links) = live_sinks(targets)?;
         let rec = builder(name, recording_id, layers)
             .set_sinks(sinks)
             .map_err(|source| VizError::Live {
@@ -254,6 +328,7 @@ impl Live {
             worker: Some(worker),
             done,
             urls,
+            links,
         })
     }
 

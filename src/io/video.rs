@@ -1,0 +1,502 @@
+//! Video files, network streams and cameras through the `ffmpeg` program (Debian package `ffmpeg`):
+//! `ffmpeg` decodes the input and pipes raw 8-bit gray frames (`-f rawvideo -pix_fmt gray`) to us; the
+//! frame size comes from `ffprobe` or is given. Frame `k` is taken at `k / fps` seconds (the stream's
+//! frame rate from `ffprobe`, or given), its belt speed from a [`SpeedModel`].
+
+use std::io::{BufRead, BufReader, Read};
+use std::path::PathBuf;
+use std::process::{Child, ChildStdout, Command, Stdio};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+
+use crate::image::Frame;
+use crate::io::speed::{CoverageWarner, SpeedModel};
+use crate::io::{FrameStream, StreamFrame};
+
+/// The largest frame accepted (pixels): a guard against a nonsense size.
+const MAX_PIXELS: u64 = 1 << 28;
+/// Decoder messages forwarded as warnings before the rest are only counted.
+const MAX_DECODER_MESSAGES: usize = 20;
+
+#[derive(Debug, thiserror::Error)]
+pub enum VideoError {
+    #[error(
+        "cannot run `{program}`: {source} (install it: apt-get install -y ffmpeg, or give --ffmpeg PATH)"
+    )]
+    Spawn {
+        program: String,
+        source: std::io::Error,
+    },
+    #[error("{input}: ffprobe cannot read it: {reason}")]
+    Probe { input: String, reason: String },
+    #[error("{input}: ffmpeg gave no frame{detail}")]
+    NoFrames { input: String, detail: String },
+    #[error("--video-size {0}: expected WIDTHxHEIGHT, e.g. 1280x720")]
+    BadSize(String),
+    #[error("--fps {0}: must be a positive number of frames per second")]
+    BadFps(f64),
+    #[error("{input}: {reason}")]
+    Invalid { input: String, reason: String },
+}
+
+/// How to open a video.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VideoOptions {
+    /// A file path or a URL ffmpeg understands (`rtsp://…`, `/dev/video0` with `format = v4l2`).
+    pub input: String,
+    /// Frame size; `None`: ask ffprobe.
+    pub size: Option<(u32, u32)>,
+    /// Frames per second for the frame times; `None`: the stream's rate from ffprobe.
+    pub fps: Option<f64>,
+    /// ffmpeg's input format (`-f`), for devices.
+    pub format: Option<String>,
+    /// The ffmpeg program (ffprobe is looked for beside it).
+    pub ffmpeg: PathBuf,
+}
+
+impl VideoOptions {
+    pub fn new(input: impl Into<String>) -> VideoOptions {
+        VideoOptions {
+            input: input.into(),
+            size: None,
+            fps: None,
+            format: None,
+            ffmpeg: PathBuf::from("ffmpeg"),
+        }
+    }
+
+    fn ffprobe(&self) -> PathBuf {
+        let name = self
+            .ffmpeg
+            .file_name()
+            .map(|n| n.to_string_lossy().replacen("ffmpeg", "ffprobe", 1))
+            .unwrap_or_else(|| "ffprobe".into());
+        self.ffmpeg.with_file_name(name)
+    }
+}
+
+/// `WIDTHxHEIGHT`.
+pub fn parse_size(s: &str) -> Result<(u32, u32), VideoError> {
+    let bad = || VideoError::BadSize(s.to_owned());
+    let (w, h) = s.trim().split_once(['x', 'X']).ok_or_else(bad)?;
+    let (w, h): (u32, u32) = (
+        w.trim().parse().map_err(|_| bad())?,
+        h.trim().parse().map_err(|_| bad())?,
+    );
+    if w == 0 || h == 0 || u64::from(w) * u64::from(h) > MAX_PIXELS {
+        return Err(bad());
+    }
+    Ok((w, h))
+}
+
+/// What ffprobe says about the first video stream.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VideoInfo {
+    pub width: u32,
+    pub height: u32,
+    /// Frames per second, when the stream states it.
+    pub fps: Option<f64>,
+}
+
+/// A rate as ffprobe prints it: `60/1`, `30000/1001`, `0/0` (unknown).
+fn parse_rate(s: &str) -> Option<f64> {
+    let (n, d) = s.trim().split_once('/').unwrap_or((s.trim(), "1"));
+    let (n, d): (f64, f64) = (n.parse().ok()?, d.parse().ok()?);
+    let r = n / d;
+    (r.is_finite() && r > 0.0).then_some(r)
+}
+
+/// Asks ffprobe for the size and frame rate of the input's first video stream.
+pub fn probe(opts: &VideoOptions) -> Result<VideoInfo, VideoError> {
+    let program = opts.ffprobe();
+    let mut cmd = Command::new(&program);
+    cmd.args(["-v", "error", "-select_streams", "v:0"]);
+    cmd.args([
+        "-show_entries",
+        "stream=width,height,r_frame_rate,avg_frame_rate",
+        "-of",
+        "default=noprint_wrappers=1",
+    ]);
+    if let Some(f) = &opts.format {
+        cmd.args(["-f", f]);
+    }
+    cmd.arg(&opts.input).stdin(Stdio::null());
+    let out = cmd.output().map_err(|source| VideoError::Spawn {
+        program: program.display().to_string(),
+        source,
+    })?;
+    let text = String::from_utf8_lossy(&out.stdout);
+    let err = String::from_utf8_lossy(&out.stderr);
+    let probe_err = |reason: String| VideoError::Probe {
+        input: opts.input.clone(),
+        reason,
+    };
+    if !out.status.success() {
+        return Err(probe_err(first_line(&err, "ffprobe failed")));
+    }
+    let field = |name: &str| {
+        text.lines()
+            .find_map(|l| l.strip_prefix(name)?.strip_prefix('='))
+            .map(str::trim)
+    };
+    let (Some(w), Some(h)) = (
+        field("width").and_then(|v| v.parse::<u32>().ok()),
+        field("height").and_then(|v| v.parse::<u32>().ok()),
+    ) else {
+        return Err(probe_err(format!(
+            "no video stream with a size{}",
+            if err.trim().is_empty() {
+                String::new()
+            } else {
+                format!(" ({})", first_line(&err, ""))
+            }
+        )));
+    };
+    let fps = field("avg_frame_rate")
+        .and_then(parse_rate)
+        .or_else(|| field("r_frame_rate").and_then(parse_rate));
+    Ok(VideoInfo {
+        width: w,
+        height: h,
+        fps,
+    })
+}
+
+fn first_line(text: &str, default: &str) -> String {
+    text.lines()
+        .map(str::trim)
+        .find(|l| !l.is_empty())
+        .unwrap_or(default)
+        .to_owned()
+}
+
+/// The video as a [`FrameStream`]: an `ffmpeg` child process, its stdout read frame by frame.
+pub struct VideoStream {
+    input: String,
+    width: u32,
+    height: u32,
+    fps: f64,
+    speed: SpeedModel,
+    coverage: CoverageWarner,
+    child: Option<Child>,
+    stdout: Option<ChildStdout>,
+    /// ffmpeg's stderr lines, collected by a thread.
+    messages: Arc<Mutex<Vec<String>>>,
+    messages_seen: usize,
+    stderr_thread: Option<JoinHandle<()>>,
+    /// The first frame, read by `open` to check that the input works.
+    first: Option<StreamFrame>,
+    next_index: usize,
+    ended: bool,
+}
+
+impl std::fmt::Debug for VideoStream {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("VideoStream")
+            .field("input", &self.input)
+            .field("size", &(self.width, self.height))
+            .field("fps", &self.fps)
+            .finish_non_exhaustive()
+    }
+}
+
+impl VideoStream {
+    /// Starts ffmpeg (probing the size and rate first when they are not given) and reads the first
+    /// frame: an input ffmpeg cannot read is an error here, not a stream of warnings.
+    pub fn open(opts: &VideoOptions, speed: SpeedModel) -> Result<VideoStream, VideoError> {
+        if let Some(f) = opts.fps
+            && !(f.is_finite() && f > 0.0)
+        {
+            return Err(VideoError::BadFps(f));
+        }
+        let info = match (opts.size, opts.fps) {
+            (Some((w, h)), Some(fps)) => VideoInfo {
+                width: w,
+                height: h,
+                fps: Some(fps),
+            },
+            _ => {
+                let p = probe(opts)?;
+                VideoInfo {
+                    width: opts.size.map_or(p.width, |s| s.0),
+                    height: opts.size.map_or(p.height, |s| s.1),
+                    fps: opts.fps.or(p.fps),
+                }
+            }
+        };
+        let Some(fps) = info.fps else {
+            return Err(VideoError::Invalid {
+                input: opts.input.clone(),
+                reason: "the stream states no frame rate: give --fps".into(),
+            });
+        };
+        if info.width == 0
+            || info.height == 0
+            || u64::from(info.width) * u64::from(info.height) > MAX_PIXELS
+        {
+            return Err(VideoError::Invalid {
+                input: opts.input.clone(),
+                reason: format!("unusable frame size {}x{}", info.width, info.height),
+            });
+        }
+        let mut cmd = Command::new(&opts.ffmpeg);
+        cmd.args(["-hide_banner", "-nostdin", "-loglevel", "error"]);
+        if let Some(f) = &opts.format {
+            cmd.args(["-f", f]);
+        }
+        cmd.arg("-i").arg(&opts.input);
+        cmd.args(["-map", "0:v:0", "-fps_mode", "passthrough"]);
+        cmd.args(["-vf", &format!("scale={}:{}", info.width, info.height)]);
+        cmd.args(["-f", "rawvideo", "-pix_fmt", "gray", "-"]);
+        cmd.stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped());
+        let mut child = cmd.spawn().map_err(|source| VideoError::Spawn {
+            program: opts.ffmpeg.display().to_string(),
+            source,
+        })?;
+        let stdout = child.stdout.take();
+        let messages = Arc::new(Mutex::new(Vec::new()));
+        let stderr_thread = child.stderr.take().map(|err| {
+            let messages = messages.clone();
+            std::thread::spawn(move || {
+                for line in BufReader::new(err).lines() {
+                    let Ok(line) = line else { break };
+                    let line = line.trim().to_owned();
+                    if !line.is_empty()
+                        && let Ok(mut m) = messages.lock()
+                    {
+                        m.push(line);
+                    }
+                }
+            })
+        });
+        let mut stream = VideoStream {
+            input: opts.input.clone(),
+            width: info.width,
+            height: info.height,
+            fps,
+            speed,
+            coverage: CoverageWarner::default(),
+            child: Some(child),
+            stdout,
+            messages,
+            messages_seen: 0,
+            stderr_thread,
+            first: None,
+            next_index: 0,
+            ended: false,
+        };
+        match stream.read_next() {
+            Some(f) if f.frame.is_ok() => {
+                stream.first = Some(f);
+                Ok(stream)
+            }
+            other => {
+                let mut detail = other
+                    .and_then(|f| f.frame.err())
+                    .map(|e| format!(": {e}"))
+                    .unwrap_or_default();
+                let notes = stream.close();
+                if let Some(n) = notes.first() {
+                    detail.push_str(&format!(" ({n})"));
+                }
+                Err(VideoError::NoFrames {
+                    input: opts.input.clone(),
+                    detail,
+                })
+            }
+        }
+    }
+
+    pub fn size(&self) -> (u32, u32) {
+        (self.width, self.height)
+    }
+
+    pub fn fps(&self) -> f64 {
+        self.fps
+    }
+
+    /// ffmpeg's messages since the last call, as warnings on frame `k`.
+    fn decoder_messages(&mut self, k: usize) -> Vec<String> {
+        let Ok(m) = self.messages.lock() else {
+            return Vec::new();
+        };
+        let mut out = Vec::new();
+        while self.messages_seen < m.len() {
+            let i = self.messages_seen;
+            self.messages_seen += 1;
+            if i < MAX_DECODER_MESSAGES {
+                out.push(format!("frame {k}: {}: ffmpeg: {}", self.input, m[i]));
+            } else if i == MAX_DECODER_MESSAGES {
+                out.push(format!(
+                    "frame {k}: {}: further ffmpeg messages are not shown",
+                    self.input
+                ));
+            }
+        }
+        out
+    }
+
+    fn read_next(&mut self) -> Option<StreamFrame> {
+        if self.ended {
+            return None;
+        }
+        let stdout = self.stdout.as_mut()?;
+        let k = self.next_index;
+        let len = self.width as usize * self.height as usize;
+        let mut buf = vec![0u8; len];
+        let mut got = 0usize;
+        while got < len {
+            match stdout.read(&mut buf[got..]) {
+                Ok(0) => break,
+                Ok(n) => got += n,
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+                Err(e) => {
+                    self.ended = true;
+                    return Some(self.frame_at(
+                        k,
+                        Err(format!(
+                            "frame {k}: {}: cannot read from ffmpeg: {e}",
+                            self.input
+                        )),
+                    ));
+                }
+            }
+        }
+        if got == 0 {
+            self.ended = true;
+            return None;
+        }
+        self.next_index += 1;
+        if got < len {
+            self.ended = true;
+            return Some(self.frame_at(
+                k,
+                Err(format!(
+                    "frame {k}: {}: the stream ended inside the frame ({got} of {len} bytes)",
+                    self.input
+                )),
+            ));
+        }
+        let frame = ::image::GrayImage::from_raw(self.width, self.height, buf)
+            .map(Frame::Gray)
+            .ok_or_else(|| format!("frame {k}: {}: bad frame buffer", self.input));
+        Some(self.frame_at(k, frame))
+    }
+
+    fn frame_at(&mut self, k: usize, frame: Result<Frame, String>) -> StreamFrame {
+        let t = k as f64 / self.fps;
+        let (v, note) = self.coverage.check(&self.speed, k, t);
+        let mut warnings = self.decoder_messages(k);
+        warnings.extend(note);
+        StreamFrame {
+            frame,
+            timestamp_s: t,
+            belt_speed_m_s: v,
+            warnings,
+        }
+    }
+}
+
+impl FrameStream for VideoStream {
+    fn name(&self) -> &str {
+        &self.input
+    }
+
+    fn next_frame(&mut self) -> Option<StreamFrame> {
+        if let Some(f) = self.first.take() {
+            return Some(f);
+        }
+        self.read_next()
+    }
+
+    fn close(&mut self) -> Vec<String> {
+        let mut notes = Vec::new();
+        let early = !self.ended;
+        self.stdout = None;
+        if let Some(mut child) = self.child.take() {
+            if early {
+                // Stopped before the end (Ctrl-C, a frame limit): ffmpeg is told to go.
+                child.kill().ok();
+            }
+            match child.wait() {
+                Ok(status) if !status.success() && !early => {
+                    if let Some(t) = self.stderr_thread.take() {
+                        t.join().ok();
+                    }
+                    let last = self
+                        .messages
+                        .lock()
+                        .ok()
+                        .and_then(|m| m.last().cloned())
+                        .unwrap_or_default();
+                    notes.push(format!(
+                        "{}: ffmpeg ended with {status} after {} frames{}",
+                        self.input,
+                        self.next_index,
+                        if last.is_empty() {
+                            String::new()
+                        } else {
+                            format!(": {last}")
+                        }
+                    ));
+                }
+                Ok(_) => {}
+                Err(e) => notes.push(format!("{}: cannot wait for ffmpeg: {e}", self.input)),
+            }
+        }
+        if let Some(t) = self.stderr_thread.take() {
+            t.join().ok();
+        }
+        self.ended = true;
+        notes
+    }
+}
+
+impl Drop for VideoStream {
+    fn drop(&mut self) {
+        if self.child.is_some() {
+            self.close();
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sizes_and_rates_parse() {
+        assert_eq!(parse_size("1280x720").unwrap(), (1280, 720));
+        assert_eq!(parse_size(" 64X48 ").unwrap(), (64, 48));
+        for bad in ["1280", "0x720", "ax7", "1280x", "100000x100000"] {
+            assert!(parse_size(bad).is_err(), "{bad}");
+        }
+        assert_eq!(parse_rate("60/1"), Some(60.0));
+        assert!((parse_rate("30000/1001").unwrap() - 29.97).abs() < 0.01);
+        assert_eq!(parse_rate("0/0"), None);
+        assert_eq!(parse_rate("25"), Some(25.0));
+    }
+
+    #[test]
+    fn ffprobe_is_found_beside_ffmpeg() {
+        let mut o = VideoOptions::new("x.mkv");
+        assert_eq!(o.ffprobe(), PathBuf::from("ffprobe"));
+        o.ffmpeg = PathBuf::from("/opt/ff/bin/ffmpeg");
+        assert_eq!(o.ffprobe(), PathBuf::from("/opt/ff/bin/ffprobe"));
+    }
+
+    #[test]
+    fn a_missing_program_is_one_clear_error() {
+        let mut o = VideoOptions::new("x.mkv");
+        o.ffmpeg = PathBuf::from("/nonexistent/ffmpeg");
+        let e = VideoStream::open(&o, SpeedModel::Constant(1.0))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("/nonexistent/ffprobe") && e.contains("apt-get"),
+            "{e}"
+        );
+    }
+}

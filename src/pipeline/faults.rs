@@ -1,0 +1,490 @@
+//! How the faults of a plant's input become warnings: per-frame checks (timing, speed, image content)
+//! and [`Episodes`], which tell a fault when it starts, keep quiet while it lasts and sum it up when it
+//! ends, so that a long fault (a camera staring at a white wall for an hour) is a few lines, not a flood.
+
+use std::collections::BTreeMap;
+
+use crate::image::preprocess::{RoiView, luma};
+use crate::image::prune::Skeleton;
+
+/// The kinds of fault (and of notable state) a frame can have.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum Kind {
+    /// The image could not be read or decoded (missing, zero-byte, truncated, garbage).
+    Unreadable,
+    /// The image has another size than the sequence's frames.
+    OtherSize,
+    /// Another pixel layout (gray among RGB) or file format than the sequence's frames; processed.
+    OtherLayout,
+    /// The calibration's ROI does not fit the frame.
+    Roi,
+    /// Most of the ROI is above the threshold (overexposed, a flash, the lens cap off in sunlight).
+    Saturated,
+    /// No laser line was found.
+    NoLine,
+    /// Bright specks above the line were taken for it.
+    Dust,
+    /// The image stage failed on the frame (a bug; the panic was caught).
+    StageFailed,
+    /// Timestamp or speed not a finite number.
+    NonFinite,
+    /// The timestamp is before the previous frame's.
+    TimeBackwards,
+    /// The timestamp equals the previous frame's.
+    TimeRepeated,
+    /// Much more time than one frame interval since the previous frame.
+    Gap,
+    /// The belt runs backwards.
+    NegativeSpeed,
+    /// The belt stands still (not a fault: told when it starts and ends).
+    Stopped,
+}
+
+impl Kind {
+    /// What a run of frames with this kind had, for the summary line.
+    fn summary(self) -> &'static str {
+        match self {
+            Kind::Unreadable => "could not be read and were skipped",
+            Kind::OtherSize => "had another size than the sequence and were skipped",
+            Kind::OtherLayout => "had another pixel layout or file format (processed)",
+            Kind::Roi => "did not hold the ROI and were skipped",
+            Kind::Saturated => "were saturated (no rows)",
+            Kind::NoLine => "showed no laser line (no rows)",
+            Kind::Dust => "had dust specks taken for the laser line",
+            Kind::StageFailed => "failed in the image stage and were skipped",
+            Kind::NonFinite => "had a timestamp or speed that is not a number (no rows)",
+            Kind::TimeBackwards => "went back in time (no rows)",
+            Kind::TimeRepeated => "repeated the previous timestamp (no rows)",
+            Kind::Gap => "came after a gap in time",
+            Kind::NegativeSpeed => "had a negative belt speed (no rows)",
+            Kind::Stopped => "had the belt standing still (no rows, no volume)",
+        }
+    }
+}
+
+/// Frames of an episode told in full before the rest are only counted.
+pub const TOLD_PER_EPISODE: usize = 3;
+
+#[derive(Debug, Clone)]
+struct Episode {
+    first: u64,
+    last: u64,
+    frames: u64,
+}
+
+/// Open episodes by kind. Feed every frame's faults, in frame order, to [`Episodes::frame`].
+#[derive(Debug, Default)]
+pub struct Episodes {
+    open: BTreeMap<Kind, Episode>,
+}
+
+impl Episodes {
+    /// Frame `k` had `faults` (kind, message). Returns the lines to show for it: the summaries of the
+    /// episodes that ended before it, then the messages of the faults still being told in full.
+    pub fn frame(&mut self, k: u64, faults: Vec<(Kind, String)>) -> Vec<String> {
+        let mut out = Vec::new();
+        let ended: Vec<Kind> = self
+            .open
+            .keys()
+            .copied()
+            .filter(|kind| !faults.iter().any(|(f, _)| f == kind))
+            .collect();
+        for kind in ended {
+            if let Some(e) = self.open.remove(&kind) {
+                out.extend(summary(kind, &e));
+            }
+        }
+        for (kind, msg) in faults {
+            let e = self.open.entry(kind).or_insert(Episode {
+                first: k,
+                last: k,
+                frames: 0,
+            });
+            e.last = k;
+            e.frames += 1;
+            if e.frames as usize <= TOLD_PER_EPISODE {
+                out.push(msg);
+            } else if e.frames as usize == TOLD_PER_EPISODE + 1 {
+                out.push(format!(
+                    "frame {k}: the same again; further frames that {} are counted and summed up when it ends",
+                    kind.summary()
+                ));
+            }
+        }
+        out
+    }
+
+    /// The summaries of the episodes still open at the end of the stream.
+    pub fn finish(&mut self) -> Vec<String> {
+        std::mem::take(&mut self.open)
+            .into_iter()
+            .filter_map(|(kind, e)| summary(kind, &e))
+            .collect()
+    }
+}
+
+/// `frames 10–99: 90 frames showed no laser line`, for episodes longer than one frame (or any
+/// `Stopped` one: the belt moving again is worth a line).
+fn summary(kind: Kind, e: &Episode) -> Option<String> {
+    (e.frames > 1 || kind == Kind::Stopped).then(|| {
+        if e.first == e.last {
+            format!("frame {}: 1 frame {}", e.first, kind.summary())
+        } else {
+            format!(
+                "frames {}–{}: {} frames {}",
+                e.first,
+                e.last,
+                e.frames,
+                kind.summary()
+            )
+        }
+    })
+}
+
+/// Checks each frame's timestamp and speed against the last frame the belt travel accepted.
+#[derive(Debug, Clone, Default)]
+pub struct TimeCheck {
+    /// The last timestamp the belt travel accepted.
+    last_t: Option<f64>,
+    /// The last finite timestamp of any frame (gaps are judged from it: a frame refused for its
+    /// speed still took its place in time).
+    last_seen_t: Option<f64>,
+    /// The nominal frame interval, when the input states it (a frame rate).
+    nominal_s: Option<f64>,
+    /// Recent positive intervals, for the nominal interval when it is not stated.
+    recent: Vec<f64>,
+}
+
+/// A gap: more than this many nominal frame intervals between two frames.
+pub const GAP_FACTOR: f64 = 1.5;
+/// Intervals needed before a gap can be judged when no frame rate is stated.
+const MIN_INTERVALS: usize = 4;
+const RECENT: usize = 15;
+
+/// What the time check found.
+#[derive(Debug, Clone, Default)]
+pub struct TimeVerdict {
+    pub faults: Vec<(Kind, String)>,
+    /// The belt travel will refuse the frame (no rows): its own error message is redundant.
+    pub rejected: bool,
+}
+
+impl TimeCheck {
+    /// `fps`: the input's frame rate when it states one.
+    pub fn new(fps: Option<f64>) -> TimeCheck {
+        TimeCheck {
+            nominal_s: fps.filter(|f| f.is_finite() && *f > 0.0).map(|f| 1.0 / f),
+            ..Default::default()
+        }
+    }
+
+    fn nominal(&self) -> Option<f64> {
+        if self.nominal_s.is_some() {
+            return self.nominal_s;
+        }
+        if self.recent.len() < MIN_INTERVALS {
+            return None;
+        }
+        let mut v = self.recent.clone();
+        v.sort_by(f64::total_cmp);
+        Some(v[v.len() / 2])
+    }
+
+    /// Frame `k` at `t` s, belt at `v` m/s.
+    pub fn check(&mut self, k: usize, t: f64, v: f64) -> TimeVerdict {
+        let mut out = TimeVerdict::default();
+        if !t.is_finite() || !v.is_finite() {
+            out.faults.push((
+                Kind::NonFinite,
+                format!(
+                    "frame {k}: timestamp {t} s or belt speed {v} m/s is not a number: no rows"
+                ),
+            ));
+            out.rejected = true;
+            return out;
+        }
+        let seen_dt = self.last_seen_t.map(|p| t - p);
+        if self.last_seen_t.is_none_or(|p| t > p) {
+            self.last_seen_t = Some(t);
+        }
+        if v < 0.0 {
+            out.faults.push((
+                Kind::NegativeSpeed,
+                format!(
+                    "frame {k}: negative belt speed {v} m/s (the belt runs backwards): no rows added"
+                ),
+            ));
+            out.rejected = true;
+            return out;
+        }
+        if let Some(prev) = self.last_t {
+            let dt = t - prev;
+            if dt < 0.0 {
+                out.faults.push((
+                    Kind::TimeBackwards,
+                    format!(
+                        "frame {k}: timestamp {t} s is {:.6} s before the previous frame's {prev} s: no rows added",
+                        -dt
+                    ),
+                ));
+                out.rejected = true;
+                return out;
+            }
+            if dt == 0.0 {
+                out.faults.push((
+                    Kind::TimeRepeated,
+                    format!(
+                        "frame {k}: timestamp {t} s repeats the previous frame's: no belt travel, no row"
+                    ),
+                ));
+            } else {
+                let gap_dt = seen_dt.filter(|d| *d > 0.0).unwrap_or(dt);
+                if let Some(nom) = self.nominal()
+                    && gap_dt > GAP_FACTOR * nom
+                {
+                    let dt = gap_dt;
+                    out.faults.push((
+                        Kind::Gap,
+                        format!(
+                            "frame {k}: a gap of {dt:.4} s since the previous frame ({:.1} frame intervals, about {} frames missing): \
+                             the belt moved {:.0} mm, the surface is interpolated across it",
+                            dt / nom,
+                            ((dt / nom).round() as i64 - 1).max(1),
+                            1000.0 * v * dt
+                        ),
+                    ));
+                }
+                if self.nominal_s.is_none() {
+                    // Gaps do not teach the interval: only intervals near the current estimate do.
+                    let typical = self.nominal().is_none_or(|n| dt <= GAP_FACTOR * n);
+                    if typical {
+                        if self.recent.len() == RECENT {
+                            self.recent.remove(0);
+                        }
+                        self.recent.push(dt);
+                    }
+                }
+            }
+        }
+        if v == 0.0 {
+            out.faults.push((
+                Kind::Stopped,
+                format!(
+                    "frame {k}: the belt stands still (speed 0 m/s): no rows and no volume until it moves"
+                ),
+            ));
+        }
+        self.last_t = Some(t);
+        out
+    }
+}
+
+/// Rows and columns between the samples of [`bright_share`].
+const SAMPLE_STEP: usize = 4;
+/// A frame with more than this share of its ROI above the threshold is saturated: a laser stripe
+/// covers ~1–2 % of the ROI, dust and reflections a few per cent more.
+pub const SATURATED_SHARE: f64 = 0.25;
+
+/// The share of the ROI's pixels whose gray value is above `threshold`, on a sparse grid.
+pub fn bright_share(view: &RoiView, threshold: u8) -> f64 {
+    let (w, h, c) = (view.width(), view.height(), view.channels());
+    let (mut bright, mut total) = (0usize, 0usize);
+    for y in (0..h).step_by(SAMPLE_STEP) {
+        let row = view.row(y);
+        for x in (0..w).step_by(SAMPLE_STEP) {
+            let g = if c == 1 {
+                row[x]
+            } else {
+                luma(row[3 * x], row[3 * x + 1], row[3 * x + 2])
+            };
+            bright += usize::from(g > threshold);
+            total += 1;
+        }
+    }
+    if total == 0 {
+        0.0
+    } else {
+        bright as f64 / total as f64
+    }
+}
+
+/// Widest run of skeleton columns that counts as a speck.
+const SPECK_MAX_WIDTH: usize = 16;
+/// How far (px) a speck lies above the line on both sides of it.
+const SPECK_MIN_RISE: i32 = 8;
+/// Rows between neighbouring columns of one continuous piece of line.
+const CONTINUOUS_PX: i32 = 2;
+/// Specks in one frame from which the frame is called dusty.
+pub const DUSTY_SPECKS: usize = 3;
+
+/// Counts the bright specks pruning took for the laser line: short pieces of the pruned skeleton that
+/// lie well above the line on both sides (pruning keeps the topmost pixel of each column, so a dust
+/// mote above the stripe replaces the stripe in the columns it covers).
+pub fn dust_specks(skeleton: &Skeleton) -> usize {
+    // Pieces: maximal runs of columns, each row within CONTINUOUS_PX of the previous column's.
+    let mut pieces: Vec<(usize, usize)> = Vec::new(); // [start, end) columns
+    let rows = skeleton.rows();
+    let mut start: Option<usize> = None;
+    for u in 0..=rows.len() {
+        let cur = rows.get(u).copied().filter(|&r| r != Skeleton::NONE);
+        let prev = u
+            .checked_sub(1)
+            .and_then(|p| rows.get(p).copied())
+            .filter(|&r| r != Skeleton::NONE);
+        let joins = matches!((prev, cur), (Some(a), Some(b)) if (a as i32 - b as i32).abs() <= CONTINUOUS_PX);
+        if !joins {
+            if let Some(s) = start.take() {
+                pieces.push((s, u));
+            }
+            if cur.is_some() {
+                start = Some(u);
+            }
+        }
+    }
+    let row = |u: usize| rows[u] as i32;
+    let mut specks = 0;
+    for i in 1..pieces.len().saturating_sub(1) {
+        let (s, e) = pieces[i];
+        if e - s > SPECK_MAX_WIDTH {
+            continue;
+        }
+        let (left, right) = (pieces[i - 1], pieces[i + 1]);
+        // Neighbours close by on both sides, and the piece well above both (smaller v).
+        if s - left.1 > SPECK_MAX_WIDTH || right.0 - e > SPECK_MAX_WIDTH {
+            continue;
+        }
+        let top = (s..e).map(row).min().unwrap_or(0);
+        let bottom = (s..e).map(row).max().unwrap_or(0);
+        let (l, r) = (row(left.1 - 1), row(right.0));
+        if bottom + SPECK_MIN_RISE <= l && bottom + SPECK_MIN_RISE <= r && top < bottom + 64 {
+            specks += 1;
+        }
+    }
+    specks
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn msgs(v: &[(Kind, &str)]) -> Vec<(Kind, String)> {
+        v.iter().map(|(k, m)| (*k, m.to_string())).collect()
+    }
+
+    #[test]
+    fn an_episode_is_told_three_times_then_summed_up() {
+        let mut e = Episodes::default();
+        assert!(e.frame(0, vec![]).is_empty());
+        let mut lines = Vec::new();
+        for k in 1..=10 {
+            lines.push(e.frame(k, msgs(&[(Kind::NoLine, "no line")])));
+        }
+        assert_eq!(lines[0], ["no line"]);
+        assert_eq!(lines[2], ["no line"]);
+        assert!(lines[3][0].contains("the same again"), "{:?}", lines[3]);
+        assert!(lines[4..].iter().all(|l| l.is_empty()));
+        let end = e.frame(11, vec![]);
+        assert_eq!(
+            end,
+            ["frames 1–10: 10 frames showed no laser line (no rows)"]
+        );
+        // A one-frame fault is told once, without a summary.
+        assert_eq!(e.frame(12, msgs(&[(Kind::Gap, "gap")])), ["gap"]);
+        assert!(e.frame(13, vec![]).is_empty());
+        // Still open at the end.
+        e.frame(14, msgs(&[(Kind::Stopped, "stopped")]));
+        e.frame(15, msgs(&[(Kind::Stopped, "stopped")]));
+        assert_eq!(
+            e.finish(),
+            ["frames 14–15: 2 frames had the belt standing still (no rows, no volume)"]
+        );
+    }
+
+    #[test]
+    fn timing_faults_are_named() {
+        let mut c = TimeCheck::new(None);
+        for k in 0..6 {
+            assert!(c.check(k, k as f64 * 0.1, 1.0).faults.is_empty(), "{k}");
+        }
+        // A repeat, a step back (rejected, the last good time is kept), a gap of 3 intervals.
+        let v = c.check(6, 0.5, 1.0);
+        assert_eq!(v.faults[0].0, Kind::TimeRepeated);
+        assert!(!v.rejected);
+        let v = c.check(7, 0.3, 1.0);
+        assert!(v.rejected && v.faults[0].0 == Kind::TimeBackwards, "{v:?}");
+        assert!(v.faults[0].1.contains("0.200000 s before"), "{v:?}");
+        let v = c.check(8, 0.8, 1.0);
+        assert_eq!(v.faults[0].0, Kind::Gap);
+        assert!(
+            v.faults[0].1.contains("3.0 frame intervals")
+                && v.faults[0].1.contains("about 2 frames missing")
+        );
+        assert!(v.faults[0].1.contains("moved 300 mm"), "{}", v.faults[0].1);
+        // The gap did not stretch the interval: one more interval is normal again.
+        assert!(c.check(9, 0.9, 1.0).faults.is_empty());
+        let v = c.check(10, 1.0, -0.5);
+        assert!(v.rejected && v.faults[0].0 == Kind::NegativeSpeed);
+        let v = c.check(11, 1.1, 0.0);
+        assert!(!v.rejected && v.faults[0].0 == Kind::Stopped);
+        assert!(c.check(12, f64::NAN, 1.0).rejected);
+    }
+
+    #[test]
+    fn a_stated_rate_judges_gaps_from_the_first_frames() {
+        let mut c = TimeCheck::new(Some(10.0));
+        assert!(c.check(0, 0.0, 1.0).faults.is_empty());
+        assert_eq!(c.check(1, 0.2, 1.0).faults[0].0, Kind::Gap);
+        assert!(c.check(2, 0.3, 1.0).faults.is_empty());
+    }
+
+    #[test]
+    fn jittered_timestamps_are_not_gaps() {
+        // The harsh preset's jitter: σ = 0.8 ms at 60 fps, kept within ±3σ.
+        let mut c = TimeCheck::new(None);
+        let mut rng = crate::sim::rng::Rng::new(5);
+        for k in 0..2000 {
+            let t = k as f64 / 60.0 + (rng.f64() - 0.5) * 2.0 * 0.0024;
+            assert!(c.check(k, t, 1.5).faults.is_empty(), "frame {k}");
+        }
+    }
+
+    #[test]
+    fn specks_above_the_line_are_counted() {
+        // A flat line at row 50 over 200 columns, a 6-column speck at row 20, a 40-column raised
+        // piece (material, not a speck) and a short dip below the line (not a speck either).
+        let mut rows: Vec<Option<u16>> = vec![Some(50); 200];
+        for r in rows.iter_mut().take(36).skip(30) {
+            *r = Some(20);
+        }
+        for r in rows.iter_mut().take(120).skip(80) {
+            *r = Some(30);
+        }
+        for r in rows.iter_mut().take(165).skip(160) {
+            *r = Some(70);
+        }
+        let sk = Skeleton::from_rows(100, &rows);
+        assert_eq!(dust_specks(&sk), 1);
+        // A speck next to a gap in the line still has line close by on both sides.
+        rows[36] = None;
+        rows[37] = None;
+        rows[45] = Some(10);
+        let sk = Skeleton::from_rows(100, &rows);
+        assert_eq!(dust_specks(&sk), 2);
+        assert_eq!(dust_specks(&Skeleton::from_rows(100, &[])), 0);
+    }
+
+    #[test]
+    fn bright_share_of_a_white_and_a_dark_frame() {
+        use crate::image::Frame;
+        let white = Frame::Gray(::image::GrayImage::from_pixel(40, 30, ::image::Luma([250])));
+        let dark = Frame::Rgb(::image::RgbImage::from_pixel(
+            40,
+            30,
+            ::image::Rgb([10, 200, 10]),
+        ));
+        assert_eq!(bright_share(&RoiView::full(&white).unwrap(), 60), 1.0);
+        // Green 200 alone: luma (9617·200 + 4899·10 + 1868·10 + 8192) >> 14 = 121 > 60.
+        assert_eq!(bright_share(&RoiView::full(&dark).unwrap(), 60), 1.0);
+        assert_eq!(bright_share(&RoiView::full(&dark).unwrap(), 130), 0.0);
+    }
+}
