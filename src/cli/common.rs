@@ -256,10 +256,12 @@ impl InputArgs {
             calibration.roi
         );
         let fps = stream.fps();
-        let name = Path::new(url)
-            .file_stem()
+        // A file's stem; a URL, device or filter graph is just "video".
+        let name = Some(Path::new(url))
+            .filter(|p| p.is_file())
+            .and_then(Path::file_stem)
             .map(|n| n.to_string_lossy().into_owned())
-            .filter(|n| !n.is_empty() && !url.contains("://"))
+            .filter(|n| !n.is_empty())
             .unwrap_or_else(|| "video".into());
         if self.fps.is_none() {
             warnings.push(format!(

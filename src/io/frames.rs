@@ -82,12 +82,16 @@ impl ImageShape {
     }
 }
 
-/// `PNG`, `JPEG`, … for messages.
+/// `PNG`, `JPEG`, `PNM`, … for messages.
 pub fn format_name(f: ::image::ImageFormat) -> String {
-    f.extensions_str()
-        .first()
-        .map_or_else(|| format!("{f:?}"), |e| e.to_ascii_uppercase())
-        .replace("JPG", "JPEG")
+    use ::image::ImageFormat as F;
+    match f {
+        F::Png => "PNG".into(),
+        F::Jpeg => "JPEG".into(),
+        F::Bmp => "BMP".into(),
+        F::Pnm => "PNM".into(),
+        other => format!("{other:?}").to_ascii_uppercase(),
+    }
 }
 
 impl FrameList {

@@ -153,6 +153,9 @@ pub struct TimeCheck {
     nominal_s: Option<f64>,
     /// Recent positive intervals, for the nominal interval when it is not stated.
     recent: Vec<f64>,
+    /// Frames refused for their time since the last accepted one: they took their place in time, so
+    /// the next interval may be that much longer without being a gap.
+    refused: usize,
 }
 
 /// A gap: more than this many nominal frame intervals between two frames.
@@ -194,6 +197,7 @@ impl TimeCheck {
     pub fn check(&mut self, k: usize, t: f64, v: f64) -> TimeVerdict {
         let mut out = TimeVerdict::default();
         if !t.is_finite() || !v.is_finite() {
+            self.refused += 1;
             out.faults.push((
                 Kind::NonFinite,
                 format!(
@@ -220,6 +224,7 @@ impl TimeCheck {
         if let Some(prev) = self.last_t {
             let dt = t - prev;
             if dt < 0.0 {
+                self.refused += 1;
                 out.faults.push((
                     Kind::TimeBackwards,
                     format!(
@@ -237,19 +242,24 @@ impl TimeCheck {
                         "frame {k}: timestamp {t} s repeats the previous frame's: no belt travel, no row"
                     ),
                 ));
+                // Its true time is unknown: the next interval may hold it.
+                self.refused += 1;
+                return out;
             } else {
                 let gap_dt = seen_dt.filter(|d| *d > 0.0).unwrap_or(dt);
+                let allowed = (1 + self.refused) as f64;
                 if let Some(nom) = self.nominal()
-                    && gap_dt > GAP_FACTOR * nom
+                    && gap_dt > GAP_FACTOR * nom * allowed
                 {
                     let dt = gap_dt;
+                    let missing = ((dt / nom).round() as i64 - 1).max(1);
                     out.faults.push((
                         Kind::Gap,
                         format!(
-                            "frame {k}: a gap of {dt:.4} s since the previous frame ({:.1} frame intervals, about {} frames missing): \
+                            "frame {k}: a gap of {dt:.4} s since the previous frame ({:.1} frame intervals, about {missing} frame{} missing): \
                              the belt moved {:.0} mm, the surface is interpolated across it",
                             dt / nom,
-                            ((dt / nom).round() as i64 - 1).max(1),
+                            if missing == 1 { "" } else { "s" },
                             1000.0 * v * dt
                         ),
                     ));
@@ -266,6 +276,7 @@ impl TimeCheck {
                 }
             }
         }
+        self.refused = 0;
         if v == 0.0 {
             out.faults.push((
                 Kind::Stopped,
@@ -314,8 +325,9 @@ const SPECK_MAX_WIDTH: usize = 16;
 const SPECK_MIN_RISE: i32 = 8;
 /// Rows between neighbouring columns of one continuous piece of line.
 const CONTINUOUS_PX: i32 = 2;
-/// Specks in one frame from which the frame is called dusty.
-pub const DUSTY_SPECKS: usize = 3;
+/// Specks in one frame from which the frame is called dusty (the `harsh` preset, 6 motes a frame, has
+/// 2–5 on most frames and 8 or more on 2 % of them; 30 motes a frame give 7–25).
+pub const DUSTY_SPECKS: usize = 8;
 
 /// Counts the bright specks pruning took for the laser line: short pieces of the pruned skeleton that
 /// lie well above the line on both sides (pruning keeps the topmost pixel of each column, so a dust
@@ -406,14 +418,17 @@ mod tests {
         for k in 0..6 {
             assert!(c.check(k, k as f64 * 0.1, 1.0).faults.is_empty(), "{k}");
         }
-        // A repeat, a step back (rejected, the last good time is kept), a gap of 3 intervals.
+        // A repeat (its true time unknown: the next double interval is no gap), a step back (rejected,
+        // the last good time is kept), a gap of 3 intervals.
         let v = c.check(6, 0.5, 1.0);
         assert_eq!(v.faults[0].0, Kind::TimeRepeated);
         assert!(!v.rejected);
-        let v = c.check(7, 0.3, 1.0);
+        assert!(c.check(7, 0.6, 1.0).faults.is_empty());
+        let v = c.check(8, 0.3, 1.0);
         assert!(v.rejected && v.faults[0].0 == Kind::TimeBackwards, "{v:?}");
-        assert!(v.faults[0].1.contains("0.200000 s before"), "{v:?}");
-        let v = c.check(8, 0.8, 1.0);
+        assert!(v.faults[0].1.contains("0.300000 s before"), "{v:?}");
+        assert!(c.check(9, 0.7, 1.0).faults.is_empty());
+        let v = c.check(10, 1.0, 1.0);
         assert_eq!(v.faults[0].0, Kind::Gap);
         assert!(
             v.faults[0].1.contains("3.0 frame intervals")
@@ -421,12 +436,18 @@ mod tests {
         );
         assert!(v.faults[0].1.contains("moved 300 mm"), "{}", v.faults[0].1);
         // The gap did not stretch the interval: one more interval is normal again.
-        assert!(c.check(9, 0.9, 1.0).faults.is_empty());
-        let v = c.check(10, 1.0, -0.5);
+        assert!(c.check(11, 1.1, 1.0).faults.is_empty());
+        // A frame refused for its time held its place: two intervals after it are no gap.
+        assert!(c.check(12, 0.2, 1.0).rejected);
+        assert!(c.check(13, 1.3, 1.0).faults.is_empty());
+        let v = c.check(14, 1.4, -0.5);
         assert!(v.rejected && v.faults[0].0 == Kind::NegativeSpeed);
-        let v = c.check(11, 1.1, 0.0);
-        assert!(!v.rejected && v.faults[0].0 == Kind::Stopped);
-        assert!(c.check(12, f64::NAN, 1.0).rejected);
+        let v = c.check(15, 1.5, 0.0);
+        assert!(
+            !v.rejected && v.faults.len() == 1 && v.faults[0].0 == Kind::Stopped,
+            "{v:?}"
+        );
+        assert!(c.check(16, f64::NAN, 1.0).rejected);
     }
 
     #[test]
