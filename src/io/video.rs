@@ -415,39 +415,32 @@ impl FrameStream for VideoStream {
         let mut notes = Vec::new();
         let early = !self.ended;
         self.stdout = None;
-        if let Some(mut child) = self.child.take() {
+        let status = self.child.take().map(|mut child| {
             if early {
                 // Stopped before the end (Ctrl-C, a frame limit): ffmpeg is told to go.
                 child.kill().ok();
             }
-            match child.wait() {
-                Ok(status) if !status.success() && !early => {
-                    if let Some(t) = self.stderr_thread.take() {
-                        t.join().ok();
-                    }
-                    let last = self
-                        .messages
-                        .lock()
-                        .ok()
-                        .and_then(|m| m.last().cloned())
-                        .unwrap_or_default();
-                    notes.push(format!(
-                        "{}: ffmpeg ended with {status} after {} frames{}",
-                        self.input,
-                        self.next_index,
-                        if last.is_empty() {
-                            String::new()
-                        } else {
-                            format!(": {last}")
-                        }
-                    ));
-                }
-                Ok(_) => {}
-                Err(e) => notes.push(format!("{}: cannot wait for ffmpeg: {e}", self.input)),
-            }
-        }
+            child.wait()
+        });
+        // ffmpeg's last words (they may come after its last frame).
         if let Some(t) = self.stderr_thread.take() {
             t.join().ok();
+        }
+        if !early {
+            let k = self.next_index;
+            notes.extend(
+                self.decoder_messages(k)
+                    .into_iter()
+                    .map(|m| m.replacen(&format!("frame {k}: "), "at the end: ", 1)),
+            );
+        }
+        match status {
+            Some(Ok(status)) if !status.success() && !early => notes.push(format!(
+                "{}: ffmpeg ended with {status} after {} frames",
+                self.input, self.next_index
+            )),
+            Some(Err(e)) => notes.push(format!("{}: cannot wait for ffmpeg: {e}", self.input)),
+            _ => {}
         }
         self.ended = true;
         notes
