@@ -51,6 +51,7 @@ fn main() {
     // Capture instants by frame, filled by the sink before it logs the frame.
     let captured: Arc<Mutex<Vec<Option<Instant>>>> = Arc::new(Mutex::new(vec![None; frames]));
     let arrivals: Arc<Mutex<BTreeMap<String, Vec<f64>>>> = Arc::default();
+    let chunk_frames = RecorderOptions::new("x").mesh_chunk_frames.max(1);
     let viewer = {
         let (captured, arrivals) = (captured.clone(), arrivals.clone());
         std::thread::spawn(move || {
@@ -84,11 +85,23 @@ fn main() {
                 };
                 let caps = captured.lock().expect("lock");
                 let mut out = arrivals.lock().expect("lock");
-                let entry = out.entry(group).or_default();
-                for f in col {
-                    if let Some(Some(c)) = usize::try_from(f).ok().and_then(|i| caps.get(i)) {
-                        entry.push(now.saturating_duration_since(*c).as_secs_f64() * 1e3);
+                let latency = |f: i64| -> Option<f64> {
+                    let c = usize::try_from(f)
+                        .ok()
+                        .and_then(|i| caps.get(i))
+                        .copied()??;
+                    Some(now.saturating_duration_since(c).as_secs_f64() * 1e3)
+                };
+                // A mesh chunk goes out with its last strip: its first strip waited chunk − 1 frames.
+                if group == "world/belt/mesh/*" {
+                    let oldest = out.entry("  its oldest strip".into()).or_default();
+                    for &f in &col {
+                        oldest.extend(latency(f - (chunk_frames as i64 - 1)));
                     }
+                }
+                let entry = out.entry(group).or_default();
+                for &f in &col {
+                    entry.extend(latency(f));
                 }
             }
         })

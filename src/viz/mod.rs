@@ -137,7 +137,9 @@ pub struct RecorderOptions {
     pub image_floor: u8,
     /// Scanner to discharge (mm): mesh chunks further than this past the scanner are cleared.
     pub conveyor_length_mm: f64,
-    /// Per-frame mesh strips merged into one chunk entity (≥ 1).
+    /// Per-frame mesh strips merged into one chunk entity (≥ 1). A strip waits for its chunk: at 60 fps
+    /// 3 frames keep the oldest strip within ~45 ms of its capture at the viewer (6 frames: ~92 ms median,
+    /// 106 ms worst, `benches/live_latency.rs`).
     pub mesh_chunk_frames: usize,
     /// Frames the live queue holds before debug layers are decimated / dropped.
     pub live_queue_frames: usize,
@@ -159,7 +161,7 @@ impl RecorderOptions {
             image_every: 10,
             image_floor: 40,
             conveyor_length_mm: 10_000.0,
-            mesh_chunk_frames: 6,
+            mesh_chunk_frames: 3,
             live_queue_frames: 64,
         }
     }
