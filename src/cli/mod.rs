@@ -4,6 +4,7 @@
 mod bench;
 mod calibrate;
 mod common;
+mod eval;
 mod features;
 mod run;
 mod simulate;
@@ -36,6 +37,8 @@ pub enum Command {
     Calibrate(calibrate::CalibrateArgs),
     /// Learn the empty belt's cross-section (belt.toml) from a recording of the empty belt.
     Tare(tare::TareArgs),
+    /// Reproduce the paper's Tables I–III and Figs. 9/11 on simulated scenes, with accuracy (report.md/json/rrd).
+    Eval(Box<eval::EvalArgs>),
 }
 
 pub fn run(cli: Cli) -> anyhow::Result<()> {
@@ -46,5 +49,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Simulate(args) => simulate::run(args),
         Command::Calibrate(args) => calibrate::run(args),
         Command::Tare(args) => tare::run(args),
+        Command::Eval(args) => eval::run(*args),
     }
 }

@@ -29,8 +29,9 @@ use crate::geometry::measure::BeltProfile;
 use crate::geometry::mesh::Surface;
 use crate::geometry::quality::{MeshQuality, QualitySpace, mesh_quality};
 use crate::geometry::reconstruct::GeometryParams;
+use crate::geometry::reconstruct::Reconstructor;
 use crate::image::stage::ImageParams;
-use crate::pipeline::{self, Flow, PipelineConfig, PipelineError, Source};
+use crate::pipeline::{self, Flow, FrameOutput, PipelineConfig, PipelineError, Source};
 use crate::sim::{SceneConfig, SimError, Simulator, TrueProfile};
 use crate::tare::{self, TareError};
 
@@ -492,6 +493,122 @@ impl AccuracyReport {
     }
 }
 
+/// Collects the accuracy figures frame by frame from the pipeline's outputs ([`FrameOutput`], in frame
+/// order), whoever runs the pipeline: [`evaluate`] (the threaded [`pipeline::run`]) or `flowtwin eval` (the
+/// single-threaded benchmark, `super::bench::bench_frames`). [`Accumulator::finish`] adds the figures that
+/// need the finished surface.
+#[derive(Debug)]
+pub struct Accumulator<'a> {
+    sim: &'a Simulator,
+    options: EvalOptions,
+    rows_err: SquaredError,
+    whole: SquaredError,
+    dense: SquaredError,
+    area: SquaredError,
+    rows: Vec<MeasuredRow>,
+    z_mismatch: f64,
+    features: usize,
+    frames: usize,
+    z_range: Option<(f64, f64)>,
+    cumulative_m3: f64,
+}
+
+impl<'a> Accumulator<'a> {
+    pub fn new(sim: &'a Simulator, options: &EvalOptions) -> Self {
+        Accumulator {
+            sim,
+            options: *options,
+            rows_err: SquaredError::default(),
+            whole: SquaredError::default(),
+            dense: SquaredError::default(),
+            area: SquaredError::default(),
+            rows: Vec::new(),
+            z_mismatch: 0.0,
+            features: 0,
+            frames: 0,
+            z_range: None,
+            cumulative_m3: 0.0,
+        }
+    }
+
+    /// One frame's output.
+    pub fn push(&mut self, out: &FrameOutput) {
+        let (sim, options) = (self.sim, &self.options);
+        let k = out.index as usize;
+        if k < sim.frame_count() {
+            self.z_mismatch = self.z_mismatch.max((out.z_mm - sim.z_mm(k)).abs());
+        }
+        let truth = sim.profile_at(k, out.z_mm);
+        self.rows_err
+            .merge(row_error(&out.profile, &truth, options.loaded_mm));
+        self.whole
+            .merge(row_error(&out.profile, &truth, f64::NEG_INFINITY));
+        self.dense
+            .merge(row_error(&out.dense_profile, &truth, options.loaded_mm));
+        if let Some(s) = &out.cross_section {
+            self.area.add(s.area_mm2 - truth.area_mm2());
+        }
+        self.features += out.profile.len();
+        self.frames += 1;
+        self.z_range = Some(
+            self.z_range
+                .map_or((out.z_mm, out.z_mm), |(a, _)| (a, out.z_mm)),
+        );
+        self.cumulative_m3 = out.metrics.cumulative_volume_m3;
+        self.rows.push(MeasuredRow {
+            index: k,
+            z_mm: out.z_mm,
+            points: Row::new(out.z_mm, out.profile.clone()).points,
+            truth,
+        });
+    }
+
+    /// The report, given the finished reconstruction and the belt the volume was measured above.
+    pub fn finish(
+        self,
+        recon: &Reconstructor,
+        belt: Option<&BeltProfile>,
+        method: &str,
+    ) -> AccuracyReport {
+        let sim = self.sim;
+        let surface = recon.surface();
+        let lookup = MeshHeight::new(surface);
+        let between = between_rows(&lookup, sim, &self.rows, &self.options);
+        let volume = match (belt, self.z_range) {
+            (Some(belt), Some((z0, z1))) => Some(volume_error(
+                sim,
+                belt,
+                surface,
+                z0,
+                z1,
+                self.cumulative_m3 * 1e9,
+            )),
+            _ => None,
+        };
+        let pos: Vec<[f64; 3]> = surface.positions().collect();
+        let quality = mesh_quality(&pos, surface.triangles(), QualitySpace::Surface);
+        let plan = mesh_quality(&pos, surface.triangles(), QualitySpace::Plan);
+        AccuracyReport {
+            scene: sim.config().name.clone(),
+            seed: sim.seed(),
+            method: method.to_string(),
+            frames: self.frames,
+            features_per_frame: self.features as f64 / self.frames.max(1) as f64,
+            options: self.options,
+            rows: self.rows_err,
+            rows_whole_belt: self.whole,
+            dense_rows: self.dense,
+            area: self.area,
+            between,
+            volume,
+            quality: (&quality).into(),
+            plan_quality: (&plan).into(),
+            z_mismatch_mm: self.z_mismatch,
+            tare_frames: 0,
+        }
+    }
+}
+
 /// Runs the simulated scene through [`pipeline::run`] with `config` (its calibration, image and geometry
 /// parameters; its belt for the volume) and compares everything with the truth.
 pub fn evaluate(
@@ -501,79 +618,12 @@ pub fn evaluate(
 ) -> Result<AccuracyReport, EvalError> {
     let source = Source::Simulator(sim.clone());
     let stop = AtomicBool::new(false);
-    let (mut rows_err, mut whole, mut dense, mut area) = Default::default();
-    let mut rows: Vec<MeasuredRow> = Vec::new();
-    let mut z_mismatch = 0.0f64;
-    let mut features = 0usize;
-    let mut z_range: Option<(f64, f64)> = None;
-    let mut cumulative_m3 = 0.0;
-    let (summary, recon) = pipeline::run(&source, config, &stop, |out| {
-        let k = out.index as usize;
-        if k < sim.frame_count() {
-            z_mismatch = z_mismatch.max((out.z_mm - sim.z_mm(k)).abs());
-        }
-        let truth = sim.profile_at(k, out.z_mm);
-        SquaredError::merge(
-            &mut rows_err,
-            row_error(&out.profile, &truth, options.loaded_mm),
-        );
-        SquaredError::merge(
-            &mut whole,
-            row_error(&out.profile, &truth, f64::NEG_INFINITY),
-        );
-        SquaredError::merge(
-            &mut dense,
-            row_error(&out.dense_profile, &truth, options.loaded_mm),
-        );
-        if let Some(s) = &out.cross_section {
-            SquaredError::add(&mut area, s.area_mm2 - truth.area_mm2());
-        }
-        features += out.profile.len();
-        z_range = Some(z_range.map_or((out.z_mm, out.z_mm), |(a, _)| (a, out.z_mm)));
-        cumulative_m3 = out.metrics.cumulative_volume_m3;
-        rows.push(MeasuredRow {
-            index: k,
-            z_mm: out.z_mm,
-            points: Row::new(out.z_mm, out.profile).points,
-            truth,
-        });
+    let mut acc = Accumulator::new(sim, options);
+    let (_, recon) = pipeline::run(&source, config, &stop, |out| {
+        acc.push(&out);
         Flow::Continue
     })?;
-    let surface = recon.surface();
-    let lookup = MeshHeight::new(surface);
-    let between = between_rows(&lookup, sim, &rows, options);
-    let volume = match (&config.belt, z_range) {
-        (Some(belt), Some((z0, z1))) => Some(volume_error(
-            sim,
-            belt,
-            surface,
-            z0,
-            z1,
-            cumulative_m3 * 1e9,
-        )),
-        _ => None,
-    };
-    let pos: Vec<[f64; 3]> = surface.positions().collect();
-    let quality = mesh_quality(&pos, surface.triangles(), QualitySpace::Surface);
-    let plan = mesh_quality(&pos, surface.triangles(), QualitySpace::Plan);
-    Ok(AccuracyReport {
-        scene: sim.config().name.clone(),
-        seed: sim.seed(),
-        method: config.image.method.name().to_string(),
-        frames: summary.frames,
-        features_per_frame: features as f64 / summary.frames.max(1) as f64,
-        options: *options,
-        rows: rows_err,
-        rows_whole_belt: whole,
-        dense_rows: dense,
-        area,
-        between,
-        volume,
-        quality: (&quality).into(),
-        plan_quality: (&plan).into(),
-        z_mismatch_mm: z_mismatch,
-        tare_frames: 0,
-    })
+    Ok(acc.finish(&recon, config.belt.as_ref(), config.image.method.name()))
 }
 
 fn volume_error(
@@ -593,6 +643,33 @@ fn volume_error(
     }
 }
 
+/// The belt of a simulated scene as a user would learn it: `flowtwin tare` on the `empty-belt` preset
+/// (seed + [`TARE_SEED_OFFSET`], another recording) with the scene's camera and `config`'s image stage.
+pub fn tare_simulated(
+    sim: &Simulator,
+    config: &PipelineConfig,
+    options: &EvalOptions,
+) -> Result<tare::TareOutcome, EvalError> {
+    let empty = Simulator::from_preset("empty-belt", sim.seed().wrapping_add(TARE_SEED_OFFSET))?;
+    if empty.calibration() != sim.calibration() {
+        return Err(EvalError::Invalid(format!(
+            "the empty-belt preset's camera differs from `{}`'s: a tare needs the same camera",
+            sim.config().name
+        )));
+    }
+    let config = PipelineConfig {
+        calibration: sim.calibration().clone(),
+        ..config.clone()
+    };
+    let stop = AtomicBool::new(false);
+    Ok(tare::tare_source(
+        &Source::Simulator(Arc::new(empty)),
+        &config,
+        options.tare_step_mm,
+        &stop,
+    )?)
+}
+
 /// A whole evaluation as a user would run it: the preset (its first `frames` frames, if given) with `seed`,
 /// the belt tared first from the `empty-belt` preset (seed + [`TARE_SEED_OFFSET`]) with the same camera
 /// calibration and image parameters, then the scene measured above that belt.
@@ -609,12 +686,6 @@ pub fn evaluate_preset(
         scene.frames = n;
     }
     let sim = Arc::new(Simulator::new(&scene, seed)?);
-    let empty = Simulator::from_preset("empty-belt", seed.wrapping_add(TARE_SEED_OFFSET))?;
-    if empty.calibration() != sim.calibration() {
-        return Err(EvalError::Invalid(format!(
-            "the empty-belt preset's camera differs from `{preset}`'s: a tare needs the same camera"
-        )));
-    }
     let mut config = PipelineConfig {
         image,
         geometry,
@@ -626,13 +697,7 @@ pub fn evaluate_preset(
         workers: std::thread::available_parallelism().map_or(2, |n| n.get()),
         limit: None,
     };
-    let stop = AtomicBool::new(false);
-    let tared = tare::tare_source(
-        &Source::Simulator(Arc::new(empty)),
-        &config,
-        options.tare_step_mm,
-        &stop,
-    )?;
+    let tared = tare_simulated(&sim, &config, options)?;
     config.belt = Some(tared.belt);
     let mut report = evaluate(&sim, &config, options)?;
     report.tare_frames = tared.frames_used;

@@ -1,13 +1,35 @@
-//! Evaluation of a reconstruction against the simulator's ground truth (issue 4): the plain functions
-//! that `tests/accuracy.rs` and the `flowtwin eval` command call, so that both measure the same way.
+//! Evaluation: the figures `flowtwin features`, `flowtwin bench` and `flowtwin eval` report, computed by
+//! one set of plain functions so that the three commands (and the tests) measure the same way.
 //!
-//! [`accuracy`]: row RMSE of the measured profiles, RMSE of the mesh between rows against the floor the
-//! row spacing sets, volume error over a pass and the mesh-quality shares, collected per scene in an
-//! [`accuracy::AccuracyReport`].
+//! - [`frameset`]: frames held in memory (decoded or rendered once, never timed).
+//! - [`features`]: the paper's Table I per detector ([`features::feature_table`]).
+//! - [`bench`]: the per-frame benchmark of the image stage and the geometry ([`bench::bench_frames`]).
+//! - [`accuracy`]: row RMSE of the measured profiles, RMSE of the mesh between rows against the floor the
+//!   row spacing sets, volume error over a pass and the mesh-quality shares, against the simulator's truth
+//!   ([`accuracy::Accumulator`] over the pipeline's outputs).
+//! - [`report`]: `flowtwin eval` (issue 7): all of the above over ten simulated scenes per condition, with
+//!   the paper's published numbers ([`paper`]) beside; written by [`output`] as Markdown ([`markdown`]),
+//!   JSON, PNG histograms ([`plots`]) and a Rerun recording ([`record`]), with the [`machine`] it ran on.
 
 pub mod accuracy;
+pub mod bench;
+pub mod features;
+pub mod frameset;
+pub mod machine;
+pub mod markdown;
+pub mod output;
+pub mod paper;
+pub mod plots;
+pub mod record;
+pub mod report;
+pub mod stats;
 
 pub use accuracy::{
-    AccuracyReport, BetweenRows, EvalError, EvalOptions, MeasuredRow, MeshHeight, QualityShares,
-    SquaredError, VolumeError, between_rows, evaluate, evaluate_preset, row_error,
+    Accumulator, AccuracyReport, BetweenRows, EvalError, EvalOptions, MeasuredRow, MeshHeight,
+    QualityShares, SquaredError, VolumeError, between_rows, evaluate, evaluate_preset, row_error,
+    tare_simulated,
 };
+pub use bench::{BenchReport, BenchRun, bench_frames};
+pub use features::{FeatureSample, FeatureTable, MethodRow, feature_table};
+pub use frameset::{FrameSet, LoadedFrame, load_source};
+pub use stats::Stat;
