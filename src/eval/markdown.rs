@@ -383,7 +383,9 @@ fn accuracy(w: &mut String, r: &Report) {
          for the full-resolution line. Between rows: the mesh every {} mm in z between consecutive rows against \
          the true surface, beside the floor the row spacing sets (the exact true rows joined linearly). \
          Volume: the flow meter's cumulative volume over the full-resolution cross-sections against the true \
-         volume over the pass. RMSEs pool the squared errors of all scenes; volume: mean ± std over the scenes \
+         volume over the pass (the full-resolution line is the pruned skeleton for every method but \
+         `subpixel`, so their volumes agree); the mesh's own volume above the tared belt beside it. RMSEs \
+         pool the squared errors of all scenes; volume: mean ± std over the scenes \
          and the largest |error|. Issue 4's targets: rows ≤ 1.0 mm (Algorithm 1) and ≤ 0.5 mm (the best), \
          between rows ≤ 1.2× the floor, volume within 1%. For scale, the paper's method in OpenCV/SciPy on \
          held-out scenes: 0.9 mm, 1.3–1.5× the floor, 5–6%; the best published line-laser volume measurement: \
