@@ -47,8 +47,6 @@ pub enum ReportError {
     Plan(String),
     #[error("{condition}: no scene could be evaluated (first problem: {first})")]
     NoScenes { condition: String, first: String },
-    #[error("{path}: {reason}")]
-    Write { path: String, reason: String },
 }
 
 /// One of the paper's two operating conditions.
