@@ -175,7 +175,7 @@ impl Source {
 
     /// Frame `k` of a source of known length and the ROI to read in it (the simulator renders the
     /// ROI alone), with the remarks on it (another layout or file format than the sequence's).
-    fn load(&self, k: usize, roi: Roi) -> Result<Loaded, (Kind, String)> {
+    pub(crate) fn load(&self, k: usize, roi: Roi) -> Result<Loaded, (Kind, String)> {
         match self {
             Source::Simulator(s) => s
                 .try_frame(k)

@@ -119,8 +119,10 @@ pub struct Row {
     pub points: Vec<PlanePoint>,
 }
 
-/// Points closer than this in `x` are one point: the mesh is a height field over `(x, z)`.
-pub const X_EPSILON_MM: f64 = 1e-6;
+/// Points closer than this in `x` are one point: the mesh is a height field over `(x, z)`, and its
+/// vertices are `f32` (≈ 3e-5 mm apart at 400 mm), so two points a few µm apart would make a triangle
+/// whose orientation rounding decides (a proptest found 4.5e-6 mm). A pixel is ~1 mm.
+pub const X_EPSILON_MM: f64 = 1e-3;
 
 impl Row {
     /// A row from points in any order: non-finite points dropped, sorted by `x`, and of points with the

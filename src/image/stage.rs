@@ -74,7 +74,7 @@ pub struct ImageParams {
 
 /// Which full-resolution line cross-sections and volume are computed from, for the detectors that work
 /// on the integer skeleton (`subpixel` always uses its own sub-pixel line).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, clap::ValueEnum, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum CentreLine {
     /// The pruned skeleton's pixels (the paper's line). Zhang–Suen puts it about half a pixel above
