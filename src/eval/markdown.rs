@@ -379,12 +379,13 @@ fn accuracy(w: &mut String, r: &Report) {
         w,
         "Each scene's belt is tared first on the simulated empty belt (seed + 1000, the same camera and method), \
          as a user would. Rows: each frame's polyline through its feature points against the true profile at \
-         the visible 1 mm samples of the loaded belt (> {} mm above the empty belt); the dense line: the same \
-         for the full-resolution line. Between rows: the mesh every {} mm in z between consecutive rows against \
+         the visible 1 mm samples of the loaded belt (> {} mm above the empty belt); at the points: the feature \
+         points alone against the truth at their x; the centre line: the full-resolution line areas and volume \
+         are computed from (`--centre-line`, the stripe's gray centroid by default). Between rows: the mesh every {} mm in z between consecutive rows against \
          the true surface, beside the floor the row spacing sets (the exact true rows joined linearly). \
          Volume: the flow meter's cumulative volume over the full-resolution cross-sections against the true \
-         volume over the pass (the full-resolution line is the pruned skeleton for every method but \
-         `subpixel`, so their volumes agree); the mesh's own volume above the tared belt beside it. RMSEs \
+         volume over the pass (every method measures on the same centre line, so their volumes agree); the \
+         mesh's own volume above the tared belt beside it. RMSEs \
          pool the squared errors of all scenes; volume: mean ± std over the scenes \
          and the largest |error|. Issue 4's targets: rows ≤ 1.0 mm (Algorithm 1) and ≤ 0.5 mm (the best), \
          between rows ≤ 1.2× the floor, volume within 1%. For scale, the paper's method in OpenCV/SciPy on \
@@ -394,19 +395,20 @@ fn accuracy(w: &mut String, r: &Report) {
     );
     let _ = writeln!(
         w,
-        "| condition | reconstruction | rows RMSE (mm) | dense line (mm) | between rows (mm) | floor (mm) | ratio | \
+        "| condition | reconstruction | rows RMSE (mm) | at the points (mm) | centre line (mm) | between rows (mm) | floor (mm) | ratio | \
          volume error (%) | largest \\|volume error\\| (%) | mesh volume error (%) |"
     );
-    let _ = writeln!(w, "|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(w, "|---|---|---|---|---|---|---|---|---|---|---|");
     for c in &r.conditions {
         for rec in &c.reconstructions {
             let s = &rec.summary;
             let _ = writeln!(
                 w,
-                "| {} | `{}` | {} | {} | {} | {} | {}× | {} | {} | {} |",
+                "| {} | `{}` | {} | {} | {} | {} | {} | {}× | {} | {} | {} |",
                 c.condition.preset,
                 rec.reconstruction.name,
                 num(s.rows_rmse_mm, 3),
+                num(s.at_points_rmse_mm, 3),
                 num(s.dense_rows_rmse_mm, 3),
                 num(s.between_rmse_mm, 3),
                 num(s.floor_rmse_mm, 3),

@@ -336,6 +336,8 @@ pub struct ReconstructionSummary {
     /// Accuracy, squared errors pooled over the scenes (mm).
     pub rows_rmse_mm: f64,
     pub rows_whole_belt_rmse_mm: f64,
+    /// The feature points themselves (not the polyline between them).
+    pub at_points_rmse_mm: f64,
     pub dense_rows_rmse_mm: f64,
     pub between_rmse_mm: f64,
     pub floor_rmse_mm: f64,
@@ -650,12 +652,14 @@ fn summarise(
     let mut rows = super::accuracy::SquaredError::default();
     let mut whole = rows;
     let mut dense = rows;
+    let mut at_points = rows;
     let mut between = rows;
     let mut floor = rows;
     for s in scenes {
         rows.merge(s.accuracy.rows);
         whole.merge(s.accuracy.rows_whole_belt);
         dense.merge(s.accuracy.dense_rows);
+        at_points.merge(s.accuracy.at_points);
         between.merge(s.accuracy.between.mesh);
         floor.merge(s.accuracy.between.floor);
     }
@@ -708,6 +712,7 @@ fn summarise(
         speedup_median: ratio(time_median_ms),
         rows_rmse_mm: rmse(rows),
         rows_whole_belt_rmse_mm: rmse(whole),
+        at_points_rmse_mm: rmse(at_points),
         dense_rows_rmse_mm: rmse(dense),
         between_rmse_mm: rmse(between),
         floor_rmse_mm: rmse(floor),
