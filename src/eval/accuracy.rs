@@ -676,14 +676,22 @@ fn volume_error(
     }
 }
 
-/// The belt of a simulated scene as a user would learn it: `flowtwin tare` on the `empty-belt` preset
-/// (seed + [`TARE_SEED_OFFSET`], another recording) with the scene's camera and `config`'s image stage.
+/// The belt of a simulated scene as a user would learn it: `flowtwin tare` on an empty recording of the
+/// same conveyor (seed + [`TARE_SEED_OFFSET`]) with `config`'s image stage.
 pub fn tare_simulated(
     sim: &Simulator,
     config: &PipelineConfig,
     options: &EvalOptions,
 ) -> Result<tare::TareOutcome, EvalError> {
-    let empty = Simulator::from_preset("empty-belt", sim.seed().wrapping_add(TARE_SEED_OFFSET))?;
+    // The same conveyor and camera on another day: the scene's belt (flat or troughed), camera, laser and
+    // image conditions, without material (the `empty-belt` preset's frames and speed).
+    let mut empty_config = SceneConfig::preset("empty-belt")?;
+    let scene = sim.config();
+    empty_config.belt = scene.belt.clone();
+    empty_config.camera = scene.camera.clone();
+    empty_config.laser = scene.laser.clone();
+    empty_config.image = scene.image.clone();
+    let empty = Simulator::new(&empty_config, sim.seed().wrapping_add(TARE_SEED_OFFSET))?;
     if empty.calibration() != sim.calibration() {
         return Err(EvalError::Invalid(format!(
             "the empty-belt preset's camera differs from `{}`'s: a tare needs the same camera",
@@ -704,8 +712,8 @@ pub fn tare_simulated(
 }
 
 /// A whole evaluation as a user would run it: the preset (its first `frames` frames, if given) with `seed`,
-/// the belt tared first from the `empty-belt` preset (seed + [`TARE_SEED_OFFSET`]) with the same camera
-/// calibration and image parameters, then the scene measured above that belt.
+/// the belt tared first from an empty recording of the same conveyor (the `empty-belt` preset with the scene's
+/// belt, camera, laser and image conditions; seed + [`TARE_SEED_OFFSET`]) and the same image parameters, then the scene measured above that belt.
 pub fn evaluate_preset(
     preset: &str,
     seed: u64,
