@@ -3,7 +3,7 @@
 //!
 //! `cargo run --example accuracy -- [PRESET] [METHOD] [SEED...]` (default: both presets, paper and
 //! subpixel, seed 101); `FRAMES=N` renders only the first N frames, `EPSILON=PX` sets the
-//! simplification tolerance of `simplify`/`subpixel`.
+//! simplification tolerance of `simplify`/`subpixel`, `MIN_COMPONENT=PX` the smallest skeleton component kept.
 
 use flowtwin::eval::{EvalOptions, evaluate_preset};
 use flowtwin::geometry::reconstruct::GeometryParams;
@@ -38,6 +38,12 @@ fn main() {
                     method,
                     ..Default::default()
                 };
+                if let Some(m) = std::env::var("MIN_COMPONENT")
+                    .ok()
+                    .and_then(|e| e.parse().ok())
+                {
+                    image.min_component_px = m;
+                }
                 if let Some(eps) = std::env::var("EPSILON").ok().and_then(|e| e.parse().ok()) {
                     image.simplify.epsilon = eps;
                     image.subpixel.epsilon = eps;

@@ -27,6 +27,10 @@ pub struct ImageArgs {
     /// run (binary stripe midpoints) or gray (stripe centroids, the default); `subpixel` uses its own.
     #[arg(long, value_enum, default_value_t = CentreLine::Gray)]
     pub centre_line: CentreLine,
+    /// Remove skeleton pieces smaller than this (px) lying above the line (dust, specks) before pruning;
+    /// 0 keeps everything, as the paper.
+    #[arg(long, default_value_t = 6)]
+    pub min_component: usize,
 }
 
 /// `--threshold`: a gray level.
@@ -82,6 +86,7 @@ impl ImageArgs {
         };
         p.preprocess.threshold = self.threshold;
         p.centre_line = self.centre_line;
+        p.min_component_px = self.min_component;
         p.paper.c2 = self.c2;
         p.paper.c31 = self.c31;
         p.paper.c32 = self.c32;

@@ -113,6 +113,59 @@ pub fn topmost_per_column(skeleton: &Bitmap) -> Skeleton {
     }
 }
 
+/// Removes the 8-connected components of fewer than `min_px` pixels that lie above other skeleton pixels
+/// (the project's addition before pruning, `--min-component`): a dust mote or a speck of light above the
+/// laser line thins to a few pixels, and topmost-per-column pruning would take it for the line. 0 keeps
+/// everything (the paper).
+pub fn remove_small_components(skeleton: &mut Bitmap, min_px: usize) {
+    if min_px <= 1 {
+        return;
+    }
+    let (w, h) = (skeleton.width(), skeleton.height());
+    let mut seen = Bitmap::new(w, h);
+    let mut component: Vec<(usize, usize)> = Vec::new();
+    let mut stack: Vec<(usize, usize)> = Vec::new();
+    let ones: Vec<(usize, usize)> = skeleton.ones().collect();
+    for start in ones {
+        if seen.get(start.0 as isize, start.1 as isize) {
+            continue;
+        }
+        component.clear();
+        seen.set(start.0, start.1, true);
+        stack.push(start);
+        while let Some((x, y)) = stack.pop() {
+            component.push((x, y));
+            for dy in -1isize..=1 {
+                for dx in -1isize..=1 {
+                    let (nx, ny) = (x as isize + dx, y as isize + dy);
+                    if skeleton.get(nx, ny) && !seen.get(nx, ny) {
+                        seen.set(nx as usize, ny as usize, true);
+                        stack.push((nx as usize, ny as usize));
+                    }
+                }
+            }
+        }
+        // Only what shadows something: a short piece of the line itself (between two occlusions) has
+        // nothing below it and stays.
+        let shadows = || {
+            component.iter().any(|&(x, y)| {
+                let bottom = component
+                    .iter()
+                    .filter(|p| p.0 == x)
+                    .map(|p| p.1)
+                    .max()
+                    .unwrap_or(y);
+                (bottom + 1..h).any(|yy| skeleton.get(x as isize, yy as isize))
+            })
+        };
+        if component.len() < min_px && shadows() {
+            for &(x, y) in &component {
+                skeleton.set(x, y, false);
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -148,5 +201,41 @@ mod tests {
         let img = Bitmap::from_fn(200, 4, |x, y| y == (x % 3) + 1 || y == 3);
         let s = topmost_per_column(&img);
         assert!((0..200).all(|u| s.row(u) == Some(((u % 3) + 1) as u16)));
+    }
+
+    #[test]
+    fn small_pieces_above_the_line_go_and_short_pieces_of_the_line_stay() {
+        let mut img = Bitmap::from_rows(&[
+            "..#.........", // a speck above the line (3 px with the row below)
+            ".##.........",
+            "............",
+            "#####...####", // the line, broken by an occlusion at columns 5..7 …
+            "............",
+            "......##....", // … where a 2-px piece of the line sits lower, with nothing below it
+            "............",
+        ]);
+        remove_small_components(&mut img, 4);
+        let s = topmost_per_column(&img);
+        let rows: Vec<Option<u16>> = (0..12).map(|u| s.row(u)).collect();
+        let r = |v: u16| Some(v);
+        let want = vec![
+            r(3),
+            r(3),
+            r(3),
+            r(3),
+            r(3),
+            None,
+            r(5),
+            r(5),
+            r(3),
+            r(3),
+            r(3),
+            r(3),
+        ];
+        assert_eq!(rows, want);
+        // 0 keeps everything (the paper): the speck wins its columns.
+        let mut paper = Bitmap::from_rows(&["..#", ".##", "...", "###"]);
+        remove_small_components(&mut paper, 0);
+        assert_eq!(topmost_per_column(&paper).row(2), Some(0));
     }
 }
