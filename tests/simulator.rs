@@ -687,3 +687,166 @@ fn truth_json_describes_every_frame() {
     assert!(matches!(img, Frame::Gray(_)));
     assert_eq!((img.width(), img.height()), (1280, 720));
 }
+
+/// The soak's scene: `high-speed` (6 m/s, 100 mm between frames) repeating every 28 m for an hour.
+fn hour_long(frames: usize) -> SceneConfig {
+    let mut cfg = SceneConfig::preset("high-speed").expect("preset");
+    cfg.frames = frames;
+    cfg.material.repeat_mm = 28_000.0;
+    cfg
+}
+
+#[test]
+fn an_hour_at_6_m_s_builds_and_renders_in_bounded_memory() {
+    // 216 000 frames, 21.6 km of belt: a whole-scene grid would need 19 G cells.
+    let sim = Simulator::new(&hour_long(216_000), 3).expect("builds");
+    let last = sim.frame_count() - 1;
+    assert!(
+        (sim.z_mm(last) - 21_599_900.0).abs() < 1.0,
+        "{}",
+        sim.z_mm(last)
+    );
+    // Frames near the end carry material (the pattern repeats) and render like the first ones.
+    let loaded = (215_000..216_000)
+        .step_by(50)
+        .filter(|&k| sim.truth_profile(k).area_mm2() > 1000.0)
+        .count();
+    assert!(loaded > 5, "{loaded} of 20 late frames loaded");
+    for k in [0, 100_000, last] {
+        assert_eq!(sim.frame(k).roi_image.width(), 850);
+    }
+    assert!(
+        sim.cached_tiles() <= flowtwin::sim::field::TILE_CACHE,
+        "{} tiles held",
+        sim.cached_tiles()
+    );
+}
+
+#[test]
+fn repetitions_keep_the_pattern_with_particles_of_their_own() {
+    let period = 28_000.0;
+    let once = SceneConfig {
+        frames: 600,
+        ..SceneConfig::preset("high-speed").expect("preset")
+    };
+    let mut rep = once.clone();
+    rep.material.repeat_mm = period;
+    let a = Simulator::new(&once, 5).expect("builds");
+    let b = Simulator::new(&rep, 5).expect("builds");
+    // The first repetition is the scene itself, up to where the second one's material begins.
+    for i in 0..4000 {
+        let (x, z) = (-390.0 + (i % 79) as f64 * 10.1, i as f64 * 7.0);
+        assert_eq!(
+            a.height_at(x, z).to_bits(),
+            b.height_at(x, z).to_bits(),
+            "({x}, {z})"
+        );
+    }
+    // The second repetition: material where the first had it, other particles, the same load.
+    let (mut same, mut total) = (0, 0);
+    for i in 0..4000 {
+        let (x, z) = (-200.0 + (i % 41) as f64 * 10.0, 2000.0 + i as f64 * 3.0);
+        let (h0, h1) = (b.height_at(x, z), b.height_at(x, z + period));
+        assert!(
+            (h0 > 1.0) == (h1 > 1.0) || (h0 - h1).abs() < 40.0,
+            "({x}, {z})"
+        );
+        total += 1;
+        same += usize::from(h0 == h1);
+    }
+    assert!(
+        same * 10 < total,
+        "{same} of {total} heights repeat exactly"
+    );
+    let v0 = b.true_volume_between(0.0, period);
+    let v1 = b.true_volume_between(period, 2.0 * period);
+    assert!(v0 > 1e8 && (v1 - v0).abs() < 0.03 * v0, "{v0} vs {v1}");
+    // Nothing but the pattern's own material: the first repetition holds what the scene placed once.
+    let once_total = a.true_volume_between(0.0, period);
+    assert!(
+        (v0 - once_total).abs() < 1e-6 * once_total,
+        "{v0} vs {once_total}"
+    );
+}
+
+#[test]
+fn tiles_built_again_are_the_same_to_the_bit() {
+    let sim = Simulator::new(&hour_long(30_000), 9).expect("builds");
+    let points: Vec<(f64, f64)> = (0..3000)
+        .map(|i| (-300.0 + (i % 61) as f64 * 10.0, 500.0 + i as f64 * 1.7))
+        .collect();
+    let first: Vec<u64> = points
+        .iter()
+        .map(|&(x, z)| sim.height_at(x, z).to_bits())
+        .collect();
+    let img = sim.frame(40).roi_image;
+    // Read far away (more than the cache holds), then come back.
+    for k in (10_000..30_000).step_by(500) {
+        let _ = sim.truth_profile(k);
+    }
+    let again: Vec<u64> = points
+        .iter()
+        .map(|&(x, z)| sim.height_at(x, z).to_bits())
+        .collect();
+    assert_eq!(first, again);
+    assert_eq!(sim.frame(40).roi_image, img);
+    // A fresh simulator rendering in another order gives the same bytes.
+    let other = Simulator::new(&hour_long(30_000), 9).expect("builds");
+    let late = other.frame(29_000).roi_image;
+    assert_eq!(other.frame(40).roi_image, img);
+    assert_eq!(sim.frame(29_000).roi_image, late);
+}
+
+#[test]
+fn a_heap_across_tile_boundaries_is_rasterised_exactly() {
+    // A smooth heap 2.7 m long (tiles are 1024 rows of 1 mm): every node is the analytic surface.
+    let mut cfg = bare(200).noise_free();
+    let (mass, a, h, p) = (60.0, 200.0, 110.0, 1.5);
+    cfg.material.heaps = vec![HeapConfig {
+        z_mm: 2000.0,
+        mass_kg: mass,
+        height_mm: h,
+        width_mm: 2.0 * a,
+        shape_exponent: p,
+        ..Default::default()
+    }];
+    let sim = Simulator::new(&cfg, 1).expect("builds");
+    let heap = sim.heaps()[0];
+    assert!(heap.c > 1300.0, "{}", heap.c);
+    let mut checked = 0;
+    for zi in (600..3400).step_by(1) {
+        for xi in (-190..=190).step_by(19) {
+            let (x, z) = (xi as f64, zi as f64);
+            let q = ((x - heap.x) / a).powi(2) + ((z - heap.z) / heap.c).powi(2);
+            let truth = if q < 1.0 { h * (1.0 - q).powf(p) } else { 0.0 };
+            let got = sim.height_at(x, z);
+            assert!(
+                (got - truth).abs() <= 0.0051,
+                "({x}, {z}): {got} vs {truth}"
+            );
+            checked += 1;
+        }
+    }
+    assert!(checked > 50_000);
+    let analytic = mass / 1600.0 * 1e9;
+    let truth = sim.true_volume_between(0.0, sim.z_mm(199));
+    assert!(
+        (truth - analytic).abs() < 0.002 * analytic,
+        "{truth} vs {analytic}"
+    );
+}
+
+#[test]
+fn a_repeat_shorter_than_the_pattern_allows_is_refused() {
+    let mut cfg = SceneConfig::preset("high-speed").expect("preset");
+    cfg.material.repeat_mm = 50.0;
+    let err = Simulator::new(&cfg, 1).unwrap_err().to_string();
+    assert!(err.contains("material.repeat_mm"), "{err}");
+    cfg.material.repeat_mm = 1000.0; // the 27 m pattern would overlap itself 27 times
+    let err = Simulator::new(&cfg, 1).unwrap_err().to_string();
+    assert!(err.contains("material.repeat_mm"), "{err}");
+    cfg.frames = 20_000_000;
+    cfg.material.repeat_mm = 0.0;
+    let err = Simulator::new(&cfg, 1).unwrap_err().to_string();
+    assert!(err.contains("frames"), "{err}");
+}

@@ -130,6 +130,10 @@ pub struct MaterialConfig {
     pub beds: Vec<BedConfig>,
     /// Loose particles lying singly on the bare belt, on a jittered lattice (they never touch).
     pub scatter: Vec<ScatterConfig>,
+    /// Repeat all of the above every this many mm along the belt, forever (0: place it once). Each
+    /// repetition draws its own particles, heap jitter and load waves from the seed and its number;
+    /// the first is exactly the material without repetition. For scenes of any length (the soak).
+    pub repeat_mm: f64,
 }
 
 impl Default for MaterialConfig {
@@ -143,6 +147,7 @@ impl Default for MaterialConfig {
             heaps: Vec::new(),
             beds: Vec::new(),
             scatter: Vec::new(),
+            repeat_mm: 0.0,
         }
     }
 }
@@ -450,6 +455,15 @@ impl SceneConfig {
         if self.frames == 0 {
             return Err(bad("frames", "must be at least 1"));
         }
+        if self.frames > MAX_FRAMES {
+            return Err(bad(
+                "frames",
+                format!(
+                    "must be at most {MAX_FRAMES} (46 hours at 60 fps), got {}",
+                    self.frames
+                ),
+            ));
+        }
         let b = &self.belt;
         pos("belt.width_mm", b.width_mm)?;
         if !(0.0..60.0).contains(&b.trough_angle_deg) {
@@ -545,6 +559,38 @@ impl SceneConfig {
             }
             unit(&f("fill"), s.fill)?;
         }
+        nonneg("material.repeat_mm", mat.repeat_mm)?;
+        if mat.repeat_mm > 0.0 {
+            if mat.repeat_mm < 100.0 {
+                return Err(bad(
+                    "material.repeat_mm",
+                    format!(
+                        "must be 0 (no repetition) or at least 100 mm, got {}",
+                        mat.repeat_mm
+                    ),
+                ));
+            }
+            let (lo, hi) = mat.z_extent();
+            if hi - lo > 16.0 * mat.repeat_mm {
+                return Err(bad(
+                    "material.repeat_mm",
+                    format!(
+                        "the material spans {:.0} mm of belt, more than 16 repetitions of {} mm would overlap",
+                        hi - lo,
+                        mat.repeat_mm
+                    ),
+                ));
+            }
+        }
+        let cells = mat.particle_estimate(self.belt.width_mm);
+        if cells > MAX_PARTICLES {
+            return Err(bad(
+                "material",
+                format!(
+                    "would place about {cells:.0} particles (at most {MAX_PARTICLES:.0}): fewer or shorter beds, heaps or scatter, or a lower surface_particles"
+                ),
+            ));
+        }
         let c = &self.camera;
         if c.width == 0 || c.height == 0 {
             return Err(bad("camera.width/height", "the image must not be empty"));
@@ -614,6 +660,55 @@ impl SceneConfig {
         self.laser.reflectance_variation = 0.0;
         self.motion.timestamp_jitter_s = 0.0;
         self
+    }
+}
+
+/// Most frames a scene may have (the frame clock is held in memory: 24 bytes a frame).
+pub const MAX_FRAMES: usize = 10_000_000;
+/// Most particles one placement of the material may hold (≈ 70 bytes each, and the time to place them).
+const MAX_PARTICLES: f64 = 20e6;
+
+impl MaterialConfig {
+    /// The belt coordinates the material (one repetition) covers, mm (`(0, 0)` without material).
+    pub fn z_extent(&self) -> (f64, f64) {
+        let mut ext: Option<(f64, f64)> = None;
+        let mut add = |a: f64, b: f64| {
+            ext = Some(ext.map_or((a, b), |(lo, hi)| (lo.min(a), hi.max(b))));
+        };
+        for b in &self.beds {
+            add(b.start_mm, b.start_mm + b.length_mm);
+        }
+        for h in &self.heaps {
+            let c = h.mass_kg / self.bulk_density_kg_m3 * 1e9 * (h.shape_exponent + 1.0)
+                / (std::f64::consts::PI * 0.5 * h.width_mm * h.height_mm);
+            add(h.z_mm - c, h.z_mm + h.count as f64 * h.spacing_mm + c);
+        }
+        for s in &self.scatter {
+            add(s.start_mm, s.start_mm + s.length_mm + s.spacing_mm);
+        }
+        ext.unwrap_or((0.0, 0.0))
+    }
+
+    /// About how many particles one placement of the material holds (surface sites and scatter
+    /// lattice cells), to refuse scenes that would not fit in memory.
+    pub fn particle_estimate(&self, belt_width_mm: f64) -> f64 {
+        let mean_d = 0.5 * (self.particle_min_mm + self.particle_max_mm);
+        let per_area = self.surface_particles / (mean_d * mean_d);
+        let mut n = 0.0;
+        for b in &self.beds {
+            n += per_area * b.length_mm * b.width_fraction * belt_width_mm;
+        }
+        for h in &self.heaps {
+            let c = h.mass_kg / self.bulk_density_kg_m3 * 1e9 * (h.shape_exponent + 1.0)
+                / (std::f64::consts::PI * 0.5 * h.width_mm * h.height_mm);
+            n += h.count as f64 * (1.0 + per_area * std::f64::consts::PI * 0.5 * h.width_mm * c);
+        }
+        for s in &self.scatter {
+            let cells = (s.length_mm / s.spacing_mm).floor().max(1.0)
+                * (s.width_mm / s.spacing_mm).floor().max(1.0);
+            n += cells;
+        }
+        if n.is_nan() { f64::INFINITY } else { n }
     }
 }
 

@@ -7,7 +7,8 @@
 //! the noise fields) and then renders any frame on demand, deterministically for a seed.
 //!
 //! Modules, one per concern: [`config`] (the scene file), [`scene`] (belt and material → height
-//! field), [`camera`] (pinhole, pose, calibration), [`noise`] (precomputed background and speckle),
+//! field), [`field`] (the height field streamed in tiles along z: any scene length in bounded
+//! memory), [`camera`] (pinhole, pose, calibration), [`noise`] (precomputed background and speckle),
 //! [`render`] (the stripe), [`truth`] (true profiles and `truth.json`), [`rng`] (SplitMix64),
 //! [`output`] (writing a frame sequence to disk).
 //!
@@ -17,6 +18,7 @@
 
 pub mod camera;
 pub mod config;
+pub mod field;
 pub mod noise;
 pub mod output;
 pub mod render;
@@ -39,10 +41,10 @@ pub use truth::TrueProfile;
 use crate::geometry::calibration::Calibration;
 use crate::image::Frame;
 use camera::Camera;
+use field::{FieldView, HeightField};
 use noise::{MARGIN, NoiseFields};
 use render::{GaussLut, Span, Target};
 use rng::Rng;
-use scene::HeightField;
 
 /// Everything that can go wrong building or writing a simulated scene.
 #[derive(Debug, thiserror::Error)]
@@ -383,17 +385,25 @@ impl Simulator {
         self.true_volume_between(0.0, self.z.last().copied().unwrap_or(0.0))
     }
 
-    /// The particles placed (surface particles and scatter), in belt coordinates.
+    /// The particles placed (surface particles and scatter), in belt coordinates. With
+    /// `material.repeat_mm > 0`, those of the first repetition.
     pub fn particles(&self) -> &[Particle] {
-        &self.field.particles
+        self.field.particles()
     }
 
-    /// The heaps placed, in belt coordinates.
+    /// The heaps placed, in belt coordinates. With `material.repeat_mm > 0`, those of the first
+    /// repetition.
     pub fn heaps(&self) -> &[PlacedHeap] {
-        &self.field.heaps
+        self.field.heaps()
     }
 
-    /// The highest point of the surface, mm.
+    /// Height-field tiles now held in memory (each ≈ 2 MB; bounded however long the scene is).
+    pub fn cached_tiles(&self) -> usize {
+        self.field.cached_tiles()
+    }
+
+    /// The highest point of the surface, mm; for a repeating scene an upper bound (the grid's
+    /// ceiling, 650 mm).
     pub fn max_height_mm(&self) -> f64 {
         self.field.max_height
     }
@@ -409,24 +419,40 @@ impl Simulator {
         let n = self.n_samples;
         let he = self.field.belt.half_extent;
         let x0 = -he;
-        let mut y = Vec::with_capacity(n);
-        let mut belt_y = Vec::with_capacity(n);
-        for i in 0..n {
-            let x = x0 + i as f64 * PROFILE_STEP_MM;
-            y.push(self.field.height_at(x, z));
-            belt_y.push(self.field.belt.y(x));
-        }
-        let lit = self.laser_lit(x0, &y);
         // Only material near the plane on the camera's side can block its rays.
         let cam = &self.config.camera;
         let dir = match cam.side {
             CameraSide::Downstream => -1.0,
             CameraSide::Upstream => 1.0,
         };
-        let reach = (cam.distance_mm * self.field.max_height / cam.height_mm).min(cam.distance_mm);
-        let thick = self.field.max_between(z, z + dir * (reach + 1.0));
+        let reach_of = |h: f64| (cam.distance_mm * h / cam.height_mm).min(cam.distance_mm);
+        // The tiles this profile reads, held for its reads (one lock, not one per read). A repeating
+        // scene has no global maximum: the tiles within the camera's distance bound the occluders.
+        let margin = 2.0 * scene::BLOCK as f64;
+        let (view, reach) = if self.field.max_height_is_exact() {
+            let reach = reach_of(self.field.max_height);
+            (
+                self.field.view(z - 2.0 * dir, z + dir * (reach + margin)),
+                reach,
+            )
+        } else {
+            let view = self
+                .field
+                .view(z - 2.0 * dir, z + dir * (cam.distance_mm + margin));
+            let reach = reach_of(view.max_height());
+            (view, reach)
+        };
+        let mut y = Vec::with_capacity(n);
+        let mut belt_y = Vec::with_capacity(n);
+        for i in 0..n {
+            let x = x0 + i as f64 * PROFILE_STEP_MM;
+            y.push(view.height_at(x, z));
+            belt_y.push(self.field.belt.y(x));
+        }
+        let lit = self.laser_lit(x0, &y);
+        let thick = view.max_between(z, z + dir * (reach + 1.0));
         let seen: Vec<bool> = (0..n)
-            .map(|i| self.camera_sees(x0 + i as f64 * PROFILE_STEP_MM, y[i], z, thick))
+            .map(|i| self.camera_sees(&view, x0 + i as f64 * PROFILE_STEP_MM, y[i], z, thick))
             .collect();
         let visible = lit.iter().zip(&seen).map(|(&l, &s)| l && s).collect();
         TrueProfile {
@@ -472,7 +498,7 @@ impl Simulator {
 
     /// Whether the camera's ray to the plane point `(x, y)` at belt coordinate `z` is clear.
     /// `thick` bounds the material thickness between the plane and the camera.
-    fn camera_sees(&self, x: f64, y: f64, z: f64, thick: f64) -> bool {
+    fn camera_sees(&self, field: &FieldView, x: f64, y: f64, z: f64, thick: f64) -> bool {
         let cam = &self.config.camera;
         let (hc, d) = (cam.height_mm, cam.distance_mm);
         // The ray's x runs from 0 (camera) to x: the belt under it is highest at x (the trough
@@ -500,10 +526,10 @@ impl Simulator {
             let (xb, yb) = ray(w_lo);
             let (za, zb) = (z + dir * w, z + dir * w_lo);
             let bmax = [
-                self.field.block_max_at(xa, za),
-                self.field.block_max_at(xb, za),
-                self.field.block_max_at(xa, zb),
-                self.field.block_max_at(xb, zb),
+                field.block_max_at(xa, za),
+                field.block_max_at(xb, za),
+                field.block_max_at(xa, zb),
+                field.block_max_at(xb, zb),
             ]
             .iter()
             .map(|m| m.unwrap_or(0.0))
@@ -515,7 +541,7 @@ impl Simulator {
                 let mut s = w.min(w_enter);
                 while s >= w_lo {
                     let (xr, yr) = ray(s);
-                    if self.field.height_at(xr, z + dir * s) > yr + 0.02 {
+                    if field.height_at(xr, z + dir * s) > yr + 0.02 {
                         return false;
                     }
                     s -= STEP;

@@ -1,27 +1,33 @@
 //! The belt and the material on it: the surface height field `y(x, z)` in belt coordinates.
 //!
 //! `z` here is the belt coordinate: the material at `z` crosses the laser plane when the belt has
-//! travelled `z` since frame 0, so frame `k` sees the cross-section `y(x, z_k)`. The surface is
-//! rasterised once, at construction, on a 1 mm grid (heights stored in 1/100 mm), and read
-//! bilinearly; that grid *is* the ground truth, so the truth volume, the truth profiles and the
-//! rendered line all come from the same surface.
+//! travelled `z` since frame 0, so frame `k` sees the cross-section `y(x, z_k)`. The surface lives on a
+//! 1 mm grid (heights stored in 1/100 mm) and is read bilinearly; that grid *is* the ground truth, so
+//! the truth volume, the truth profiles and the rendered line all come from the same surface.
+//!
+//! This module places the material: [`Material`] turns the scene's beds, heaps and scatter into
+//! objects (a [`Layout`] of beds and heaps, a [`Period`] of particles) and rasterises any band of grid
+//! rows from them ([`Material::raster_rows`]). Nothing here depends on which rows were rasterised
+//! before, so [`super::field::HeightField`] can build the grid in tiles along `z`, on demand, and drop
+//! them again: memory is bounded however long the scene is.
+//!
+//! With `material.repeat_mm = P > 0` the pattern repeats: repetition `p` (`p = 0, 1, …`) is the
+//! configured material shifted by `p·P` along the belt, with its own particles, heap jitter and load
+//! waves drawn from `(seed, p)`. Repetition 0 is exactly the scene without repetition.
 
-use super::SimError;
 use super::config::{BedConfig, MaterialConfig, SceneConfig};
-use super::rng::Rng;
+use super::rng::{Rng, mix64};
 
 /// Grid spacing of the height field, mm.
 pub const GRID_MM: f64 = 1.0;
 /// Height quantum of the stored grid, mm.
-const QUANTUM_MM: f64 = 0.01;
+pub const QUANTUM_MM: f64 = 0.01;
 /// Largest surface height the grid can hold, mm.
 pub const MAX_HEIGHT_MM: f64 = 650.0;
 /// Side of the blocks of the max-pooled grid used to skip empty space when ray marching, in cells.
 pub const BLOCK: usize = 16;
-/// Most grid cells the simulator will allocate (2 bytes each).
-const MAX_CELLS: usize = 160_000_000;
 /// Free belt beyond each belt edge covered by the grid, mm.
-const EDGE_MARGIN_MM: f64 = 40.0;
+pub const EDGE_MARGIN_MM: f64 = 40.0;
 
 /// The empty belt's cross-section.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -107,51 +113,153 @@ impl PlacedHeap {
     }
 }
 
-/// The rasterised surface.
-#[derive(Clone)]
-pub struct HeightField {
-    pub belt: BeltProfile,
-    /// x of grid column 0, mm.
-    pub x0: f64,
-    /// z of grid row 0, mm.
-    pub z0: f64,
-    pub nx: usize,
-    pub nz: usize,
-    /// Heights in 1/100 mm, row-major by z (each row one cross-section).
-    cells: Vec<u16>,
-    /// Max material thickness above the empty belt (mm) over each BLOCK×BLOCK block, node-inclusive,
-    /// for ray marching.
-    block_max: Vec<f32>,
-    /// Max material thickness over each row of blocks (all x), mm.
-    row_max: Vec<f32>,
-    pub nbx: usize,
-    pub nbz: usize,
-    /// Cumulative volume above the belt from row 0 to row i, mm³ (trapezoid along z).
-    cum_volume: Vec<f64>,
-    /// Highest surface point, mm.
-    pub max_height: f64,
-    pub particles: Vec<Particle>,
-    pub heaps: Vec<PlacedHeap>,
+/// Distance (mm) from a surface site to the farthest node its particle can touch, at most: the
+/// semi-axes of a particle are at most `0.6 × particle_max_mm`.
+fn particle_reach(mat: &MaterialConfig) -> f64 {
+    0.6 * mat.particle_max_mm + 2.0 * GRID_MM
 }
 
-impl std::fmt::Debug for HeightField {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("HeightField")
-            .field("belt", &self.belt)
-            .field("x0", &self.x0)
-            .field("z0", &self.z0)
-            .field("nx", &self.nx)
-            .field("nz", &self.nz)
-            .field("max_height", &self.max_height)
-            .field("particles", &self.particles.len())
-            .field("heaps", &self.heaps)
-            .finish_non_exhaustive()
+/// Node index ranges of a box: columns `c0..=c1`, absolute rows `r0..=r1` (row `r` lies at
+/// `z = r · GRID_MM`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct NodeBox {
+    c0: usize,
+    c1: usize,
+    r0: i64,
+    r1: i64,
+}
+
+/// A bed as placed in one repetition: its config (start shifted), load waves and node box.
+#[derive(Debug, Clone)]
+pub struct PlacedBed {
+    /// Index into `material.beds` (its cross-section table).
+    index: usize,
+    pub bed: BedConfig,
+    /// Slow load variation: `(wavenumber 1/mm, phase)` of three sines.
+    pub waves: Vec<(f64, f64)>,
+    nodes: Option<NodeBox>,
+}
+
+/// The beds and heaps of one repetition, and the sites of its surface particles.
+#[derive(Debug, Clone, Default)]
+pub struct Layout {
+    pub beds: Vec<PlacedBed>,
+    pub heaps: Vec<PlacedHeap>,
+    heap_nodes: Vec<Option<NodeBox>>,
+    sites: Vec<(f64, f64)>,
+}
+
+/// One repetition's objects: its layout and its particles (surface particles, then scatter).
+#[derive(Debug, Clone, Default)]
+pub struct Period {
+    pub layout: Layout,
+    pub particles: Vec<Particle>,
+    particle_nodes: Vec<Option<NodeBox>>,
+}
+
+/// A bed's cross-section: peak height for a cross-section area, tabulated once per bed config.
+#[derive(Debug, Clone)]
+struct BedShape {
+    /// Half the footprint width, mm.
+    half: f64,
+    /// `1 - u²`, `u = (x - x_offset) / half`, per grid column: the parabola of unit peak height.
+    unit: Vec<f64>,
+    /// (area above the belt mm², peak height mm), increasing.
+    table: Vec<(f64, f64)>,
+}
+
+impl BedShape {
+    fn new(bed: &BedConfig, belt_width: f64, belt: &BeltProfile, xs: &[f64]) -> BedShape {
+        let half = 0.5 * bed.width_fraction * belt_width;
+        let top = |h: f64, x: f64| -> f64 {
+            let u = (x - bed.x_offset_mm) / half;
+            h * (1.0 - u * u)
+        };
+        let area_of = |h: f64| -> f64 {
+            xs.iter()
+                .filter(|x| x.abs() <= belt.half_extent)
+                .map(|&x| (top(h, x) - belt.y(x)).max(0.0))
+                .sum::<f64>()
+                * GRID_MM
+        };
+        let table = (0..=1200)
+            .map(|i| {
+                let h = i as f64 * 0.5;
+                (area_of(h), h)
+            })
+            .collect();
+        let unit = xs
+            .iter()
+            .map(|&x| {
+                let u = (x - bed.x_offset_mm) / half;
+                1.0 - u * u
+            })
+            .collect();
+        BedShape { half, unit, table }
+    }
+
+    /// Area above the belt of the parabola of peak height h, inverted.
+    fn height_for(&self, area: f64) -> f64 {
+        let table = &self.table;
+        if area <= 0.0 {
+            return 0.0;
+        }
+        let i = table.partition_point(|&(a, _)| a < area);
+        if i == 0 {
+            return table[0].1;
+        }
+        if i >= table.len() {
+            return table[table.len() - 1].1;
+        }
+        let (a0, h0) = table[i - 1];
+        let (a1, h1) = table[i];
+        h0 + (h1 - h0) * (area - a0) / (a1 - a0).max(1e-12)
     }
 }
 
-impl HeightField {
-    /// Rasterises the scene's material over belt coordinates `[z_lo, z_hi]`.
-    pub fn build(cfg: &SceneConfig, seed: u64, z_lo: f64, z_hi: f64) -> Result<Self, SimError> {
+/// The scene's material, prepared once: what every tile of the height field is rasterised from.
+#[derive(Debug, Clone)]
+pub struct Material {
+    cfg: MaterialConfig,
+    belt_width: f64,
+    pub belt: BeltProfile,
+    seed: u64,
+    /// x of grid column 0 and the column count.
+    pub x0: f64,
+    pub nx: usize,
+    xs: Vec<f64>,
+    /// The empty belt per column, as the working raster holds it.
+    pub belt_row: Vec<f32>,
+    beds: Vec<BedShape>,
+    /// Repetition period, mm (`None`: the material is placed once).
+    repeat: Option<f64>,
+    /// z-extent of one repetition's beds and heaps (what particles rest on), mm.
+    macro_extent: Option<(f64, f64)>,
+    /// z-extent of everything one repetition rasterises (particles included), mm.
+    extent: Option<(f64, f64)>,
+    /// The grid rows that exist (absolute row indices, inclusive).
+    pub rows: (i64, i64),
+}
+
+/// The stream seed of repetition `p` (repetition 0 uses the scene's seed itself).
+fn period_seed(seed: u64, p: u64) -> u64 {
+    if p == 0 {
+        seed
+    } else {
+        mix64(seed ^ mix64(0x9E9E_A7ED ^ p))
+    }
+}
+
+fn union(a: Option<(f64, f64)>, lo: f64, hi: f64) -> Option<(f64, f64)> {
+    Some(match a {
+        None => (lo, hi),
+        Some((a0, a1)) => (a0.min(lo), a1.max(hi)),
+    })
+}
+
+impl Material {
+    /// Prepares the material of `cfg` over the grid rows `rows` (absolute, inclusive).
+    pub fn new(cfg: &SceneConfig, seed: u64, rows: (i64, i64)) -> Material {
         let belt = BeltProfile::new(
             cfg.belt.width_mm,
             cfg.belt.trough_angle_deg,
@@ -159,56 +267,155 @@ impl HeightField {
         );
         let x0 = -(belt.half_extent + EDGE_MARGIN_MM).ceil();
         let nx = (2.0 * -x0 / GRID_MM).round() as usize + 1;
-        let z0 = (z_lo / GRID_MM).floor() * GRID_MM;
-        let nz = ((z_hi - z0) / GRID_MM).ceil() as usize + 2;
-        if nx.saturating_mul(nz) > MAX_CELLS {
-            return Err(SimError::TooLarge(format!(
-                "the scene spans {:.1} m of belt, the height field would need {} M cells (at most {} M): use fewer frames or a lower speed",
-                (z_hi - z_lo) / 1000.0,
-                nx * nz / 1_000_000,
-                MAX_CELLS / 1_000_000
-            )));
-        }
-        // Work in f32 while placing, quantise at the end.
-        let belt_row: Vec<f32> = (0..nx)
-            .map(|i| belt.y(x0 + i as f64 * GRID_MM) as f32)
-            .collect();
-        let mut grid = Raster {
-            x0,
-            z0,
-            nx,
-            nz,
-            h: Vec::with_capacity(nx * nz),
-            belt,
-        };
-        for _ in 0..nz {
-            grid.h.extend_from_slice(&belt_row);
-        }
+        let xs: Vec<f64> = (0..nx).map(|i| x0 + i as f64 * GRID_MM).collect();
+        let belt_row = xs.iter().map(|&x| belt.y(x) as f32).collect();
         let mat = &cfg.material;
-        let mut heaps = Vec::new();
-        let mut particles = Vec::new();
-        let mut surface_sites: Vec<(f64, f64)> = Vec::new();
-        let mean_d = 0.5 * (mat.particle_min_mm + mat.particle_max_mm);
-        let mut rng = Rng::stream(seed, 0x5CE4E, 0);
+        let beds = mat
+            .beds
+            .iter()
+            .map(|b| BedShape::new(b, cfg.belt.width_mm, &belt, &xs))
+            .collect();
+        let mut macro_extent = None;
+        for b in &mat.beds {
+            macro_extent = union(macro_extent, b.start_mm, b.start_mm + b.length_mm);
+        }
+        for h in &mat.heaps {
+            let c = heap_length(h, mat);
+            let last = h.z_mm + (h.count.max(1) - 1) as f64 * h.spacing_mm;
+            macro_extent = union(macro_extent, h.z_mm - c, last + c);
+        }
+        let reach = particle_reach(mat);
+        let mut extent = macro_extent.map(|(a, b)| (a - reach, b + reach));
+        for s in &mat.scatter {
+            let ncz = (s.length_mm / s.spacing_mm).floor().max(1.0);
+            extent = union(
+                extent,
+                s.start_mm - reach,
+                s.start_mm + ncz * s.spacing_mm + reach,
+            );
+        }
+        Material {
+            cfg: mat.clone(),
+            belt_width: cfg.belt.width_mm,
+            belt,
+            seed,
+            x0,
+            nx,
+            xs,
+            belt_row,
+            beds,
+            repeat: (mat.repeat_mm > 0.0).then_some(mat.repeat_mm),
+            macro_extent,
+            extent,
+            rows,
+        }
+    }
 
+    /// Whether the material repeats along the belt.
+    pub fn repeats(&self) -> bool {
+        self.repeat.is_some()
+    }
+
+    /// z-extent of repetition 0's material (particles included), mm; `None` without material.
+    pub fn extent(&self) -> Option<(f64, f64)> {
+        self.extent
+    }
+
+    fn offset(&self, p: u64) -> f64 {
+        self.repeat.map_or(0.0, |r| p as f64 * r)
+    }
+
+    /// The repetitions whose `extent` (shifted) meets belt coordinates `[z_a, z_b]`.
+    fn periods_meeting(
+        &self,
+        extent: Option<(f64, f64)>,
+        z_a: f64,
+        z_b: f64,
+    ) -> Option<(u64, u64)> {
+        let (lo, hi) = extent?;
+        match self.repeat {
+            None => (lo <= z_b && hi >= z_a).then_some((0, 0)),
+            Some(period) => {
+                let first = ((z_a - hi) / period).ceil().max(0.0);
+                let last = ((z_b - lo) / period).floor();
+                (last >= first).then_some((first as u64, last as u64))
+            }
+        }
+    }
+
+    /// The repetitions that rasterise anything into absolute grid rows `r0..=r1`.
+    pub fn periods_in_rows(&self, r0: i64, r1: i64) -> Option<(u64, u64)> {
+        self.periods_meeting(
+            self.extent,
+            r0 as f64 * GRID_MM - GRID_MM,
+            r1 as f64 * GRID_MM + GRID_MM,
+        )
+    }
+
+    /// Node box of `[x - rx, x + rx] × [z - rz, z + rz]`, clipped to the belt and the grid.
+    fn bbox(&self, x: f64, z: f64, rx: f64, rz: f64) -> Option<NodeBox> {
+        let he = self.belt.half_extent;
+        let col = |x: f64| (x - self.x0) / GRID_MM;
+        let c0 = col((x - rx).max(-he)).ceil().max(0.0);
+        let c1 = col((x + rx).min(he)).floor().min((self.nx - 1) as f64);
+        let r0 = ((z - rz) / GRID_MM).ceil().max(self.rows.0 as f64);
+        let r1 = ((z + rz) / GRID_MM).floor().min(self.rows.1 as f64);
+        (c0 <= c1 && r0 <= r1).then_some(NodeBox {
+            c0: c0 as usize,
+            c1: c1 as usize,
+            r0: r0 as i64,
+            r1: r1 as i64,
+        })
+    }
+
+    /// The beds and heaps of repetition `p`, and its surface sites.
+    pub fn layout(&self, p: u64) -> Layout {
+        let mat = &self.cfg;
+        let seed = period_seed(self.seed, p);
+        let offset = self.offset(p);
+        let shift = |z: f64| if p == 0 { z } else { z + offset };
+        let mean_d = 0.5 * (mat.particle_min_mm + mat.particle_max_mm);
+        let mut layout = Layout::default();
         for (bi, bed) in mat.beds.iter().enumerate() {
             let mut brng = Rng::stream(seed, 0xBED, bi as u64);
-            grid.bed(bed, cfg, &mut brng);
-            let width = bed.width_fraction * cfg.belt.width_mm;
+            // Slow load variation: three sines with random wavelengths (0.7–3 m) and phases.
+            let waves: Vec<(f64, f64)> = (0..3)
+                .map(|_| {
+                    (
+                        std::f64::consts::TAU / brng.range(700.0, 3000.0),
+                        brng.f64() * std::f64::consts::TAU,
+                    )
+                })
+                .collect();
+            let placed = BedConfig {
+                start_mm: shift(bed.start_mm),
+                ..bed.clone()
+            };
+            let width = bed.width_fraction * self.belt_width;
             let n = (mat.surface_particles * bed.length_mm * width / (mean_d * mean_d)) as usize;
             for _ in 0..n {
-                let z = bed.start_mm + brng.f64() * bed.length_mm;
+                let z = placed.start_mm + brng.f64() * bed.length_mm;
                 let x = bed.x_offset_mm + (brng.f64() - 0.5) * width;
-                surface_sites.push((x, z));
+                layout.sites.push((x, z));
             }
+            let nodes = self.bbox(
+                placed.x_offset_mm,
+                placed.start_mm + 0.5 * placed.length_mm,
+                self.beds[bi].half,
+                0.5 * placed.length_mm,
+            );
+            layout.beds.push(PlacedBed {
+                index: bi,
+                bed: placed,
+                waves,
+                nodes,
+            });
         }
         for (hi, hc) in mat.heaps.iter().enumerate() {
             let mut hrng = Rng::stream(seed, 0x4EA9, hi as u64);
             for j in 0..hc.count {
                 let a = hc.width_mm / 2.0;
-                let volume = hc.mass_kg / mat.bulk_density_kg_m3 * 1e9;
-                let c =
-                    volume * (hc.shape_exponent + 1.0) / (std::f64::consts::PI * a * hc.height_mm);
+                let c = heap_length(hc, mat);
                 let jitter = if hc.x_jitter_mm > 0.0 {
                     hrng.range(-hc.x_jitter_mm, hc.x_jitter_mm)
                 } else {
@@ -216,50 +423,73 @@ impl HeightField {
                 };
                 let heap = PlacedHeap {
                     x: hc.x_mm + jitter,
-                    z: hc.z_mm + j as f64 * hc.spacing_mm,
+                    z: shift(hc.z_mm + j as f64 * hc.spacing_mm),
                     a,
                     c,
                     height: hc.height_mm,
                     exponent: hc.shape_exponent,
                 };
-                grid.heap(&heap);
                 let n = (mat.surface_particles * std::f64::consts::PI * a * c / (mean_d * mean_d))
                     as usize;
                 for _ in 0..n {
                     // Uniform in the ellipse.
                     let r = hrng.f64().sqrt();
                     let t = hrng.f64() * std::f64::consts::TAU;
-                    surface_sites.push((heap.x + a * r * t.cos(), heap.z + c * r * t.sin()));
+                    layout
+                        .sites
+                        .push((heap.x + a * r * t.cos(), heap.z + c * r * t.sin()));
                 }
-                heaps.push(heap);
+                layout
+                    .heap_nodes
+                    .push(self.bbox(heap.x, heap.z, heap.a, heap.c));
+                layout.heaps.push(heap);
             }
         }
-        // Surface particles sit on the surface of beds and heaps, partly embedded.
+        layout
+    }
+
+    /// Repetition `p`'s particles: surface particles resting on the beds and heaps (of every
+    /// repetition that reaches them), partly embedded, then the scatter on the bare belt.
+    pub fn period(&self, p: u64) -> Period {
+        let mat = &self.cfg;
+        let layout = self.layout(p);
+        // Layouts of the repetitions the surface sites can rest on (the slope probes reach 3 mm).
+        let mut near: Vec<Layout> = Vec::new();
+        if let (Some(period), Some((lo, hi))) = (self.repeat, self.macro_extent) {
+            let span = ((hi - lo + 4.0) / period).ceil() as u64;
+            for q in p.saturating_sub(span)..=p + span {
+                if q != p {
+                    near.push(self.layout(q));
+                }
+            }
+        }
+        let surfaces: Vec<&Layout> = std::iter::once(&layout).chain(near.iter()).collect();
+        let seed = period_seed(self.seed, p);
+        let belt = self.belt;
         let (dmin, dmax) = (mat.particle_min_mm, mat.particle_max_mm);
-        let mut placed: Vec<Particle> = Vec::with_capacity(surface_sites.len());
-        for &(x, z) in &surface_sites {
+        let mut rng = Rng::stream(seed, 0x5CE4E, 0);
+        let mut particles: Vec<Particle> = Vec::with_capacity(layout.sites.len());
+        let at = |x: f64, z: f64| self.macro_at(&surfaces, x, z);
+        for &(x, z) in &layout.sites {
             let d = rng.range(dmin, dmax.max(dmin + 1e-9));
             let a = 0.5 * d * rng.range(0.8, 1.2);
             let b = 0.5 * d * rng.range(0.8, 1.2);
             let c = 0.5 * d * mat.particle_flatness * rng.range(0.85, 1.15);
             let angle = rng.f64() * std::f64::consts::PI;
             let embed = rng.range(0.25, 0.65);
-            let base = grid.at(x, z);
+            let base = at(x, z);
             if base.is_nan() || base - belt.y(x) < 0.5 * c {
                 continue; // off the grid, or too thin a layer to hold a particle
             }
             let slope = |d1: f64, d2: f64, dx: f64, dz: f64| -> f64 {
-                let (h1, h2) = (
-                    grid.at(x + d1 * dx, z + d1 * dz),
-                    grid.at(x + d2 * dx, z + d2 * dz),
-                );
+                let (h1, h2) = (at(x + d1 * dx, z + d1 * dz), at(x + d2 * dx, z + d2 * dz));
                 if h1.is_nan() || h2.is_nan() {
                     0.0
                 } else {
                     ((h2 - h1) / (d2 - d1)).clamp(-1.5, 1.5)
                 }
             };
-            placed.push(Particle {
+            particles.push(Particle {
                 x,
                 y: base - embed * c,
                 z,
@@ -271,8 +501,14 @@ impl HeightField {
                 tilt_z: slope(-3.0, 3.0, 0.0, 1.0),
             });
         }
+        let offset = self.offset(p);
         for (si, sc) in mat.scatter.iter().enumerate() {
             let mut srng = Rng::stream(seed, 0x5CA7, si as u64);
+            let start = if p == 0 {
+                sc.start_mm
+            } else {
+                sc.start_mm + offset
+            };
             let ncx = (sc.width_mm / sc.spacing_mm).floor().max(1.0) as usize;
             let ncz = (sc.length_mm / sc.spacing_mm).floor().max(1.0) as usize;
             for iz in 0..ncz {
@@ -292,8 +528,8 @@ impl HeightField {
                     let x = sc.x_offset_mm - 0.5 * ncx as f64 * sc.spacing_mm
                         + (ix as f64 + 0.5) * sc.spacing_mm
                         + jx;
-                    let z = sc.start_mm + (iz as f64 + 0.5) * sc.spacing_mm + jz;
-                    placed.push(Particle {
+                    let z = start + (iz as f64 + 0.5) * sc.spacing_mm + jz;
+                    particles.push(Particle {
                         x,
                         y: belt.y(x),
                         z,
@@ -307,327 +543,137 @@ impl HeightField {
                 }
             }
         }
-        for p in &placed {
-            grid.particle(p);
-        }
-        particles.extend(placed);
-        Ok(HeightField::from_raster(grid, particles, heaps))
-    }
-
-    fn from_raster(grid: Raster, particles: Vec<Particle>, heaps: Vec<PlacedHeap>) -> Self {
-        let Raster {
-            x0,
-            z0,
-            nx,
-            nz,
-            h,
-            belt,
-        } = grid;
-        let cells: Vec<u16> = h
+        let particle_nodes = particles
             .iter()
-            .map(|&y| (f64::from(y).clamp(0.0, MAX_HEIGHT_MM) / QUANTUM_MM).round() as u16)
+            .map(|p| {
+                let r = p.a.max(p.b);
+                self.bbox(p.x, p.z, r, r)
+            })
             .collect();
-        let belt_row: Vec<f64> = (0..nx).map(|i| belt.y(x0 + i as f64 * GRID_MM)).collect();
-        let mut row_area = Vec::with_capacity(nz);
-        let mut max_height = 0.0f64;
-        for r in 0..nz {
-            let row = &cells[r * nx..(r + 1) * nx];
-            let mut area = 0.0;
-            for (i, &q) in row.iter().enumerate() {
-                let y = f64::from(q) * QUANTUM_MM;
-                max_height = max_height.max(y);
-                let above = y - belt_row[i];
-                // Trapezoid along x: the end nodes count half.
-                let w = if i == 0 || i + 1 == nx { 0.5 } else { 1.0 };
-                area += w * above;
-            }
-            row_area.push(area * GRID_MM);
-        }
-        let mut cum_volume = Vec::with_capacity(nz);
-        let mut acc = 0.0;
-        for r in 0..nz {
-            if r > 0 {
-                acc += 0.5 * (row_area[r - 1] + row_area[r]) * GRID_MM;
-            }
-            cum_volume.push(acc);
-        }
-        let nbx = (nx - 1).div_ceil(BLOCK).max(1);
-        let nbz = (nz - 1).div_ceil(BLOCK).max(1);
-        // Material thickness (above the empty belt) per node, maxed per block.
-        let belt_q: Vec<f64> = belt_row.iter().map(|b| b / QUANTUM_MM).collect();
-        let mut block_max = vec![0.0f32; nbx * nbz];
-        for bz in 0..nbz {
-            let r1 = ((bz + 1) * BLOCK).min(nz - 1);
-            for bx in 0..nbx {
-                let c1 = ((bx + 1) * BLOCK).min(nx - 1);
-                let mut m = 0.0f64;
-                for r in bz * BLOCK..=r1 {
-                    let row = &cells[r * nx..];
-                    for c in bx * BLOCK..=c1 {
-                        m = m.max(f64::from(row[c]) - belt_q[c]);
-                    }
-                }
-                block_max[bz * nbx + bx] = (m * QUANTUM_MM) as f32 + 0.02;
-            }
-        }
-        let row_max = block_max
-            .chunks_exact(nbx)
-            .map(|r| r.iter().copied().fold(0.0f32, f32::max))
-            .collect();
-        HeightField {
-            belt,
-            x0,
-            z0,
-            nx,
-            nz,
-            cells,
-            block_max,
-            row_max,
-            nbx,
-            nbz,
-            cum_volume,
-            max_height,
+        Period {
+            layout,
             particles,
-            heaps,
+            particle_nodes,
         }
     }
 
-    /// The surface height at `(x, z)`, bilinear; outside the grid the empty belt.
-    #[inline]
-    pub fn height_at(&self, x: f64, z: f64) -> f64 {
-        let fx = (x - self.x0) / GRID_MM;
-        let fz = (z - self.z0) / GRID_MM;
-        if !(fx >= 0.0 && fz >= 0.0) {
-            return self.belt.y(x);
-        }
-        let (ix, iz) = (fx as usize, fz as usize);
-        if ix + 1 >= self.nx || iz + 1 >= self.nz {
-            return self.belt.y(x);
-        }
-        let (tx, tz) = (fx - ix as f64, fz - iz as f64);
-        let i = iz * self.nx + ix;
-        let c = &self.cells;
-        let q00 = f64::from(c[i]);
-        let q01 = f64::from(c[i + 1]);
-        let q10 = f64::from(c[i + self.nx]);
-        let q11 = f64::from(c[i + self.nx + 1]);
-        let top = q00 + (q01 - q00) * tx;
-        let bottom = q10 + (q11 - q10) * tx;
-        (top + (bottom - top) * tz) * QUANTUM_MM
-    }
-
-    /// Max material thickness (above the empty belt) over belt coordinates `[z_a, z_b]` (whole block
-    /// rows), mm.
-    pub fn max_between(&self, z_a: f64, z_b: f64) -> f64 {
-        let (lo, hi) = if z_a <= z_b { (z_a, z_b) } else { (z_b, z_a) };
-        let size = GRID_MM * BLOCK as f64;
-        let b0 = ((lo - self.z0) / size).floor().max(0.0) as usize;
-        let b1 = ((hi - self.z0) / size).floor().max(0.0) as usize;
-        let b1 = b1.min(self.nbz - 1);
-        if b0 > b1 {
-            return 0.0;
-        }
-        self.row_max[b0..=b1].iter().copied().fold(0.0f32, f32::max) as f64
-    }
-
-    /// Max material thickness over the block holding `(x, z)`, or `None` outside the grid (empty belt
-    /// there).
-    #[inline]
-    pub fn block_max_at(&self, x: f64, z: f64) -> Option<f64> {
-        let fx = (x - self.x0) / (GRID_MM * BLOCK as f64);
-        let fz = (z - self.z0) / (GRID_MM * BLOCK as f64);
-        if !(fx >= 0.0 && fz >= 0.0) {
-            return None;
-        }
-        let (bx, bz) = (fx as usize, fz as usize);
-        if bx >= self.nbx || bz >= self.nbz {
-            return None;
-        }
-        Some(f64::from(self.block_max[bz * self.nbx + bx]))
-    }
-
-    /// Volume above the empty belt between belt coordinates `z_a` and `z_b`, mm³ (exact for the
-    /// bilinear surface along z, trapezoid across).
-    pub fn volume_between(&self, z_a: f64, z_b: f64) -> f64 {
-        let (lo, hi) = if z_a <= z_b { (z_a, z_b) } else { (z_b, z_a) };
-        let v = self.cum_at(hi) - self.cum_at(lo);
-        if z_a <= z_b { v } else { -v }
-    }
-
-    fn cum_at(&self, z: f64) -> f64 {
-        let f = ((z - self.z0) / GRID_MM).clamp(0.0, (self.nz - 1) as f64);
-        let r = (f as usize).min(self.nz.saturating_sub(2));
-        let t = f - r as f64;
-        if self.nz < 2 {
-            return 0.0;
-        }
-        // Area is linear between rows: integrate the partial trapezoid.
-        let a0 = self.row_area(r);
-        let a1 = self.row_area(r + 1);
-        self.cum_volume[r] + GRID_MM * (a0 * t + 0.5 * (a1 - a0) * t * t)
-    }
-
-    fn row_area(&self, r: usize) -> f64 {
-        // Recovered from the cumulative sums would lose precision; recompute (rarely called).
-        let row = &self.cells[r * self.nx..(r + 1) * self.nx];
-        let mut area = 0.0;
-        for (i, &q) in row.iter().enumerate() {
-            let x = self.x0 + i as f64 * GRID_MM;
-            let w = if i == 0 || i + 1 == self.nx { 0.5 } else { 1.0 };
-            area += w * (f64::from(q) * QUANTUM_MM - self.belt.y(x));
-        }
-        area * GRID_MM
-    }
-
-    /// z range covered by the grid.
-    pub fn z_range(&self) -> (f64, f64) {
-        (self.z0, self.z0 + (self.nz - 1) as f64 * GRID_MM)
-    }
-}
-
-/// The f32 working grid while placing material.
-struct Raster {
-    x0: f64,
-    z0: f64,
-    nx: usize,
-    nz: usize,
-    h: Vec<f32>,
-    belt: BeltProfile,
-}
-
-impl Raster {
-    fn col(&self, x: f64) -> f64 {
-        (x - self.x0) / GRID_MM
-    }
-    fn row(&self, z: f64) -> f64 {
-        (z - self.z0) / GRID_MM
-    }
-
-    /// Index ranges of the nodes within `[x - rx, x + rx] × [z - rz, z + rz]`, clipped to the belt.
-    fn bbox(&self, x: f64, z: f64, rx: f64, rz: f64) -> Option<(usize, usize, usize, usize)> {
-        let he = self.belt.half_extent;
-        let c0 = self.col((x - rx).max(-he)).ceil().max(0.0);
-        let c1 = self.col((x + rx).min(he)).floor().min((self.nx - 1) as f64);
-        let r0 = self.row(z - rz).ceil().max(0.0);
-        let r1 = self.row(z + rz).floor().min((self.nz - 1) as f64);
-        (c0 <= c1 && r0 <= r1).then_some((c0 as usize, c1 as usize, r0 as usize, r1 as usize))
-    }
-
-    fn at(&self, x: f64, z: f64) -> f64 {
-        let (c, r) = (self.col(x).round(), self.row(z).round());
-        if c < 0.0 || r < 0.0 || c >= self.nx as f64 || r >= self.nz as f64 {
+    /// The beds-and-heaps surface at the grid node nearest `(x, z)` (what a surface particle rests
+    /// on), NaN off the grid.
+    fn macro_at(&self, layouts: &[&Layout], x: f64, z: f64) -> f64 {
+        let c = ((x - self.x0) / GRID_MM).round();
+        let r = (z / GRID_MM).round();
+        if !(c >= 0.0 && r >= self.rows.0 as f64 && c < self.nx as f64 && r <= self.rows.1 as f64) {
             return f64::NAN;
         }
-        f64::from(self.h[r as usize * self.nx + c as usize])
+        let (c, r) = (c as usize, r as i64);
+        let inside = |b: &NodeBox| (b.c0..=b.c1).contains(&c) && (b.r0..=b.r1).contains(&r);
+        let mut y = self.belt_row[c];
+        for layout in layouts {
+            for bed in &layout.beds {
+                if bed.nodes.as_ref().is_some_and(inside) {
+                    let h = self.bed_height(bed, r);
+                    if h > 0.0 {
+                        y = y.max((h * self.beds[bed.index].unit[c]) as f32);
+                    }
+                }
+            }
+            for (heap, nodes) in layout.heaps.iter().zip(&layout.heap_nodes) {
+                if nodes.as_ref().is_some_and(inside)
+                    && let Some(v) = heap_value(heap, self.xs[c], r as f64 * GRID_MM)
+                {
+                    y = y.max(v);
+                }
+            }
+        }
+        f64::from(y)
     }
 
-    fn heap(&mut self, hp: &PlacedHeap) {
-        let Some((c0, c1, r0, r1)) = self.bbox(hp.x, hp.z, hp.a, hp.c) else {
-            return;
+    /// A bed's peak height on grid row `r`, mm.
+    fn bed_height(&self, bed: &PlacedBed, r: i64) -> f64 {
+        let load = bed_load(&bed.bed, r as f64 * GRID_MM, &bed.waves);
+        self.beds[bed.index].height_for(load / self.cfg.bulk_density_kg_m3 * 1e6)
+    }
+
+    /// Rasterises the given repetitions into the working raster `h` of absolute rows `r0..`
+    /// (`h.len() / nx` rows, row-major, starting as the empty belt).
+    pub fn raster_rows(&self, periods: &[&Period], r0: i64, h: &mut [f32]) {
+        let nx = self.nx;
+        let r1 = r0 + (h.len() / nx) as i64 - 1;
+        let clip = |b: &Option<NodeBox>| -> Option<(NodeBox, i64, i64)> {
+            let b = (*b)?;
+            let (a, z) = (b.r0.max(r0), b.r1.min(r1));
+            (a <= z).then_some((b, a, z))
         };
-        for r in r0..=r1 {
-            let dz = (self.z0 + r as f64 * GRID_MM - hp.z) / hp.c;
-            for c in c0..=c1 {
-                let dx = (self.x0 + c as f64 * GRID_MM - hp.x) / hp.a;
-                let q = dx * dx + dz * dz;
-                if q < 1.0 {
-                    let y = (hp.height * (1.0 - q).powf(hp.exponent)) as f32;
-                    let cell = &mut self.h[r * self.nx + c];
-                    *cell = cell.max(y);
+        for period in periods {
+            for bed in &period.layout.beds {
+                let Some((b, ra, rb)) = clip(&bed.nodes) else {
+                    continue;
+                };
+                for r in ra..=rb {
+                    let hh = self.bed_height(bed, r);
+                    if hh <= 0.0 {
+                        continue;
+                    }
+                    let row = &mut h[(r - r0) as usize * nx..][..nx];
+                    let unit = &self.beds[bed.index].unit[b.c0..=b.c1];
+                    for (cell, &w) in row[b.c0..=b.c1].iter_mut().zip(unit) {
+                        *cell = cell.max((hh * w) as f32);
+                    }
+                }
+            }
+            for (heap, nodes) in period.layout.heaps.iter().zip(&period.layout.heap_nodes) {
+                let Some((b, ra, rb)) = clip(nodes) else {
+                    continue;
+                };
+                for r in ra..=rb {
+                    let z = r as f64 * GRID_MM;
+                    let row = &mut h[(r - r0) as usize * nx..][..nx];
+                    for (cell, &x) in row[b.c0..=b.c1].iter_mut().zip(&self.xs[b.c0..=b.c1]) {
+                        if let Some(y) = heap_value(heap, x, z) {
+                            *cell = cell.max(y);
+                        }
+                    }
+                }
+            }
+            for (p, nodes) in period.particles.iter().zip(&period.particle_nodes) {
+                let Some((b, ra, rb)) = clip(nodes) else {
+                    continue;
+                };
+                let (s, co) = p.angle.sin_cos();
+                for r in ra..=rb {
+                    let dz = r as f64 * GRID_MM - p.z;
+                    let row = &mut h[(r - r0) as usize * nx..][..nx];
+                    for (cell, &xc) in row[b.c0..=b.c1].iter_mut().zip(&self.xs[b.c0..=b.c1]) {
+                        let dx = xc - p.x;
+                        let lx = (co * dx + s * dz) / p.a;
+                        let lz = (-s * dx + co * dz) / p.b;
+                        let q = lx * lx + lz * lz;
+                        if q < 1.0 {
+                            let y = (p.y + p.tilt_x * dx + p.tilt_z * dz + p.c * (1.0 - q).sqrt())
+                                as f32;
+                            *cell = cell.max(y);
+                        }
+                    }
                 }
             }
         }
     }
+}
 
-    fn bed(&mut self, bed: &BedConfig, cfg: &SceneConfig, rng: &mut Rng) {
-        let mat: &MaterialConfig = &cfg.material;
-        let half = 0.5 * bed.width_fraction * cfg.belt.width_mm;
-        // Slow load variation: three sines with random wavelengths (0.7–3 m) and phases.
-        let waves: Vec<(f64, f64)> = (0..3)
-            .map(|_| {
-                (
-                    std::f64::consts::TAU / rng.range(700.0, 3000.0),
-                    rng.f64() * std::f64::consts::TAU,
-                )
-            })
-            .collect();
-        // Area above the belt of the parabola of peak height h: tabulated, then inverted.
-        let xs: Vec<f64> = (0..self.nx).map(|i| self.x0 + i as f64 * GRID_MM).collect();
-        let top = |h: f64, x: f64| -> f64 {
-            let u = (x - bed.x_offset_mm) / half;
-            h * (1.0 - u * u)
-        };
-        let area_of = |h: f64| -> f64 {
-            xs.iter()
-                .filter(|x| x.abs() <= self.belt.half_extent)
-                .map(|&x| (top(h, x) - self.belt.y(x)).max(0.0))
-                .sum::<f64>()
-                * GRID_MM
-        };
-        let table: Vec<(f64, f64)> = (0..=1200)
-            .map(|i| {
-                let h = i as f64 * 0.5;
-                (area_of(h), h)
-            })
-            .collect();
-        let height_for = |area: f64| -> f64 {
-            if area <= 0.0 {
-                return 0.0;
-            }
-            let i = table.partition_point(|&(a, _)| a < area);
-            if i == 0 {
-                return table[0].1;
-            }
-            if i >= table.len() {
-                return table[table.len() - 1].1;
-            }
-            let (a0, h0) = table[i - 1];
-            let (a1, h1) = table[i];
-            h0 + (h1 - h0) * (area - a0) / (a1 - a0).max(1e-12)
-        };
-        let Some((c0, c1, r0, r1)) = self.bbox(
-            bed.x_offset_mm,
-            bed.start_mm + 0.5 * bed.length_mm,
-            half,
-            0.5 * bed.length_mm,
-        ) else {
-            return;
-        };
-        for r in r0..=r1 {
-            let z = self.z0 + r as f64 * GRID_MM;
-            let load = bed_load(bed, z, &waves);
-            let h = height_for(load / mat.bulk_density_kg_m3 * 1e6);
-            if h <= 0.0 {
-                continue;
-            }
-            let row = &mut self.h[r * self.nx..(r + 1) * self.nx];
-            for (cell, &x) in row[c0..=c1].iter_mut().zip(&xs[c0..=c1]) {
-                *cell = cell.max(top(h, x) as f32);
-            }
-        }
-    }
+/// A heap's length along the belt (semi-axis `c`) from its mass, mm.
+fn heap_length(hc: &super::config::HeapConfig, mat: &MaterialConfig) -> f64 {
+    let a = hc.width_mm / 2.0;
+    let volume = hc.mass_kg / mat.bulk_density_kg_m3 * 1e9;
+    volume * (hc.shape_exponent + 1.0) / (std::f64::consts::PI * a * hc.height_mm)
+}
 
-    fn particle(&mut self, p: &Particle) {
-        let rmax = p.a.max(p.b);
-        let Some((c0, c1, r0, r1)) = self.bbox(p.x, p.z, rmax, rmax) else {
-            return;
-        };
-        let (s, co) = p.angle.sin_cos();
-        for r in r0..=r1 {
-            let dz = self.z0 + r as f64 * GRID_MM - p.z;
-            for c in c0..=c1 {
-                let dx = self.x0 + c as f64 * GRID_MM - p.x;
-                let lx = (co * dx + s * dz) / p.a;
-                let lz = (-s * dx + co * dz) / p.b;
-                let q = lx * lx + lz * lz;
-                if q < 1.0 {
-                    let y = (p.y + p.tilt_x * dx + p.tilt_z * dz + p.c * (1.0 - q).sqrt()) as f32;
-                    let cell = &mut self.h[r * self.nx + c];
-                    *cell = cell.max(y);
-                }
-            }
-        }
-    }
+/// A heap's height at the node `(x, z)`, if the node lies on its footprint.
+#[inline]
+fn heap_value(hp: &PlacedHeap, x: f64, z: f64) -> Option<f32> {
+    let dz = (z - hp.z) / hp.c;
+    let dx = (x - hp.x) / hp.a;
+    let q = dx * dx + dz * dz;
+    (q < 1.0).then(|| (hp.height * (1.0 - q).powf(hp.exponent)) as f32)
 }
 
 /// The load of a bed at belt coordinate `z`, kg/m: tapered ends, slow variation.
