@@ -19,4 +19,5 @@ pub mod io;
 pub mod pipeline;
 pub mod sim;
 pub mod tare;
+#[cfg(feature = "viz")]
 pub mod viz;

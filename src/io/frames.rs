@@ -62,7 +62,9 @@ pub fn read_frame_list(dir: &Path) -> Result<FrameList, FramesError> {
     parse_frame_list(dir, &path, &text)
 }
 
-fn parse_frame_list(dir: &Path, path: &Path, text: &str) -> Result<FrameList, FramesError> {
+/// Parses the text of a `frames.csv` (`path` only names it in warnings and errors): the pure half of
+/// [`read_frame_list`], and what the `frames_csv` fuzz target feeds.
+pub fn parse_frame_list(dir: &Path, path: &Path, text: &str) -> Result<FrameList, FramesError> {
     let mut lines = text
         .lines()
         .enumerate()

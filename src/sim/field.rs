@@ -15,6 +15,7 @@ use super::SimError;
 use super::config::SceneConfig;
 use super::scene::{
     BLOCK, BeltProfile, GRID_MM, MAX_HEIGHT_MM, Material, Particle, Period, PlacedHeap, QUANTUM_MM,
+    quantise,
 };
 
 /// Grid rows per tile (a multiple of [`BLOCK`]); a tile also holds the first row of the next one, so
@@ -207,17 +208,6 @@ impl std::fmt::Debug for HeightField {
     }
 }
 
-/// `(y.clamp(0, MAX_HEIGHT_MM) / QUANTUM_MM).round() as u16`, without the libm call: for
-/// `0 ≤ v < 2⁵²` the fraction `v - trunc(v)` is exact, so this rounds half away from zero as
-/// `f64::round` does, to the bit.
-#[inline]
-fn quantise(y: f32) -> u16 {
-    let v = f64::from(y).clamp(0.0, MAX_HEIGHT_MM) / QUANTUM_MM;
-    let i = v as u32; // truncates; NaN → 0
-    let up = u32::from(v - f64::from(i) >= 0.5);
-    (i + up) as u16
-}
-
 impl HeightField {
     /// The scene's material over belt coordinates `[z_lo, z_hi]`. Nothing is rasterised for good:
     /// a scene placed once is swept tile by tile here for its highest point, then tiles are built
@@ -342,17 +332,16 @@ impl HeightField {
         };
         let nx = self.nx;
         let m = &self.material;
-        let mut h: Vec<f32> = Vec::with_capacity(rows * nx);
+        let empty: Vec<u16> = m.belt_row.iter().map(|&b| quantise(b)).collect();
+        let mut cells: Vec<u16> = Vec::with_capacity(rows * nx);
         for _ in 0..rows {
-            h.extend_from_slice(&m.belt_row);
+            cells.extend_from_slice(&empty);
         }
         if let Some((p0, p1)) = t.and_then(|_| m.periods_in_rows(r0, r0 + rows as i64 - 1)) {
             let periods: Vec<Arc<Period>> = (p0..=p1).map(|p| self.period(p)).collect();
             let refs: Vec<&Period> = periods.iter().map(|p| p.as_ref()).collect();
-            m.raster_rows(&refs, r0, &mut h);
+            m.raster_rows(&refs, r0, &mut cells);
         }
-        let cells: Vec<u16> = h.iter().map(|&y| quantise(y)).collect();
-        drop(h);
         let belt_row = &self.belt_row;
         // max(q · QUANTUM) = max(q) · QUANTUM: the multiplication is monotonic.
         let max_height = f64::from(cells.iter().copied().max().unwrap_or(0)) * QUANTUM_MM;

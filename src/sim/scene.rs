@@ -594,9 +594,11 @@ impl Material {
         self.beds[bed.index].height_for(load / self.cfg.bulk_density_kg_m3 * 1e6)
     }
 
-    /// Rasterises the given repetitions into the working raster `h` of absolute rows `r0..`
-    /// (`h.len() / nx` rows, row-major, starting as the empty belt).
-    pub fn raster_rows(&self, periods: &[&Period], r0: i64, h: &mut [f32]) {
+    /// Rasterises the given repetitions into the stored heights `h` of absolute rows `r0..`
+    /// (`h.len() / nx` rows, row-major, starting as the quantised empty belt). Every value is
+    /// quantised as it is written: quantising is monotonic, so the maximum of the quantised values is
+    /// the quantised maximum, and no full-precision raster is needed.
+    pub fn raster_rows(&self, periods: &[&Period], r0: i64, h: &mut [u16]) {
         let nx = self.nx;
         let r1 = r0 + (h.len() / nx) as i64 - 1;
         let clip = |b: &Option<NodeBox>| -> Option<(NodeBox, i64, i64)> {
@@ -617,7 +619,7 @@ impl Material {
                     let row = &mut h[(r - r0) as usize * nx..][..nx];
                     let unit = &self.beds[bed.index].unit[b.c0..=b.c1];
                     for (cell, &w) in row[b.c0..=b.c1].iter_mut().zip(unit) {
-                        *cell = cell.max((hh * w) as f32);
+                        *cell = (*cell).max(quantise((hh * w) as f32));
                     }
                 }
             }
@@ -630,7 +632,7 @@ impl Material {
                     let row = &mut h[(r - r0) as usize * nx..][..nx];
                     for (cell, &x) in row[b.c0..=b.c1].iter_mut().zip(&self.xs[b.c0..=b.c1]) {
                         if let Some(y) = heap_value(heap, x, z) {
-                            *cell = cell.max(y);
+                            *cell = (*cell).max(quantise(y));
                         }
                     }
                 }
@@ -651,13 +653,24 @@ impl Material {
                         if q < 1.0 {
                             let y = (p.y + p.tilt_x * dx + p.tilt_z * dz + p.c * (1.0 - q).sqrt())
                                 as f32;
-                            *cell = cell.max(y);
+                            *cell = (*cell).max(quantise(y));
                         }
                     }
                 }
             }
         }
     }
+}
+
+/// A surface height as the grid stores it: `(y.clamp(0, MAX_HEIGHT_MM) / QUANTUM_MM).round()` in
+/// 1/100 mm, without the libm call: for `0 ≤ v < 2⁵²` the fraction `v - trunc(v)` is exact, so this
+/// rounds half away from zero as `f64::round` does, to the bit. Monotonic in `y`.
+#[inline]
+pub fn quantise(y: f32) -> u16 {
+    let v = f64::from(y).clamp(0.0, MAX_HEIGHT_MM) / QUANTUM_MM;
+    let i = v as u32; // truncates; NaN → 0
+    let up = u32::from(v - f64::from(i) >= 0.5);
+    (i + up) as u16
 }
 
 /// A heap's length along the belt (semi-axis `c`) from its mass, mm.

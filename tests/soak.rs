@@ -1,0 +1,42 @@
+//! The short soak: two simulated minutes (7200 frames at 60 fps, `high-speed` repeating every 28 m)
+//! through the real pipeline, keeping the latest 10 m of surface: every frame comes out, no warning,
+//! and the peak resident memory of the second minute is within 10 % of the first's. The hour-long run is
+//! `cargo bench --bench soak` (its speed is measured there, not here).
+
+#[path = "../benches/support/soak.rs"]
+mod soak;
+
+#[test]
+fn two_simulated_minutes_keep_memory_flat_and_lose_no_frame() {
+    let opts = soak::SoakOptions {
+        minutes: 2,
+        workers: 2,
+        ..Default::default()
+    };
+    let report = soak::run(&opts, |s| eprintln!("{s:?}")).expect("runs");
+    assert_eq!(report.frames, 7200);
+    assert_eq!(report.samples.len(), 2);
+    assert_eq!(report.warnings, 0);
+    // 6 m/s for 120 s, less the first frame's interval.
+    assert!(
+        (report.belt_travel_m - 719.9).abs() < 0.01,
+        "{}",
+        report.belt_travel_m
+    );
+    // Material all along (the pattern repeats): 45 kg/m beds and heaps, ≈ 15 m³ over 720 m.
+    assert!(report.volume_m3 > 5.0, "{} m³", report.volume_m3);
+    let (vertices, _, bytes) = report.surface;
+    assert!(vertices > 1000, "{vertices} vertices held");
+    assert!(bytes < 20_000_000, "{bytes} bytes of surface held");
+    let growth = report.rss_growth();
+    eprintln!(
+        "RSS {:?} MB, growth {:+.1} %",
+        report.samples.iter().map(|s| s.peak_mb).collect::<Vec<_>>(),
+        100.0 * growth
+    );
+    assert!(
+        growth <= 0.10,
+        "resident memory grew {:.1} %",
+        100.0 * growth
+    );
+}
