@@ -1,7 +1,7 @@
 //! The soak: an hour of simulated 60 fps input (216 000 frames of the `high-speed` scene, 6 m/s, its
 //! material repeating every 28 m) through the real pipeline, keeping only the latest 10 m of surface.
-//! Prints each simulated minute's peak resident memory (sampled every simulated second) and its last
-//! sample, the wall time and the real-time factor, and exits non-zero if the peak grew by more than
+//! Prints each simulated minute's peak, median and last resident memory (sampled every simulated
+//! second), the wall time and the real-time factor, and exits non-zero if the peak grew by more than
 //! 10 % from minute 1 to the last minute (or if the run was slower than real time, or lost frames).
 //!
 //! ```sh
@@ -77,11 +77,11 @@ fn main() -> ExitCode {
         opts.workers,
         opts.seed
     );
-    println!("minute   frames  peak RSS MB  last RSS MB   wall s   x real time");
+    println!("minute   frames   RSS MB: peak  median    last   wall s   x real time");
     let report = match soak::run(&opts, |s| {
         println!(
-            "{:>6} {:>8} {:>12.1} {:>12.1} {:>8.1} {:>13.2}",
-            s.minute, s.frames, s.peak_mb, s.rss_mb, s.wall_s, s.realtime_factor
+            "{:>6} {:>8} {:>15.1} {:>7.1} {:>7.1} {:>8.1} {:>13.2}",
+            s.minute, s.frames, s.peak_mb, s.median_mb, s.rss_mb, s.wall_s, s.realtime_factor
         );
     }) {
         Ok(r) => r,
@@ -103,18 +103,24 @@ fn main() -> ExitCode {
         report.warnings
     );
     println!(
-        "peak RSS: {:.1} MB before the scene, {:.1} MB in minute 1, {:.1} MB in minute {} ({:+.1} %); surface held: {v} vertices, {t} triangles, {:.1} MB",
+        "peak RSS: {:.1} MB before the scene, {:.1} MB in minute 1, {:.1} MB in minute {} ({:+.1} %); range of all samples {:.1}–{:.1} MB; surface held: {v} vertices, {t} triangles, {:.1} MB",
         report.rss_before_mb,
         report.samples.first().map_or(0.0, |s| s.peak_mb),
         report.samples.last().map_or(0.0, |s| s.peak_mb),
         report.samples.len(),
         100.0 * report.rss_growth(),
+        report
+            .samples
+            .iter()
+            .map(|s| s.min_mb)
+            .fold(f64::INFINITY, f64::min),
+        report.samples.iter().map(|s| s.peak_mb).fold(0.0, f64::max),
         bytes as f64 / 1e6
     );
     let mut ok = true;
     if report.rss_growth() > opts.tolerance {
         eprintln!(
-            "soak: FAILED: peak resident memory grew {:.1} % from minute 1 to minute {} (at most {:.0} %)",
+            "soak: FAILED: the peak resident memory grew {:.1} % from minute 1 to minute {} (at most {:.0} %)",
             100.0 * report.rss_growth(),
             report.samples.len(),
             100.0 * opts.tolerance

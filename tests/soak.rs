@@ -30,13 +30,13 @@ fn two_simulated_minutes_keep_memory_flat_and_lose_no_frame() {
     assert!(bytes < 20_000_000, "{bytes} bytes of surface held");
     let growth = report.rss_growth();
     eprintln!(
-        "RSS {:?} MB, growth {:+.1} %",
+        "peak RSS per minute {:?} MB, growth {:+.1} %",
         report.samples.iter().map(|s| s.peak_mb).collect::<Vec<_>>(),
         100.0 * growth
     );
     assert!(
         growth <= 0.10,
-        "resident memory grew {:.1} %",
+        "peak resident memory grew {:.1} %",
         100.0 * growth
     );
 }

@@ -1,9 +1,9 @@
 //! The soak run shared by `benches/soak.rs` (an hour) and `tests/soak.rs` (two minutes): the real
 //! pipeline (`flowtwin::pipeline::run`, a `Source::Simulator`, the geometry keeping the latest N m of
 //! surface, a sink that drops the outputs) over simulated 60 fps input, sampling the resident memory
-//! (`VmRSS` of `/proc/self/status`) every simulated second and reporting each simulated minute's peak
-//! and its last sample. The check compares the peaks: the last sample of a minute moves by ±10 % with
-//! whichever tile or particle buffers happen to be alive at that frame, the high-water mark does not.
+//! (`VmRSS` of `/proc/self/status`) every simulated second and reporting each simulated minute's peak,
+//! median and last sample. The check compares the peaks (the memory a minute needed at most): the
+//! first minute's median is pulled down by the start-up ramp (caches filling), its peak is not.
 
 // Shared by a bench and a test, each using part of it.
 #![allow(dead_code)]
@@ -57,8 +57,12 @@ pub struct MinuteSample {
     pub frames: usize,
     /// Resident memory at the minute's last frame, MB.
     pub rss_mb: f64,
-    /// The highest of the minute's 60 samples (one per simulated second), MB.
+    /// The highest of the minute's 60 samples (one per simulated second), MB: what the check compares.
     pub peak_mb: f64,
+    /// The median of those samples, MB.
+    pub median_mb: f64,
+    /// The lowest of them, MB.
+    pub min_mb: f64,
     /// Wall time since the start of the pipeline, s.
     pub wall_s: f64,
     /// Simulated seconds per wall second so far.
@@ -147,26 +151,30 @@ pub fn run(
     let stop = AtomicBool::new(false);
     let started = Instant::now();
     let mut samples = Vec::with_capacity(opts.minutes);
-    let (mut seen, mut warnings, mut peak) = (0usize, 0usize, 0.0f64);
+    let (mut seen, mut warnings) = (0usize, 0usize);
+    let mut minute: Vec<f64> = Vec::with_capacity(per_minute / per_second + 1);
     let (summary, recon) = pipeline::run(&source, &config, &stop, |out| {
         seen += 1;
         warnings += out.warnings.len();
         drop(out);
         if seen % per_second == 0 {
-            peak = peak.max(rss_mb());
+            minute.push(rss_mb());
         }
         if seen % per_minute == 0 {
             let wall_s = started.elapsed().as_secs_f64();
-            let rss = rss_mb();
+            let rss = minute.last().copied().unwrap_or_else(rss_mb);
+            minute.sort_by(f64::total_cmp);
             let sample = MinuteSample {
                 minute: seen / per_minute,
                 frames: seen,
                 rss_mb: rss,
-                peak_mb: peak.max(rss),
+                peak_mb: minute.last().copied().unwrap_or(rss),
+                median_mb: minute.get(minute.len() / 2).copied().unwrap_or(rss),
+                min_mb: minute.first().copied().unwrap_or(rss),
                 wall_s,
                 realtime_factor: seen as f64 / fps / wall_s,
             };
-            peak = 0.0;
+            minute.clear();
             progress(&sample);
             samples.push(sample);
         }

@@ -98,7 +98,17 @@ impl<T> Lru<T> {
     }
 }
 
-fn cached<T>(cache: &Mutex<Lru<T>>, key: u64, build: impl FnOnce() -> T) -> Arc<T> {
+/// The value for `key`, built by `build` if missing; a value pushed out of the cache is handed to
+/// `recycle` when nothing else holds it (its buffers are reused, so the allocator's arenas stop
+/// growing: freed and re-allocated megabyte buffers in several threads' arenas made the resident
+/// memory of an hour-long run climb for minutes and then wander by ±10 %).
+fn cached<T>(
+    cache: &Mutex<Lru<T>>,
+    key: u64,
+    build: impl FnOnce() -> T,
+    recycle: impl FnOnce(T),
+) -> Arc<T> {
+    let mut evicted = None;
     let slot = {
         let mut lru = cache.lock().unwrap_or_else(|e| e.into_inner());
         lru.tick += 1;
@@ -110,13 +120,20 @@ fn cached<T>(cache: &Mutex<Lru<T>>, key: u64, build: impl FnOnce() -> T) -> Arc<
             if lru.slots.len() >= lru.cap
                 && let Some(oldest) = (0..lru.slots.len()).min_by_key(|&i| lru.slots[i].1)
             {
-                lru.slots.swap_remove(oldest);
+                evicted = Some(lru.slots.swap_remove(oldest).2);
             }
             let slot = Arc::new(OnceLock::new());
             lru.slots.push((key, tick, slot.clone()));
             slot
         }
     };
+    if let Some(old) = evicted
+        .and_then(|s| Arc::try_unwrap(s).ok())
+        .and_then(OnceLock::into_inner)
+        .and_then(|v| Arc::try_unwrap(v).ok())
+    {
+        recycle(old);
+    }
     slot.get_or_init(|| Arc::new(build())).clone()
 }
 
@@ -144,6 +161,10 @@ pub struct HeightField {
     /// Repetition 0, kept for the whole life of the field.
     first: Arc<Period>,
     tiles: Mutex<Lru<Tile>>,
+    /// Height buffers of tiles pushed out of the cache, for the next tiles.
+    spare_cells: Mutex<Vec<Vec<u16>>>,
+    /// A repetition pushed out of its cache, for the next one.
+    spare_period: Mutex<Option<Period>>,
     /// The tile of rows without material (shared by all such tiles: nothing to build or hold).
     empty_tile: Arc<OnceLock<Arc<Tile>>>,
     periods: Mutex<Lru<Period>>,
@@ -175,6 +196,8 @@ impl Clone for HeightField {
             tiles: Mutex::new(Lru::new(
                 self.tiles.lock().unwrap_or_else(|e| e.into_inner()).cap(),
             )),
+            spare_cells: Mutex::new(Vec::new()),
+            spare_period: Mutex::new(None),
             empty_tile: self.empty_tile.clone(),
             periods: Mutex::new(Lru::new(PERIOD_CACHE)),
             cum_start: Mutex::new(
@@ -225,7 +248,7 @@ impl HeightField {
         let nz = span as usize + 2;
         let r_lo = (z0 / GRID_MM) as i64;
         let material = Material::new(cfg, seed, (r_lo, r_lo + nz as i64 - 1));
-        let first = Arc::new(material.period(0));
+        let first = Arc::new(material.period(0, None));
         let (nx, x0, belt) = (material.nx, material.x0, material.belt);
         let belt_f64: Vec<f64> = (0..nx).map(|i| belt.y(x0 + i as f64 * GRID_MM)).collect();
         let (mut empty_row_area, mut empty_max) = (0.0, 0.0f64);
@@ -252,6 +275,8 @@ impl HeightField {
             tiles_total,
             first,
             tiles: Mutex::new(Lru::new(TILE_CACHE)),
+            spare_cells: Mutex::new(Vec::new()),
+            spare_period: Mutex::new(None),
             empty_tile: Arc::new(OnceLock::new()),
             periods: Mutex::new(Lru::new(PERIOD_CACHE)),
             cum_start: Mutex::new(vec![0.0]),
@@ -299,7 +324,16 @@ impl HeightField {
         if p == 0 {
             return self.first.clone();
         }
-        cached(&self.periods, p, || self.material.period(p))
+        let lock = |m: &Mutex<Option<Period>>| {
+            let mut g = m.lock().unwrap_or_else(|e| e.into_inner());
+            g.take()
+        };
+        cached(
+            &self.periods,
+            p,
+            || self.material.period(p, lock(&self.spare_period)),
+            |old| *self.spare_period.lock().unwrap_or_else(|e| e.into_inner()) = Some(old),
+        )
     }
 
     /// Tile `t` (`t < tiles_total`), built if it is not in the cache.
@@ -310,7 +344,17 @@ impl HeightField {
                 .get_or_init(|| Arc::new(self.build_tile(None)))
                 .clone();
         }
-        cached(&self.tiles, t as u64, || self.build_tile(Some(t)))
+        cached(
+            &self.tiles,
+            t as u64,
+            || self.build_tile(Some(t)),
+            |old| {
+                let mut spare = self.spare_cells.lock().unwrap_or_else(|e| e.into_inner());
+                if spare.len() < 2 {
+                    spare.push(old.cells);
+                }
+            },
+        )
     }
 
     /// Whether [`HeightField::max_height`] is the exact maximum (a scene placed once) rather than
@@ -333,7 +377,15 @@ impl HeightField {
         let nx = self.nx;
         let m = &self.material;
         let empty: Vec<u16> = m.belt_row.iter().map(|&b| quantise(b)).collect();
-        let mut cells: Vec<u16> = Vec::with_capacity(rows * nx);
+        let spare = t.and_then(|_| {
+            self.spare_cells
+                .lock()
+                .unwrap_or_else(|e| e.into_inner())
+                .pop()
+        });
+        let mut cells: Vec<u16> = spare.unwrap_or_default();
+        cells.clear();
+        cells.reserve(rows * nx);
         for _ in 0..rows {
             cells.extend_from_slice(&empty);
         }
@@ -350,28 +402,25 @@ impl HeightField {
         let nbx = self.nbx;
         let nbz = (rows - 1).div_ceil(BLOCK).max(1);
         let belt_q: Vec<f64> = belt_row.iter().map(|b| b / QUANTUM_MM).collect();
-        let mut row_blocks = vec![0.0f64; rows * nbx];
         let mut thick = vec![0.0f64; nx];
+        let mut acc = vec![0.0f64; nbx];
         // No value is NaN, so `if v > m` is the maximum (a signed zero cannot change the result).
         let fmax = |m: f64, v: f64| if v > m { v } else { m };
-        for r in 0..rows {
-            let row = &cells[r * nx..(r + 1) * nx];
-            for ((t, &q), &b) in thick.iter_mut().zip(row).zip(&belt_q) {
-                *t = f64::from(q) - b;
-            }
-            let out = &mut row_blocks[r * nbx..(r + 1) * nbx];
-            for (bx, o) in out.iter_mut().enumerate() {
-                let c1 = ((bx + 1) * BLOCK).min(nx - 1);
-                *o = thick[bx * BLOCK..=c1].iter().copied().fold(0.0, fmax);
-            }
-        }
         let mut block_max = vec![0.0f32; nbx * nbz];
         for bz in 0..nbz {
             let r1 = ((bz + 1) * BLOCK).min(rows - 1);
-            for bx in 0..nbx {
-                let m = (bz * BLOCK..=r1)
-                    .map(|r| row_blocks[r * nbx + bx])
-                    .fold(0.0, fmax);
+            acc.fill(0.0);
+            for r in bz * BLOCK..=r1 {
+                let row = &cells[r * nx..(r + 1) * nx];
+                for ((t, &q), &b) in thick.iter_mut().zip(row).zip(&belt_q) {
+                    *t = f64::from(q) - b;
+                }
+                for (bx, a) in acc.iter_mut().enumerate() {
+                    let c1 = ((bx + 1) * BLOCK).min(nx - 1);
+                    *a = thick[bx * BLOCK..=c1].iter().copied().fold(*a, fmax);
+                }
+            }
+            for (bx, &m) in acc.iter().enumerate() {
                 block_max[bz * nbx + bx] = (m * QUANTUM_MM) as f32 + 0.02;
             }
         }

@@ -368,14 +368,19 @@ impl Material {
         })
     }
 
-    /// The beds and heaps of repetition `p`, and its surface sites.
-    pub fn layout(&self, p: u64) -> Layout {
+    /// The beds and heaps of repetition `p`, and its surface sites when `sites` (the random draws are
+    /// the same either way, so the heaps are too). `reuse`: spare vectors to fill.
+    pub fn layout(&self, p: u64, sites: bool, reuse: Option<Vec<(f64, f64)>>) -> Layout {
         let mat = &self.cfg;
         let seed = period_seed(self.seed, p);
         let offset = self.offset(p);
         let shift = |z: f64| if p == 0 { z } else { z + offset };
         let mean_d = 0.5 * (mat.particle_min_mm + mat.particle_max_mm);
         let mut layout = Layout::default();
+        if let Some(mut v) = reuse {
+            v.clear();
+            layout.sites = v;
+        }
         for (bi, bed) in mat.beds.iter().enumerate() {
             let mut brng = Rng::stream(seed, 0xBED, bi as u64);
             // Slow load variation: three sines with random wavelengths (0.7–3 m) and phases.
@@ -396,7 +401,9 @@ impl Material {
             for _ in 0..n {
                 let z = placed.start_mm + brng.f64() * bed.length_mm;
                 let x = bed.x_offset_mm + (brng.f64() - 0.5) * width;
-                layout.sites.push((x, z));
+                if sites {
+                    layout.sites.push((x, z));
+                }
             }
             let nodes = self.bbox(
                 placed.x_offset_mm,
@@ -435,9 +442,11 @@ impl Material {
                     // Uniform in the ellipse.
                     let r = hrng.f64().sqrt();
                     let t = hrng.f64() * std::f64::consts::TAU;
-                    layout
-                        .sites
-                        .push((heap.x + a * r * t.cos(), heap.z + c * r * t.sin()));
+                    if sites {
+                        layout
+                            .sites
+                            .push((heap.x + a * r * t.cos(), heap.z + c * r * t.sin()));
+                    }
                 }
                 layout
                     .heap_nodes
@@ -450,16 +459,23 @@ impl Material {
 
     /// Repetition `p`'s particles: surface particles resting on the beds and heaps (of every
     /// repetition that reaches them), partly embedded, then the scatter on the bare belt.
-    pub fn period(&self, p: u64) -> Period {
+    /// `reuse`: a period no longer needed, whose vectors are filled again (no allocation).
+    pub fn period(&self, p: u64, reuse: Option<Period>) -> Period {
         let mat = &self.cfg;
-        let layout = self.layout(p);
+        let (sites, mut particles, mut particle_nodes) = match reuse {
+            Some(old) => (Some(old.layout.sites), old.particles, old.particle_nodes),
+            None => (None, Vec::new(), Vec::new()),
+        };
+        particles.clear();
+        particle_nodes.clear();
+        let layout = self.layout(p, true, sites);
         // Layouts of the repetitions the surface sites can rest on (the slope probes reach 3 mm).
         let mut near: Vec<Layout> = Vec::new();
         if let (Some(period), Some((lo, hi))) = (self.repeat, self.macro_extent) {
             let span = ((hi - lo + 4.0) / period).ceil() as u64;
             for q in p.saturating_sub(span)..=p + span {
                 if q != p {
-                    near.push(self.layout(q));
+                    near.push(self.layout(q, false, None));
                 }
             }
         }
@@ -468,7 +484,7 @@ impl Material {
         let belt = self.belt;
         let (dmin, dmax) = (mat.particle_min_mm, mat.particle_max_mm);
         let mut rng = Rng::stream(seed, 0x5CE4E, 0);
-        let mut particles: Vec<Particle> = Vec::with_capacity(layout.sites.len());
+        particles.reserve(layout.sites.len());
         let at = |x: f64, z: f64| self.macro_at(&surfaces, x, z);
         for &(x, z) in &layout.sites {
             let d = rng.range(dmin, dmax.max(dmin + 1e-9));
@@ -543,13 +559,10 @@ impl Material {
                 }
             }
         }
-        let particle_nodes = particles
-            .iter()
-            .map(|p| {
-                let r = p.a.max(p.b);
-                self.bbox(p.x, p.z, r, r)
-            })
-            .collect();
+        particle_nodes.extend(particles.iter().map(|p| {
+            let r = p.a.max(p.b);
+            self.bbox(p.x, p.z, r, r)
+        }));
         Period {
             layout,
             particles,
