@@ -398,7 +398,7 @@ impl HeightField {
         // max(q · QUANTUM) = max(q) · QUANTUM: the multiplication is monotonic.
         let max_height = f64::from(cells.iter().copied().max().unwrap_or(0)) * QUANTUM_MM;
         // Material thickness (above the empty belt) per node, maxed per block (blocks share their
-        // edge nodes): first over each row's column blocks, then over the block's rows.
+        // edge nodes), one row of blocks at a time.
         let nbx = self.nbx;
         let nbz = (rows - 1).div_ceil(BLOCK).max(1);
         let belt_q: Vec<f64> = belt_row.iter().map(|b| b / QUANTUM_MM).collect();
