@@ -522,12 +522,14 @@ fn detect_job(source: &Source, config: &PipelineConfig, roi: Roi, job: Job) -> D
                     ),
                 ));
             } else {
-                let specks = faults::dust_specks(&features.skeleton);
+                let kept = faults::dust_specks(&features.skeleton);
+                let specks = kept + features.specks_removed;
                 if specks >= faults::DUSTY_SPECKS {
                     det.notes.push((
                         Kind::Dust,
                         format!(
-                            "frame {k}: dusty: {specks} bright specks above the laser line were taken for the line"
+                            "frame {k}: dusty: {specks} bright specks above the laser line ({} removed, {kept} taken for the line)",
+                            features.specks_removed
                         ),
                     ));
                 }

@@ -20,6 +20,7 @@ pub mod markdown;
 pub mod output;
 pub mod paper;
 pub mod plots;
+#[cfg(feature = "viz")]
 pub mod record;
 pub mod report;
 pub mod stats;

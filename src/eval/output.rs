@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 
 use super::markdown::{self, Pictures};
 use super::plots::{self, Series};
+#[cfg(feature = "viz")]
 use super::record;
 use super::report::Report;
 
@@ -14,6 +15,7 @@ pub enum OutputError {
     Io { path: String, reason: String },
     #[error(transparent)]
     Plot(#[from] plots::PlotError),
+    #[cfg(feature = "viz")]
     #[error(transparent)]
     Record(#[from] record::RecordError),
 }
@@ -141,9 +143,12 @@ pub fn write_all(
     std::fs::write(&md_path, &md).map_err(|e| io(&md_path, e))?;
     written.files.push(md_path);
 
-    let rrd = dir.join("report.rrd");
-    record::write_recording(report, &md, &rrd)?;
-    written.files.push(rrd);
+    #[cfg(feature = "viz")]
+    {
+        let rrd = dir.join("report.rrd");
+        record::write_recording(report, &md, &rrd)?;
+        written.files.push(rrd);
+    }
 
     if let Some(readme) = readme {
         let text = std::fs::read_to_string(readme).map_err(|e| io(readme, e))?;

@@ -117,9 +117,11 @@ pub fn topmost_per_column(skeleton: &Bitmap) -> Skeleton {
 /// (the project's addition before pruning, `--min-component`): a dust mote or a speck of light above the
 /// laser line thins to a few pixels, and topmost-per-column pruning would take it for the line. 0 keeps
 /// everything (the paper).
-pub fn remove_small_components(skeleton: &mut Bitmap, min_px: usize) {
+/// Returns the number of pieces removed.
+pub fn remove_small_components(skeleton: &mut Bitmap, min_px: usize) -> usize {
+    let mut removed = 0;
     if min_px <= 1 {
-        return;
+        return removed;
     }
     let (w, h) = (skeleton.width(), skeleton.height());
     let mut seen = Bitmap::new(w, h);
@@ -162,8 +164,10 @@ pub fn remove_small_components(skeleton: &mut Bitmap, min_px: usize) {
             for &(x, y) in &component {
                 skeleton.set(x, y, false);
             }
+            removed += 1;
         }
     }
+    removed
 }
 
 #[cfg(test)]
@@ -214,7 +218,7 @@ mod tests {
             "......##....", // … where a 2-px piece of the line sits lower, with nothing below it
             "............",
         ]);
-        remove_small_components(&mut img, 4);
+        assert_eq!(remove_small_components(&mut img, 4), 1);
         let s = topmost_per_column(&img);
         let rows: Vec<Option<u16>> = (0..12).map(|u| s.row(u)).collect();
         let r = |v: u16| Some(v);
@@ -235,7 +239,7 @@ mod tests {
         assert_eq!(rows, want);
         // 0 keeps everything (the paper): the speck wins its columns.
         let mut paper = Bitmap::from_rows(&["..#", ".##", "...", "###"]);
-        remove_small_components(&mut paper, 0);
+        assert_eq!(remove_small_components(&mut paper, 0), 0);
         assert_eq!(topmost_per_column(&paper).row(2), Some(0));
     }
 }

@@ -144,6 +144,8 @@ pub struct FrameFeatures {
     /// The full-resolution stripe centre line ([`ImageParams::centre_line`]), one point per skeleton
     /// column: what cross-sections, volume and the tare are computed from.
     pub centre_line: Vec<PixelPoint>,
+    /// Small skeleton pieces above the line removed before pruning ([`ImageParams::min_component_px`]).
+    pub specks_removed: usize,
     pub timings: StageTimings,
 }
 
@@ -156,6 +158,7 @@ impl FrameFeatures {
             features: Vec::new(),
             dense: Vec::new(),
             centre_line: Vec::new(),
+            specks_removed: 0,
             timings: StageTimings::default(),
         }
     }
@@ -174,7 +177,7 @@ pub fn detect(view: &RoiView, params: &ImageParams) -> FrameFeatures {
     thin::thin_in_place(&mut thinned);
     thin::remove_staircases(&mut thinned);
     let t2 = Instant::now();
-    prune::remove_small_components(&mut thinned, params.min_component_px);
+    let specks_removed = prune::remove_small_components(&mut thinned, params.min_component_px);
     let skeleton = prune::topmost_per_column(&thinned);
     let t3 = Instant::now();
     let (features, dense) = if params.method == Method::Subpixel {
@@ -217,6 +220,7 @@ pub fn detect(view: &RoiView, params: &ImageParams) -> FrameFeatures {
         features,
         dense,
         centre_line,
+        specks_removed,
         timings: StageTimings {
             binarize_us: us(t0, t1),
             thin_us: us(t1, t2),
