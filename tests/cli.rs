@@ -1,33 +1,17 @@
 //! The command line end to end on a small simulated sequence: `simulate` → `features`, `run`, `bench`.
 
 use std::path::Path;
-use std::process::Command;
 
-fn flowtwin(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_flowtwin"))
-        .args(args)
-        .output()
-        .expect("flowtwin runs")
+mod support {
+    pub mod rrd;
+    pub mod runs;
 }
 
+use support::runs::flowtwin;
+
+/// `flowtwin simulate` of `frames` PNG frames (seed 41).
 fn simulate(dir: &Path, preset: &str, frames: usize) {
-    let out = flowtwin(&[
-        "simulate",
-        "--out",
-        dir.to_str().unwrap(),
-        "--preset",
-        preset,
-        "--frames",
-        &frames.to_string(),
-        "--seed",
-        "41",
-        "-q",
-    ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    support::runs::simulate(dir, preset, frames, "png");
 }
 
 #[test]
