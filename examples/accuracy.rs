@@ -5,9 +5,10 @@
 //! subpixel, seed 101); `FRAMES=N` renders only the first N frames, `EPSILON=PX` sets the
 //! simplification tolerance of `simplify`/`subpixel`, `MIN_COMPONENT=PX` the smallest skeleton component kept.
 
-use flowtwin::eval::{EvalOptions, evaluate_preset};
+use flowtwin::eval::{EvalOptions, evaluate_scene};
 use flowtwin::geometry::reconstruct::GeometryParams;
 use flowtwin::image::stage::{ImageParams, Method};
+use flowtwin::sim::config::SceneConfig;
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -49,10 +50,22 @@ fn main() {
                     image.subpixel.epsilon = eps;
                 }
                 let t = std::time::Instant::now();
-                match evaluate_preset(
-                    preset,
+                let mut scene = match SceneConfig::preset(preset) {
+                    Ok(s) => s,
+                    Err(e) => {
+                        eprintln!("{preset}: {e}");
+                        std::process::exit(2);
+                    }
+                };
+                if let Some(n) = frames {
+                    scene.frames = n;
+                }
+                if let Some(s) = env_f64("SURFACE_PARTICLES") {
+                    scene.material.surface_particles = s;
+                }
+                match evaluate_scene(
+                    &scene,
                     seed,
-                    frames,
                     image,
                     GeometryParams::default(),
                     &EvalOptions::default(),
@@ -63,4 +76,8 @@ fn main() {
             }
         }
     }
+}
+
+fn env_f64(name: &str) -> Option<f64> {
+    std::env::var(name).ok().and_then(|e| e.parse().ok())
 }

@@ -3,6 +3,9 @@
 //! simulated empty belt with the same camera and method (as a user would), then measured above that belt.
 //! Every figure is printed (`cargo test --test accuracy -- --nocapture`).
 //!
+//! Algorithm 1 is tested in both readings of its step 2: `paper` (issue 2's wording) and `paper-adjacent`
+//! (the prose's "adjacent points").
+//!
 //! Targets (issue 4): rows ≤ 1.0 mm RMSE (paper) / ≤ 0.5 mm (sub-pixel) over the loaded belt; the mesh between
 //! rows ≤ 1.2× the floor the row spacing sets; volume within 1% over the pass; triangles at 6 m/s ≥ 60% below
 //! aspect 2 and ≤ 5% above 5, at 1.2 m/s better than the paper's 23% and 25%.
@@ -18,12 +21,15 @@ const SEED_LOW: u64 = 2026;
 const SEED_HIGH: u64 = 3031;
 
 fn report(preset: &str, method: Method) -> &'static AccuracyReport {
-    static CELLS: [OnceLock<AccuracyReport>; 4] = [const { OnceLock::new() }; 4];
-    let (i, seed) = match (preset, method) {
-        ("low-speed", Method::Paper) => (0, SEED_LOW),
-        ("low-speed", _) => (1, SEED_LOW),
-        (_, Method::Paper) => (2, SEED_HIGH),
-        _ => (3, SEED_HIGH),
+    static CELLS: [OnceLock<AccuracyReport>; 6] = [const { OnceLock::new() }; 6];
+    let column = match method {
+        Method::Paper => 0,
+        Method::PaperAdjacent => 1,
+        _ => 2,
+    };
+    let (i, seed) = match preset {
+        "low-speed" => (column, SEED_LOW),
+        _ => (3 + column, SEED_HIGH),
     };
     CELLS[i].get_or_init(|| {
         let image = ImageParams {
@@ -109,7 +115,7 @@ fn quality(preset: &str, method: Method, min_below_2: f64, max_above_5: f64) {
 // 1.2 m/s, 20 mm between frames.
 
 #[test]
-#[ignore = "issue 4 target not met: row RMSE 5.05 mm > 1.0 (seed 2026; 25 features/frame; the points themselves are 0.71 mm off, the centre line 0.19 mm): Algorithm 1 step 2 drops every S1 point of the same eq.-2 class as the previous one, so on the one-pixel-per-column skeleton monotone stretches become 100+ mm segments that cut the bends"]
+#[ignore = "row RMSE 5.05 mm > 1.0 (seed 2026; 25 features/frame; the points themselves are 0.71 mm off): step 2 as issue 2 words it drops every S1 point of the previous one's eq.-2 class, so monotone stretches of the one-pixel-per-column skeleton become 100+ mm segments; `paper-adjacent` (the prose's reading) meets it"]
 fn low_speed_paper_rows() {
     rows("low-speed", Method::Paper, 1.0);
 }
@@ -120,7 +126,7 @@ fn low_speed_subpixel_rows() {
 }
 
 #[test]
-#[ignore = "issue 4 target not met: 4.51 mm = 4.02x the floor 1.12 mm (seed 2026): the mesh passes through the paper's features, whose rows are 5.05 mm off"]
+#[ignore = "4.51 mm = 4.02x the floor 1.12 mm (seed 2026): the mesh passes through issue 2's reading of Algorithm 1, whose rows are 5.05 mm off; `paper-adjacent` meets it"]
 fn low_speed_paper_between_rows() {
     between("low-speed", Method::Paper);
 }
@@ -151,10 +157,32 @@ fn low_speed_subpixel_mesh_quality() {
     quality("low-speed", Method::Subpixel, 0.23 + 1e-9, 0.25 - 1e-9);
 }
 
+// Algorithm 1 with step 2 on adjacent points (the paper's prose), low-speed.
+
+#[test]
+fn low_speed_paper_adjacent_rows() {
+    rows("low-speed", Method::PaperAdjacent, 1.0);
+}
+
+#[test]
+fn low_speed_paper_adjacent_between_rows() {
+    between("low-speed", Method::PaperAdjacent);
+}
+
+#[test]
+fn low_speed_paper_adjacent_volume() {
+    volume("low-speed", Method::PaperAdjacent);
+}
+
+#[test]
+fn low_speed_paper_adjacent_mesh_quality() {
+    quality("low-speed", Method::PaperAdjacent, 0.23 + 1e-9, 0.25 - 1e-9);
+}
+
 // 6 m/s, 100 mm between frames.
 
 #[test]
-#[ignore = "issue 4 target not met: row RMSE 4.71 mm > 1.0 (seed 3031; 27 features/frame; the points themselves 0.72 mm off): Algorithm 1 step 2 leaves 100+ mm segments on the pruned skeleton"]
+#[ignore = "row RMSE 4.71 mm > 1.0 (seed 3031; 27 features/frame; the points themselves 0.72 mm off): step 2 as issue 2 words it leaves 100+ mm segments on the pruned skeleton; `paper-adjacent` meets it"]
 fn high_speed_paper_rows() {
     rows("high-speed", Method::Paper, 1.0);
 }
@@ -165,7 +193,7 @@ fn high_speed_subpixel_rows() {
 }
 
 #[test]
-#[ignore = "issue 4 target not met: 4.37 mm = 2.59x the floor 1.68 mm (seed 3031): the mesh passes through the paper's features, whose rows are 4.71 mm off"]
+#[ignore = "4.37 mm = 2.59x the floor 1.68 mm (seed 3031): the mesh passes through issue 2's reading of Algorithm 1, whose rows are 4.71 mm off; `paper-adjacent` meets it"]
 fn high_speed_paper_between_rows() {
     between("high-speed", Method::Paper);
 }
@@ -193,6 +221,28 @@ fn high_speed_paper_mesh_quality() {
 #[test]
 fn high_speed_subpixel_mesh_quality() {
     quality("high-speed", Method::Subpixel, 0.60, 0.05);
+}
+
+// Algorithm 1 with step 2 on adjacent points (the paper's prose), high-speed.
+
+#[test]
+fn high_speed_paper_adjacent_rows() {
+    rows("high-speed", Method::PaperAdjacent, 1.0);
+}
+
+#[test]
+fn high_speed_paper_adjacent_between_rows() {
+    between("high-speed", Method::PaperAdjacent);
+}
+
+#[test]
+fn high_speed_paper_adjacent_volume() {
+    volume("high-speed", Method::PaperAdjacent);
+}
+
+#[test]
+fn high_speed_paper_adjacent_mesh_quality() {
+    quality("high-speed", Method::PaperAdjacent, 0.60, 0.05);
 }
 
 /// A long pass that is mostly empty belt (the material passes in the first 6 m of 30): the cumulative

@@ -14,16 +14,38 @@ fn simulate(dir: &Path, preset: &str, frames: usize) {
     support::runs::simulate(dir, preset, frames, "png");
 }
 
+/// 12 frames (240 mm of belt at 1.2 m/s) across a 110 mm heap: the line is loaded in every frame.
+const HEAP_SCENE: &str = r#"
+name = "heap"
+frames = 12
+[motion]
+fps = 60.0
+speed_m_s = 1.2
+[[material.heaps]]
+z_mm = 120.0
+mass_kg = 14.0
+height_mm = 110.0
+width_mm = 420.0
+"#;
+
 #[test]
 fn features_prints_table_one_for_every_method() {
     let dir = tempfile::tempdir().expect("tempdir");
-    simulate(dir.path(), "low-speed", 12);
+    let scene = dir.path().join("heap.toml");
+    std::fs::write(&scene, HEAP_SCENE).expect("scene");
+    let frames = dir.path().join("frames");
     let out = flowtwin(&[
-        "features",
-        "--frames",
-        dir.path().to_str().unwrap(),
-        "--json",
+        "simulate",
+        "--out",
+        frames.to_str().unwrap(),
+        "--scene",
+        scene.to_str().unwrap(),
+        "--seed",
+        "41",
+        "-q",
     ]);
+    assert!(out.status.success(), "{}", support::runs::stderr(&out));
+    let out = flowtwin(&["features", "--frames", frames.to_str().unwrap(), "--json"]);
     assert!(
         out.status.success(),
         "{}",
@@ -35,7 +57,17 @@ fn features_prints_table_one_for_every_method() {
         .iter()
         .map(|r| r["method"].as_str().unwrap_or(""))
         .collect();
-    assert_eq!(names, ["paper", "harris", "fast", "simplify", "subpixel"]);
+    assert_eq!(
+        names,
+        [
+            "paper",
+            "paper-adjacent",
+            "harris",
+            "fast",
+            "simplify",
+            "subpixel"
+        ]
+    );
     for r in rows {
         assert_eq!(r["frames"], 12);
         // The same skeleton for every method; features fewer than skeleton pixels; mm² known.
@@ -52,6 +84,10 @@ fn features_prints_table_one_for_every_method() {
     let (paper, mine) = (by("paper"), by("simplify"));
     assert!(mine["features"]["mean"].as_f64() <= paper["features"]["mean"].as_f64());
     assert!(mine["error_area_px2"]["mean"].as_f64() < paper["error_area_px2"]["mean"].as_f64());
+    // Step 2 on adjacent points hands every staircase step to step 3: more points, a smaller area.
+    let adjacent = by("paper-adjacent");
+    assert!(adjacent["features"]["mean"].as_f64() > paper["features"]["mean"].as_f64());
+    assert!(adjacent["error_area_px2"]["mean"].as_f64() < paper["error_area_px2"]["mean"].as_f64());
 }
 
 #[test]

@@ -149,7 +149,7 @@ fn table_one_counts_are_those_of_flowtwin_features() {
     ]));
     let theirs = features["methods"].as_array().expect("methods");
     let ours = c["table1"].as_array().expect("table1");
-    assert_eq!(ours.len(), 5);
+    assert_eq!(ours.len(), Method::ALL.len());
     assert_eq!(theirs.len(), ours.len());
     for (a, b) in ours.iter().zip(theirs) {
         assert_eq!(a["method"], b["method"]);

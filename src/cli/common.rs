@@ -54,7 +54,8 @@ fn parse_count(s: &str) -> Result<u32, String> {
 /// The feature detector and its options, shared by `run`, `bench` and `tare`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct DetectorArgs {
-    /// Feature detector: paper (Algorithm 1), harris, fast, simplify or subpixel (tare with the one `run` uses).
+    /// Feature detector: paper (Algorithm 1), paper-adjacent (Algorithm 1, step 2 on adjacent points), harris,
+    /// fast, simplify or subpixel (tare with the one `run` uses).
     #[arg(long, value_enum, default_value_t = Method::Paper)]
     pub method: Method,
     #[command(flatten)]

@@ -114,7 +114,7 @@ pub fn run(args: FeaturesArgs) -> anyhow::Result<()> {
         set.len()
     );
     println!(
-        "| {:<8} | {:>16} | {:>16} | {:>8} | {:>18} | {:>18} | {:>15} |",
+        "| {:<14} | {:>16} | {:>16} | {:>8} | {:>18} | {:>18} | {:>15} |",
         "method",
         "skeleton px",
         "features",
@@ -124,7 +124,7 @@ pub fn run(args: FeaturesArgs) -> anyhow::Result<()> {
         "time (ms)"
     );
     println!(
-        "|{:-<10}|{:-<18}|{:-<18}|{:-<10}|{:-<20}|{:-<20}|{:-<17}|",
+        "|{:-<16}|{:-<18}|{:-<18}|{:-<10}|{:-<20}|{:-<20}|{:-<17}|",
         "", "", "", "", "", "", ""
     );
     for r in &rows {
@@ -133,7 +133,7 @@ pub fn run(args: FeaturesArgs) -> anyhow::Result<()> {
             .map(|s| format!("{s:.1}"))
             .unwrap_or_else(|| "n/a".into());
         println!(
-            "| {:<8} | {:>16} | {:>16} | {:>7.2}% | {:>18} | {:>18} | {:>15} |",
+            "| {:<14} | {:>16} | {:>16} | {:>7.2}% | {:>18} | {:>18} | {:>15} |",
             r.method.name(),
             format!("{:.1}", r.skeleton_px),
             format!("{:.1}", r.features),

@@ -726,7 +726,18 @@ pub fn evaluate_preset(
     if let Some(n) = frames {
         scene.frames = n;
     }
-    let sim = Arc::new(Simulator::new(&scene, seed)?);
+    evaluate_scene(&scene, seed, image, geometry, options)
+}
+
+/// [`evaluate_preset`] on any scene: tares on the same conveyor's empty belt, then evaluates.
+pub fn evaluate_scene(
+    scene: &SceneConfig,
+    seed: u64,
+    image: ImageParams,
+    geometry: GeometryParams,
+    options: &EvalOptions,
+) -> Result<AccuracyReport, EvalError> {
+    let sim = Arc::new(Simulator::new(scene, seed)?);
     let mut config = PipelineConfig {
         image,
         geometry,

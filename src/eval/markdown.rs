@@ -56,6 +56,7 @@ fn pct(v: f64) -> String {
 fn method_label(m: Method) -> &'static str {
     match m {
         Method::Paper => "Algorithm 1 (`paper`)",
+        Method::PaperAdjacent => "Algorithm 1, step 2 on adjacent points (`paper-adjacent`)",
         Method::Harris => "Harris (`harris`)",
         Method::Fast => "FAST (`fast`)",
         Method::Simplify => "`simplify` (ε-bounded polyline)",

@@ -27,8 +27,8 @@ pub mod stats;
 
 pub use accuracy::{
     Accumulator, AccuracyReport, BetweenRows, EvalError, EvalOptions, MeasuredRow, MeshHeight,
-    QualityShares, SquaredError, VolumeError, between_rows, evaluate, evaluate_preset, row_error,
-    tare_simulated,
+    QualityShares, SquaredError, VolumeError, between_rows, evaluate, evaluate_preset,
+    evaluate_scene, row_error, tare_simulated,
 };
 pub use bench::{BenchReport, BenchRun, bench_frames};
 pub use features::{FeatureSample, FeatureTable, MethodRow, feature_table};

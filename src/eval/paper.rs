@@ -134,7 +134,13 @@ pub const TABLE3: [ReconstructionRow; 2] = [
 ];
 
 /// The paper's Table I row of a method, if it has one.
+/// `paper-adjacent` is Algorithm 1 too (another reading of its step 2), so it gets Algorithm 1's row.
 pub fn table1(method: &str) -> Option<&'static Table1Row> {
+    let method = if method == "paper-adjacent" {
+        "paper"
+    } else {
+        method
+    };
     TABLE1.iter().find(|r| r.method == method)
 }
 

@@ -134,7 +134,7 @@ impl Reconstruction {
     /// The paper's two reconstructions (Algorithm 1 and Harris with its geometry), then every feature
     /// method with the project's geometry.
     pub fn standard(methods: &[Method]) -> Vec<Reconstruction> {
-        let mut out: Vec<Reconstruction> = [Method::Paper, Method::Harris]
+        let mut out: Vec<Reconstruction> = [Method::Paper, Method::PaperAdjacent, Method::Harris]
             .into_iter()
             .filter(|m| methods.contains(m))
             .map(|m| Reconstruction::new(m, GeometryKind::Paper))
@@ -740,8 +740,10 @@ mod tests {
             names,
             [
                 "paper@paper",
+                "paper-adjacent@paper",
                 "harris@paper",
                 "paper@ours",
+                "paper-adjacent@ours",
                 "harris@ours",
                 "fast@ours",
                 "simplify@ours",

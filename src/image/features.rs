@@ -68,6 +68,20 @@ pub struct PaperParams {
     pub c32: u32,
 }
 
+/// Step 2's class comparison (§III-C: "remove the points with the same slope parameter as their
+/// adjacent points"; Algorithm 1: m(x_k, y_k) = m(x_{k-1}, y_{k-1})).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum SameClass {
+    /// With S1(k−1), wherever it lies (issue 2's wording): on a staircase of one slope class every
+    /// step after the first is dropped, so one point stands for a whole run of that class.
+    #[default]
+    Previous,
+    /// With S1(k−1) only when it is an 8-neighbour of S1(k) (the prose's "adjacent points"): the
+    /// second corner of each staircase step is dropped, the next step is kept, and step 3's
+    /// collinearity (c31) and sparsity (c32) tests then decide.
+    Adjacent,
+}
+
 impl Default for PaperParams {
     fn default() -> Self {
         PaperParams {
@@ -156,13 +170,22 @@ fn manhattan(a: (i32, i32), b: (i32, i32)) -> u32 {
 /// Step 2: drop a non-endpoint whose class equals the previous S1 point's, and any point closer
 /// than `c2` (Manhattan) to the last retained one. The first point is retained.
 pub fn step2(s1: &[Classified], c2: u32) -> Vec<(i32, i32)> {
+    step2_with(s1, c2, SameClass::Previous)
+}
+
+/// [`step2`] with the class comparison of [`SameClass`].
+pub fn step2_with(s1: &[Classified], c2: u32, same_class: SameClass) -> Vec<(i32, i32)> {
     let mut s2: Vec<(i32, i32)> = Vec::with_capacity(s1.len() / 2);
     for (k, p) in s1.iter().enumerate() {
         let here = (p.u, p.v);
-        let keep = match (k.checked_sub(1).map(|i| s1[i].m), s2.last()) {
+        let keep = match (k.checked_sub(1).map(|i| s1[i]), s2.last()) {
             (None, _) | (_, None) => true,
-            (Some(prev_m), Some(&last)) => {
-                (p.m == 9 || p.m != prev_m) && manhattan(here, last) >= c2
+            (Some(prev), Some(&last)) => {
+                let compared = match same_class {
+                    SameClass::Previous => true,
+                    SameClass::Adjacent => prev.u.abs_diff(p.u) <= 1 && prev.v.abs_diff(p.v) <= 1,
+                };
+                (p.m == 9 || p.m != prev.m || !compared) && manhattan(here, last) >= c2
             }
         };
         if keep {
@@ -205,10 +228,20 @@ pub fn step3(s2: &[(i32, i32)], c31: f64, c32: u32) -> Vec<(i32, i32)> {
     s3
 }
 
-/// Algorithm 1 on a pruned skeleton: S3, the feature points, left to right.
+/// Algorithm 1 on a pruned skeleton: S3, the feature points, left to right (step 2 as issue 2
+/// words it, [`SameClass::Previous`]).
 pub fn paper(skeleton: &Skeleton, params: &PaperParams) -> Vec<PixelPoint> {
+    paper_with(skeleton, params, SameClass::Previous)
+}
+
+/// Algorithm 1 with step 2's class comparison chosen ([`SameClass`]).
+pub fn paper_with(
+    skeleton: &Skeleton,
+    params: &PaperParams,
+    same_class: SameClass,
+) -> Vec<PixelPoint> {
     let s1 = classify_skeleton(skeleton);
-    let s2 = step2(&s1, params.c2);
+    let s2 = step2_with(&s1, params.c2, same_class);
     step3(&s2, params.c31, params.c32)
         .into_iter()
         .map(|(u, v)| PixelPoint::new(u as f32, v as f32))
@@ -451,6 +484,74 @@ mod tests {
         // With c2 = 0 only the repeated class goes.
         assert_eq!(step2(&s1, 0), vec![(0, 0), (2, 1), (3, 1), (4, 1), (5, 1)]);
         assert!(step2(&[], 2).is_empty());
+    }
+
+    #[test]
+    fn step2_adjacent_on_a_hand_worked_staircase() {
+        // A rising staircase (v up the image): an endpoint, then three steps, each seen by S1 as the
+        // two class-5 corners (4,10)/(5,9), (9,9)/(10,8), (14,8)/(15,7).
+        let s1 = [
+            cl(0, 10, 9),
+            cl(4, 10, 5),
+            cl(5, 9, 5),
+            cl(9, 9, 5),
+            cl(10, 8, 5),
+            cl(14, 8, 5),
+            cl(15, 7, 5),
+        ];
+        // Issue 2's reading: after (4,10) (class 5 ≠ 9) every point repeats the previous class.
+        assert_eq!(step2(&s1, 2), vec![(0, 10), (4, 10)]);
+        // Adjacent: (5,9) is an 8-neighbour of (4,10) with its class → dropped; (9,9) repeats the class
+        // of (5,9) but lies 4 columns away → compared with nothing, and 5+1 = 6 ≥ c2 from (4,10) →
+        // kept; likewise (10,8) dropped, (14,8) kept (6 from (9,9)), (15,7) dropped.
+        assert_eq!(
+            step2_with(&s1, 2, SameClass::Adjacent),
+            vec![(0, 10), (4, 10), (9, 9), (14, 8)]
+        );
+        // c2 still applies: with c2 = 7 the steps 6 apart are too close to the last retained point.
+        assert_eq!(
+            step2_with(&s1, 7, SameClass::Adjacent),
+            vec![(0, 10), (9, 9)]
+        );
+    }
+
+    /// The largest vertical distance (rows) between the skeleton and the polyline through `points`.
+    fn polyline_deviation(rows: &[Option<u16>], points: &[PixelPoint]) -> f32 {
+        let mut worst = 0.0f32;
+        for w in points.windows(2) {
+            let (a, b) = (w[0], w[1]);
+            let span = rows.iter().enumerate().skip(a.u as usize);
+            for (u, row) in span.take((b.u - a.u) as usize + 1) {
+                if let Some(v) = *row {
+                    let t = (u as f32 - a.u) / (b.u - a.u).max(1.0);
+                    worst = worst.max((a.v + t * (b.v - a.v) - f32::from(v)).abs());
+                }
+            }
+        }
+        worst
+    }
+
+    #[test]
+    fn paper_adjacent_follows_a_smooth_arc_that_paper_cuts() {
+        // v = 60 − 0.004·u·(200 − u): a 40-row arc whose slope stays below 1, so the pruned skeleton
+        // is an 8-connected staircase of class-5 steps up to the apex and class-3 steps after it.
+        let rows: Vec<Option<u16>> = (0..=200)
+            .map(|u| Some((60.0 - 0.004 * f64::from(u) * f64::from(200 - u)).round() as u16))
+            .collect();
+        let s = Skeleton::from_rows(64, &rows);
+        let p = PaperParams::default();
+        let previous = paper(&s, &p);
+        let adjacent = paper_with(&s, &p, SameClass::Adjacent);
+        // Issue 2's reading keeps about one point per class run: the chord from the foot to the apex
+        // sags by about a quarter of the arc's 40 rows.
+        assert!(previous.len() <= 6, "{previous:?}");
+        assert!(polyline_deviation(&rows, &previous) > 5.0, "{previous:?}");
+        // The adjacent reading hands every step to step 3, whose c32 = 30 keeps a point at least every
+        // 30 px: a 30-px chord of this arc sags 0.004·30²/4 = 0.9 rows, plus the half-row rounding.
+        assert!(adjacent.len() > previous.len(), "{adjacent:?}");
+        assert!(polyline_deviation(&rows, &adjacent) <= 2.0, "{adjacent:?}");
+        assert_eq!(adjacent.first(), Some(&PixelPoint::new(0.0, 60.0)));
+        assert_eq!(adjacent.last(), Some(&PixelPoint::new(200.0, 60.0)));
     }
 
     #[test]

@@ -15,9 +15,15 @@ use super::{Frame, Roi};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Method {
-    /// Algorithm 1 of the paper (§III-C).
+    /// Algorithm 1 of the paper (§III-C), step 2 as issue 2 words it: a point is dropped when its
+    /// class equals the previous S1 point's, wherever that lies.
     #[default]
     Paper,
+    /// Algorithm 1 with step 2 read as the paper's prose puts it ("the same slope parameter as their
+    /// adjacent points"): the class is compared with the previous S1 point only when it is an
+    /// 8-neighbour, so every staircase step reaches step 3, whose c31 and c32 tests then choose.
+    #[serde(rename = "paper-adjacent")]
+    PaperAdjacent,
     /// Harris corners on the skeleton (the paper's baseline).
     Harris,
     /// FAST-9 corners on the skeleton (the paper's baseline).
@@ -30,8 +36,9 @@ pub enum Method {
 }
 
 impl Method {
-    pub const ALL: [Method; 5] = [
+    pub const ALL: [Method; 6] = [
         Method::Paper,
+        Method::PaperAdjacent,
         Method::Harris,
         Method::Fast,
         Method::Simplify,
@@ -41,6 +48,7 @@ impl Method {
     pub fn name(self) -> &'static str {
         match self {
             Method::Paper => "paper",
+            Method::PaperAdjacent => "paper-adjacent",
             Method::Harris => "harris",
             Method::Fast => "fast",
             Method::Simplify => "simplify",
@@ -235,6 +243,9 @@ pub fn detect(view: &RoiView, params: &ImageParams) -> FrameFeatures {
 pub fn detect_on_skeleton(skeleton: &Skeleton, params: &ImageParams) -> Vec<PixelPoint> {
     match params.method {
         Method::Paper => features::paper(skeleton, &params.paper),
+        Method::PaperAdjacent => {
+            features::paper_with(skeleton, &params.paper, features::SameClass::Adjacent)
+        }
         Method::Harris => corners::harris(skeleton, &params.harris),
         Method::Fast => corners::fast(skeleton, &params.fast),
         Method::Simplify | Method::Subpixel => features::simplify(skeleton, &params.simplify),
