@@ -100,6 +100,21 @@ fn bench(c: &mut Criterion) {
     g.bench_function("features/paper", |b| {
         b.iter(|| features::paper(black_box(&skeleton), &params.paper))
     });
+    g.bench_function("features/paper-adjacent", |b| {
+        b.iter(|| {
+            features::paper_with(
+                black_box(&skeleton),
+                &params.paper,
+                features::SameClass::Adjacent,
+            )
+        })
+    });
+    g.bench_function("remove_small_components", |b| {
+        b.iter(|| {
+            let mut img = thinned.clone();
+            prune::remove_small_components(&mut img, params.min_component_px)
+        })
+    });
     g.bench_function("features/simplify", |b| {
         b.iter(|| features::simplify(black_box(&skeleton), &params.simplify))
     });

@@ -91,13 +91,15 @@ impl Bitmap {
     }
 
     /// Foreground pixels `(x, y)` in row-major order.
-    pub fn ones(&self) -> impl Iterator<Item = (usize, usize)> + '_ {
-        (0..self.height).flat_map(move |y| {
-            let row = &self.padded_row(y as isize)[1..self.stride - 1];
-            row.iter()
-                .enumerate()
-                .flat_map(move |(w, &word)| BitIter(word).map(move |b| (w * 64 + b, y)))
-        })
+    pub fn ones(&self) -> Ones<'_> {
+        // The padding words are zero, so the rows' words can be walked as one run.
+        let rows = &self.data[self.stride..self.stride * (self.height + 1)];
+        Ones {
+            words: rows,
+            stride: self.stride,
+            index: 0,
+            word: rows.first().copied().unwrap_or(0),
+        }
     }
 
     /// Builds an image from a predicate.
@@ -158,6 +160,32 @@ impl std::fmt::Debug for Bitmap {
 }
 
 /// Iterates the set bit positions of a word, lowest first.
+/// The iterator of [`Bitmap::ones`]: skips empty words without looking at their bits (a skeleton
+/// frame is mostly empty words).
+pub struct Ones<'a> {
+    words: &'a [u64],
+    stride: usize,
+    index: usize,
+    /// What is left of `words[index]`.
+    word: u64,
+}
+
+impl Iterator for Ones<'_> {
+    type Item = (usize, usize);
+
+    #[inline]
+    fn next(&mut self) -> Option<(usize, usize)> {
+        while self.word == 0 {
+            self.index += 1;
+            self.word = *self.words.get(self.index)?;
+        }
+        let b = self.word.trailing_zeros() as usize;
+        self.word &= self.word - 1;
+        let (y, w) = (self.index / self.stride, self.index % self.stride);
+        Some(((w - 1) * 64 + b, y))
+    }
+}
+
 pub(crate) struct BitIter(pub u64);
 
 impl Iterator for BitIter {
@@ -217,6 +245,19 @@ impl Neighbours {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn ones_are_every_foreground_pixel_in_row_major_order() {
+        for (w, h) in [(0, 0), (0, 3), (3, 0), (1, 1), (64, 2), (130, 5)] {
+            let img = Bitmap::from_fn(w, h, |x, y| (x * 7 + y * 3) % 5 == 0 || x + 1 == w);
+            let naive: Vec<(usize, usize)> = (0..h)
+                .flat_map(|y| (0..w).map(move |x| (x, y)))
+                .filter(|&(x, y)| img.get(x as isize, y as isize))
+                .collect();
+            assert_eq!(img.ones().collect::<Vec<_>>(), naive, "{w}x{h}");
+            assert_eq!(img.ones().count(), img.count_ones());
+        }
+    }
 
     #[test]
     fn get_set_and_ones_agree_across_word_boundaries() {

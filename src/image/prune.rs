@@ -119,55 +119,94 @@ pub fn topmost_per_column(skeleton: &Bitmap) -> Skeleton {
 /// everything (the paper).
 /// Returns the number of pieces removed.
 pub fn remove_small_components(skeleton: &mut Bitmap, min_px: usize) -> usize {
-    let mut removed = 0;
     if min_px <= 1 {
-        return removed;
+        return 0;
     }
     let (w, h) = (skeleton.width(), skeleton.height());
-    let mut seen = Bitmap::new(w, h);
-    let mut component: Vec<(usize, usize)> = Vec::new();
-    let mut stack: Vec<(usize, usize)> = Vec::new();
-    let ones: Vec<(usize, usize)> = skeleton.ones().collect();
-    for start in ones {
-        if seen.get(start.0 as isize, start.1 as isize) {
+    // A piece can only lie above another pixel in a column holding two or more vertical runs; on a
+    // clean frame there is none and the walk ends here.
+    let mut last_row = vec![usize::MAX; w];
+    let mut stacked = vec![false; w];
+    let mut any_stacked = false;
+    for (x, y) in skeleton.ones() {
+        if last_row[x] != usize::MAX && y > last_row[x] + 1 {
+            stacked[x] = true;
+            any_stacked = true;
+        }
+        last_row[x] = y;
+    }
+    if !any_stacked {
+        return 0;
+    }
+    let starts: Vec<(usize, usize)> = skeleton.ones().filter(|p| stacked[p.0]).collect();
+    // The small components touching a stacked column, each once (at its first pixel in a stacked
+    // column), then in the row-major order of their first pixels: removing one can end another's
+    // shadowing, so the order is that of a walk over every component.
+    let mut pieces: Vec<Vec<(usize, usize)>> = Vec::new();
+    let mut piece: Vec<(usize, usize)> = Vec::with_capacity(min_px);
+    for &start in &starts {
+        if !small_component(skeleton, start, min_px, &mut piece) {
             continue;
         }
-        component.clear();
-        seen.set(start.0, start.1, true);
-        stack.push(start);
-        while let Some((x, y)) = stack.pop() {
-            component.push((x, y));
-            for dy in -1isize..=1 {
-                for dx in -1isize..=1 {
-                    let (nx, ny) = (x as isize + dx, y as isize + dy);
-                    if skeleton.get(nx, ny) && !seen.get(nx, ny) {
-                        seen.set(nx as usize, ny as usize, true);
-                        stack.push((nx as usize, ny as usize));
-                    }
-                }
-            }
+        let first_stacked = piece
+            .iter()
+            .filter(|p| stacked[p.0])
+            .min_by_key(|p| (p.1, p.0));
+        if first_stacked == Some(&start) {
+            pieces.push(piece.clone());
         }
+    }
+    pieces.sort_by_cached_key(|piece| piece.iter().map(|p| (p.1, p.0)).min());
+    let mut removed = 0;
+    for piece in &pieces {
         // Only what shadows something: a short piece of the line itself (between two occlusions) has
         // nothing below it and stays.
-        let shadows = || {
-            component.iter().any(|&(x, y)| {
-                let bottom = component
-                    .iter()
-                    .filter(|p| p.0 == x)
-                    .map(|p| p.1)
-                    .max()
-                    .unwrap_or(y);
-                (bottom + 1..h).any(|yy| skeleton.get(x as isize, yy as isize))
-            })
-        };
-        if component.len() < min_px && shadows() {
-            for &(x, y) in &component {
+        let shadows = piece.iter().any(|&(x, y)| {
+            let bottom = piece
+                .iter()
+                .filter(|p| p.0 == x)
+                .map(|p| p.1)
+                .max()
+                .unwrap_or(y);
+            (bottom + 1..h).any(|yy| skeleton.get(x as isize, yy as isize))
+        });
+        if shadows {
+            for &(x, y) in piece {
                 skeleton.set(x, y, false);
             }
             removed += 1;
         }
     }
     removed
+}
+
+/// The 8-connected component of `start` into `piece` when it has fewer than `min_px` pixels (`true`);
+/// `false` as soon as it reaches `min_px` (the walk stops there, so the line costs `min_px` steps).
+fn small_component(
+    img: &Bitmap,
+    start: (usize, usize),
+    min_px: usize,
+    piece: &mut Vec<(usize, usize)>,
+) -> bool {
+    piece.clear();
+    piece.push(start);
+    let mut next = 0;
+    while next < piece.len() {
+        let (x, y) = piece[next];
+        next += 1;
+        for dy in -1isize..=1 {
+            for dx in -1isize..=1 {
+                let (nx, ny) = (x as isize + dx, y as isize + dy);
+                if img.get(nx, ny) && !piece.contains(&(nx as usize, ny as usize)) {
+                    if piece.len() + 1 >= min_px {
+                        return false;
+                    }
+                    piece.push((nx as usize, ny as usize));
+                }
+            }
+        }
+    }
+    true
 }
 
 #[cfg(test)]
@@ -241,5 +280,97 @@ mod tests {
         let mut paper = Bitmap::from_rows(&["..#", ".##", "...", "###"]);
         assert_eq!(remove_small_components(&mut paper, 0), 0);
         assert_eq!(topmost_per_column(&paper).row(2), Some(0));
+    }
+
+    /// Session 2's walk over every component: the reference the column-filtered walk must match.
+    fn remove_small_components_reference(skeleton: &mut Bitmap, min_px: usize) -> usize {
+        let mut removed = 0;
+        if min_px <= 1 {
+            return removed;
+        }
+        let (w, h) = (skeleton.width(), skeleton.height());
+        let mut seen = Bitmap::new(w, h);
+        let mut component: Vec<(usize, usize)> = Vec::new();
+        let mut stack: Vec<(usize, usize)> = Vec::new();
+        let ones: Vec<(usize, usize)> = skeleton.ones().collect();
+        for start in ones {
+            if seen.get(start.0 as isize, start.1 as isize) {
+                continue;
+            }
+            component.clear();
+            seen.set(start.0, start.1, true);
+            stack.push(start);
+            while let Some((x, y)) = stack.pop() {
+                component.push((x, y));
+                for dy in -1isize..=1 {
+                    for dx in -1isize..=1 {
+                        let (nx, ny) = (x as isize + dx, y as isize + dy);
+                        if skeleton.get(nx, ny) && !seen.get(nx, ny) {
+                            seen.set(nx as usize, ny as usize, true);
+                            stack.push((nx as usize, ny as usize));
+                        }
+                    }
+                }
+            }
+            // Only what shadows something: a short piece of the line itself (between two occlusions) has
+            // nothing below it and stays.
+            let shadows = || {
+                component.iter().any(|&(x, y)| {
+                    let bottom = component
+                        .iter()
+                        .filter(|p| p.0 == x)
+                        .map(|p| p.1)
+                        .max()
+                        .unwrap_or(y);
+                    (bottom + 1..h).any(|yy| skeleton.get(x as isize, yy as isize))
+                })
+            };
+            if component.len() < min_px && shadows() {
+                for &(x, y) in &component {
+                    skeleton.set(x, y, false);
+                }
+                removed += 1;
+            }
+        }
+        removed
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn the_filtered_walk_removes_what_the_full_walk_removes(
+            seed in proptest::prelude::any::<u64>(),
+            w in 4usize..150,
+            h in 4usize..40,
+            min_px in 0usize..9,
+        ) {
+            // A wavy line near the bottom, plus random specks and short strokes anywhere.
+            let mut state = seed | 1;
+            let mut rnd = move || {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                state
+            };
+            let mut img = Bitmap::new(w, h);
+            for x in 0..w {
+                img.set(x, h - 2 - (x / 5) % 2, true);
+            }
+            for _ in 0..(rnd() % 12) {
+                let (x, y) = ((rnd() as usize) % w, (rnd() as usize) % h);
+                let len = (rnd() % 8) as usize;
+                let (dx, dy) = ((rnd() % 3) as isize - 1, (rnd() % 3) as isize - 1);
+                for k in 0..=len {
+                    let (px, py) = (x as isize + dx * k as isize, y as isize + dy * k as isize);
+                    if px >= 0 && py >= 0 && (px as usize) < w && (py as usize) < h {
+                        img.set(px as usize, py as usize, true);
+                    }
+                }
+            }
+            let mut reference = img.clone();
+            let want = remove_small_components_reference(&mut reference, min_px);
+            let got = remove_small_components(&mut img, min_px);
+            proptest::prop_assert_eq!(got, want);
+            proptest::prop_assert_eq!(img, reference);
+        }
     }
 }
