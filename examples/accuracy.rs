@@ -45,6 +45,12 @@ fn main() {
                 {
                     image.min_component_px = m;
                 }
+                if let Some(m) = env_f64("MAX_PIECE") {
+                    image.continuity.max_piece_px = m as usize;
+                }
+                if let Some(m) = env_f64("MAX_OFFSET") {
+                    image.continuity.max_offset_px = m as u16;
+                }
                 if let Some(eps) = std::env::var("EPSILON").ok().and_then(|e| e.parse().ok()) {
                     image.simplify.epsilon = eps;
                     image.subpixel.epsilon = eps;

@@ -112,6 +112,10 @@ fuzz_target!(|data: &[u8]| {
     image.centre_line =
         [CentreLine::Gray, CentreLine::Run, CentreLine::Skeleton][usize::from(extra % 3)];
     image.min_component_px = usize::from(extra >> 2) % 16;
+    // The continuity test's piece length and offset: from one more byte (0 turns it off).
+    let continuity = b.u8();
+    image.continuity.max_piece_px = usize::from(continuity % 32);
+    image.continuity.max_offset_px = u16::from(continuity >> 5) * 5;
     let mut geometry = GeometryParams::default();
     geometry.surface.keep_mm = (flags & 0x20 != 0).then_some(500.0);
     let config = PipelineConfig {

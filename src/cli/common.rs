@@ -31,6 +31,15 @@ pub struct ImageArgs {
     /// 0 keeps everything, as the paper.
     #[arg(long, default_value_t = 6)]
     pub min_component: usize,
+    /// After pruning, judge pieces of the line this many columns long or shorter against the line around
+    /// them, and replace or drop those further than --continuity-offset (dust, glints, reflections in a
+    /// gap of the line); 0 keeps them, as the paper.
+    #[arg(long, default_value_t = 12)]
+    pub continuity_piece: usize,
+    /// Rows (px) a judged piece may lie from the line around it; also the jump that splits the line into
+    /// pieces (see --continuity-piece).
+    #[arg(long, default_value_t = 20)]
+    pub continuity_offset: u16,
 }
 
 /// `--threshold`: a gray level.
@@ -88,6 +97,8 @@ impl ImageArgs {
         p.preprocess.threshold = self.threshold;
         p.centre_line = self.centre_line;
         p.min_component_px = self.min_component;
+        p.continuity.max_piece_px = self.continuity_piece;
+        p.continuity.max_offset_px = self.continuity_offset;
         p.paper.c2 = self.c2;
         p.paper.c31 = self.c31;
         p.paper.c32 = self.c32;

@@ -113,6 +113,113 @@ pub fn topmost_per_column(skeleton: &Bitmap) -> Skeleton {
     }
 }
 
+/// The project's continuity test after pruning (`--max-outlier`): the line is long and continuous, dust
+/// and glints above it or reflections below it in a gap of the line are short and far from it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ContinuityParams {
+    /// Pieces of the pruned line of at most this many columns are judged; 0 turns the test off (the paper).
+    pub max_piece_px: usize,
+    /// Neighbouring columns more than this many rows apart belong to different pieces, and a judged piece
+    /// further than this from the line around it is not the line (px).
+    pub max_offset_px: u16,
+    /// How far (columns) on either side the line a piece is compared with may lie.
+    pub reach_px: usize,
+}
+
+impl Default for ContinuityParams {
+    fn default() -> Self {
+        ContinuityParams {
+            max_piece_px: 12,
+            max_offset_px: 20,
+            reach_px: 80,
+        }
+    }
+}
+
+/// Replaces the short pieces of the pruned line that lie far from the long pieces around them by the next
+/// skeleton pixel below them that does lie on the line's level, or by nothing. Returns the columns changed.
+///
+/// A piece is a run of adjacent columns whose rows differ by at most `max_offset_px` from one column to the
+/// next. A piece of at most `max_piece_px` columns is compared with the nearest longer pieces within
+/// `reach_px` columns: the straight line between their facing ends when there are two, the one end's row
+/// when there is one; nothing is judged without either.
+pub fn reject_outlier_pieces(
+    skeleton: &mut Skeleton,
+    thinned: &Bitmap,
+    params: &ContinuityParams,
+) -> usize {
+    if params.max_piece_px == 0 {
+        return 0;
+    }
+    let rows = &skeleton.rows;
+    let mut pieces: Vec<(usize, usize)> = Vec::new(); // [start, end) columns
+    let mut u = 0;
+    while u < rows.len() {
+        if rows[u] == Skeleton::NONE {
+            u += 1;
+            continue;
+        }
+        let start = u;
+        u += 1;
+        while u < rows.len()
+            && rows[u] != Skeleton::NONE
+            && rows[u].abs_diff(rows[u - 1]) <= params.max_offset_px
+        {
+            u += 1;
+        }
+        pieces.push((start, u));
+    }
+    let long = |p: &(usize, usize)| p.1 - p.0 > params.max_piece_px;
+    if pieces.iter().all(long) {
+        return 0;
+    }
+    let mut changed = 0;
+    let mut fixes: Vec<(usize, u16)> = Vec::new();
+    for (i, &(start, end)) in pieces.iter().enumerate() {
+        if long(&(start, end)) {
+            continue;
+        }
+        let left = pieces[..i]
+            .iter()
+            .rev()
+            .take_while(|p| p.1 + params.reach_px >= start)
+            .find(|p| long(p))
+            .map(|p| (p.1 - 1, f32::from(rows[p.1 - 1])));
+        let right = pieces[i + 1..]
+            .iter()
+            .take_while(|p| p.0 <= end + params.reach_px)
+            .find(|p| long(p))
+            .map(|p| (p.0, f32::from(rows[p.0])));
+        let expected = |u: usize| -> Option<f32> {
+            match (left, right) {
+                (Some((ua, va)), Some((ub, vb))) => {
+                    Some(va + (vb - va) * (u - ua) as f32 / (ub - ua) as f32)
+                }
+                (Some((_, v)), None) | (None, Some((_, v))) => Some(v),
+                (None, None) => None,
+            }
+        };
+        let limit = f32::from(params.max_offset_px);
+        let off = (start..end)
+            .any(|u| expected(u).is_some_and(|e| (f32::from(rows[u]) - e).abs() > limit));
+        if !off {
+            continue;
+        }
+        for (u, &row) in rows.iter().enumerate().take(end).skip(start) {
+            let Some(e) = expected(u) else { continue };
+            // The next skeleton pixel down the column on the line's level, if any.
+            let below = (usize::from(row) + 1..thinned.height())
+                .find(|&y| thinned.get(u as isize, y as isize) && (y as f32 - e).abs() <= limit);
+            fixes.push((u, below.map_or(Skeleton::NONE, |y| y as u16)));
+        }
+    }
+    for (u, v) in fixes {
+        skeleton.rows[u] = v;
+        changed += 1;
+    }
+    changed
+}
+
 /// Removes the 8-connected components of fewer than `min_px` pixels that lie above other skeleton pixels
 /// (the project's addition before pruning, `--min-component`): a dust mote or a speck of light above the
 /// laser line thins to a few pixels, and topmost-per-column pruning would take it for the line. 0 keeps
@@ -280,6 +387,85 @@ mod tests {
         let mut paper = Bitmap::from_rows(&["..#", ".##", "...", "###"]);
         assert_eq!(remove_small_components(&mut paper, 0), 0);
         assert_eq!(topmost_per_column(&paper).row(2), Some(0));
+    }
+
+    /// A thinned image and its pruned line from rows of `(column range, row)` strokes.
+    fn strokes(
+        w: usize,
+        h: usize,
+        strokes: &[(std::ops::Range<usize>, usize)],
+    ) -> (Bitmap, Skeleton) {
+        let mut img = Bitmap::new(w, h);
+        for (cols, row) in strokes {
+            for u in cols.clone() {
+                img.set(u, *row, true);
+            }
+        }
+        let s = topmost_per_column(&img);
+        (img, s)
+    }
+
+    #[test]
+    fn a_speck_above_the_line_gives_way_to_the_line_below_it() {
+        // The line at row 40 over 60 columns; a 3-px speck at row 2 above columns 30..33 wins pruning.
+        let (img, mut s) = strokes(60, 50, &[(0..60, 40), (30..33, 2)]);
+        assert_eq!(s.row(31), Some(2));
+        let p = ContinuityParams::default();
+        assert_eq!(reject_outlier_pieces(&mut s, &img, &p), 3);
+        assert!((0..60).all(|u| s.row(u) == Some(40)), "{:?}", s.rows());
+    }
+
+    #[test]
+    fn a_reflection_in_a_gap_of_the_line_is_dropped_and_a_near_piece_stays() {
+        // Line at row 10 with gaps at 20..26 and 40..46; in the first gap a reflection 25 rows lower (more
+        // than max_offset_px = 20 from the line), in the second a piece of the line 6 rows lower (a step).
+        let (img, mut s) = strokes(
+            70,
+            50,
+            &[
+                (0..20, 10),
+                (20..26, 35),
+                (26..40, 10),
+                (40..46, 16),
+                (46..70, 10),
+            ],
+        );
+        let p = ContinuityParams::default();
+        assert_eq!(reject_outlier_pieces(&mut s, &img, &p), 6);
+        assert!((20..26).all(|u| s.row(u).is_none()));
+        assert!((40..46).all(|u| s.row(u) == Some(16)));
+        assert!(
+            (0..20)
+                .chain(26..40)
+                .chain(46..70)
+                .all(|u| s.row(u) == Some(10))
+        );
+    }
+
+    #[test]
+    fn nothing_is_judged_without_a_long_piece_in_reach_or_with_the_test_off() {
+        // Only short pieces (no reference): left alone.
+        let (img, mut s) = strokes(40, 50, &[(0..5, 10), (5..10, 40), (10..15, 10)]);
+        let before = s.clone();
+        assert_eq!(
+            reject_outlier_pieces(&mut s, &img, &ContinuityParams::default()),
+            0
+        );
+        assert_eq!(s, before);
+        // The paper (max_piece_px = 0): the speck stays.
+        let (img, mut s) = strokes(60, 50, &[(0..60, 40), (30..33, 2)]);
+        let off = ContinuityParams {
+            max_piece_px: 0,
+            ..Default::default()
+        };
+        assert_eq!(reject_outlier_pieces(&mut s, &img, &off), 0);
+        assert_eq!(s.row(31), Some(2));
+        // A speck beyond reach of the line (200 columns of nothing in between) is not judged.
+        let (img, mut s) = strokes(300, 50, &[(0..60, 40), (290..293, 2)]);
+        assert_eq!(
+            reject_outlier_pieces(&mut s, &img, &ContinuityParams::default()),
+            0
+        );
     }
 
     /// Session 2's walk over every component: the reference the column-filtered walk must match.

@@ -83,6 +83,10 @@ pub struct ImageParams {
     /// `harsh` scene (s2026) 6 px takes the paper method's rows from 37.1 to 10.5 mm RMSE; clean scenes
     /// are unchanged.
     pub min_component_px: usize,
+    /// Short pieces of the pruned line far from the line around them (dust, glints, a reflection in a
+    /// gap of the line) are replaced by the line below them or dropped
+    /// ([`prune::reject_outlier_pieces`]; `max_piece_px` 0 is the paper).
+    pub continuity: prune::ContinuityParams,
 }
 
 impl Default for ImageParams {
@@ -98,6 +102,7 @@ impl Default for ImageParams {
             keep_binary: false,
             centre_line: CentreLine::default(),
             min_component_px: 6,
+            continuity: prune::ContinuityParams::default(),
         }
     }
 }
@@ -186,7 +191,8 @@ pub fn detect(view: &RoiView, params: &ImageParams) -> FrameFeatures {
     thin::remove_staircases(&mut thinned);
     let t2 = Instant::now();
     let specks_removed = prune::remove_small_components(&mut thinned, params.min_component_px);
-    let skeleton = prune::topmost_per_column(&thinned);
+    let mut skeleton = prune::topmost_per_column(&thinned);
+    prune::reject_outlier_pieces(&mut skeleton, &thinned, &params.continuity);
     let t3 = Instant::now();
     let (features, dense) = if params.method == Method::Subpixel {
         let dense = subpixel::refine(
