@@ -722,7 +722,16 @@ fn frame_output(
     let profile = project_pixels(cal, &pixels, PixelOrigin::Roi);
     let mut warnings = Vec::new();
     let geo = match recon.push(t, v, profile.clone()) {
-        Ok(g) => Some(g),
+        Ok(g) => {
+            if let Some(hole) = g.hole_mm {
+                warnings.push(format!(
+                    "frame {k}: {hole:.0} mm of belt since the last meshed row (more than --max-span {:.0} mm): \
+                     the surface leaves a hole there; the volume is interpolated across it",
+                    recon.params().max_span_mm
+                ));
+            }
+            Some(g)
+        }
         Err(e) => {
             warnings.push(format!("frame {k}: {e}; no rows added"));
             None

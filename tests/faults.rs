@@ -226,10 +226,18 @@ fn timestamps_that_repeat_go_backwards_or_leave_a_gap() {
         ],
     );
     assert!((z[30] - z[29] - 400.0).abs() < 0.1, "{z:?}");
-    assert!(tri[30] > 0.0 && tri[31] > 0.0);
+    // 400 mm is more than --max-span (250 mm): the surface leaves a hole there and goes on after it.
+    assert_warned(
+        &r,
+        &[
+            "frame 30: 400 mm of belt since the last meshed row",
+            "the surface leaves a hole there",
+        ],
+    );
+    assert!(tri[30] == 0.0 && tri[31] > 0.0, "{tri:?}");
     assert!(!r.stderr.contains("frame 21: a gap"), "{}", r.stderr);
     // Nothing else was called a fault.
-    assert_eq!(warnings(&r.stderr).len(), 3, "{}", r.stderr);
+    assert_eq!(warnings(&r.stderr).len(), 4, "{}", r.stderr);
 }
 
 #[test]
@@ -288,7 +296,10 @@ fn zero_speed_adds_nothing_and_negative_speed_is_refused() {
     for k in 25..28 {
         assert_eq!((z[k], tri[k], vol[k]), (z[24], 0.0, vol[24]), "frame {k}");
     }
-    assert!(z[28] > z[24] && tri[28] > 0.0 && vol[39] > vol[28]);
+    // Frame 28 is four intervals after frame 24, 400 mm of belt at 6 m/s: more than --max-span, so the
+    // surface leaves a hole and goes on from frame 29; the volume goes on at once.
+    assert_warned(&r, &["frame 28: 400 mm of belt since the last meshed row"]);
+    assert!(z[28] > z[24] && tri[28] == 0.0 && tri[29] > 0.0 && vol[39] > vol[28]);
 }
 
 /// A frame with `n` bright 6×4 specks well above the laser line (rows 200–260 of the frame; the

@@ -448,6 +448,10 @@ pub struct GeometryArgs {
     /// Triangulation: `delaunay` (all rows of a strip, as the paper) or `zipper` (row pair by row pair).
     #[arg(long, value_parser = ["delaunay", "zipper"], default_value = "zipper")]
     pub triangulation: String,
+    /// Leave a hole in the surface where consecutive meshed rows are more than this many mm apart (lost
+    /// frames, a gap in the stream) instead of interpolating across it; 0 joins every row, as the paper.
+    #[arg(long, default_value_t = 250.0, allow_negative_numbers = true)]
+    pub max_span: f64,
     /// Keep only the latest N metres of surface in memory (default: all).
     #[arg(long, allow_negative_numbers = true)]
     pub keep_m: Option<f64>,
@@ -483,6 +487,11 @@ impl GeometryArgs {
             "--cf {}: must be a number of mm ≥ 0",
             self.cf
         );
+        anyhow::ensure!(
+            !self.max_span.is_nan() && self.max_span >= 0.0,
+            "--max-span {}: must be a number of mm ≥ 0 (0: join every row)",
+            self.max_span
+        );
         if let Some(k) = self.keep_m {
             anyhow::ensure!(
                 k.is_finite() && k > 0.0,
@@ -504,6 +513,11 @@ impl GeometryArgs {
         };
         p.surface.keep_mm = self.keep_m.map(|m| m * 1000.0);
         p.surface.height_range_mm = self.height_range;
+        p.max_span_mm = if self.max_span == 0.0 {
+            f64::INFINITY
+        } else {
+            self.max_span
+        };
         Ok(p)
     }
 }

@@ -243,6 +243,7 @@ impl Plan {
         if r.geometry == GeometryKind::Paper {
             g.interpolation.method = InterpolationMethod::Paper;
             g.surface.triangulator = Triangulator::Delaunay;
+            g.max_span_mm = f64::INFINITY;
             if !condition.paper_interpolates {
                 // §V-B: "the interpolation algorithm was not employed" (eq. 3 gives no plane).
                 g.interpolation.z_d = f64::INFINITY;

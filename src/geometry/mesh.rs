@@ -421,6 +421,12 @@ impl Surface {
         })
     }
 
+    /// Ends the surface's current piece: the next row appended is not joined to the last one (a hole in
+    /// the surface where rows are missing) but starts a new piece as its boundary.
+    pub fn break_piece(&mut self) {
+        self.boundary = None;
+    }
+
     /// Drops the oldest strips beyond `keep_mm`; the boundary row of the oldest kept strip stays.
     fn trim(&mut self) {
         let (Some(keep), Some((z_new, ..))) = (self.params.keep_mm, self.boundary) else {

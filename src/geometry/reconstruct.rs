@@ -23,6 +23,10 @@ pub struct GeometryParams {
     pub surface: SurfaceParams,
     /// A frame less than this (mm) past the last meshed row is not meshed (the belt stands still).
     pub min_advance_mm: f64,
+    /// A row further than this (mm) past the last meshed row is not joined to it: the surface gets a hole
+    /// instead of an interpolation across belt nobody saw (frames lost, a gap in the stream). The paper's
+    /// largest spacing is 100 mm (6 m/s at 60 fps). `f64::INFINITY` joins every row, as the paper.
+    pub max_span_mm: f64,
 }
 
 impl Default for GeometryParams {
@@ -31,6 +35,7 @@ impl Default for GeometryParams {
             interpolation: InterpolationParams::default(),
             surface: SurfaceParams::default(),
             min_advance_mm: 1.0,
+            max_span_mm: 250.0,
         }
     }
 }
@@ -50,6 +55,9 @@ pub struct FrameGeometry {
     pub strip: StripMesh,
     /// The frame was not meshed: no feature points, or too close to the last row.
     pub skipped: bool,
+    /// The row was further than [`GeometryParams::max_span_mm`] from the last meshed row: it starts a new
+    /// piece of surface, leaving a hole of this many mm.
+    pub hole_mm: Option<f64>,
 }
 
 /// The online reconstruction: belt travel, interpolation state and the surface.
@@ -125,6 +133,13 @@ impl Reconstructor {
             Some(prev) if z_mm - prev.z_mm < self.params.min_advance_mm => {
                 out.skipped = true;
                 return Ok(out);
+            }
+            Some(prev) if z_mm - prev.z_mm > self.params.max_span_mm => {
+                out.hole_mm = Some(z_mm - prev.z_mm);
+                self.surface.break_piece();
+                // Its vertices are logged with the next strip, whose boundary it becomes.
+                let first = self.interp.first_row(&row);
+                self.surface.append([&first])?;
             }
             Some(prev) => {
                 let strip = self.interp.strip(prev, &row);
@@ -218,6 +233,47 @@ mod tests {
                 assert!((meter.cumulative_volume_m3() - expect * 1e-9).abs() < 1e-12);
             }
         }
+    }
+
+    #[test]
+    fn rows_too_far_apart_leave_a_hole_instead_of_a_bridge() {
+        // 1 m/s: rows at z = 0, 100, 200, then 700 (500 mm on, past max_span 250), then 800.
+        let run = |max_span_mm: f64| {
+            let mut rec = Reconstructor::new(GeometryParams {
+                max_span_mm,
+                ..Default::default()
+            });
+            let row = vec![PlanePoint::new(-50.0, 0.0), PlanePoint::new(50.0, 10.0)];
+            let holes: Vec<Option<f64>> = [0.0, 0.1, 0.2, 0.7, 0.8]
+                .iter()
+                .map(|&t| rec.push(t, 1.0, row.clone()).expect("row").hole_mm)
+                .collect();
+            let z: Vec<f64> = rec.surface().positions().map(|p| p[2]).collect();
+            let bridges = rec
+                .surface()
+                .triangles()
+                .filter(|t| {
+                    // Any triangle over the unseen belt between z = 200 and 700.
+                    let lo = t.iter().map(|&i| z[i]).fold(f64::INFINITY, f64::min);
+                    let hi = t.iter().map(|&i| z[i]).fold(f64::NEG_INFINITY, f64::max);
+                    lo < 700.0 && hi > 200.0
+                })
+                .count();
+            let after = rec
+                .surface()
+                .triangles()
+                .filter(|t| t.iter().all(|&i| z[i] >= 700.0))
+                .count();
+            (holes, bridges, after)
+        };
+        let (holes, bridges, after) = run(250.0);
+        assert_eq!(holes, [None, None, None, Some(500.0), None]);
+        assert_eq!(bridges, 0);
+        assert!(after > 0, "the piece after the hole is meshed");
+        // Joining every row (the paper): the 500 mm are interpolated and meshed across.
+        let (holes, bridges, _) = run(f64::INFINITY);
+        assert!(holes.iter().all(Option::is_none));
+        assert!(bridges > 0);
     }
 
     #[test]

@@ -257,7 +257,7 @@ impl TimeCheck {
                         Kind::Gap,
                         format!(
                             "frame {k}: a gap of {dt:.4} s since the previous frame ({:.1} frame intervals, about {missing} frame{} missing): \
-                             the belt moved {:.0} mm, the surface is interpolated across it",
+                             the belt moved {:.0} mm",
                             dt / nom,
                             if missing == 1 { "" } else { "s" },
                             1000.0 * v * dt
