@@ -48,6 +48,9 @@ fn main() {
                 if let Some(m) = env_f64("MAX_PIECE") {
                     image.continuity.max_piece_px = m as usize;
                 }
+                if let Some(m) = env_f64("MAX_SUNK") {
+                    image.continuity.max_sunk_piece_px = m as usize;
+                }
                 if let Some(m) = env_f64("MAX_OFFSET") {
                     image.continuity.max_offset_px = m as u16;
                 }

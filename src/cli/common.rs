@@ -40,6 +40,10 @@ pub struct ImageArgs {
     /// pieces (see --continuity-piece).
     #[arg(long, default_value_t = 20)]
     pub continuity_offset: u16,
+    /// Pieces up to this many columns are judged too, but only when they lie below the line (a reflection
+    /// filling a gap of a faint line; see --continuity-piece).
+    #[arg(long, default_value_t = 24)]
+    pub continuity_sunk_piece: usize,
 }
 
 /// `--threshold`: a gray level.
@@ -99,6 +103,7 @@ impl ImageArgs {
         p.min_component_px = self.min_component;
         p.continuity.max_piece_px = self.continuity_piece;
         p.continuity.max_offset_px = self.continuity_offset;
+        p.continuity.max_sunk_piece_px = self.continuity_sunk_piece;
         p.paper.c2 = self.c2;
         p.paper.c31 = self.c31;
         p.paper.c32 = self.c32;

@@ -124,6 +124,9 @@ pub struct ContinuityParams {
     pub max_offset_px: u16,
     /// How far (columns) on either side the line a piece is compared with may lie.
     pub reach_px: usize,
+    /// Pieces up to this many columns long are judged too, but only when they lie below the line (a
+    /// reflection filling a gap of a faint line).
+    pub max_sunk_piece_px: usize,
 }
 
 impl Default for ContinuityParams {
@@ -132,6 +135,7 @@ impl Default for ContinuityParams {
             max_piece_px: 12,
             max_offset_px: 20,
             reach_px: 80,
+            max_sunk_piece_px: 24,
         }
     }
 }
@@ -169,7 +173,9 @@ pub fn reject_outlier_pieces(
         }
         pieces.push((start, u));
     }
-    let long = |p: &(usize, usize)| p.1 - p.0 > params.max_piece_px;
+    // References: longer than any judged piece.
+    let judged_len = params.max_piece_px.max(params.max_sunk_piece_px);
+    let long = |p: &(usize, usize)| p.1 - p.0 > judged_len;
     if pieces.iter().all(long) {
         return 0;
     }
@@ -200,8 +206,15 @@ pub fn reject_outlier_pieces(
             }
         };
         let limit = f32::from(params.max_offset_px);
-        let off = (start..end)
-            .any(|u| expected(u).is_some_and(|e| (f32::from(rows[u]) - e).abs() > limit));
+        // Short pieces are judged both ways; longer ones only when they lie below the line (reflections
+        // lie below it, §III-B, and a faint line can leave long stretches of them in its gaps).
+        let both_ways = end - start <= params.max_piece_px;
+        let off = (start..end).any(|u| {
+            expected(u).is_some_and(|e| {
+                let d = f32::from(rows[u]) - e;
+                d > limit || (both_ways && -d > limit)
+            })
+        });
         if !off {
             continue;
         }
@@ -266,18 +279,7 @@ pub fn remove_small_components(skeleton: &mut Bitmap, min_px: usize) -> usize {
     pieces.sort_by_cached_key(|piece| piece.iter().map(|p| (p.1, p.0)).min());
     let mut removed = 0;
     for piece in &pieces {
-        // Only what shadows something: a short piece of the line itself (between two occlusions) has
-        // nothing below it and stays.
-        let shadows = piece.iter().any(|&(x, y)| {
-            let bottom = piece
-                .iter()
-                .filter(|p| p.0 == x)
-                .map(|p| p.1)
-                .max()
-                .unwrap_or(y);
-            (bottom + 1..h).any(|yy| skeleton.get(x as isize, yy as isize))
-        });
-        if shadows {
+        if is_speck(skeleton, piece, h) {
             for &(x, y) in piece {
                 skeleton.set(x, y, false);
             }
@@ -285,6 +287,49 @@ pub fn remove_small_components(skeleton: &mut Bitmap, min_px: usize) -> usize {
         }
     }
     removed
+}
+
+/// Columns on either side of a small piece searched for the rest of a broken line.
+const CHAIN_GAP_PX: isize = 10;
+/// Rows a neighbouring piece of a broken line may lie from the small piece's end.
+const CHAIN_ROWS_PX: isize = 3;
+
+/// A small piece is a speck when it shadows something (a short piece of the line between two occlusions
+/// has nothing below it) and is not one link of a chain: a faint line breaks into short pieces end to end
+/// at one level, a mote or glint stands alone.
+fn is_speck(skeleton: &Bitmap, piece: &[(usize, usize)], h: usize) -> bool {
+    let shadows = piece.iter().any(|&(x, y)| {
+        let bottom = piece
+            .iter()
+            .filter(|p| p.0 == x)
+            .map(|p| p.1)
+            .max()
+            .unwrap_or(y);
+        (bottom + 1..h).any(|yy| skeleton.get(x as isize, yy as isize))
+    });
+    if !shadows {
+        return false;
+    }
+    // From every pixel of its leftmost and rightmost columns, outwards.
+    let (Some(left), Some(right)) = (
+        piece.iter().map(|p| p.0).min(),
+        piece.iter().map(|p| p.0).max(),
+    ) else {
+        return false;
+    };
+    let linked = |x: usize, y: usize, dir: isize| {
+        (1..=CHAIN_GAP_PX).any(|d| {
+            let xx = x as isize + dir * d;
+            (-CHAIN_ROWS_PX..=CHAIN_ROWS_PX).any(|dy| {
+                let yy = y as isize + dy;
+                skeleton.get(xx, yy) && !piece.contains(&(xx as usize, yy as usize))
+            })
+        })
+    };
+    let chained = piece
+        .iter()
+        .any(|&(x, y)| (x == left && linked(x, y, -1)) || (x == right && linked(x, y, 1)));
+    !chained
 }
 
 /// The 8-connected component of `start` into `piece` when it has fewer than `min_px` pixels (`true`);
@@ -359,6 +404,9 @@ mod tests {
             "..#.........", // a speck above the line (3 px with the row below)
             ".##.........",
             "............",
+            "............",
+            "............",
+            "............", // (more than CHAIN_ROWS_PX above the line: not a link of it)
             "#####...####", // the line, broken by an occlusion at columns 5..7 …
             "............",
             "......##....", // … where a 2-px piece of the line sits lower, with nothing below it
@@ -369,20 +417,31 @@ mod tests {
         let rows: Vec<Option<u16>> = (0..12).map(|u| s.row(u)).collect();
         let r = |v: u16| Some(v);
         let want = vec![
-            r(3),
-            r(3),
-            r(3),
-            r(3),
-            r(3),
+            r(6),
+            r(6),
+            r(6),
+            r(6),
+            r(6),
             None,
-            r(5),
-            r(5),
-            r(3),
-            r(3),
-            r(3),
-            r(3),
+            r(8),
+            r(8),
+            r(6),
+            r(6),
+            r(6),
+            r(6),
         ];
         assert_eq!(rows, want);
+        // A faint line broken into short pieces end to end, above a reflection: the pieces are links of
+        // one chain (each has another within CHAIN_GAP_PX columns at its level) and stay.
+        let mut faint = Bitmap::from_rows(&[
+            "###..###...###..###", //
+            "...................",
+            "...................",
+            "...................",
+            "###################", // the reflection
+        ]);
+        assert_eq!(remove_small_components(&mut faint, 4), 0);
+        assert_eq!(topmost_per_column(&faint).row(1), Some(0));
         // 0 keeps everything (the paper): the speck wins its columns.
         let mut paper = Bitmap::from_rows(&["..#", ".##", "...", "###"]);
         assert_eq!(remove_small_components(&mut paper, 0), 0);
@@ -443,6 +502,21 @@ mod tests {
     }
 
     #[test]
+    fn longer_pieces_are_judged_only_below_the_line() {
+        // Line at row 30 over columns 0..40 and 60..100; in the gap 40..60 (20 columns: longer than
+        // max_piece_px = 12, within max_sunk_piece_px = 24) a reflection 25 rows below: dropped.
+        let (img, mut s) = strokes(100, 60, &[(0..40, 30), (40..60, 55), (60..100, 30)]);
+        let p = ContinuityParams::default();
+        assert_eq!(reject_outlier_pieces(&mut s, &img, &p), 20);
+        assert!((40..60).all(|u| s.row(u).is_none()));
+        // The same 20 columns 25 rows above the line are not judged (a piece that long above the line is
+        // more likely the line itself, on a particle, than a speck).
+        let (img, mut s) = strokes(100, 60, &[(0..40, 30), (40..60, 5), (60..100, 30)]);
+        assert_eq!(reject_outlier_pieces(&mut s, &img, &p), 0);
+        assert!((40..60).all(|u| s.row(u) == Some(5)));
+    }
+
+    #[test]
     fn nothing_is_judged_without_a_long_piece_in_reach_or_with_the_test_off() {
         // Only short pieces (no reference): left alone.
         let (img, mut s) = strokes(40, 50, &[(0..5, 10), (5..10, 40), (10..15, 10)]);
@@ -498,20 +572,7 @@ mod tests {
                     }
                 }
             }
-            // Only what shadows something: a short piece of the line itself (between two occlusions) has
-            // nothing below it and stays.
-            let shadows = || {
-                component.iter().any(|&(x, y)| {
-                    let bottom = component
-                        .iter()
-                        .filter(|p| p.0 == x)
-                        .map(|p| p.1)
-                        .max()
-                        .unwrap_or(y);
-                    (bottom + 1..h).any(|yy| skeleton.get(x as isize, yy as isize))
-                })
-            };
-            if component.len() < min_px && shadows() {
+            if component.len() < min_px && is_speck(skeleton, &component, h) {
                 for &(x, y) in &component {
                     skeleton.set(x, y, false);
                 }
