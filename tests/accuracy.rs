@@ -270,3 +270,54 @@ fn volume_does_not_drift_over_an_empty_belt() {
         r.summary()
     );
 }
+
+/// The `harsh` scene (dust, glints, reflections below a faint line, noise, a troughed belt) on a seed nobody
+/// tuned on: the project's additions to pruning (the small-piece filter with its chain rule and the
+/// continuity test) against the paper's topmost rule alone, on the same frames. Issue 4 sets no target
+/// for this scene; the limits are what the additions must at least keep (measured: rows 7.4 → 2.5–2.6 mm,
+/// volume +8–9 % → +2–3.5 % on seeds 2026, 4242, 5151).
+#[test]
+fn harsh_pruning_additions_keep_the_line() {
+    let run = |image: ImageParams| {
+        evaluate_preset(
+            "harsh",
+            6161,
+            None,
+            image,
+            GeometryParams::default(),
+            &EvalOptions::default(),
+        )
+        .unwrap_or_else(|e| panic!("harsh seed 6161: {e}"))
+    };
+    let ours = run(ImageParams {
+        method: Method::PaperAdjacent,
+        ..Default::default()
+    });
+    let mut topmost = ImageParams {
+        method: Method::PaperAdjacent,
+        min_component_px: 0,
+        ..Default::default()
+    };
+    topmost.continuity.max_piece_px = 0;
+    topmost.continuity.max_sunk_piece_px = 0;
+    let paper = run(topmost);
+    eprintln!(
+        "additions: {}\ntopmost only: {}",
+        ours.summary(),
+        paper.summary()
+    );
+    assert!(ours.rows.n > 10_000, "{}", ours.summary());
+    assert!(
+        ours.row_rmse_mm() <= 3.5 && ours.row_rmse_mm() < 0.5 * paper.row_rmse_mm(),
+        "rows {:.2} mm with the additions, {:.2} mm without",
+        ours.row_rmse_mm(),
+        paper.row_rmse_mm()
+    );
+    assert!(
+        ours.volume_error_pct().abs() <= 5.0
+            && ours.volume_error_pct().abs() < paper.volume_error_pct().abs(),
+        "volume {:+.2} % with the additions, {:+.2} % without",
+        ours.volume_error_pct(),
+        paper.volume_error_pct()
+    );
+}
