@@ -133,6 +133,62 @@ fn a_video_gives_the_frame_sequence_run() {
     assert!(v.mesh.1 > 0 && v.metrics.col("features").iter().all(|f| *f > 5.0));
 }
 
+/// A video that lost frames 10–12 (they are cut out, the others keep their timestamps): the gap shows
+/// as in a frame sequence, from the presentation timestamps ffmpeg reports.
+#[test]
+fn a_video_with_lost_frames_shows_the_gap() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = scene(tmp.path());
+    let video = encode(
+        &dir,
+        tmp.path(),
+        "lost.mkv",
+        &[
+            "-vf",
+            "select='not(between(n\\,10\\,12))'",
+            "-fps_mode",
+            "passthrough",
+            "-c:v",
+            "ffv1",
+            "-pix_fmt",
+            "gray",
+        ],
+    );
+    let calib = dir.join("calibration.toml");
+    let v = run_with_outputs(
+        tmp.path(),
+        "lost",
+        &[
+            "--video",
+            video.to_str().unwrap(),
+            "--speed",
+            "6",
+            "--calib",
+            calib.to_str().unwrap(),
+        ],
+    );
+    let (t, z) = (v.metrics.col("timestamp_s"), v.metrics.col("z_mm"));
+    assert_eq!(t.len(), FRAMES - 3, "{}", v.stderr);
+    // Record 10 is frame 13 (the metrics file has timestamps to the microsecond): 4 intervals after record 9, 400 mm of belt at 6 m/s.
+    assert!(
+        (t[9] - 9.0 / 60.0).abs() < 1e-6 && (t[10] - 13.0 / 60.0).abs() < 1e-6,
+        "{t:?}"
+    );
+    assert!((z[10] - z[9] - 400.0).abs() < 1e-3, "{z:?}");
+    assert_warned(
+        &v,
+        &["frame 10: a gap of 0.0667 s", "about 3 frames missing"],
+    );
+    // The other intervals are exact despite Matroska's millisecond timestamps.
+    for k in 11..t.len() {
+        assert!(
+            (t[k] - (k + 3) as f64 / 60.0).abs() < 1e-6,
+            "frame {k}: {}",
+            t[k]
+        );
+    }
+}
+
 #[test]
 fn a_png_video_and_a_frame_limit() {
     let tmp = tempfile::tempdir().unwrap();

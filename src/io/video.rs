@@ -1,13 +1,16 @@
 //! Video files, network streams and cameras through the `ffmpeg` program (Debian package `ffmpeg`):
 //! `ffmpeg` decodes the input and pipes raw 8-bit gray frames (`-f rawvideo -pix_fmt gray`) to us; the
-//! frame size comes from `ffprobe` or is given. Frame `k` is taken at `k / fps` seconds (the stream's
-//! frame rate from `ffprobe`, or given), its belt speed from a [`SpeedModel`].
+//! frame size comes from `ffprobe` or is given. Frame `k`'s time is its presentation timestamp, which
+//! ffmpeg's `showinfo` filter reports on stderr (so dropped frames and variable-rate video show as gaps),
+//! relative to the first frame's; `k / fps` (the stream's frame rate from `ffprobe`, or given) when a
+//! frame's timestamp does not come. Its belt speed comes from a [`SpeedModel`].
 
 use std::io::{BufRead, BufReader, Read};
 use std::path::PathBuf;
 use std::process::{Child, ChildStdout, Command, Stdio};
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Condvar, Mutex};
 use std::thread::JoinHandle;
+use std::time::Duration;
 
 use crate::image::Frame;
 use crate::io::speed::{CoverageWarner, SpeedModel};
@@ -17,6 +20,69 @@ use crate::io::{FrameStream, StreamFrame};
 const MAX_PIXELS: u64 = 1 << 28;
 /// Decoder messages forwarded as warnings before the rest are only counted.
 const MAX_DECODER_MESSAGES: usize = 20;
+/// How long a frame read from ffmpeg waits for its timestamp line on stderr.
+const PTS_WAIT: Duration = Duration::from_millis(500);
+
+/// What ffmpeg's stderr thread has gathered: the frames' timestamps (s, in output order) and the
+/// messages of level warning and above.
+#[derive(Debug, Default)]
+struct Decoded {
+    pts_s: Vec<f64>,
+    messages: Vec<String>,
+    done: bool,
+}
+
+/// A presentation time within a quarter interval of the frame grid `n / fps` is that grid time: containers
+/// round timestamps (Matroska to the millisecond, 1 ms is 6 mm of belt at 6 m/s), and a constant-rate
+/// video then keeps exact `k / fps` times while a lost frame still shows as a whole interval missing.
+/// Times off the grid (variable-rate video) stay as they are.
+fn on_grid(t_s: f64, fps: f64) -> f64 {
+    let n = (t_s * fps).round();
+    if (t_s - n / fps).abs() <= 0.25 / fps {
+        n / fps
+    } else {
+        t_s
+    }
+}
+
+/// One line of `ffmpeg -loglevel level+info` stderr.
+#[derive(Debug, Clone, PartialEq)]
+enum StderrLine {
+    /// `showinfo`'s line for a frame: its presentation time, s.
+    Pts(f64),
+    /// A warning or error, its level tag removed.
+    Message(String),
+    /// Information (stream banners, filter set-up): not shown.
+    Info,
+}
+
+fn parse_stderr_line(line: &str) -> StderrLine {
+    let line = line.trim();
+    if line.contains("Parsed_showinfo") {
+        if let Some(rest) = line.split(" pts_time:").nth(1)
+            && line.contains(" n:")
+            && let Some(t) = rest
+                .split_whitespace()
+                .next()
+                .and_then(|t| t.parse::<f64>().ok())
+            && t.is_finite()
+        {
+            return StderrLine::Pts(t);
+        }
+        return StderrLine::Info;
+    }
+    for tag in ["[warning] ", "[error] ", "[fatal] ", "[panic] "] {
+        if let Some(i) = line.find(tag) {
+            let text = format!("{}{}", &line[..i], &line[i + tag.len()..]);
+            return StderrLine::Message(text.trim().to_owned());
+        }
+    }
+    if line.is_empty() || line.contains("[info] ") || line.contains("[verbose] ") {
+        StderrLine::Info
+    } else {
+        StderrLine::Message(line.to_owned())
+    }
+}
 
 #[derive(Debug, thiserror::Error)]
 pub enum VideoError {
@@ -180,9 +246,11 @@ pub struct VideoStream {
     coverage: CoverageWarner,
     child: Option<Child>,
     stdout: Option<ChildStdout>,
-    /// ffmpeg's stderr lines, collected by a thread.
-    messages: Arc<Mutex<Vec<String>>>,
+    /// ffmpeg's stderr, parsed by a thread.
+    decoded: Arc<(Mutex<Decoded>, Condvar)>,
     messages_seen: usize,
+    /// A frame came without its timestamp (warned once).
+    pts_missing: bool,
     stderr_thread: Option<JoinHandle<()>>,
     /// The first frame, read by `open` to check that the input works.
     first: Option<StreamFrame>,
@@ -240,13 +308,22 @@ impl VideoStream {
             });
         }
         let mut cmd = Command::new(&opts.ffmpeg);
-        cmd.args(["-hide_banner", "-nostdin", "-loglevel", "error"]);
+        cmd.args([
+            "-hide_banner",
+            "-nostdin",
+            "-nostats",
+            "-loglevel",
+            "level+info",
+        ]);
         if let Some(f) = &opts.format {
             cmd.args(["-f", f]);
         }
         cmd.arg("-i").arg(&opts.input);
         cmd.args(["-map", "0:v:0", "-fps_mode", "passthrough"]);
-        cmd.args(["-vf", &format!("scale={}:{}", info.width, info.height)]);
+        cmd.args([
+            "-vf",
+            &format!("scale={}:{},showinfo", info.width, info.height),
+        ]);
         cmd.args(["-f", "rawvideo", "-pix_fmt", "gray", "-"]);
         cmd.stdin(Stdio::null())
             .stdout(Stdio::piped())
@@ -256,19 +333,27 @@ impl VideoStream {
             source,
         })?;
         let stdout = child.stdout.take();
-        let messages = Arc::new(Mutex::new(Vec::new()));
+        let decoded = Arc::new((Mutex::new(Decoded::default()), Condvar::new()));
         let stderr_thread = child.stderr.take().map(|err| {
-            let messages = messages.clone();
+            let decoded = decoded.clone();
             std::thread::spawn(move || {
+                let (lock, ready) = &*decoded;
                 for line in BufReader::new(err).lines() {
                     let Ok(line) = line else { break };
-                    let line = line.trim().to_owned();
-                    if !line.is_empty()
-                        && let Ok(mut m) = messages.lock()
-                    {
-                        m.push(line);
+                    let parsed = parse_stderr_line(&line);
+                    if let Ok(mut d) = lock.lock() {
+                        match parsed {
+                            StderrLine::Pts(t) => d.pts_s.push(t),
+                            StderrLine::Message(m) => d.messages.push(m),
+                            StderrLine::Info => continue,
+                        }
+                        ready.notify_all();
                     }
                 }
+                if let Ok(mut d) = lock.lock() {
+                    d.done = true;
+                }
+                ready.notify_all();
             })
         });
         let mut stream = VideoStream {
@@ -280,8 +365,9 @@ impl VideoStream {
             coverage: CoverageWarner::default(),
             child: Some(child),
             stdout,
-            messages,
+            decoded,
             messages_seen: 0,
+            pts_missing: false,
             stderr_thread,
             first: None,
             next_index: 0,
@@ -319,9 +405,10 @@ impl VideoStream {
 
     /// ffmpeg's messages since the last call, as warnings on frame `k`.
     fn decoder_messages(&mut self, k: usize) -> Vec<String> {
-        let Ok(m) = self.messages.lock() else {
+        let Ok(d) = self.decoded.0.lock() else {
             return Vec::new();
         };
+        let m = &d.messages;
         let mut out = Vec::new();
         while self.messages_seen < m.len() {
             let i = self.messages_seen;
@@ -385,10 +472,34 @@ impl VideoStream {
         Some(self.frame_at(k, frame))
     }
 
+    /// Frame `k`'s presentation time relative to frame 0's, once the stderr thread has it, on the
+    /// nominal frame grid ([`on_grid`]).
+    fn pts_s(&self, k: usize) -> Option<f64> {
+        let (lock, ready) = &*self.decoded;
+        let d = lock.lock().ok()?;
+        let (d, _) = ready
+            .wait_timeout_while(d, PTS_WAIT, |d| d.pts_s.len() <= k && !d.done)
+            .ok()?;
+        Some(on_grid(d.pts_s.get(k)? - d.pts_s.first()?, self.fps))
+    }
+
     fn frame_at(&mut self, k: usize, frame: Result<Frame, String>) -> StreamFrame {
-        let t = k as f64 / self.fps;
+        let mut warnings = Vec::new();
+        let t = match self.pts_s(k) {
+            Some(t) => t,
+            None => {
+                if !self.pts_missing {
+                    self.pts_missing = true;
+                    warnings.push(format!(
+                        "frame {k}: {}: ffmpeg gave no timestamp for it; frame k is taken at k / {} fps from here on where none comes",
+                        self.input, self.fps
+                    ));
+                }
+                k as f64 / self.fps
+            }
+        };
         let (v, note) = self.coverage.check(&self.speed, k, t);
-        let mut warnings = self.decoder_messages(k);
+        warnings.extend(self.decoder_messages(k));
         warnings.extend(note);
         StreamFrame {
             frame,
@@ -458,6 +569,40 @@ impl Drop for VideoStream {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn stderr_lines_give_timestamps_and_warnings() {
+        let pts = "[Parsed_showinfo_1 @ 0x555a6f297e80] [info] n:   8 pts:   1100 pts_time:1.1     pos:     2783 fmt:gray";
+        assert_eq!(parse_stderr_line(pts), StderrLine::Pts(1.1));
+        for info in [
+            "[Parsed_showinfo_1 @ 0x55] [info] config in time_base: 1/1000, frame_rate: 10/1",
+            "[Parsed_showinfo_1 @ 0x55] [info] color_range:pc color_space:unknown",
+            "[info] Input #0, matroska,webm, from 'v.mkv':",
+            "",
+        ] {
+            assert_eq!(parse_stderr_line(info), StderrLine::Info, "{info}");
+        }
+        assert_eq!(
+            parse_stderr_line("[matroska,webm @ 0x55] [error] Read error at pos. 1234"),
+            StderrLine::Message("[matroska,webm @ 0x55] Read error at pos. 1234".into())
+        );
+        assert_eq!(
+            parse_stderr_line("[warning] Stream ends early"),
+            StderrLine::Message("Stream ends early".into())
+        );
+    }
+
+    #[test]
+    fn timestamps_snap_to_the_frame_grid_only_when_near_it() {
+        // Matroska's millisecond rounding at 60 fps: frame 1 at 0.017 s is 1/60.
+        assert_eq!(on_grid(0.017, 60.0), 1.0 / 60.0);
+        assert_eq!(on_grid(0.067, 60.0), 4.0 / 60.0);
+        // Three frames lost: frame 9 → 13 intervals in, still on the grid.
+        assert_eq!(on_grid(0.217, 60.0), 13.0 / 60.0);
+        // Half-way between grid times (variable rate): kept.
+        assert_eq!(on_grid(0.025, 60.0), 0.025);
+        assert_eq!(on_grid(0.0, 60.0), 0.0);
+    }
 
     #[test]
     fn sizes_and_rates_parse() {
