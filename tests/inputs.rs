@@ -180,12 +180,8 @@ fn a_video_with_lost_frames_shows_the_gap() {
         &["frame 10: a gap of 0.0667 s", "about 3 frames missing"],
     );
     // The other intervals are exact despite Matroska's millisecond timestamps.
-    for k in 11..t.len() {
-        assert!(
-            (t[k] - (k + 3) as f64 / 60.0).abs() < 1e-6,
-            "frame {k}: {}",
-            t[k]
-        );
+    for (k, tk) in t.iter().enumerate().skip(11) {
+        assert!((tk - (k + 3) as f64 / 60.0).abs() < 1e-6, "frame {k}: {tk}");
     }
 }
 
