@@ -153,7 +153,8 @@ pub struct InputArgs {
     /// A video file, stream URL or camera read through ffmpeg (raw gray frames), e.g. belt.mkv, rtsp://…
     #[arg(long, value_name = "PATH_OR_URL", conflicts_with = "preset")]
     pub video: Option<String>,
-    /// Frames per second of a video or of a directory of images without frames.csv (default for a video: the stream's).
+    /// Frames per second of a directory of images without frames.csv, or of a video: given, frame k of a video
+    /// is at k / fps (its timestamps are ignored); not given, a video's frames are timed by their timestamps.
     #[arg(long, allow_negative_numbers = true)]
     pub fps: Option<f64>,
     /// Constant belt speed (m/s) for a video or a directory of images without frames.csv (overrides frames.csv).
@@ -292,7 +293,7 @@ impl InputArgs {
             .unwrap_or_else(|| "video".into());
         if self.fps.is_none() {
             warnings.push(format!(
-                "{url}: {w}x{h} at {fps:.3} frames/s (the stream's rate; frame k is at k / {fps:.3} s)"
+                "{url}: {w}x{h} at {fps:.3} frames/s (the stream's rate; frames are timed by their timestamps, give --fps to place frame k at k / fps instead)"
             ))
         }
         Ok(Input {

@@ -405,7 +405,10 @@ impl Surface {
             self.scratch_row = b;
         }
         let last_first = self.base + self.positions.len() as u64 - last.len() as u64;
-        if self.boundary.is_some() || new_rows.len() > 1 {
+        // A piece's first row alone (after a hole) is recorded too, without triangles, so that trimming
+        // drops it with the strips before it.
+        let had_vertices = first_global > self.base;
+        if self.boundary.is_some() || new_rows.len() > 1 || had_vertices {
             self.strips.push_back(StripRecord {
                 z_top: last.z_mm,
                 first_vertex: first_global,
@@ -422,7 +425,8 @@ impl Surface {
     }
 
     /// Ends the surface's current piece: the next row appended is not joined to the last one (a hole in
-    /// the surface where rows are missing) but starts a new piece as its boundary.
+    /// the surface where rows are missing) but starts a new piece as its boundary. Until then
+    /// [`Surface::last_z`] is `None`, and the next row's z is not checked against the old piece's.
     pub fn break_piece(&mut self) {
         self.boundary = None;
     }

@@ -276,6 +276,27 @@ mod tests {
         assert!(bridges > 0);
     }
 
+    /// Rows that are each a hole apart are kept no longer than `keep_mm`, as strips are.
+    #[test]
+    fn rows_left_alone_by_holes_are_trimmed_too() {
+        let mut params = GeometryParams::default();
+        params.surface.keep_mm = Some(1000.0);
+        let mut rec = Reconstructor::new(params);
+        let row = vec![PlanePoint::new(-50.0, 0.0), PlanePoint::new(50.0, 10.0)];
+        for k in 0..200 {
+            // 1 m/s, 0.3 s apart: 300 mm, more than max_span 250, so every row after the first is a hole.
+            let g = rec.push(0.3 * k as f64, 1.0, row.clone()).expect("row");
+            assert_eq!(g.hole_mm.is_some(), k > 0);
+        }
+        assert_eq!(rec.surface().triangle_count(), 0);
+        let per_row = rec.surface().vertex_count() / 200;
+        assert!(
+            rec.surface().vertex_count() <= 6 * per_row.max(1) + 64,
+            "{} vertices kept of 200 rows",
+            rec.surface().vertex_count()
+        );
+    }
+
     #[test]
     fn frames_that_do_not_advance_are_not_meshed() {
         let mut rec = Reconstructor::new(GeometryParams::default());

@@ -159,7 +159,6 @@ impl std::fmt::Debug for Bitmap {
     }
 }
 
-/// Iterates the set bit positions of a word, lowest first.
 /// The iterator of [`Bitmap::ones`]: skips empty words without looking at their bits (a skeleton
 /// frame is mostly empty words).
 pub struct Ones<'a> {
@@ -186,6 +185,7 @@ impl Iterator for Ones<'_> {
     }
 }
 
+/// Iterates the set bit positions of a word, lowest first.
 pub(crate) struct BitIter(pub u64);
 
 impl Iterator for BitIter {

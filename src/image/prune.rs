@@ -113,7 +113,43 @@ pub fn topmost_per_column(skeleton: &Bitmap) -> Skeleton {
     }
 }
 
-/// The project's continuity test after pruning (`--max-outlier`): the line is long and continuous, dust
+/// Columns at the end of a long piece its tangent is taken over.
+const TANGENT_PX: usize = 8;
+/// The steepest tangent continued (rows per column): a steeper end says little about what follows.
+const MAX_TANGENT_SLOPE: f32 = 2.0;
+
+/// The end of a long piece of the pruned line: its column, row, and the slope it ends with.
+#[derive(Debug, Clone, Copy)]
+struct PieceEnd {
+    u: usize,
+    v: f32,
+    slope: f32,
+}
+
+impl PieceEnd {
+    /// The tangent's row at column `u`.
+    fn at(&self, u: usize) -> f32 {
+        self.v + self.slope * (u as f32 - self.u as f32)
+    }
+}
+
+/// The end at column `u` of a piece, with the slope from column `from` (inside the piece) to it.
+fn end_tangent(rows: &[u16], u: usize, from: usize) -> PieceEnd {
+    let v = f32::from(rows[u]);
+    let slope = if from == u {
+        0.0
+    } else {
+        (v - f32::from(rows[from])) / (u as f32 - from as f32)
+    };
+    PieceEnd {
+        u,
+        v,
+        slope: slope.clamp(-MAX_TANGENT_SLOPE, MAX_TANGENT_SLOPE),
+    }
+}
+
+/// The project's continuity test after pruning (`--continuity-piece`, `--continuity-sunk-piece`,
+/// `--continuity-offset`): the line is long and continuous, dust
 /// and glints above it or reflections below it in a gap of the line are short and far from it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ContinuityParams {
@@ -144,9 +180,13 @@ impl Default for ContinuityParams {
 /// skeleton pixel below them that does lie on the line's level, or by nothing. Returns the columns changed.
 ///
 /// A piece is a run of adjacent columns whose rows differ by at most `max_offset_px` from one column to the
-/// next. A piece of at most `max_piece_px` columns is compared with the nearest longer pieces within
-/// `reach_px` columns: the straight line between their facing ends when there are two, the one end's row
-/// when there is one; nothing is judged without either.
+/// next; the reference pieces are those longer than both `max_piece_px` and `max_sunk_piece_px`. A shorter
+/// piece is compared with the nearest reference on either side, when one of them lies within `reach_px`
+/// columns: between two, the line may run anywhere between the chord joining their facing ends and the
+/// tangents continuing them; past the line's last reference, at that one's end row. A piece of at most
+/// `max_piece_px` columns outside that band by more than `max_offset_px` is judged off; a piece of at most
+/// `max_sunk_piece_px` columns only when it lies below the band. The columns of a judged piece that lie in
+/// the band stay.
 pub fn reject_outlier_pieces(
     skeleton: &mut Skeleton,
     thinned: &Bitmap,
@@ -185,23 +225,33 @@ pub fn reject_outlier_pieces(
         if long(&(start, end)) {
             continue;
         }
+        // The nearest long pieces on either side, however far: between two of them the line runs from one
+        // to the other (a far one may climb or fall); past the line's last one, its end row is the level.
+        // Each with the slope of its last (first) columns, for the tangent it continues along.
         let left = pieces[..i]
             .iter()
             .rev()
-            .take_while(|p| p.1 + params.reach_px >= start)
             .find(|p| long(p))
-            .map(|p| (p.1 - 1, f32::from(rows[p.1 - 1])));
+            .map(|p| end_tangent(rows, p.1 - 1, p.1 - 1 - TANGENT_PX.min(p.1 - 1 - p.0)));
         let right = pieces[i + 1..]
             .iter()
-            .take_while(|p| p.0 <= end + params.reach_px)
             .find(|p| long(p))
-            .map(|p| (p.0, f32::from(rows[p.0])));
-        let expected = |u: usize| -> Option<f32> {
+            .map(|p| end_tangent(rows, p.0, p.0 + TANGENT_PX.min(p.1 - 1 - p.0)));
+        // At least one of them within reach: nothing is judged in the middle of nowhere.
+        let near = left.is_some_and(|t| t.u + params.reach_px >= start)
+            || right.is_some_and(|t| t.u <= end + params.reach_px);
+        // The rows the line may take at column u: between the chord joining the two ends and the tangents
+        // continuing them (a convex top rises above the chord up to the tangents, a valley sinks below
+        // it), or the one end's row past the line's last long piece.
+        let band = |u: usize| -> Option<(f32, f32)> {
             match (left, right) {
-                (Some((ua, va)), Some((ub, vb))) => {
-                    Some(va + (vb - va) * (u - ua) as f32 / (ub - ua) as f32)
+                _ if !near => None,
+                (Some(a), Some(b)) => {
+                    let chord = a.v + (b.v - a.v) * (u - a.u) as f32 / (b.u - a.u) as f32;
+                    let (ta, tb) = (a.at(u), b.at(u));
+                    Some((chord.min(ta).min(tb), chord.max(ta).max(tb)))
                 }
-                (Some((_, v)), None) | (None, Some((_, v))) => Some(v),
+                (Some(a), None) | (None, Some(a)) => Some((a.v, a.v)),
                 (None, None) => None,
             }
         };
@@ -210,16 +260,20 @@ pub fn reject_outlier_pieces(
         // lie below it, §III-B, and a faint line can leave long stretches of them in its gaps).
         let both_ways = end - start <= params.max_piece_px;
         let off = (start..end).any(|u| {
-            expected(u).is_some_and(|e| {
-                let d = f32::from(rows[u]) - e;
-                d > limit || (both_ways && -d > limit)
+            band(u).is_some_and(|(lo, hi)| {
+                let v = f32::from(rows[u]);
+                v - hi > limit || (both_ways && lo - v > limit)
             })
         });
         if !off {
             continue;
         }
         for (u, &row) in rows.iter().enumerate().take(end).skip(start) {
-            let Some(e) = expected(u) else { continue };
+            let Some((lo, hi)) = band(u) else { continue };
+            let e = 0.5 * (lo + hi);
+            if f32::from(row) >= lo - limit && f32::from(row) <= hi + limit {
+                continue; // this column of the piece is on the line's level
+            }
             // The next skeleton pixel down the column on the line's level, if any.
             let below = (usize::from(row) + 1..thinned.height())
                 .find(|&y| thinned.get(u as isize, y as isize) && (y as f32 - e).abs() <= limit);
@@ -235,7 +289,8 @@ pub fn reject_outlier_pieces(
 
 /// Removes the 8-connected components of fewer than `min_px` pixels that lie above other skeleton pixels
 /// (the project's addition before pruning, `--min-component`): a dust mote or a speck of light above the
-/// laser line thins to a few pixels, and topmost-per-column pruning would take it for the line. 0 keeps
+/// laser line thins to a few pixels, and topmost-per-column pruning would take it for the line. A piece
+/// that is one link of a chain of pieces at one level (a faint line broken up) stays. 0 keeps
 /// everything (the paper).
 /// Returns the number of pieces removed.
 pub fn remove_small_components(skeleton: &mut Bitmap, min_px: usize) -> usize {
@@ -293,6 +348,8 @@ pub fn remove_small_components(skeleton: &mut Bitmap, min_px: usize) -> usize {
 const CHAIN_GAP_PX: isize = 10;
 /// Rows a neighbouring piece of a broken line may lie from the small piece's end.
 const CHAIN_ROWS_PX: isize = 3;
+/// Pixels walked from a link to see whether it runs on under the small piece.
+const CHAIN_WALK_PX: usize = 160;
 
 /// A small piece is a speck when it shadows something (a short piece of the line between two occlusions
 /// has nothing below it) and is not one link of a chain: a faint line breaks into short pieces end to end
@@ -317,12 +374,38 @@ fn is_speck(skeleton: &Bitmap, piece: &[(usize, usize)], h: usize) -> bool {
     ) else {
         return false;
     };
-    let linked = |x: usize, y: usize, dir: isize| {
+    // A link is another piece at the end's level that does not run on under the piece: the line a speck
+    // lies above also continues past the speck's ends, at its level when the speck is close above it.
+    let mut seen: Vec<(usize, usize)> = Vec::new();
+    let runs_under = |start: (usize, usize), seen: &mut Vec<(usize, usize)>| -> bool {
+        seen.clear();
+        seen.push(start);
+        let mut next = 0;
+        while next < seen.len() && seen.len() < CHAIN_WALK_PX {
+            let (x, y) = seen[next];
+            next += 1;
+            if (left..=right).contains(&x) {
+                return true;
+            }
+            for dy in -1isize..=1 {
+                for dx in -1isize..=1 {
+                    let (nx, ny) = (x as isize + dx, y as isize + dy);
+                    if skeleton.get(nx, ny) && !seen.contains(&(nx as usize, ny as usize)) {
+                        seen.push((nx as usize, ny as usize));
+                    }
+                }
+            }
+        }
+        seen.iter().any(|p| (left..=right).contains(&p.0))
+    };
+    let mut linked = |x: usize, y: usize, dir: isize| {
         (1..=CHAIN_GAP_PX).any(|d| {
             let xx = x as isize + dir * d;
             (-CHAIN_ROWS_PX..=CHAIN_ROWS_PX).any(|dy| {
                 let yy = y as isize + dy;
-                skeleton.get(xx, yy) && !piece.contains(&(xx as usize, yy as usize))
+                skeleton.get(xx, yy)
+                    && !piece.contains(&(xx as usize, yy as usize))
+                    && !runs_under((xx as usize, yy as usize), &mut seen)
             })
         })
     };
@@ -442,6 +525,19 @@ mod tests {
         ]);
         assert_eq!(remove_small_components(&mut faint, 4), 0);
         assert_eq!(topmost_per_column(&faint).row(1), Some(0));
+        // A speck close above the line is no link of it, even where the line passes its ends at its level:
+        // flat (2 rows above) and sloped (the line y = 40 − x passes (15..21, 25..19) near the speck's end).
+        let mut close = Bitmap::from_rows(&["..#", ".##", "...", "#####"]);
+        assert_eq!(remove_small_components(&mut close, 4), 1);
+        let mut sloped = Bitmap::new(40, 50);
+        for x in 0..40 {
+            sloped.set(x, 40 - x, true);
+        }
+        for x in 10..=12 {
+            sloped.set(x, 22, true);
+        }
+        assert_eq!(remove_small_components(&mut sloped, 6), 1);
+        assert_eq!(topmost_per_column(&sloped).row(11), Some(29));
         // 0 keeps everything (the paper): the speck wins its columns.
         let mut paper = Bitmap::from_rows(&["..#", ".##", "...", "###"]);
         assert_eq!(remove_small_components(&mut paper, 0), 0);

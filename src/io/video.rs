@@ -2,8 +2,9 @@
 //! `ffmpeg` decodes the input and pipes raw 8-bit gray frames (`-f rawvideo -pix_fmt gray`) to us; the
 //! frame size comes from `ffprobe` or is given. Frame `k`'s time is its presentation timestamp, which
 //! ffmpeg's `showinfo` filter reports on stderr (so dropped frames and variable-rate video show as gaps),
-//! relative to the first frame's; `k / fps` (the stream's frame rate from `ffprobe`, or given) when a
-//! frame's timestamp does not come. Its belt speed comes from a [`SpeedModel`].
+//! relative to the first frame's; a frame whose timestamp does not come is placed one interval (of the
+//! stream's rate from `ffprobe`) per frame after the last timed one. A given `--fps` puts frame `k` at
+//! `k / fps` instead. Its belt speed comes from a [`SpeedModel`].
 
 use std::io::{BufRead, BufReader, Read};
 use std::path::PathBuf;
@@ -23,13 +24,102 @@ const MAX_DECODER_MESSAGES: usize = 20;
 /// How long a frame read from ffmpeg waits for its timestamp line on stderr.
 const PTS_WAIT: Duration = Duration::from_millis(500);
 
-/// What ffmpeg's stderr thread has gathered: the frames' timestamps (s, in output order) and the
-/// messages of level warning and above.
+/// What ffmpeg's stderr thread has gathered: the frames' timestamps not yet taken (by frame number
+/// from `pts_base` on; `None` for a frame without one) and the messages of level warning and above.
 #[derive(Debug, Default)]
 struct Decoded {
-    pts_s: Vec<f64>,
+    first_pts_s: Option<f64>,
+    pts_base: usize,
+    pts_s: std::collections::VecDeque<Option<f64>>,
     messages: Vec<String>,
     done: bool,
+}
+
+impl Decoded {
+    fn record(&mut self, n: usize, t: Option<f64>) {
+        if n == 0 {
+            self.first_pts_s = t;
+        }
+        if n < self.pts_base {
+            return;
+        }
+        let i = n - self.pts_base;
+        if self.pts_s.len() <= i {
+            self.pts_s.resize(i + 1, None);
+        }
+        self.pts_s[i] = t;
+    }
+
+    fn has(&self, k: usize) -> bool {
+        k < self.pts_base + self.pts_s.len()
+    }
+
+    /// Frame `k`'s timestamp, forgetting every earlier one.
+    fn take(&mut self, k: usize) -> Option<f64> {
+        while self.pts_base < k && !self.pts_s.is_empty() {
+            self.pts_s.pop_front();
+            self.pts_base += 1;
+        }
+        if self.pts_base == k {
+            self.pts_base += 1;
+            self.pts_s.pop_front().flatten()
+        } else {
+            None
+        }
+    }
+}
+
+/// One line of `ffmpeg -loglevel level+info` stderr.
+#[derive(Debug, Clone, PartialEq)]
+enum StderrLine {
+    /// `showinfo`'s line for frame `n`: its presentation time, s (`None`: `NOPTS`).
+    Pts(usize, Option<f64>),
+    /// A warning or error, its level tag removed.
+    Message(String),
+    /// Information (stream banners, filter set-up): not shown.
+    Info,
+}
+
+/// The value after `key` up to the next blank (showinfo pads numbers with blanks after the colon).
+fn field<'a>(line: &'a str, key: &str) -> Option<&'a str> {
+    let rest = line.split(key).nth(1)?.trim_start();
+    rest.split_whitespace().next()
+}
+
+fn parse_stderr_line(line: &str) -> StderrLine {
+    let line = line.trim();
+    // An optional `[context @ 0x…] ` prefix, then the level tag.
+    let (context, rest) = match line.strip_prefix('[').and_then(|r| r.split_once("] ")) {
+        Some((ctx, rest)) if ctx.contains(" @ ") => (Some(ctx), rest),
+        _ => (None, line),
+    };
+    let (level, text) = match rest.strip_prefix('[').and_then(|r| r.split_once("] ")) {
+        Some((level, text)) => (Some(level), text),
+        None => (None, rest),
+    };
+    let showinfo = context.is_some_and(|c| c.starts_with("Parsed_showinfo"));
+    if showinfo
+        && level == Some("info")
+        && text.starts_with("n:")
+        && let Some(n) = field(text, "n:").and_then(|n| n.parse::<usize>().ok())
+    {
+        let t = field(text, "pts_time:")
+            .and_then(|t| t.parse::<f64>().ok())
+            .filter(|t| t.is_finite());
+        return StderrLine::Pts(n, t);
+    }
+    match level {
+        Some("warning" | "error" | "fatal" | "panic") => {
+            let text = match context {
+                Some(c) => format!("[{c}] {text}"),
+                None => text.to_owned(),
+            };
+            StderrLine::Message(text.trim().to_owned())
+        }
+        Some(_) => StderrLine::Info,
+        // Untagged lines ("Last message repeated N times") carry nothing of their own.
+        None => StderrLine::Info,
+    }
 }
 
 /// A presentation time within a quarter interval of the frame grid `n / fps` is that grid time: containers
@@ -42,45 +132,6 @@ fn on_grid(t_s: f64, fps: f64) -> f64 {
         n / fps
     } else {
         t_s
-    }
-}
-
-/// One line of `ffmpeg -loglevel level+info` stderr.
-#[derive(Debug, Clone, PartialEq)]
-enum StderrLine {
-    /// `showinfo`'s line for a frame: its presentation time, s.
-    Pts(f64),
-    /// A warning or error, its level tag removed.
-    Message(String),
-    /// Information (stream banners, filter set-up): not shown.
-    Info,
-}
-
-fn parse_stderr_line(line: &str) -> StderrLine {
-    let line = line.trim();
-    if line.contains("Parsed_showinfo") {
-        if let Some(rest) = line.split(" pts_time:").nth(1)
-            && line.contains(" n:")
-            && let Some(t) = rest
-                .split_whitespace()
-                .next()
-                .and_then(|t| t.parse::<f64>().ok())
-            && t.is_finite()
-        {
-            return StderrLine::Pts(t);
-        }
-        return StderrLine::Info;
-    }
-    for tag in ["[warning] ", "[error] ", "[fatal] ", "[panic] "] {
-        if let Some(i) = line.find(tag) {
-            let text = format!("{}{}", &line[..i], &line[i + tag.len()..]);
-            return StderrLine::Message(text.trim().to_owned());
-        }
-    }
-    if line.is_empty() || line.contains("[info] ") || line.contains("[verbose] ") {
-        StderrLine::Info
-    } else {
-        StderrLine::Message(line.to_owned())
     }
 }
 
@@ -251,6 +302,10 @@ pub struct VideoStream {
     messages_seen: usize,
     /// A frame came without its timestamp (warned once).
     pts_missing: bool,
+    /// Frames are timed by their presentation timestamps (no `--fps` given), else at `k / fps`.
+    use_pts: bool,
+    /// The last frame's number and time.
+    last_timed: Option<(usize, f64)>,
     stderr_thread: Option<JoinHandle<()>>,
     /// The first frame, read by `open` to check that the input works.
     first: Option<StreamFrame>,
@@ -320,9 +375,10 @@ impl VideoStream {
         }
         cmd.arg("-i").arg(&opts.input);
         cmd.args(["-map", "0:v:0", "-fps_mode", "passthrough"]);
+        let timing = if opts.fps.is_none() { ",showinfo" } else { "" };
         cmd.args([
             "-vf",
-            &format!("scale={}:{},showinfo", info.width, info.height),
+            &format!("scale={}:{}{timing}", info.width, info.height),
         ]);
         cmd.args(["-f", "rawvideo", "-pix_fmt", "gray", "-"]);
         cmd.stdin(Stdio::null())
@@ -343,7 +399,7 @@ impl VideoStream {
                     let parsed = parse_stderr_line(&line);
                     if let Ok(mut d) = lock.lock() {
                         match parsed {
-                            StderrLine::Pts(t) => d.pts_s.push(t),
+                            StderrLine::Pts(n, t) => d.record(n, t),
                             StderrLine::Message(m) => d.messages.push(m),
                             StderrLine::Info => continue,
                         }
@@ -368,6 +424,8 @@ impl VideoStream {
             decoded,
             messages_seen: 0,
             pts_missing: false,
+            use_pts: opts.fps.is_none(),
+            last_timed: None,
             stderr_thread,
             first: None,
             next_index: 0,
@@ -473,31 +531,44 @@ impl VideoStream {
     }
 
     /// Frame `k`'s presentation time relative to frame 0's, once the stderr thread has it, on the
-    /// nominal frame grid ([`on_grid`]).
+    /// nominal frame grid ([`on_grid`]). After a frame without one, no frame waits for its line.
     fn pts_s(&self, k: usize) -> Option<f64> {
         let (lock, ready) = &*self.decoded;
         let d = lock.lock().ok()?;
-        let (d, _) = ready
-            .wait_timeout_while(d, PTS_WAIT, |d| d.pts_s.len() <= k && !d.done)
+        let wait = if self.pts_missing {
+            Duration::ZERO
+        } else {
+            PTS_WAIT
+        };
+        let (mut d, _) = ready
+            .wait_timeout_while(d, wait, |d| !d.has(k) && !d.done)
             .ok()?;
-        Some(on_grid(d.pts_s.get(k)? - d.pts_s.first()?, self.fps))
+        let t = d.take(k)?;
+        Some(on_grid(t - d.first_pts_s?, self.fps))
     }
 
     fn frame_at(&mut self, k: usize, frame: Result<Frame, String>) -> StreamFrame {
         let mut warnings = Vec::new();
-        let t = match self.pts_s(k) {
+        let pts = if self.use_pts { self.pts_s(k) } else { None };
+        let t = match pts {
             Some(t) => t,
+            None if !self.use_pts => k as f64 / self.fps,
             None => {
                 if !self.pts_missing {
                     self.pts_missing = true;
                     warnings.push(format!(
-                        "frame {k}: {}: ffmpeg gave no timestamp for it; frame k is taken at k / {} fps from here on where none comes",
+                        "frame {k}: {}: ffmpeg gave no timestamp for it; such frames are placed 1 / {} s per frame after the last timed one",
                         self.input, self.fps
                     ));
                 }
-                k as f64 / self.fps
+                // After the last frame's time, never before it (lost frames put the stream ahead of k/fps).
+                match self.last_timed {
+                    Some((k0, t0)) => t0 + (k - k0) as f64 / self.fps,
+                    None => k as f64 / self.fps,
+                }
             }
         };
+        self.last_timed = Some((k, t));
         let (v, note) = self.coverage.check(&self.speed, k, t);
         warnings.extend(self.decoder_messages(k));
         warnings.extend(note);
@@ -573,7 +644,23 @@ mod tests {
     #[test]
     fn stderr_lines_give_timestamps_and_warnings() {
         let pts = "[Parsed_showinfo_1 @ 0x555a6f297e80] [info] n:   8 pts:   1100 pts_time:1.1     pos:     2783 fmt:gray";
-        assert_eq!(parse_stderr_line(pts), StderrLine::Pts(1.1));
+        assert_eq!(parse_stderr_line(pts), StderrLine::Pts(8, Some(1.1)));
+        let nopts =
+            "[Parsed_showinfo_1 @ 0x55] [info] n:  12 pts:NOPTS pts_time:NOPTS pos: 1 fmt:gray";
+        assert_eq!(parse_stderr_line(nopts), StderrLine::Pts(12, None));
+        // A banner naming a file with "[error] " in it is information, not an error.
+        assert_eq!(
+            parse_stderr_line("[info] Input #0, matroska,webm, from 'a [error] b.mkv':"),
+            StderrLine::Info
+        );
+        assert_eq!(
+            parse_stderr_line("    Last message repeated 3 times"),
+            StderrLine::Info
+        );
+        assert_eq!(
+            parse_stderr_line("[Parsed_showinfo_1 @ 0x55] [warning] odd frame"),
+            StderrLine::Message("[Parsed_showinfo_1 @ 0x55] odd frame".into())
+        );
         for info in [
             "[Parsed_showinfo_1 @ 0x55] [info] config in time_base: 1/1000, frame_rate: 10/1",
             "[Parsed_showinfo_1 @ 0x55] [info] color_range:pc color_space:unknown",
@@ -590,6 +677,26 @@ mod tests {
             parse_stderr_line("[warning] Stream ends early"),
             StderrLine::Message("Stream ends early".into())
         );
+    }
+
+    #[test]
+    fn timestamps_are_kept_by_frame_number() {
+        let mut d = Decoded::default();
+        d.record(0, Some(0.5));
+        d.record(1, None); // NOPTS keeps its slot
+        d.record(2, Some(0.6));
+        assert!(d.has(2) && !d.has(3));
+        assert_eq!(d.take(0), Some(0.5));
+        assert_eq!(d.take(1), None);
+        assert_eq!(d.take(2), Some(0.6));
+        assert_eq!(d.first_pts_s, Some(0.5));
+        // Taken entries are forgotten; a skipped number is dropped on the way.
+        d.record(3, Some(0.7));
+        d.record(4, Some(0.8));
+        assert_eq!(d.take(4), Some(0.8));
+        assert!(d.pts_s.is_empty() && d.pts_base == 5);
+        d.record(4, Some(9.0)); // too late: ignored
+        assert!(d.pts_s.is_empty());
     }
 
     #[test]
