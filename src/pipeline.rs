@@ -54,6 +54,9 @@ pub struct FrameOutput {
 
 pub mod faults;
 
+/// Holes in a row after which they are reported once more (as a likely setting) and then not again.
+const HOLES_REPORTED: usize = 3;
+
 use std::collections::BTreeMap;
 use std::panic::AssertUnwindSafe;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -724,11 +727,19 @@ fn frame_output(
     let geo = match recon.push(t, v, profile.clone()) {
         Ok(g) => {
             if let Some(hole) = g.hole_mm {
-                warnings.push(format!(
-                    "frame {k}: {hole:.0} mm of belt since the last meshed row (more than --max-span {:.0} mm): \
-                     the surface leaves a hole there; the volume is interpolated across it",
-                    recon.params().max_span_mm
-                ));
+                let max = recon.params().max_span_mm;
+                match recon.holes_in_a_row() {
+                    1 => warnings.push(format!(
+                        "frame {k}: {hole:.0} mm of belt since the last meshed row (more than --max-span {max:.0} mm): \
+                         the surface leaves a hole there; the volume is interpolated across it"
+                    )),
+                    HOLES_REPORTED => warnings.push(format!(
+                        "frame {k}: {HOLES_REPORTED} rows in a row each {hole:.0} mm or so apart, more than --max-span {max:.0} mm: \
+                         no surface is built; if the belt moves that far between frames, raise --max-span \
+                         (further holes are not reported until rows join again)"
+                    )),
+                    _ => {}
+                }
             }
             Some(g)
         }

@@ -542,3 +542,52 @@ fn live_viewer_going_away_mid_stream() {
     assert!(d.log_contains(&told), "{:?}", d.log);
     assert_eq!(Metrics::read(&metrics).rows.len(), 1500);
 }
+
+/// `--max-span` below the belt's travel between frames (100 mm here): every row is a hole. That is
+/// said three times at most (the first hole, then once as a likely setting), the run goes on, and the
+/// volume is still measured.
+#[test]
+fn a_max_span_below_the_frame_spacing_is_reported_once_not_every_frame() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = scene(tmp.path(), "span");
+    let belt = tmp.path().join("belt.toml");
+    let tare = flowtwin(&[
+        "tare",
+        "--preset",
+        "empty-belt",
+        "--out",
+        belt.to_str().unwrap(),
+        "-q",
+    ]);
+    assert!(tare.status.success(), "{}", stderr(&tare));
+    let out = flowtwin(&[
+        "run",
+        "--frames",
+        dir.to_str().unwrap(),
+        "--belt",
+        belt.to_str().unwrap(),
+        "--max-span",
+        "50",
+        "--metrics",
+        tmp.path().join("m.csv").to_str().unwrap(),
+        "-q",
+    ]);
+    let err = stderr(&out);
+    assert!(out.status.success(), "{err}");
+    let holes: Vec<&str> = warnings(&err)
+        .into_iter()
+        .filter(|w| w.contains("--max-span 50 mm"))
+        .collect();
+    assert_eq!(holes.len(), 2, "{err}");
+    assert!(
+        holes[0].starts_with("frame 1: 100 mm of belt since the last meshed row"),
+        "{err}"
+    );
+    assert!(
+        holes[1].contains("3 rows in a row") && holes[1].contains("raise --max-span"),
+        "{err}"
+    );
+    let m = Metrics::read(&tmp.path().join("m.csv"));
+    assert!(m.col("triangles").iter().all(|t| *t == 0.0));
+    assert!(m.col("cumulative_volume_m3").last().copied().unwrap_or(0.0) > 0.0);
+}

@@ -69,6 +69,8 @@ pub struct Reconstructor {
     surface: Surface,
     /// The last meshed measured row.
     prev: Option<Row>,
+    /// Rows in a row that each left a hole (0 after a joined row).
+    holes_in_a_row: usize,
 }
 
 impl Reconstructor {
@@ -79,6 +81,7 @@ impl Reconstructor {
             interp: Interpolator::new(params.interpolation),
             surface: Surface::new(params.surface),
             prev: None,
+            holes_in_a_row: 0,
         }
     }
 
@@ -92,6 +95,11 @@ impl Reconstructor {
 
     pub fn travel(&self) -> &BeltTravel {
         &self.travel
+    }
+
+    /// How many meshed rows in a row, up to the last one, each left a hole before it.
+    pub fn holes_in_a_row(&self) -> usize {
+        self.holes_in_a_row
     }
 
     /// One frame's feature pixels (projection included), captured at `t_s` with the belt at `v_m_s`.
@@ -136,12 +144,14 @@ impl Reconstructor {
             }
             Some(prev) if z_mm - prev.z_mm > self.params.max_span_mm => {
                 out.hole_mm = Some(z_mm - prev.z_mm);
+                self.holes_in_a_row += 1;
                 self.surface.break_piece();
                 // Its vertices are logged with the next strip, whose boundary it becomes.
                 let first = self.interp.first_row(&row);
                 self.surface.append([&first])?;
             }
             Some(prev) => {
+                self.holes_in_a_row = 0;
                 let strip = self.interp.strip(prev, &row);
                 out.strip = self.surface.append(strip.rows())?;
                 out.interpolated = strip.interpolated_points();
