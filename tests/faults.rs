@@ -386,6 +386,26 @@ fn endless_camera(tmp: &Path) -> Vec<String> {
     .to_vec()
 }
 
+/// Waits until `child`'s metrics file holds frames (it fills in 8 KB blocks); a child that ends first
+/// (no ffmpeg, a bad argument) fails the test at once with its own message.
+fn wait_for_frames(child: &mut std::process::Child, metrics: &Path) {
+    let t = Instant::now();
+    while std::fs::metadata(metrics).map_or(0, |m| m.len()) < 20_000 {
+        if let Some(status) = child.try_wait().expect("the child's status") {
+            let mut err = String::new();
+            if let Some(mut e) = child.stderr.take() {
+                let _ = std::io::Read::read_to_string(&mut e, &mut err);
+            }
+            panic!("flowtwin ended ({status}) before frames were flowing: {err}");
+        }
+        assert!(
+            t.elapsed() < Duration::from_secs(120),
+            "no frames after 2 minutes"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
 #[test]
 fn ctrl_c_leaves_complete_outputs() {
     let tmp = tempfile::tempdir().unwrap();
@@ -406,14 +426,7 @@ fn ctrl_c_leaves_complete_outputs() {
         .spawn()
         .expect("flowtwin starts");
     // Wait until frames are flowing (the metrics file fills in 8 KB blocks), then press Ctrl-C.
-    let t = Instant::now();
-    while std::fs::metadata(&metrics).map_or(0, |m| m.len()) < 20_000 {
-        assert!(
-            t.elapsed() < Duration::from_secs(120),
-            "no frames after 2 minutes"
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    wait_for_frames(&mut child, &metrics);
     let kill = Command::new("kill")
         .args(["-INT", &child.id().to_string()])
         .status()
@@ -512,14 +525,7 @@ fn live_viewer_going_away_mid_stream() {
         .spawn()
         .expect("flowtwin starts");
     // Kill the viewer once frames are flowing.
-    let t = Instant::now();
-    while std::fs::metadata(&metrics).map_or(0, |m| m.len()) < 20_000 {
-        assert!(
-            t.elapsed() < Duration::from_secs(120),
-            "no frames after 2 minutes"
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    wait_for_frames(&mut run, &metrics);
     server.kill().unwrap();
     server.wait().unwrap();
     let t = Instant::now();

@@ -135,8 +135,7 @@ pub fn bench_frames(
     for run in 0..repeat {
         let last_run = run + 1 == repeat;
         let mut geometry = GeometryStage::new(config, first.timestamp_s);
-        let (mut frames, mut features, mut skeleton, mut interpolated, mut rows, mut triangles) =
-            (0usize, 0usize, 0usize, 0usize, 0usize, 0usize);
+        let mut totals = RunTotals::default();
         for f in &set.frames {
             let t0 = Instant::now();
             let detected = match RoiView::new(&f.frame, f.roi) {
@@ -160,12 +159,7 @@ pub fn bench_frames(
             let t2 = Instant::now();
             image_ms.push((t1 - t0).as_secs_f64() * 1e3);
             geometry_ms.push((t2 - t1).as_secs_f64() * 1e3);
-            frames += 1;
-            features += out.metrics.features;
-            skeleton += out.metrics.skeleton_px;
-            interpolated += out.metrics.interpolated;
-            rows += out.interpolated.len();
-            triangles += out.metrics.triangles;
+            totals.add(&out);
             if last_run {
                 warnings.extend(out.warnings.iter().cloned());
                 observe(&out);
@@ -176,43 +170,47 @@ pub fn bench_frames(
             let surface = recon.surface();
             let positions: Vec<[f64; 3]> = surface.positions().collect();
             let quality = mesh_quality(&positions, surface.triangles(), QualitySpace::Surface);
-            last = Some((
-                frames,
-                features,
-                skeleton,
-                interpolated,
-                rows,
-                triangles,
-                quality,
-                recon,
-            ));
+            last = Some((totals, quality, recon));
         }
     }
-    let (
-        frames,
-        features,
-        skeleton_px,
-        interpolated,
-        interpolated_rows,
-        triangles,
-        quality,
-        reconstructor,
-    ) = last.ok_or(BenchError::NoRuns)?;
-    if frames == 0 {
+    let (totals, quality, reconstructor) = last.ok_or(BenchError::NoRuns)?;
+    if totals.frames == 0 {
         return Err(BenchError::NoFrames);
     }
     Ok(BenchRun {
-        frames,
+        frames: totals.frames,
         runs: repeat,
         image_ms,
         geometry_ms,
-        features,
-        skeleton_px,
-        interpolated,
-        interpolated_rows,
-        triangles,
+        features: totals.features,
+        skeleton_px: totals.skeleton_px,
+        interpolated: totals.interpolated,
+        interpolated_rows: totals.interpolated_rows,
+        triangles: totals.triangles,
         quality,
         reconstructor,
         warnings,
     })
+}
+
+/// The sums over one run's frames that [`BenchRun`] reports.
+#[derive(Debug, Default)]
+struct RunTotals {
+    frames: usize,
+    features: usize,
+    skeleton_px: usize,
+    interpolated: usize,
+    interpolated_rows: usize,
+    triangles: usize,
+}
+
+impl RunTotals {
+    fn add(&mut self, out: &FrameOutput) {
+        self.frames += 1;
+        self.features += out.metrics.features;
+        self.skeleton_px += out.metrics.skeleton_px;
+        self.interpolated += out.metrics.interpolated;
+        self.interpolated_rows += out.interpolated.len();
+        self.triangles += out.metrics.triangles;
+    }
 }
