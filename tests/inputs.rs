@@ -63,6 +63,21 @@ const SAME: [&str; 10] = [
     "cumulative_volume_m3",
 ];
 
+/// `flowtwin run` on `video` at 6 m/s with the scene `dir`'s calibration, and `extra` arguments.
+fn run_video(root: &Path, name: &str, video: &Path, dir: &Path, extra: &[&str]) -> RunOutputs {
+    let calib = dir.join("calibration.toml");
+    let mut args = vec![
+        "--video",
+        video.to_str().unwrap(),
+        "--speed",
+        "6",
+        "--calib",
+        calib.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    run_with_outputs(root, name, &args)
+}
+
 fn assert_same_run(a: &RunOutputs, b: &RunOutputs) {
     assert_eq!(a.metrics.rows.len(), b.metrics.rows.len());
     for (ra, rb) in a.metrics.rows.iter().zip(&b.metrics.rows) {
@@ -81,19 +96,7 @@ fn a_video_gives_the_frame_sequence_run() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = scene(tmp.path());
     let video = ffv1(&dir, tmp.path());
-    let calib = dir.join("calibration.toml");
-    let v = run_with_outputs(
-        tmp.path(),
-        "video",
-        &[
-            "--video",
-            video.to_str().unwrap(),
-            "--speed",
-            "6",
-            "--calib",
-            calib.to_str().unwrap(),
-        ],
-    );
+    let v = run_video(tmp.path(), "video", &video, &dir, &[]);
     // ffprobe's rate is used and said so.
     assert!(
         v.stderr.contains("1280x720 at 60.000 frames/s"),
@@ -108,7 +111,7 @@ fn a_video_gives_the_frame_sequence_run() {
         let name = format!("frame_{k:05}.pgm");
         std::fs::copy(dir.join(&name), bare.join(&name)).unwrap();
     }
-    std::fs::copy(&calib, bare.join("calibration.toml")).unwrap();
+    std::fs::copy(dir.join("calibration.toml"), bare.join("calibration.toml")).unwrap();
     let i = run_with_outputs(
         tmp.path(),
         "images",
@@ -154,19 +157,7 @@ fn a_video_with_lost_frames_shows_the_gap() {
             "gray",
         ],
     );
-    let calib = dir.join("calibration.toml");
-    let v = run_with_outputs(
-        tmp.path(),
-        "lost",
-        &[
-            "--video",
-            video.to_str().unwrap(),
-            "--speed",
-            "6",
-            "--calib",
-            calib.to_str().unwrap(),
-        ],
-    );
+    let v = run_video(tmp.path(), "lost", &video, &dir, &[]);
     let (t, z) = (v.metrics.col("timestamp_s"), v.metrics.col("z_mm"));
     assert_eq!(t.len(), FRAMES - 3, "{}", v.stderr);
     // Record 10 is frame 13 (the metrics file has timestamps to the microsecond): 4 intervals after record 9, 400 mm of belt at 6 m/s.
@@ -195,22 +186,7 @@ fn a_png_video_and_a_frame_limit() {
         "belt.avi",
         &["-c:v", "png", "-pix_fmt", "gray"],
     );
-    let calib = dir.join("calibration.toml");
-    let args = |limit: &'static str| {
-        vec![
-            "--video".to_string(),
-            video.to_str().unwrap().to_string(),
-            "--speed".into(),
-            "6".into(),
-            "--calib".into(),
-            calib.to_str().unwrap().to_string(),
-            "--frames".into(),
-            limit.into(),
-        ]
-    };
-    let a: Vec<String> = args("12");
-    let a: Vec<&str> = a.iter().map(String::as_str).collect();
-    let r = run_with_outputs(tmp.path(), "avi", &a);
+    let r = run_video(tmp.path(), "avi", &video, &dir, &["--frames", "12"]);
     assert_eq!(r.metrics.frames(), (0..12).collect::<Vec<_>>());
     let s = run_with_outputs(tmp.path(), "seq", &["--frames", dir.to_str().unwrap()]);
     assert_eq!(r.metrics.col("features"), s.metrics.col("features")[..12]);
@@ -414,19 +390,7 @@ fn a_truncated_video_ends_the_stream_with_its_frames_kept() {
     let bytes = std::fs::read(&video).unwrap();
     let cut = tmp.path().join("cut.mkv");
     std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
-    let calib = dir.join("calibration.toml");
-    let r = run_with_outputs(
-        tmp.path(),
-        "cut",
-        &[
-            "--video",
-            cut.to_str().unwrap(),
-            "--speed",
-            "6",
-            "--calib",
-            calib.to_str().unwrap(),
-        ],
-    );
+    let r = run_video(tmp.path(), "cut", &cut, &dir, &[]);
     let n = r.metrics.rows.len();
     assert!((5..FRAMES).contains(&n), "{n} frames of the first half");
     // ffmpeg's complaint is passed on (on the console and in the log).
