@@ -674,14 +674,18 @@ impl Simulator {
     }
 
     /// The ground truth of the whole scene, in the `truth.json` layout ([`truth`]); `file(k)` names
-    /// frame k's image.
-    pub fn truth_file(&self, file: impl Fn(usize) -> String) -> truth::TruthFile {
+    /// frame k's image. Each frame's profile is computed when the list is serialized, not before.
+    pub fn truth_file<'a, F: Fn(usize) -> String + 'a>(
+        &'a self,
+        file: F,
+    ) -> truth::TruthFile<truth::FrameList<impl Fn(usize) -> truth::TruthFrame + 'a>> {
         let he = self.field.belt.half_extent;
         let belt_y_mm = (0..self.n_samples)
             .map(|i| truth::milli(self.belt_y(-he + i as f64 * PROFILE_STEP_MM)))
             .collect();
-        let frame_list = (0..self.frame_count())
-            .map(|k| {
+        let frame_list = truth::FrameList {
+            frames: self.frame_count(),
+            frame: move |k| {
                 let p = self.truth_profile(k);
                 truth::TruthFrame {
                     index: k,
@@ -693,8 +697,8 @@ impl Simulator {
                     y_mm: p.y_mm.iter().map(|&v| truth::milli(v)).collect(),
                     visible: truth::mask_string(&p.visible),
                 }
-            })
-            .collect();
+            },
+        };
         let total = self.total_volume_mm3();
         truth::TruthFile {
             format: truth::TRUTH_FORMAT,

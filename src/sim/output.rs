@@ -82,13 +82,17 @@ pub fn write_sequence(
     sim.calibration()
         .save(&cal_path)
         .map_err(|e| SimError::Output(e.to_string()))?;
+    // Streamed: each frame's profile is made, written and dropped.
     let truth = sim.truth_file(|k| frame_file_name(k, format));
-    let json = serde_json::to_string(&truth).map_err(|e| SimError::Output(e.to_string()))?;
     let truth_path = dir.join("truth.json");
-    std::fs::write(&truth_path, json).map_err(|source| SimError::Io {
-        path: truth_path,
+    let io_error = |source| SimError::Io {
+        path: truth_path.clone(),
         source,
-    })?;
+    };
+    let mut out = std::io::BufWriter::new(std::fs::File::create(&truth_path).map_err(io_error)?);
+    serde_json::to_writer(&mut out, &truth)
+        .map_err(|e| SimError::Output(format!("{}: {e}", truth_path.display())))?;
+    std::io::Write::flush(&mut out).map_err(io_error)?;
     let scene_path = dir.join("scene.toml");
     let scene = format!(
         "# the scene flowtwin simulate rendered (seed {})\n{}",

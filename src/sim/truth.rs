@@ -71,8 +71,10 @@ impl TrueProfile {
     }
 }
 
+/// The whole file; `L` is the frame list, serialized as a JSON array: [`FrameList`] writes it frame by frame,
+/// so an hour-long scene's truth never sits in memory at once.
 #[derive(Debug, Serialize)]
-pub struct TruthFile {
+pub struct TruthFile<L: Serialize = Vec<TruthFrame>> {
     pub format: &'static str,
     pub scene: String,
     pub seed: u64,
@@ -83,7 +85,24 @@ pub struct TruthFile {
     pub total_volume_mm3: f64,
     pub total_volume_m3: f64,
     pub z_range_mm: [f64; 2],
-    pub frame_list: Vec<TruthFrame>,
+    pub frame_list: L,
+}
+
+/// A frame list made while it is written: `frame(k)` for k in `0..frames`, each dropped once serialized.
+pub struct FrameList<F> {
+    pub frames: usize,
+    pub frame: F,
+}
+
+impl<F: Fn(usize) -> TruthFrame> Serialize for FrameList<F> {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeSeq;
+        let mut seq = s.serialize_seq(Some(self.frames))?;
+        for k in 0..self.frames {
+            seq.serialize_element(&(self.frame)(k))?;
+        }
+        seq.end()
+    }
 }
 
 #[derive(Debug, Serialize)]
