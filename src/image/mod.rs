@@ -10,6 +10,7 @@ pub mod bitmap;
 pub mod corners;
 pub mod features;
 pub mod measure;
+pub mod path;
 pub mod preprocess;
 pub mod prune;
 pub mod stage;

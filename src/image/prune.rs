@@ -32,6 +32,19 @@ impl Skeleton {
         }
     }
 
+    /// A skeleton from its raw per-column rows ([`Skeleton::NONE`] where empty, every other row `< height`).
+    pub(crate) fn from_raw_rows(height: usize, rows: Vec<u16>) -> Skeleton {
+        debug_assert!(
+            rows.iter()
+                .all(|&r| r == Skeleton::NONE || usize::from(r) < height)
+        );
+        Skeleton {
+            width: rows.len(),
+            height,
+            rows,
+        }
+    }
+
     pub fn width(&self) -> usize {
         self.width
     }

@@ -1,0 +1,331 @@
+//! Line choice by a path through every candidate of each column (the project's alternative to §III-B's
+//! topmost rule, `--line-choice path`).
+//!
+//! The paper keeps the topmost skeleton pixel of each column: lower pixels are interference. That is right
+//! for a reflection under a visible line, but a dust speck above the line wins its columns, and where a
+//! faint line leaves a gap the reflection below it is the topmost pixel. Both are told apart from the line
+//! by what is around them, not by their own column: a speck lies far above a line that runs on under it, a
+//! reflection in a gap lies far below the line on both sides of the gap. So the line is chosen as one best
+//! path over the columns, left to right (dynamic programming, as Viterbi over a chain of states):
+//!
+//! - the states of a column are its *candidates*, the vertical runs of skeleton pixels in it (a steep
+//!   stretch of the line is one run; it stands for the column with its top pixel, as pruning does), plus
+//!   "no pixel here" (a gap);
+//! - a column covered earns [`PathParams::cover`], less [`PathParams::lower_penalty`] when another
+//!   candidate lies above in the same column (the paper's preference for the upper one);
+//! - a step from a candidate to one `du` columns further costs [`PathParams::jump_per_px`] per row of
+//!   vertical distance beyond what a gap of `du − 1` columns allows ([`PathParams::gap_slope`] rows per
+//!   column, 1 row for 8-connected neighbours), but never more than a *break*;
+//! - a break ([`PathParams::break_cost`]) leaves the line anywhere and resumes it anywhere further right:
+//!   a genuine step (a heap edge, an occlusion) costs one break and is followed when the line beyond it
+//!   is longer than that; a speck or a reflection is an excursion, two breaks, and is taken only when it
+//!   covers more than two breaks' worth of columns. The break costs less the longer the gap it spans
+//!   (nothing after [`PathParams::max_gap`] columns): a piece of line after a long gap owes nothing to what
+//!   came before it, so an isolated piece between occlusions is kept, as the topmost rule keeps it.
+//!
+//! Cost: one pass over the candidates. Each looks back over earlier columns only while the best score up
+//! to a column could still beat what it has (scores only grow to the right), which on a continuous line
+//! stops after the previous column; so a column with one candidate costs a few operations.
+
+use super::bitmap::Bitmap;
+use super::prune::Skeleton;
+
+/// The costs of [`choose_line`] (see the module documentation), in units of one covered column.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PathParams {
+    /// Earned by each column the line covers.
+    pub cover: f32,
+    /// Taken off a column's earnings when its candidate has another above it in the column: lower lines
+    /// are interference (§III-B), so of two otherwise equal paths the upper wins. Below `cover`, so the
+    /// line under a speck is still worth taking rather than leaving a gap.
+    pub lower_penalty: f32,
+    /// Cost per row of vertical distance beyond what the gap allows.
+    pub jump_per_px: f32,
+    /// Rows per column of gap a step may climb or fall at no cost (the line runs on behind an occlusion).
+    /// `jump_per_px × gap_slope` stays below `cover`: otherwise leaving out the last columns before a gap
+    /// would buy a cheaper jump across it.
+    pub gap_slope: f32,
+    /// The cost of leaving the line and resuming it elsewhere (the most any step costs).
+    pub break_cost: f32,
+    /// Columns after which a gap costs nothing: a break's cost falls linearly to 0 over this gap.
+    pub max_gap: usize,
+}
+
+impl Default for PathParams {
+    fn default() -> Self {
+        PathParams {
+            cover: 1.0,
+            lower_penalty: 0.9,
+            jump_per_px: 1.0,
+            gap_slope: 0.75,
+            break_cost: 20.0,
+            max_gap: 40,
+        }
+    }
+}
+
+/// No candidate (the empty path, or a gap).
+const NONE: u32 = u32::MAX;
+
+/// A vertical run of skeleton pixels in one column: one state of the path.
+#[derive(Debug, Clone, Copy)]
+struct Candidate {
+    top: u16,
+    bottom: u16,
+}
+
+impl Candidate {
+    /// Rows between two runs (0 when they overlap, 1 for 8-connected neighbours' rows).
+    #[inline]
+    fn distance(&self, other: &Candidate) -> u16 {
+        self.top
+            .saturating_sub(other.bottom)
+            .max(other.top.saturating_sub(self.bottom))
+    }
+}
+
+/// The laser line as the best path through the candidates of each column of a thinned image: at most one
+/// pixel per column (the top of the chosen run), like [`super::prune::topmost_per_column`], which it
+/// equals on a single 8-connected line.
+pub fn choose_line(thinned: &Bitmap, params: &PathParams) -> Skeleton {
+    let (w, h) = (thinned.width(), thinned.height());
+    let mut rows = vec![Skeleton::NONE; w];
+    // Rows are stored as u16 below Skeleton::NONE; a taller image (no camera has one) gets no line.
+    if w == 0 || h == 0 || h >= usize::from(Skeleton::NONE) {
+        return Skeleton::from_raw_rows(h, rows);
+    }
+    // The runs, in row-major order of their tops: a run goes on while the column's last pixel is the one
+    // just above.
+    let mut col_of: Vec<u16> = Vec::with_capacity(w + 64);
+    let mut found: Vec<Candidate> = Vec::with_capacity(w + 64);
+    let mut open = vec![NONE; w];
+    let mut count = vec![0u32; w + 1];
+    for (x, y) in thinned.ones() {
+        let y = y as u16;
+        let i = open[x];
+        if i != NONE && found[i as usize].bottom + 1 == y {
+            found[i as usize].bottom = y;
+        } else {
+            open[x] = found.len() as u32;
+            found.push(Candidate { top: y, bottom: y });
+            col_of.push(x as u16);
+            count[x + 1] += 1;
+        }
+    }
+    if found.is_empty() {
+        return Skeleton::from_raw_rows(h, rows);
+    }
+    // By column (a counting sort; within a column top to bottom, the order they were found in).
+    let mut total = 0;
+    for n in count.iter_mut() {
+        total += *n;
+        *n = total;
+    }
+    let start = count; // candidates of column u: start[u]..start[u + 1]
+    let mut cands = vec![Candidate { top: 0, bottom: 0 }; found.len()];
+    let mut fill: Vec<u32> = start[..w].to_vec();
+    for (c, &u) in found.iter().zip(&col_of) {
+        let slot = &mut fill[usize::from(u)];
+        cands[*slot as usize] = *c;
+        *slot += 1;
+    }
+    // score[c]: the best path ending at c; from[c]: its previous candidate. best[u]: the best path ending
+    // at or before column u (0, the empty path, at least) and where it ends.
+    let mut score = vec![0f32; cands.len()];
+    let mut from = vec![NONE; cands.len()];
+    let mut best: Vec<(f32, u32)> = vec![(0.0, NONE); w];
+    let max_gap = params.max_gap.max(1);
+    let free_slope = params.gap_slope.max(0.0);
+    for u in 0..w {
+        let (s, e) = (start[u] as usize, start[u + 1] as usize);
+        let before = if u > 0 { best[u - 1] } else { (0.0, NONE) };
+        let mut column_best = before;
+        for c in s..e {
+            let cand = cands[c];
+            // After a gap of more than max_gap columns the path resumes for free.
+            let mut value = 0f32;
+            let mut prev = NONE;
+            if u > max_gap {
+                (value, prev) = best[u - max_gap - 1];
+            }
+            let reach = u.min(max_gap);
+            for du in 1..=reach {
+                let x = u - du;
+                let (upto, upto_at) = best[x];
+                if upto <= value {
+                    break; // nothing at or before x can beat what there is
+                }
+                // A break from the best path up to x, cheaper the longer the gap.
+                let break_cost =
+                    params.break_cost * (1.0 - (du - 1) as f32 / max_gap as f32).max(0.0);
+                if upto - break_cost > value {
+                    (value, prev) = (upto - break_cost, upto_at);
+                }
+                let allowed = 1.0 + free_slope * (du - 1) as f32;
+                for p in start[x] as usize..start[x + 1] as usize {
+                    let excess = (f32::from(cand.distance(&cands[p])) - allowed).max(0.0);
+                    let cost = (params.jump_per_px * excess).min(break_cost);
+                    if score[p] - cost > value {
+                        (value, prev) = (score[p] - cost, p as u32);
+                    }
+                }
+            }
+            let earned = if c > s {
+                params.cover - params.lower_penalty
+            } else {
+                params.cover
+            };
+            score[c] = value + earned;
+            from[c] = prev;
+            if score[c] > column_best.0 {
+                column_best = (score[c], c as u32);
+            }
+        }
+        best[u] = column_best;
+    }
+    // Back along the best path.
+    let col = |c: usize| -> usize { start.partition_point(|&s| s as usize <= c) - 1 };
+    let mut at = best[w - 1].1;
+    while at != NONE {
+        let c = at as usize;
+        rows[col(c)] = cands[c].top;
+        at = from[c];
+    }
+    Skeleton::from_raw_rows(h, rows)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::image::prune::topmost_per_column;
+
+    /// A thinned image from `(column range, row)` strokes.
+    fn strokes(w: usize, h: usize, strokes: &[(std::ops::Range<usize>, usize)]) -> Bitmap {
+        let mut img = Bitmap::new(w, h);
+        for (cols, row) in strokes {
+            for u in cols.clone() {
+                img.set(u, *row, true);
+            }
+        }
+        img
+    }
+
+    fn rows(s: &Skeleton) -> Vec<Option<u16>> {
+        (0..s.width()).map(|u| s.row(u)).collect()
+    }
+
+    #[test]
+    fn a_dust_speck_above_the_line_is_skipped() {
+        // The line at row 40 over 60 columns; a 3-px speck at row 2 above columns 30..33 wins pruning.
+        let img = strokes(60, 50, &[(0..60, 40), (30..33, 2)]);
+        assert_eq!(topmost_per_column(&img).row(31), Some(2));
+        // Through the speck: 3 covered columns for two breaks (40); under it: 3 × 0.1 and no jump.
+        let s = choose_line(&img, &PathParams::default());
+        assert!((0..60).all(|u| s.row(u) == Some(40)), "{:?}", rows(&s));
+    }
+
+    #[test]
+    fn a_reflection_in_a_gap_of_the_line_is_not_taken() {
+        // Line at row 10 with a gap at 20..30 where a reflection 25 rows lower shows alone: taking it
+        // covers 10 columns (10) for two breaks (40); bridging the gap costs nothing (level line).
+        let img = strokes(70, 50, &[(0..20, 10), (20..30, 35), (30..70, 10)]);
+        assert_eq!(topmost_per_column(&img).row(25), Some(35));
+        let s = choose_line(&img, &PathParams::default());
+        assert!((20..30).all(|u| s.row(u).is_none()), "{:?}", rows(&s));
+        assert!((0..20).chain(30..70).all(|u| s.row(u) == Some(10)));
+        // A reflection under the line everywhere: the upper one wins (0.9 per column).
+        let img = strokes(70, 50, &[(0..70, 10), (10..60, 38)]);
+        let s = choose_line(&img, &PathParams::default());
+        assert!((0..70).all(|u| s.row(u) == Some(10)), "{:?}", rows(&s));
+    }
+
+    #[test]
+    fn a_step_in_the_line_is_followed() {
+        // A heap edge: the line at row 10 over columns 0..40, then on the belt at row 45 (no gap), then
+        // behind an occlusion (gap 80..90) at row 30: each step costs at most one break, far less than
+        // the line after it.
+        let img = strokes(130, 60, &[(0..40, 10), (40..80, 45), (90..130, 30)]);
+        let s = choose_line(&img, &PathParams::default());
+        assert_eq!(rows(&s), rows(&topmost_per_column(&img)));
+        // A short piece of the line on its own between two long gaps is kept, as the topmost rule keeps it.
+        let img = strokes(200, 60, &[(0..40, 10), (90..100, 50), (150..200, 12)]);
+        let s = choose_line(&img, &PathParams::default());
+        assert!((90..100).all(|u| s.row(u) == Some(50)), "{:?}", rows(&s));
+    }
+
+    #[test]
+    fn a_steep_stretch_is_one_candidate_per_column() {
+        // The line falls 6 rows in column 5 (a vertical run), then goes on: no jump, the run's top stands
+        // for the column (as pruning takes it).
+        let img = Bitmap::from_rows(&[
+            "######.....",
+            ".....#.....",
+            ".....#.....",
+            ".....#.....",
+            ".....#.....",
+            ".....#.....",
+            "......#####",
+        ]);
+        let s = choose_line(&img, &PathParams::default());
+        assert_eq!(rows(&s), rows(&topmost_per_column(&img)));
+    }
+
+    #[test]
+    fn empty_and_degenerate_images() {
+        for (w, h) in [(0, 0), (0, 5), (5, 0), (1, 1), (3, 3)] {
+            let s = choose_line(&Bitmap::new(w, h), &PathParams::default());
+            assert!(s.is_empty());
+            assert_eq!(s.width(), w);
+        }
+        let one = Bitmap::from_rows(&["#"]);
+        assert_eq!(choose_line(&one, &PathParams::default()).row(0), Some(0));
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn on_a_single_line_the_path_is_the_topmost_pixel(
+            seed in proptest::prelude::any::<u64>(),
+            w in 1usize..300,
+            h in 2usize..120,
+        ) {
+            // A random walk of an 8-connected line across the image, with steep stretches.
+            let mut state = seed | 1;
+            let mut rnd = move || {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                state
+            };
+            let mut img = Bitmap::new(w, h);
+            let mut y = (rnd() as usize) % h;
+            for x in 0..w {
+                img.set(x, y, true);
+                // A step of -3..=3 rows drawn as a vertical run in the next column.
+                let dy = (rnd() % 7) as isize - 3;
+                let ny = (y as isize + dy).clamp(0, h as isize - 1) as usize;
+                if x + 1 < w {
+                    let (a, b) = if ny > y { (y + 1, ny) } else { (ny, y.saturating_sub(1).max(ny)) };
+                    for yy in a..=b {
+                        img.set(x + 1, yy, true);
+                    }
+                }
+                y = ny;
+            }
+            let topmost = topmost_per_column(&img);
+            let s = choose_line(&img, &PathParams::default());
+            proptest::prop_assert_eq!(&s, &topmost);
+            // A reflection: part of the line copied 20–35 rows lower (one more candidate below in each of
+            // its columns) changes nothing.
+            let offset = 20 + (rnd() % 16) as usize;
+            let (a, b) = ((rnd() as usize) % w, (rnd() as usize) % w);
+            let mut reflected = img.clone();
+            for (x, y) in img.ones() {
+                if (a.min(b)..=a.max(b)).contains(&x) && y + offset < h {
+                    reflected.set(x, y + offset, true);
+                }
+            }
+            proptest::prop_assert_eq!(topmost_per_column(&reflected), topmost.clone());
+            proptest::prop_assert_eq!(choose_line(&reflected, &PathParams::default()), topmost);
+        }
+    }
+}
