@@ -3,11 +3,12 @@
 //!
 //! `cargo run --example accuracy -- [PRESET] [METHOD] [SEED...]` (default: both presets, paper and
 //! subpixel, seed 101); `FRAMES=N` renders only the first N frames, `EPSILON=PX` sets the
-//! simplification tolerance of `simplify`/`subpixel`, `MIN_COMPONENT=PX` the smallest skeleton component kept.
+//! simplification tolerance of `simplify`/`subpixel`, `MIN_COMPONENT=PX` the smallest skeleton component kept,
+//! `LINE_CHOICE=topmost|path` how the line is chosen in each column (`PATH_*` set the path's costs).
 
 use flowtwin::eval::{EvalOptions, evaluate_scene};
 use flowtwin::geometry::reconstruct::GeometryParams;
-use flowtwin::image::stage::{ImageParams, Method};
+use flowtwin::image::stage::{ImageParams, LineChoice, Method};
 use flowtwin::sim::config::SceneConfig;
 
 fn main() {
@@ -53,6 +54,29 @@ fn main() {
                 }
                 if let Some(m) = env_f64("MAX_OFFSET") {
                     image.continuity.max_offset_px = m as u16;
+                }
+                match std::env::var("LINE_CHOICE").as_deref() {
+                    Ok("path") => image.line_choice = LineChoice::Path,
+                    Ok("topmost") | Err(_) => {}
+                    Ok(other) => {
+                        eprintln!("LINE_CHOICE `{other}`: topmost or path");
+                        std::process::exit(2);
+                    }
+                }
+                if let Some(v) = env_f64("PATH_LOWER") {
+                    image.path.lower_penalty = v as f32;
+                }
+                if let Some(v) = env_f64("PATH_JUMP") {
+                    image.path.jump_per_px = v as f32;
+                }
+                if let Some(v) = env_f64("PATH_SLOPE") {
+                    image.path.gap_slope = v as f32;
+                }
+                if let Some(v) = env_f64("PATH_BREAK") {
+                    image.path.break_cost = v as f32;
+                }
+                if let Some(v) = env_f64("PATH_GAP") {
+                    image.path.max_gap = v as usize;
                 }
                 if let Some(eps) = std::env::var("EPSILON").ok().and_then(|e| e.parse().ok()) {
                     image.simplify.epsilon = eps;

@@ -1,6 +1,6 @@
 //! Options shared by the commands that run the image stage (`features`, later `run`, `bench`, `eval`).
 
-use flowtwin::image::stage::{CentreLine, ImageParams, Method};
+use flowtwin::image::stage::{CentreLine, ImageParams, LineChoice, Method};
 
 /// The image-stage options of `../shared/CONTRACT.md` (`--method`, `--threshold`, `--c2`, …).
 #[derive(Debug, Clone, clap::Args)]
@@ -44,6 +44,11 @@ pub struct ImageArgs {
     /// filling a gap of a faint line; see --continuity-piece).
     #[arg(long, default_value_t = 24)]
     pub continuity_sunk_piece: usize,
+    /// How the line is chosen among the thinned skeleton's pixels of each column: topmost (the paper:
+    /// the topmost pixel) or path (the best path through all of them: dust above the line and
+    /// reflections in its gaps are excursions it does not take).
+    #[arg(long, value_enum, default_value_t = LineChoice::Topmost)]
+    pub line_choice: LineChoice,
 }
 
 /// `--threshold`: a gray level.
@@ -104,6 +109,7 @@ impl ImageArgs {
         p.continuity.max_piece_px = self.continuity_piece;
         p.continuity.max_offset_px = self.continuity_offset;
         p.continuity.max_sunk_piece_px = self.continuity_sunk_piece;
+        p.line_choice = self.line_choice;
         p.paper.c2 = self.c2;
         p.paper.c31 = self.c31;
         p.paper.c32 = self.c32;

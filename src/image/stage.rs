@@ -5,6 +5,7 @@ use std::time::Instant;
 use super::bitmap::Bitmap;
 use super::corners::{self, FastParams, HarrisParams};
 use super::features::{self, PaperParams, PixelPoint, SimplifyParams};
+use super::path::{self, PathParams};
 use super::preprocess::{self, PreprocessError, PreprocessParams, RoiView};
 use super::prune::{self, Skeleton};
 use super::subpixel::{self, SubpixelParams};
@@ -87,6 +88,10 @@ pub struct ImageParams {
     /// gap of the line) are replaced by the line below them or dropped
     /// ([`prune::reject_outlier_pieces`]; `max_piece_px` 0 is the paper).
     pub continuity: prune::ContinuityParams,
+    /// How the line is chosen among the thinned skeleton's pixels of each column (`--line-choice`).
+    pub line_choice: LineChoice,
+    /// The costs of [`LineChoice::Path`].
+    pub path: PathParams,
 }
 
 impl Default for ImageParams {
@@ -103,8 +108,25 @@ impl Default for ImageParams {
             centre_line: CentreLine::default(),
             min_component_px: 6,
             continuity: prune::ContinuityParams::default(),
+            line_choice: LineChoice::default(),
+            path: PathParams::default(),
         }
     }
+}
+
+/// How the laser line is chosen among the skeleton pixels of each column after thinning (`--line-choice`).
+/// Either way the small pieces above the line go first ([`ImageParams::min_component_px`]) and the
+/// continuity test runs after ([`ImageParams::continuity`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LineChoice {
+    /// The topmost pixel of each column (paper §III-B: lower lines are interference).
+    #[default]
+    Topmost,
+    /// The best path through every candidate of each column ([`path::choose_line`]): covering columns
+    /// pays, jumps and breaks cost, the upper of two candidates is preferred; a speck above the line or a
+    /// reflection in a gap is an excursion the path does not take.
+    Path,
 }
 
 /// Which full-resolution line cross-sections and volume are computed from, for the detectors that work
@@ -191,7 +213,10 @@ pub fn detect(view: &RoiView, params: &ImageParams) -> FrameFeatures {
     thin::remove_staircases(&mut thinned);
     let t2 = Instant::now();
     let specks_removed = prune::remove_small_components(&mut thinned, params.min_component_px);
-    let mut skeleton = prune::topmost_per_column(&thinned);
+    let mut skeleton = match params.line_choice {
+        LineChoice::Topmost => prune::topmost_per_column(&thinned),
+        LineChoice::Path => path::choose_line(&thinned, &params.path),
+    };
     prune::reject_outlier_pieces(&mut skeleton, &thinned, &params.continuity);
     let t3 = Instant::now();
     let (features, dense) = if params.method == Method::Subpixel {
