@@ -7,7 +7,7 @@
 use criterion::{Criterion, criterion_group, criterion_main};
 use flowtwin::image::preprocess::{self, RoiView};
 use flowtwin::image::stage::{self, ImageParams, Method};
-use flowtwin::image::{Frame, features, prune, thin};
+use flowtwin::image::{Frame, features, path, prune, thin};
 use flowtwin::sim::Simulator;
 use std::hint::black_box;
 
@@ -60,6 +60,23 @@ fn simulated_frame() -> Frame {
     sim.frame(sim.frame_count() / 2).roi_image
 }
 
+/// The thinned ROI of a `harsh` frame with the most skeleton pixels off the topmost line among a few.
+fn harsh_thinned(threshold: u8) -> flowtwin::image::bitmap::Bitmap {
+    let sim = Simulator::from_preset("harsh", 11).expect("preset");
+    (0..sim.frame_count())
+        .step_by(20)
+        .map(|k| {
+            let frame = sim.frame(k).roi_image;
+            let view = RoiView::full(&frame).expect("view");
+            let mut img = preprocess::binarize(&view, threshold);
+            thin::thin_in_place(&mut img);
+            thin::remove_staircases(&mut img);
+            img
+        })
+        .max_by_key(|img| img.count_ones() - prune::topmost_per_column(img).len())
+        .expect("frames")
+}
+
 fn bench(c: &mut Criterion) {
     let params = ImageParams::default();
     let stress = stripe_frame(850, 500, 7);
@@ -95,6 +112,17 @@ fn bench(c: &mut Criterion) {
     let thinned = thin::zhang_suen(&binary);
     g.bench_function("prune", |b| {
         b.iter(|| prune::topmost_per_column(black_box(&thinned)))
+    });
+    g.bench_function("line_path", |b| {
+        b.iter(|| path::choose_line(black_box(&thinned), &params.path))
+    });
+    // The same two on a frame of the `harsh` preset: dust, reflections, a faint line (more candidates).
+    let harsh = harsh_thinned(t);
+    g.bench_function("prune/harsh", |b| {
+        b.iter(|| prune::topmost_per_column(black_box(&harsh)))
+    });
+    g.bench_function("line_path/harsh", |b| {
+        b.iter(|| path::choose_line(black_box(&harsh), &params.path))
     });
     let skeleton = prune::topmost_per_column(&thinned);
     g.bench_function("features/paper", |b| {
