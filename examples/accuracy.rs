@@ -78,6 +78,9 @@ fn main() {
                 if let Some(v) = env_f64("PATH_GAP") {
                     image.path.max_gap = v as usize;
                 }
+                if let Some(v) = env_f64("PATH_START") {
+                    image.path.start_cost = v as f32;
+                }
                 if let Some(eps) = std::env::var("EPSILON").ok().and_then(|e| e.parse().ok()) {
                     image.simplify.epsilon = eps;
                     image.subpixel.epsilon = eps;

@@ -8,7 +8,7 @@
 
 use flowtwin::image::preprocess::RoiView;
 use flowtwin::image::stage::{self, ImageParams, LineChoice};
-use flowtwin::sim::Simulator;
+use flowtwin::sim::{SceneConfig, Simulator};
 
 #[derive(Default, Debug)]
 struct Tally {
@@ -49,6 +49,9 @@ fn main() {
         if let Some(v) = env("PATH_GAP") {
             p.path.max_gap = v as usize;
         }
+        if let Some(v) = env("PATH_START") {
+            p.path.start_cost = v as f32;
+        }
         if choice == LineChoice::Path {
             if let Some(v) = env("MAX_PIECE") {
                 p.continuity.max_piece_px = v as usize;
@@ -60,7 +63,22 @@ fn main() {
         choices.push((choice, p));
     }
     for seed in seeds {
-        let sim = match Simulator::from_preset(&preset, seed) {
+        // EMPTY=1: the empty belt under the preset's conditions, as the accuracy example tares on it.
+        let sim = if std::env::var("EMPTY").is_ok_and(|v| v == "1") {
+            SceneConfig::preset(&preset)
+                .and_then(|scene| {
+                    let mut empty = SceneConfig::preset("empty-belt")?;
+                    empty.belt = scene.belt.clone();
+                    empty.camera = scene.camera.clone();
+                    empty.laser = scene.laser.clone();
+                    empty.image = scene.image.clone();
+                    Ok(empty)
+                })
+                .and_then(|empty| Simulator::new(&empty, seed + 1000))
+        } else {
+            Simulator::from_preset(&preset, seed)
+        };
+        let sim = match sim {
             Ok(s) => s,
             Err(e) => {
                 eprintln!("{preset}: {e}");

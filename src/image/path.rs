@@ -19,9 +19,11 @@
 //! - a break ([`PathParams::break_cost`]) leaves the line anywhere and resumes it anywhere further right:
 //!   a genuine step (a heap edge, an occlusion) costs one break and is followed when the line beyond it
 //!   is longer than that; a speck or a reflection is an excursion, two breaks, and is taken only when it
-//!   covers more than two breaks' worth of columns. The break costs less the longer the gap it spans
-//!   (nothing after [`PathParams::max_gap`] columns): a piece of line after a long gap owes nothing to what
-//!   came before it, so an isolated piece between occlusions is kept, as the topmost rule keeps it.
+//!   covers more than two breaks' worth of columns. The break costs less the longer the gap it spans,
+//!   down to [`PathParams::start_cost`] after [`PathParams::max_gap`] columns: a piece of line after a long
+//!   gap owes little to what came before it, so an isolated piece between occlusions is kept, as the
+//!   topmost rule keeps it, but it must cover more columns than `start_cost` (the first piece too): a
+//!   lone speck in a long gap of the line, with nothing to compare it with, is not worth starting for.
 //!
 //! Cost: one pass over the candidates. Each looks back over earlier columns only while the best score up
 //! to a column could still beat what it has (scores only grow to the right), which on a continuous line
@@ -36,8 +38,10 @@ pub struct PathParams {
     /// Earned by each column the line covers.
     pub cover: f32,
     /// Taken off a column's earnings when its candidate has another above it in the column: lower lines
-    /// are interference (§III-B), so of two otherwise equal paths the upper wins. Below `cover`, so the
-    /// line under a speck is still worth taking rather than leaving a gap.
+    /// are interference (§III-B), so of two otherwise equal paths the upper wins. Just below `cover`: a
+    /// lower candidate is worth almost nothing on its own (a reflection under a broken line does not pay
+    /// for itself by covering its gaps), but the line under a speck is still taken rather than left as a
+    /// gap.
     pub lower_penalty: f32,
     /// Cost per row of vertical distance beyond what the gap allows.
     pub jump_per_px: f32,
@@ -47,19 +51,23 @@ pub struct PathParams {
     pub gap_slope: f32,
     /// The cost of leaving the line and resuming it elsewhere (the most any step costs).
     pub break_cost: f32,
-    /// Columns after which a gap costs nothing: a break's cost falls linearly to 0 over this gap.
+    /// Columns over which a break's cost falls linearly to `start_cost`.
     pub max_gap: usize,
+    /// What starting the line costs, at the frame's first piece or after a gap of more than `max_gap`
+    /// columns: a piece of at most this many columns on its own is not taken.
+    pub start_cost: f32,
 }
 
 impl Default for PathParams {
     fn default() -> Self {
         PathParams {
             cover: 1.0,
-            lower_penalty: 0.9,
+            lower_penalty: 0.99,
             jump_per_px: 1.0,
             gap_slope: 0.75,
             break_cost: 20.0,
             max_gap: 40,
+            start_cost: 4.0,
         }
     }
 }
@@ -136,18 +144,20 @@ pub fn choose_line(thinned: &Bitmap, params: &PathParams) -> Skeleton {
     let mut best: Vec<(f32, u32)> = vec![(0.0, NONE); w];
     let max_gap = params.max_gap.max(1);
     let free_slope = params.gap_slope.max(0.0);
+    let start_cost = params.start_cost.max(0.0);
     for u in 0..w {
         let (s, e) = (start[u] as usize, start[u + 1] as usize);
         let before = if u > 0 { best[u - 1] } else { (0.0, NONE) };
         let mut column_best = before;
         for c in s..e {
             let cand = cands[c];
-            // After a gap of more than max_gap columns the path resumes for free.
-            let mut value = 0f32;
-            let mut prev = NONE;
-            if u > max_gap {
-                (value, prev) = best[u - max_gap - 1];
-            }
+            // A start: after a gap of more than max_gap columns, or the first piece.
+            let (mut value, mut prev) = if u > max_gap {
+                best[u - max_gap - 1]
+            } else {
+                (0.0, NONE)
+            };
+            value -= start_cost;
             let reach = u.min(max_gap);
             for du in 1..=reach {
                 let x = u - du;
@@ -156,8 +166,9 @@ pub fn choose_line(thinned: &Bitmap, params: &PathParams) -> Skeleton {
                     break; // nothing at or before x can beat what there is
                 }
                 // A break from the best path up to x, cheaper the longer the gap.
-                let break_cost =
-                    params.break_cost * (1.0 - (du - 1) as f32 / max_gap as f32).max(0.0);
+                let break_cost = start_cost
+                    + (params.break_cost - start_cost).max(0.0)
+                        * (1.0 - (du - 1) as f32 / max_gap as f32).max(0.0);
                 if upto - break_cost > value {
                     (value, prev) = (upto - break_cost, upto_at);
                 }
@@ -219,7 +230,7 @@ mod tests {
         // The line at row 40 over 60 columns; a 3-px speck at row 2 above columns 30..33 wins pruning.
         let img = strokes(60, 50, &[(0..60, 40), (30..33, 2)]);
         assert_eq!(topmost_per_column(&img).row(31), Some(2));
-        // Through the speck: 3 covered columns for two breaks (40); under it: 3 × 0.1 and no jump.
+        // Through the speck: 3 covered columns for two breaks (40); under it: 3 × 0.01 and no jump.
         let s = choose_line(&img, &PathParams::default());
         assert!((0..60).all(|u| s.row(u) == Some(40)), "{:?}", rows(&s));
     }
@@ -233,10 +244,39 @@ mod tests {
         let s = choose_line(&img, &PathParams::default());
         assert!((20..30).all(|u| s.row(u).is_none()), "{:?}", rows(&s));
         assert!((0..20).chain(30..70).all(|u| s.row(u) == Some(10)));
-        // A reflection under the line everywhere: the upper one wins (0.9 per column).
+        // A reflection under the line everywhere: the upper one wins (0.99 more per column).
         let img = strokes(70, 50, &[(0..70, 10), (10..60, 38)]);
         let s = choose_line(&img, &PathParams::default());
         assert!((0..70).all(|u| s.row(u) == Some(10)), "{:?}", rows(&s));
+    }
+
+    #[test]
+    fn a_broken_line_over_a_whole_reflection_keeps_its_pieces() {
+        // A faint line at row 10 in pieces of 5 columns with gaps of 3, over a reflection at row 38 that
+        // runs on under the gaps. Topmost takes the reflection in every gap; the path keeps the line's
+        // pieces (bridging a gap of a level line is free) and leaves the gaps empty: the reflection earns
+        // 1 per gap column but pays 0.99 per line column it runs under and a break at either end.
+        let mut pieces: Vec<(std::ops::Range<usize>, usize)> =
+            (0..12).map(|i| (i * 8..i * 8 + 5, 10)).collect();
+        pieces.push((0..96, 38));
+        let img = strokes(96, 50, &pieces);
+        assert_eq!(topmost_per_column(&img).row(6), Some(38));
+        let s = choose_line(&img, &PathParams::default());
+        for u in 0..96 {
+            let want = (u % 8 < 5).then_some(10);
+            assert_eq!(s.row(u), want, "column {u}: {:?}", rows(&s));
+        }
+    }
+
+    #[test]
+    fn a_lone_speck_in_a_long_gap_is_not_taken() {
+        // The line over columns 0..60 and 200..260 (an occlusion between), a 3-px speck at column 130, 30
+        // rows up, with nothing to compare it with: not worth the start cost (4). Topmost keeps it.
+        let img = strokes(260, 60, &[(0..60, 40), (129..132, 10), (200..260, 40)]);
+        assert_eq!(topmost_per_column(&img).row(130), Some(10));
+        let s = choose_line(&img, &PathParams::default());
+        assert!((60..200).all(|u| s.row(u).is_none()), "{:?}", rows(&s));
+        assert_eq!(s.len(), 120);
     }
 
     #[test]
@@ -277,15 +317,18 @@ mod tests {
             assert!(s.is_empty());
             assert_eq!(s.width(), w);
         }
-        let one = Bitmap::from_rows(&["#"]);
-        assert_eq!(choose_line(&one, &PathParams::default()).row(0), Some(0));
+        // A piece no longer than the start cost on its own is not worth starting the line for.
+        let short = Bitmap::from_rows(&["####....", "........"]);
+        assert!(choose_line(&short, &PathParams::default()).is_empty());
+        let long = Bitmap::from_rows(&["#####...", "........"]);
+        assert_eq!(choose_line(&long, &PathParams::default()).len(), 5);
     }
 
     proptest::proptest! {
         #[test]
         fn on_a_single_line_the_path_is_the_topmost_pixel(
             seed in proptest::prelude::any::<u64>(),
-            w in 1usize..300,
+            w in 5usize..300,
             h in 2usize..120,
         ) {
             // A random walk of an 8-connected line across the image, with steep stretches.
