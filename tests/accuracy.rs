@@ -14,7 +14,7 @@ use std::sync::OnceLock;
 
 use flowtwin::eval::{AccuracyReport, EvalOptions, evaluate_preset};
 use flowtwin::geometry::reconstruct::GeometryParams;
-use flowtwin::image::stage::{ImageParams, Method};
+use flowtwin::image::stage::{ImageParams, LineChoice, Method};
 
 /// Fresh seeds: the developers looked at 1–11.
 const SEED_LOW: u64 = 2026;
@@ -319,5 +319,45 @@ fn harsh_pruning_additions_keep_the_line() {
         "volume {:+.2} % with the additions, {:+.2} % without",
         ours.volume_error_pct(),
         paper.volume_error_pct()
+    );
+}
+
+/// `--line-choice path` against the default topmost rule (both with the small-piece filter and the continuity
+/// test) on a `harsh` seed neither was tuned on (the path's costs were set on seeds 2026, 4242, 5151 and 6161).
+/// Measured: rows 2.05 → 1.47 mm, volume +4.5 → −0.3 %.
+#[test]
+fn harsh_path_line_choice_beats_topmost() {
+    let run = |line_choice: LineChoice| {
+        let image = ImageParams {
+            method: Method::PaperAdjacent,
+            line_choice,
+            ..Default::default()
+        };
+        evaluate_preset(
+            "harsh",
+            7373,
+            None,
+            image,
+            GeometryParams::default(),
+            &EvalOptions::default(),
+        )
+        .unwrap_or_else(|e| panic!("harsh seed 7373: {e}"))
+    };
+    let path = run(LineChoice::Path);
+    let topmost = run(LineChoice::Topmost);
+    eprintln!("path: {}\ntopmost: {}", path.summary(), topmost.summary());
+    assert!(path.rows.n > 10_000, "{}", path.summary());
+    assert!(
+        path.row_rmse_mm() <= 2.0 && path.row_rmse_mm() < 0.9 * topmost.row_rmse_mm(),
+        "rows {:.2} mm with the path, {:.2} mm topmost",
+        path.row_rmse_mm(),
+        topmost.row_rmse_mm()
+    );
+    assert!(
+        path.volume_error_pct().abs() <= 1.5
+            && path.volume_error_pct().abs() < topmost.volume_error_pct().abs(),
+        "volume {:+.2} % with the path, {:+.2} % topmost",
+        path.volume_error_pct(),
+        topmost.volume_error_pct()
     );
 }

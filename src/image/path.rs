@@ -26,8 +26,10 @@
 //!   lone speck in a long gap of the line, with nothing to compare it with, is not worth starting for.
 //!
 //! Cost: one pass over the candidates. Each looks back over earlier columns only while the best score up
-//! to a column could still beat what it has (scores only grow to the right), which on a continuous line
-//! stops after the previous column; so a column with one candidate costs a few operations.
+//! to a column could still beat what it has (scores only grow to the right), and not past the previous
+//! column when a candidate there is its 8-connected neighbour (a shortcut: the path is then not always
+//! the exact optimum, but a run of the skeleton is followed as one piece); so a column with one
+//! candidate costs a few operations.
 
 use super::bitmap::Bitmap;
 use super::prune::Skeleton;
@@ -131,10 +133,12 @@ pub fn choose_line(thinned: &Bitmap, params: &PathParams) -> Skeleton {
     }
     let start = count; // candidates of column u: start[u]..start[u + 1]
     let mut cands = vec![Candidate { top: 0, bottom: 0 }; found.len()];
+    let mut cand_col = vec![0u16; found.len()];
     let mut fill: Vec<u32> = start[..w].to_vec();
     for (c, &u) in found.iter().zip(&col_of) {
         let slot = &mut fill[usize::from(u)];
         cands[*slot as usize] = *c;
+        cand_col[*slot as usize] = u;
         *slot += 1;
     }
     // score[c]: the best path ending at c; from[c]: its previous candidate. best[u]: the best path ending
@@ -145,6 +149,9 @@ pub fn choose_line(thinned: &Bitmap, params: &PathParams) -> Skeleton {
     let max_gap = params.max_gap.max(1);
     let free_slope = params.gap_slope.max(0.0);
     let start_cost = params.start_cost.max(0.0);
+    // A break costs start_cost + full_break over one column, decay less for each column more of gap.
+    let full_break = (params.break_cost - start_cost).max(0.0);
+    let decay = full_break / max_gap as f32;
     for u in 0..w {
         let (s, e) = (start[u] as usize, start[u + 1] as usize);
         let before = if u > 0 { best[u - 1] } else { (0.0, NONE) };
@@ -166,19 +173,26 @@ pub fn choose_line(thinned: &Bitmap, params: &PathParams) -> Skeleton {
                     break; // nothing at or before x can beat what there is
                 }
                 // A break from the best path up to x, cheaper the longer the gap.
-                let break_cost = start_cost
-                    + (params.break_cost - start_cost).max(0.0)
-                        * (1.0 - (du - 1) as f32 / max_gap as f32).max(0.0);
+                let break_cost = start_cost + (full_break - decay * (du - 1) as f32).max(0.0);
                 if upto - break_cost > value {
                     (value, prev) = (upto - break_cost, upto_at);
                 }
                 let allowed = 1.0 + free_slope * (du - 1) as f32;
+                let mut connected = false;
                 for p in start[x] as usize..start[x + 1] as usize {
-                    let excess = (f32::from(cand.distance(&cands[p])) - allowed).max(0.0);
+                    let d = cand.distance(&cands[p]);
+                    connected |= d <= 1;
+                    let excess = (f32::from(d) - allowed).max(0.0);
                     let cost = (params.jump_per_px * excess).min(break_cost);
                     if score[p] - cost > value {
                         (value, prev) = (score[p] - cost, p as u32);
                     }
+                }
+                // An 8-connected neighbour in the previous column: the run goes on, and what lies
+                // further back is reached through it (the one shortcut, it keeps a reflection under
+                // the line from looking back over the whole window).
+                if du == 1 && connected {
+                    break;
                 }
             }
             let earned = if c > s {
@@ -195,11 +209,10 @@ pub fn choose_line(thinned: &Bitmap, params: &PathParams) -> Skeleton {
         best[u] = column_best;
     }
     // Back along the best path.
-    let col = |c: usize| -> usize { start.partition_point(|&s| s as usize <= c) - 1 };
     let mut at = best[w - 1].1;
     while at != NONE {
         let c = at as usize;
-        rows[col(c)] = cands[c].top;
+        rows[usize::from(cand_col[c])] = cands[c].top;
         at = from[c];
     }
     Skeleton::from_raw_rows(h, rows)
