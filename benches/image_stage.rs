@@ -97,12 +97,13 @@ fn bench(c: &mut Criterion) {
             b.iter(|| stage::detect(black_box(&view), &p))
         });
     }
-    let with_path = ImageParams {
-        line_choice: stage::LineChoice::Path,
+    // The default line choice is the path; the paper's topmost rule beside it.
+    let topmost = ImageParams {
+        line_choice: stage::LineChoice::Topmost,
         ..params
     };
-    g.bench_function("frame_to_features/paper+line-path", |b| {
-        b.iter(|| stage::detect(black_box(&view), &with_path))
+    g.bench_function("frame_to_features/paper+topmost", |b| {
+        b.iter(|| stage::detect(black_box(&view), &topmost))
     });
     g.bench_function("binarize", |b| {
         b.iter(|| preprocess::binarize(black_box(&view), t))

@@ -57,7 +57,8 @@ fn main() {
                 }
                 match std::env::var("LINE_CHOICE").as_deref() {
                     Ok("path") => image.line_choice = LineChoice::Path,
-                    Ok("topmost") | Err(_) => {}
+                    Ok("topmost") => image.line_choice = LineChoice::Topmost,
+                    Err(_) => {}
                     Ok(other) => {
                         eprintln!("LINE_CHOICE `{other}`: topmost or path");
                         std::process::exit(2);

@@ -272,10 +272,11 @@ fn volume_does_not_drift_over_an_empty_belt() {
 }
 
 /// The `harsh` scene (dust, glints, reflections below a faint line, noise, a troughed belt) on a seed nobody
-/// tuned on: the project's additions to pruning (the small-piece filter with its chain rule and the
-/// continuity test) against the paper's topmost rule alone, on the same frames. Issue 4 sets no target
-/// for this scene; the limits are what the additions must at least keep (measured: rows 7.4 → 2.5–2.6 mm,
-/// volume +8–9 % → +2–3.5 % on seeds 2026, 4242, 5151).
+/// tuned on: the project's additions to pruning (the small-piece filter with its chain rule, the path line
+/// choice and the continuity test: the defaults) against the paper's topmost rule alone, on the same
+/// frames. Issue 4 sets no target for this scene; the limits are what the additions must at least keep
+/// (measured with the topmost rule and the other two: rows 7.4 → 2.6–3.0 mm, volume +8–9 % → +1.8–3.4 % on
+/// seeds 2026, 4242, 5151; with the path: rows 2.4–2.6 mm, volume −0.8 to −1.0 %).
 #[test]
 fn harsh_pruning_additions_keep_the_line() {
     let run = |image: ImageParams| {
@@ -296,6 +297,7 @@ fn harsh_pruning_additions_keep_the_line() {
     let mut topmost = ImageParams {
         method: Method::PaperAdjacent,
         min_component_px: 0,
+        line_choice: LineChoice::Topmost,
         ..Default::default()
     };
     topmost.continuity.max_piece_px = 0;
@@ -322,8 +324,8 @@ fn harsh_pruning_additions_keep_the_line() {
     );
 }
 
-/// `--line-choice path` against the default topmost rule (both with the small-piece filter and the continuity
-/// test) on a `harsh` seed neither was tuned on (the path's costs were set on seeds 2026, 4242, 5151 and 6161).
+/// `--line-choice path` (the default) against the topmost rule (both with the small-piece filter and the
+/// continuity test) on a `harsh` seed neither was tuned on (the path's costs were set on seeds 2026, 4242, 5151 and 6161).
 /// Measured: rows 2.05 → 1.47 mm, volume +4.5 → −0.3 %.
 #[test]
 fn harsh_path_line_choice_beats_topmost() {

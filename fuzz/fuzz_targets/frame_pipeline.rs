@@ -11,7 +11,7 @@ use flowtwin::geometry::calibration::Calibration;
 use flowtwin::geometry::measure::BeltProfile;
 use flowtwin::geometry::reconstruct::GeometryParams;
 use flowtwin::image::preprocess::RoiView;
-use flowtwin::image::stage::{self, CentreLine, ImageParams, Method};
+use flowtwin::image::stage::{self, CentreLine, ImageParams, LineChoice, Method};
 use flowtwin::image::{Frame, Roi};
 use flowtwin::pipeline::{GeometryStage, PipelineConfig};
 use flowtwin::sim::CameraConfig;
@@ -116,6 +116,14 @@ fuzz_target!(|data: &[u8]| {
     let continuity = b.u8();
     image.continuity.max_piece_px = usize::from(continuity % 32);
     image.continuity.max_offset_px = u16::from(continuity >> 5) * 5;
+    // The line choice and the path's gap window: from one more byte.
+    let choice = b.u8();
+    image.line_choice = if choice & 1 == 1 {
+        LineChoice::Path
+    } else {
+        LineChoice::Topmost
+    };
+    image.path.max_gap = usize::from(choice >> 1);
     let mut geometry = GeometryParams::default();
     geometry.surface.keep_mm = (flags & 0x20 != 0).then_some(500.0);
     let config = PipelineConfig {

@@ -44,10 +44,10 @@ pub struct ImageArgs {
     /// filling a gap of a faint line; see --continuity-piece).
     #[arg(long, default_value_t = 24)]
     pub continuity_sunk_piece: usize,
-    /// How the line is chosen among the thinned skeleton's pixels of each column: topmost (the paper:
-    /// the topmost pixel) or path (the best path through all of them: dust above the line and
-    /// reflections in its gaps are excursions it does not take).
-    #[arg(long, value_enum, default_value_t = LineChoice::Topmost)]
+    /// How the line is chosen among the thinned skeleton's pixels of each column: path (the best path
+    /// through all of them: dust above the line and reflections in its gaps are excursions it does not
+    /// take) or topmost (the paper: the topmost pixel of each column).
+    #[arg(long, value_enum, default_value_t = LineChoice::Path)]
     pub line_choice: LineChoice,
 }
 

@@ -121,11 +121,13 @@ impl Default for ImageParams {
 #[serde(rename_all = "lowercase")]
 pub enum LineChoice {
     /// The topmost pixel of each column (paper §III-B: lower lines are interference).
-    #[default]
     Topmost,
     /// The best path through every candidate of each column ([`path::choose_line`]): covering columns
     /// pays, jumps and breaks cost, the upper of two candidates is preferred; a speck above the line or a
-    /// reflection in a gap is an excursion the path does not take.
+    /// reflection in a gap is an excursion the path does not take. The default: on the clean scenes it
+    /// gives the topmost rule's line exactly, on `harsh` rows 0.02–1.05 mm better and the volume's
+    /// +1.8…+4.5 % error down to −0.3…−1.0 % (README, "Table I on simulated scenes"), for ~13 µs a frame.
+    #[default]
     Path,
 }
 
