@@ -526,13 +526,13 @@ fn detect_job(source: &Source, config: &PipelineConfig, roi: Roi, job: Job) -> D
                 ));
             } else {
                 let kept = faults::dust_specks(&features.skeleton);
-                let specks = kept + features.specks_removed;
+                let specks = kept + features.specks_left_out;
                 if specks >= faults::DUSTY_SPECKS {
                     det.notes.push((
                         Kind::Dust,
                         format!(
-                            "frame {k}: dusty: {specks} bright specks above the laser line ({} removed, {kept} taken for the line)",
-                            features.specks_removed
+                            "frame {k}: dusty: {specks} bright specks above the laser line ({} left out of the line, {kept} taken for it)",
+                            features.specks_left_out
                         ),
                     ));
                 }

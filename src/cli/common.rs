@@ -27,8 +27,9 @@ pub struct ImageArgs {
     /// run (binary stripe midpoints) or gray (stripe centroids, the default); `subpixel` uses its own.
     #[arg(long, value_enum, default_value_t = CentreLine::Gray)]
     pub centre_line: CentreLine,
-    /// Remove skeleton pieces smaller than this (px) lying above the line (dust, specks) before pruning;
-    /// 0 keeps everything, as the paper.
+    /// Skeleton pieces smaller than this (px) lying above the line (dust, specks): removed before
+    /// --line-choice topmost, counted for the dusty-frame warning with path (which passes over them); 0
+    /// keeps everything, as the paper.
     #[arg(long, default_value_t = 6)]
     pub min_component: usize,
     /// After pruning, judge pieces of the line this many columns long or shorter against the line around

@@ -79,10 +79,11 @@ pub struct ImageParams {
     /// The full-resolution line areas and volume are measured on (issue 4: "compute areas and volume
     /// from the full-resolution profile").
     pub centre_line: CentreLine,
-    /// Skeleton components smaller than this (pixels) that lie above other skeleton pixels are removed
-    /// before pruning (dust, specks of light above the line); 0 keeps everything, as the paper. On the
-    /// `harsh` scene (s2026) 6 px takes the paper method's rows from 37.1 to 10.5 mm RMSE; clean scenes
-    /// are unchanged.
+    /// Skeleton components smaller than this (pixels) that lie above other skeleton pixels (dust, specks
+    /// of light above the line): removed before the topmost rule, only counted with the path, which
+    /// passes over them by itself (the dusty-frame warning); 0 keeps and counts nothing, as the paper. On
+    /// the `harsh` scene (s2026) 6 px takes the topmost rule's rows from 37.1 to 10.5 mm RMSE; clean
+    /// scenes are unchanged.
     pub min_component_px: usize,
     /// Short pieces of the pruned line far from the line around them (dust, glints, a reflection in a
     /// gap of the line) are replaced by the line below them or dropped
@@ -181,8 +182,9 @@ pub struct FrameFeatures {
     /// The full-resolution stripe centre line ([`ImageParams::centre_line`]), one point per skeleton
     /// column: what cross-sections, volume and the tare are computed from.
     pub centre_line: Vec<PixelPoint>,
-    /// Small skeleton pieces above the line removed before pruning ([`ImageParams::min_component_px`]).
-    pub specks_removed: usize,
+    /// Small skeleton pieces above the line ([`ImageParams::min_component_px`]): removed before the
+    /// topmost rule, passed over by the path.
+    pub specks_left_out: usize,
     pub timings: StageTimings,
 }
 
@@ -195,7 +197,7 @@ impl FrameFeatures {
             features: Vec::new(),
             dense: Vec::new(),
             centre_line: Vec::new(),
-            specks_removed: 0,
+            specks_left_out: 0,
             timings: StageTimings::default(),
         }
     }
@@ -214,7 +216,18 @@ pub fn detect(view: &RoiView, params: &ImageParams) -> FrameFeatures {
     thin::thin_in_place(&mut thinned);
     thin::remove_staircases(&mut thinned);
     let t2 = Instant::now();
-    let specks_removed = prune::remove_small_components(&mut thinned, params.min_component_px);
+    // The small-piece filter keeps specks above the line from being taken for it by the topmost rule. The
+    // path passes over them by itself, and removing them first would cost it pieces of a faint line
+    // (harsh rows up to 0.6 mm worse), so with the path they are only counted, for the dusty warning.
+    let specks_left_out = match params.line_choice {
+        LineChoice::Topmost => {
+            prune::remove_small_components(&mut thinned, params.min_component_px)
+        }
+        LineChoice::Path if params.min_component_px > 1 => {
+            prune::remove_small_components(&mut thinned.clone(), params.min_component_px)
+        }
+        LineChoice::Path => 0,
+    };
     let mut skeleton = match params.line_choice {
         LineChoice::Topmost => prune::topmost_per_column(&thinned),
         LineChoice::Path => path::choose_line(&thinned, &params.path),
@@ -261,7 +274,7 @@ pub fn detect(view: &RoiView, params: &ImageParams) -> FrameFeatures {
         features,
         dense,
         centre_line,
-        specks_removed,
+        specks_left_out,
         timings: StageTimings {
             binarize_us: us(t0, t1),
             thin_us: us(t1, t2),
@@ -418,5 +431,48 @@ mod tests {
         // The features and the line they stand for do not depend on the measuring line.
         assert_eq!(run.features, skeleton.features);
         assert_eq!(run.dense, skeleton.dense);
+    }
+
+    #[test]
+    fn a_speck_above_the_line_is_left_out_by_either_line_choice_and_counted() {
+        // A flat 5-px line on rows 60..=64 and a 4×3 speck on rows 20..=22, columns 100..=103.
+        let frame = Frame::Gray(::image::GrayImage::from_fn(200, 100, |x, y| {
+            let line = (60..=64).contains(&y);
+            let speck = (20..=22).contains(&y) && (100..=103).contains(&x);
+            ::image::Luma([if line || speck { 230 } else { 15 }])
+        }));
+        let roi = Roi::full(200, 100);
+        // Without the filter the continuity test is off too: the line choice alone.
+        let run = |line_choice: LineChoice, min_component_px: usize| {
+            let mut params = ImageParams {
+                line_choice,
+                min_component_px,
+                ..ImageParams::default()
+            };
+            if min_component_px == 0 {
+                params.continuity.max_piece_px = 0;
+            }
+            process_frame(&frame, roi, &params).expect("fits")
+        };
+        let on_line = |out: &FrameFeatures| (100..=103).all(|u| out.skeleton.row(u) == Some(62));
+        for choice in [LineChoice::Topmost, LineChoice::Path] {
+            let out = run(choice, 6);
+            assert!(
+                on_line(&out),
+                "{choice:?}: {:?}",
+                &out.skeleton.rows()[98..106]
+            );
+            assert_eq!(out.specks_left_out, 1, "{choice:?}");
+        }
+        // Without the additions the topmost rule takes the speck for the line; the path passes over it.
+        let topmost = run(LineChoice::Topmost, 0);
+        assert!(
+            (100..=103).any(|u| topmost.skeleton.row(u).is_some_and(|v| v < 30)),
+            "{:?}",
+            &topmost.skeleton.rows()[98..106]
+        );
+        let path = run(LineChoice::Path, 0);
+        assert!(on_line(&path), "{:?}", &path.skeleton.rows()[98..106]);
+        assert_eq!((topmost.specks_left_out, path.specks_left_out), (0, 0));
     }
 }
