@@ -169,6 +169,37 @@ fn tare_from_an_empty_belt_recording_then_run_measures_above_it() {
     BeltProfile::load(&preset_belt).expect("parses");
 }
 
+/// `flowtwin run --preset` on a troughed belt (`harsh`, 20°) tares on an empty recording of that belt, not
+/// on the flat `empty-belt` preset: measured above a flat tare its volume read 0.243 m³ for 0.113 m³.
+#[test]
+fn a_simulated_troughed_belt_is_tared_on_its_own_trough() {
+    let out = flowtwin(&[
+        "run",
+        "--preset",
+        "harsh",
+        "--frames",
+        "200",
+        "-q",
+        "--no-save",
+    ]);
+    assert!(out.status.success());
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    // "…, volume 0.0622 m³, …" and "simulator truth: volume 0.0622 m³ over the same belt travel".
+    let volumes: Vec<f64> = stdout
+        .split("volume ")
+        .skip(1)
+        .filter_map(|rest| rest.split(' ').next()?.parse().ok())
+        .collect();
+    let [measured, truth] = volumes[..] else {
+        panic!("two volumes in {stdout}");
+    };
+    assert!(truth > 0.01, "{stdout}");
+    assert!(
+        (measured - truth).abs() <= 0.03 * truth,
+        "volume {measured} m³ vs truth {truth} m³"
+    );
+}
+
 #[test]
 fn tare_errors_name_the_file_and_the_reason() {
     let tmp = tempfile::tempdir().expect("tempdir");

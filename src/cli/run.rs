@@ -3,17 +3,16 @@
 
 use std::io::Write;
 use std::path::PathBuf;
-use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::Context;
 
-use flowtwin::eval::accuracy::TARE_SEED_OFFSET;
+use flowtwin::eval::EvalOptions;
+use flowtwin::eval::accuracy;
 use flowtwin::geometry::export::{self, MetricsWriter};
 use flowtwin::geometry::measure::BeltProfile;
-use flowtwin::pipeline::{self, Flow, PipelineConfig, Source};
+use flowtwin::pipeline::{self, Flow, PipelineConfig};
 use flowtwin::sim::Simulator;
-use flowtwin::tare;
 use flowtwin::viz::{Interrupt, Layer, Layers, Recorder, RecorderOptions, SceneInfo};
 
 use super::common::{DetectorArgs, GeometryArgs, InputArgs};
@@ -81,24 +80,14 @@ pub struct RunArgs {
     pub quiet: bool,
 }
 
-/// The belt of a simulated scene, tared from the `empty-belt` preset when it has the same camera.
+/// The belt of a simulated scene, tared as `flowtwin eval` does: on an empty recording of the same conveyor
+/// (the scene's own belt, flat or troughed, camera, laser and image conditions; another seed).
 fn tare_simulated_belt(
     sim: &Simulator,
     config: &PipelineConfig,
     quiet: bool,
 ) -> Option<BeltProfile> {
-    let seed = sim.seed().wrapping_add(TARE_SEED_OFFSET);
-    let empty = Simulator::from_preset("empty-belt", seed).ok()?;
-    if empty.calibration() != sim.calibration() {
-        return None;
-    }
-    let never = std::sync::atomic::AtomicBool::new(false);
-    match tare::tare_source(
-        &Source::Simulator(Arc::new(empty)),
-        config,
-        tare::DEFAULT_STEP_MM,
-        &never,
-    ) {
+    match accuracy::tare_simulated(sim, config, &EvalOptions::default()) {
         Ok(t) => {
             if !quiet {
                 eprintln!(
