@@ -6,10 +6,13 @@
 //! simplification tolerance of `simplify`/`subpixel`, `MIN_COMPONENT=PX` the smallest skeleton component kept,
 //! `LINE_CHOICE=topmost|path` how the line is chosen in each column (`PATH_*` set the path's costs).
 
+mod support;
+
 use flowtwin::eval::{EvalOptions, evaluate_scene};
 use flowtwin::geometry::reconstruct::GeometryParams;
 use flowtwin::image::stage::{ImageParams, LineChoice, Method};
 use flowtwin::sim::config::SceneConfig;
+use support::env_f64;
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -64,24 +67,7 @@ fn main() {
                         std::process::exit(2);
                     }
                 }
-                if let Some(v) = env_f64("PATH_LOWER") {
-                    image.path.lower_penalty = v as f32;
-                }
-                if let Some(v) = env_f64("PATH_JUMP") {
-                    image.path.jump_per_px = v as f32;
-                }
-                if let Some(v) = env_f64("PATH_SLOPE") {
-                    image.path.gap_slope = v as f32;
-                }
-                if let Some(v) = env_f64("PATH_BREAK") {
-                    image.path.break_cost = v as f32;
-                }
-                if let Some(v) = env_f64("PATH_GAP") {
-                    image.path.max_gap = v as usize;
-                }
-                if let Some(v) = env_f64("PATH_START") {
-                    image.path.start_cost = v as f32;
-                }
+                support::path_params_from_env(&mut image.path);
                 if let Some(eps) = std::env::var("EPSILON").ok().and_then(|e| e.parse().ok()) {
                     image.simplify.epsilon = eps;
                     image.subpixel.epsilon = eps;
@@ -113,8 +99,4 @@ fn main() {
             }
         }
     }
-}
-
-fn env_f64(name: &str) -> Option<f64> {
-    std::env::var(name).ok().and_then(|e| e.parse().ok())
 }

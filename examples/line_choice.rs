@@ -6,9 +6,13 @@
 //! a true column with nothing chosen is *missed*. Same environment variables as `accuracy` for the path's
 //! costs (`PATH_*`) and the continuity test (`MAX_PIECE`, `MAX_SUNK`).
 
+mod support;
+
 use flowtwin::image::preprocess::RoiView;
 use flowtwin::image::stage::{self, ImageParams, LineChoice};
 use flowtwin::sim::{SceneConfig, Simulator};
+use flowtwin::tare::TARE_SEED_OFFSET;
+use support::env_f64;
 
 #[derive(Default, Debug)]
 struct Tally {
@@ -27,36 +31,18 @@ fn main() {
     } else {
         vec![2026]
     };
-    let env = |n: &str| std::env::var(n).ok().and_then(|v| v.parse::<f64>().ok());
     let mut choices = Vec::new();
     for choice in [LineChoice::Topmost, LineChoice::Path] {
         let mut p = ImageParams {
             line_choice: choice,
             ..Default::default()
         };
-        if let Some(v) = env("PATH_LOWER") {
-            p.path.lower_penalty = v as f32;
-        }
-        if let Some(v) = env("PATH_JUMP") {
-            p.path.jump_per_px = v as f32;
-        }
-        if let Some(v) = env("PATH_SLOPE") {
-            p.path.gap_slope = v as f32;
-        }
-        if let Some(v) = env("PATH_BREAK") {
-            p.path.break_cost = v as f32;
-        }
-        if let Some(v) = env("PATH_GAP") {
-            p.path.max_gap = v as usize;
-        }
-        if let Some(v) = env("PATH_START") {
-            p.path.start_cost = v as f32;
-        }
+        support::path_params_from_env(&mut p.path);
         if choice == LineChoice::Path {
-            if let Some(v) = env("MAX_PIECE") {
+            if let Some(v) = env_f64("MAX_PIECE") {
                 p.continuity.max_piece_px = v as usize;
             }
-            if let Some(v) = env("MAX_SUNK") {
+            if let Some(v) = env_f64("MAX_SUNK") {
                 p.continuity.max_sunk_piece_px = v as usize;
             }
         }
@@ -66,15 +52,8 @@ fn main() {
         // EMPTY=1: the empty belt under the preset's conditions, as the accuracy example tares on it.
         let sim = if std::env::var("EMPTY").is_ok_and(|v| v == "1") {
             SceneConfig::preset(&preset)
-                .and_then(|scene| {
-                    let mut empty = SceneConfig::preset("empty-belt")?;
-                    empty.belt = scene.belt.clone();
-                    empty.camera = scene.camera.clone();
-                    empty.laser = scene.laser.clone();
-                    empty.image = scene.image.clone();
-                    Ok(empty)
-                })
-                .and_then(|empty| Simulator::new(&empty, seed + 1000))
+                .and_then(|scene| scene.emptied())
+                .and_then(|empty| Simulator::new(&empty, seed + TARE_SEED_OFFSET))
         } else {
             Simulator::from_preset(&preset, seed)
         };

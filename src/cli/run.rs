@@ -7,12 +7,11 @@ use std::time::Instant;
 
 use anyhow::Context;
 
-use flowtwin::eval::EvalOptions;
-use flowtwin::eval::accuracy;
 use flowtwin::geometry::export::{self, MetricsWriter};
 use flowtwin::geometry::measure::BeltProfile;
 use flowtwin::pipeline::{self, Flow, PipelineConfig};
 use flowtwin::sim::Simulator;
+use flowtwin::tare;
 use flowtwin::viz::{Interrupt, Layer, Layers, Recorder, RecorderOptions, SceneInfo};
 
 use super::common::{DetectorArgs, GeometryArgs, InputArgs};
@@ -80,14 +79,14 @@ pub struct RunArgs {
     pub quiet: bool,
 }
 
-/// The belt of a simulated scene, tared as `flowtwin eval` does: on an empty recording of the same conveyor
-/// (the scene's own belt, flat or troughed, camera, laser and image conditions; another seed).
+/// The belt of a simulated scene, tared as `flowtwin eval` does ([`tare::tare_simulated`]): on an empty
+/// recording of the same conveyor (the scene's own belt, flat or troughed; another seed).
 fn tare_simulated_belt(
     sim: &Simulator,
     config: &PipelineConfig,
     quiet: bool,
 ) -> Option<BeltProfile> {
-    match accuracy::tare_simulated(sim, config, &EvalOptions::default()) {
+    match tare::tare_simulated(sim, config, tare::DEFAULT_STEP_MM) {
         Ok(t) => {
             if !quiet {
                 eprintln!(

@@ -36,7 +36,7 @@ use crate::sim::{SceneConfig, SimError, Simulator, TrueProfile};
 use crate::tare::{self, TareError};
 
 /// The empty-belt recording of [`evaluate_preset`] uses the scene's seed plus this (another recording).
-pub const TARE_SEED_OFFSET: u64 = 1000;
+pub use crate::tare::TARE_SEED_OFFSET;
 
 #[derive(Debug, thiserror::Error)]
 pub enum EvalError {
@@ -676,39 +676,13 @@ fn volume_error(
     }
 }
 
-/// The belt of a simulated scene as a user would learn it: `flowtwin tare` on an empty recording of the
-/// same conveyor (seed + [`TARE_SEED_OFFSET`]) with `config`'s image stage.
+/// The belt of a simulated scene as a user would learn it ([`tare::tare_simulated`], on the options' grid).
 pub fn tare_simulated(
     sim: &Simulator,
     config: &PipelineConfig,
     options: &EvalOptions,
 ) -> Result<tare::TareOutcome, EvalError> {
-    // The same conveyor and camera on another day: the scene's belt (flat or troughed), camera, laser and
-    // image conditions, without material (the `empty-belt` preset's frames and speed).
-    let mut empty_config = SceneConfig::preset("empty-belt")?;
-    let scene = sim.config();
-    empty_config.belt = scene.belt.clone();
-    empty_config.camera = scene.camera.clone();
-    empty_config.laser = scene.laser.clone();
-    empty_config.image = scene.image.clone();
-    let empty = Simulator::new(&empty_config, sim.seed().wrapping_add(TARE_SEED_OFFSET))?;
-    if empty.calibration() != sim.calibration() {
-        return Err(EvalError::Invalid(format!(
-            "the empty-belt preset's camera differs from `{}`'s: a tare needs the same camera",
-            sim.config().name
-        )));
-    }
-    let config = PipelineConfig {
-        calibration: sim.calibration().clone(),
-        ..config.clone()
-    };
-    let stop = AtomicBool::new(false);
-    Ok(tare::tare_source(
-        &Source::Simulator(Arc::new(empty)),
-        &config,
-        options.tare_step_mm,
-        &stop,
-    )?)
+    Ok(tare::tare_simulated(sim, config, options.tare_step_mm)?)
 }
 
 /// A whole evaluation as a user would run it: the preset (its first `frames` frames, if given) with `seed`,

@@ -345,13 +345,8 @@ mod tests {
             h in 2usize..120,
         ) {
             // A random walk of an 8-connected line across the image, with steep stretches.
-            let mut state = seed | 1;
-            let mut rnd = move || {
-                state ^= state << 13;
-                state ^= state >> 7;
-                state ^= state << 17;
-                state
-            };
+            let mut rng = crate::sim::rng::Rng::new(seed);
+            let mut rnd = move || rng.next_u64();
             let mut img = Bitmap::new(w, h);
             let mut y = (rnd() as usize) % h;
             for x in 0..w {

@@ -388,6 +388,17 @@ impl Default for ImageConfig {
 }
 
 impl SceneConfig {
+    /// The same conveyor on another day, without material: this scene's belt (flat or troughed), camera,
+    /// laser and image conditions with the `empty-belt` preset's frames and speed (what a tare records).
+    pub fn emptied(&self) -> Result<SceneConfig, SimError> {
+        let mut empty = SceneConfig::preset("empty-belt")?;
+        empty.belt = self.belt.clone();
+        empty.camera = self.camera.clone();
+        empty.laser = self.laser.clone();
+        empty.image = self.image.clone();
+        Ok(empty)
+    }
+
     /// Loads the named preset (`assets/presets/NAME.toml`, embedded in the binary).
     pub fn preset(name: &str) -> Result<SceneConfig, SimError> {
         let (_, text) =
