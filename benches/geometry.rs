@@ -8,13 +8,13 @@
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group};
+use flowtwin::frame::Roi;
 use flowtwin::geometry::calibration::Calibration;
 use flowtwin::geometry::cloud::PixelOrigin;
 use flowtwin::geometry::interpolate::{InterpolationMethod, InterpolationParams};
 use flowtwin::geometry::mesh::{SurfaceParams, Triangulator};
 use flowtwin::geometry::reconstruct::{GeometryParams, Reconstructor};
-use flowtwin::geometry::synthetic::SyntheticHeap;
-use flowtwin::image::Roi;
+use flowtwin::sim::synthetic::SyntheticHeap;
 use nalgebra::Matrix3;
 
 const FPS: f64 = 60.0;

@@ -1,13 +1,14 @@
 //! The image stage on an 850×500 RGB ROI holding a realistic laser stripe: frame → feature points,
-//! and each step on its own. Goal (issue 2): ≤ 0.25 ms median for the whole stage on one core.
+//! and each step on its own. Goal: ≤ 0.25 ms median for the whole stage on one core.
 //!
 //! Two frames: the simulator's `low-speed` preset with the heap under the laser (the realistic
 //! case), and a synthetic stress frame with a thicker stripe, taller heaps and 0.1 % salt noise.
 
 use criterion::{Criterion, criterion_group, criterion_main};
+use flowtwin::frame::Frame;
 use flowtwin::image::preprocess::{self, RoiView};
 use flowtwin::image::stage::{self, ImageParams, Method};
-use flowtwin::image::{Frame, features, path, prune, thin};
+use flowtwin::image::{features, path, prune, thin};
 use flowtwin::sim::Simulator;
 use std::hint::black_box;
 

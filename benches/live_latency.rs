@@ -1,4 +1,4 @@
-//! Capture-to-viewer latency of the live stream (issue 5: ≤ 100 ms).
+//! Capture-to-viewer latency of the live stream (goal: ≤ 100 ms).
 //!
 //! A viewer receives a live stream through a gRPC server it hosts (`re_grpc_server::spawn_with_recv`, what
 //! the `rerun` viewer runs). This bench hosts the same server in-process as the "viewer", runs the real
@@ -18,7 +18,7 @@ use std::time::{Duration, Instant};
 
 use flowtwin::geometry::reconstruct::GeometryParams;
 use flowtwin::image::stage::ImageParams;
-use flowtwin::pipeline::{self, Flow, PipelineConfig, Source};
+use flowtwin::pipeline::{self, Flow, PipelineConfig};
 use flowtwin::sim::Simulator;
 use flowtwin::viz::{Recorder, RecorderOptions, SceneInfo};
 use re_log_channel::DataSourceMessage;
@@ -131,7 +131,7 @@ fn main() {
     let stop = AtomicBool::new(false);
     let mut sink_ms = Vec::with_capacity(frames);
     let started = Instant::now();
-    let (summary, _) = pipeline::run(&Source::Simulator(sim), &pconfig, &stop, |out| {
+    let (summary, _) = pipeline::run(sim.as_ref(), &pconfig, &stop, |out| {
         if let Some(c) = out.captured {
             if let Some(slot) = captured.lock().expect("lock").get_mut(out.index as usize) {
                 *slot = Some(c);

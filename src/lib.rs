@@ -1,6 +1,6 @@
 //! flowtwin: a line-laser camera over a conveyor belt, turned into a live 3-D digital twin of the bulk
 //! material on the belt (the method of "Rapid and Precise Online Surface Reconstruction Method for Digital
-//! Modeling of Bulk Material Flow", see `../shared/paper.md`).
+//! Modeling of Bulk Material Flow").
 //!
 //! The modules follow the data flow of the paper:
 //! - [`image`]: frame → ROI → binary → skeleton → feature points (§III),
@@ -13,6 +13,7 @@
 //! - [`viz`]: the Rerun recording (file and live viewers) and its default blueprint.
 
 pub mod eval;
+pub mod frame;
 pub mod geometry;
 pub mod image;
 pub mod io;

@@ -7,19 +7,14 @@ use clap::Parser;
 fn main() -> std::process::ExitCode {
     let args = match cli::Cli::try_parse() {
         Ok(a) => a,
-        // A bad value is one line naming the value and why (clap adds a `--help` hint line).
-        Err(e)
-            if matches!(
-                e.kind(),
-                clap::error::ErrorKind::InvalidValue | clap::error::ErrorKind::ValueValidation
-            ) =>
-        {
-            let text = e.to_string();
-            let line = text.lines().next().unwrap_or("invalid value");
-            eprintln!("flowtwin: {line}");
-            return std::process::ExitCode::from(2);
-        }
-        Err(e) => e.exit(),
+        Err(e) => match value_error(&e) {
+            // A bad value is one line naming the flag, the value and why.
+            Some(line) => {
+                eprintln!("flowtwin: error: {line}");
+                return std::process::ExitCode::from(2);
+            }
+            None => e.exit(),
+        },
     };
     match cli::run(args) {
         Ok(()) => std::process::ExitCode::SUCCESS,
@@ -28,6 +23,30 @@ fn main() -> std::process::ExitCode {
             std::process::ExitCode::FAILURE
         }
     }
+}
+
+/// `--zd -3: must be a positive number of mm` for a value clap refused (a value parser's reason, or
+/// the values it accepts); `None` for the other parse errors, which clap prints itself.
+fn value_error(e: &clap::Error) -> Option<String> {
+    use clap::error::{ContextKind, ContextValue, ErrorKind};
+    let text = |kind| match e.get(kind) {
+        Some(ContextValue::String(s)) => Some(s.clone()),
+        _ => None,
+    };
+    // "--zd <ZD>" → "--zd".
+    let arg = text(ContextKind::InvalidArg)?;
+    let flag = arg.split_whitespace().next().unwrap_or(&arg).to_owned();
+    let value = text(ContextKind::InvalidValue)?;
+    let reason = match e.kind() {
+        ErrorKind::ValueValidation => std::error::Error::source(e)
+            .map_or_else(|| "invalid value".to_owned(), |s| s.to_string()),
+        ErrorKind::InvalidValue => match e.get(ContextKind::ValidValue) {
+            Some(ContextValue::Strings(v)) => format!("not one of {}", v.join(", ")),
+            _ => "invalid value".to_owned(),
+        },
+        _ => return None,
+    };
+    Some(format!("{flag} {value}: {reason}"))
 }
 
 /// The error and its causes on one line, leaving out a cause whose text the message already holds

@@ -2,18 +2,14 @@
 //! as `flowtwin run` (same image stage, same calibration), and the full-resolution line of every frame
 //! (`FrameOutput::dense_profile`) is averaged into a [`BeltProfile`] with [`Tare`].
 
-use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 
 use crate::geometry::measure::{BeltProfile, MeasureError, Tare};
-use crate::pipeline::{self, Flow, PipelineConfig, PipelineError, Source};
-use crate::sim::{SimError, Simulator};
+use crate::io::FrameSource;
+use crate::pipeline::{self, Flow, PipelineConfig, PipelineError};
 
 /// Spacing (mm) of the points of a learned belt profile.
 pub const DEFAULT_STEP_MM: f64 = 5.0;
-
-/// The empty-belt recording of a simulated scene ([`tare_simulated`]) uses the scene's seed plus this.
-pub const TARE_SEED_OFFSET: u64 = 1000;
 
 #[derive(Debug, thiserror::Error)]
 pub enum TareError {
@@ -25,10 +21,6 @@ pub enum TareError {
     NoLine { frames: usize, first: String },
     #[error("the empty-belt profile: {0}")]
     Belt(#[from] MeasureError),
-    #[error(transparent)]
-    Sim(#[from] SimError),
-    #[error("the empty-belt preset's camera differs from `{0}`'s: a tare needs the same camera")]
-    OtherCamera(String),
 }
 
 /// What a tare produced.
@@ -46,7 +38,7 @@ pub struct TareOutcome {
 /// Runs `source` (an empty belt) through the pipeline with `config` (its belt is ignored) and averages the
 /// frames' full-resolution lines on the grid `x = k · step_mm`.
 pub fn tare_source(
-    source: &Source,
+    source: &dyn FrameSource,
     config: &PipelineConfig,
     step_mm: f64,
     stop: &AtomicBool,
@@ -90,27 +82,4 @@ pub fn tare_source(
         frames_used: used,
         warnings,
     })
-}
-
-/// The belt of a simulated scene as a user would learn it: [`tare_source`] on an empty recording of the
-/// same conveyor ([`crate::sim::SceneConfig::emptied`], seed + [`TARE_SEED_OFFSET`]) with `config`'s image
-/// stage and the scene's calibration.
-pub fn tare_simulated(
-    sim: &Simulator,
-    config: &PipelineConfig,
-    step_mm: f64,
-) -> Result<TareOutcome, TareError> {
-    let empty = Simulator::new(
-        &sim.config().emptied()?,
-        sim.seed().wrapping_add(TARE_SEED_OFFSET),
-    )?;
-    if empty.calibration() != sim.calibration() {
-        return Err(TareError::OtherCamera(sim.config().name.clone()));
-    }
-    let config = PipelineConfig {
-        calibration: sim.calibration().clone(),
-        ..config.clone()
-    };
-    let stop = AtomicBool::new(false);
-    tare_source(&Source::Simulator(Arc::new(empty)), &config, step_mm, &stop)
 }

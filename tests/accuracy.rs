@@ -1,12 +1,12 @@
-//! Issue 4's proof of accuracy on simulated scenes nobody tuned on (fresh seeds, not 1–11), for the paper's
+//! The accuracy targets on simulated scenes nobody tuned on (fresh seeds, not 1–11), for the paper's
 //! features and the project's best (sub-pixel), with the default geometry. Each scene is tared first from a
 //! simulated empty belt with the same camera and method (as a user would), then measured above that belt.
 //! Every figure is printed (`cargo test --test accuracy -- --nocapture`).
 //!
-//! Algorithm 1 is tested in both readings of its step 2: `paper` (issue 2's wording) and `paper-adjacent`
+//! Algorithm 1 is tested in both readings of its step 2: `paper` (its literal wording) and `paper-adjacent`
 //! (the prose's "adjacent points").
 //!
-//! Targets (issue 4): rows ≤ 1.0 mm RMSE (paper) / ≤ 0.5 mm (sub-pixel) over the loaded belt; the mesh between
+//! Targets: rows ≤ 1.0 mm RMSE (paper) / ≤ 0.5 mm (sub-pixel) over the loaded belt; the mesh between
 //! rows ≤ 1.2× the floor the row spacing sets; volume within 1% over the pass; triangles at 6 m/s ≥ 60% below
 //! aspect 2 and ≤ 5% above 5, at 1.2 m/s better than the paper's 23% and 25%.
 
@@ -115,7 +115,7 @@ fn quality(preset: &str, method: Method, min_below_2: f64, max_above_5: f64) {
 // 1.2 m/s, 20 mm between frames.
 
 #[test]
-#[ignore = "row RMSE 5.05 mm > 1.0 (seed 2026; 25 features/frame; the points themselves are 0.71 mm off): step 2 as issue 2 words it drops every S1 point of the previous one's eq.-2 class, so monotone stretches of the one-pixel-per-column skeleton become 100+ mm segments; `paper-adjacent` (the prose's reading) meets it"]
+#[ignore = "row RMSE 5.05 mm > 1.0 (seed 2026; 25 features/frame; the points themselves are 0.71 mm off): step 2 in its literal wording drops every S1 point of the previous one's eq.-2 class, so monotone stretches of the one-pixel-per-column skeleton become 100+ mm segments; `paper-adjacent` (the prose's reading) meets it"]
 fn low_speed_paper_rows() {
     rows("low-speed", Method::Paper, 1.0);
 }
@@ -126,7 +126,7 @@ fn low_speed_subpixel_rows() {
 }
 
 #[test]
-#[ignore = "4.51 mm = 4.02x the floor 1.12 mm (seed 2026): the mesh passes through issue 2's reading of Algorithm 1, whose rows are 5.05 mm off; `paper-adjacent` meets it"]
+#[ignore = "4.51 mm = 4.02x the floor 1.12 mm (seed 2026): the mesh passes through the literal reading of Algorithm 1, whose rows are 5.05 mm off; `paper-adjacent` meets it"]
 fn low_speed_paper_between_rows() {
     between("low-speed", Method::Paper);
 }
@@ -182,7 +182,7 @@ fn low_speed_paper_adjacent_mesh_quality() {
 // 6 m/s, 100 mm between frames.
 
 #[test]
-#[ignore = "row RMSE 4.71 mm > 1.0 (seed 3031; 27 features/frame; the points themselves 0.72 mm off): step 2 as issue 2 words it leaves 100+ mm segments on the pruned skeleton; `paper-adjacent` meets it"]
+#[ignore = "row RMSE 4.71 mm > 1.0 (seed 3031; 27 features/frame; the points themselves 0.72 mm off): step 2 in its literal wording leaves 100+ mm segments on the pruned skeleton; `paper-adjacent` meets it"]
 fn high_speed_paper_rows() {
     rows("high-speed", Method::Paper, 1.0);
 }
@@ -193,7 +193,7 @@ fn high_speed_subpixel_rows() {
 }
 
 #[test]
-#[ignore = "4.37 mm = 2.59x the floor 1.68 mm (seed 3031): the mesh passes through issue 2's reading of Algorithm 1, whose rows are 4.71 mm off; `paper-adjacent` meets it"]
+#[ignore = "4.37 mm = 2.59x the floor 1.68 mm (seed 3031): the mesh passes through the literal reading of Algorithm 1, whose rows are 4.71 mm off; `paper-adjacent` meets it"]
 fn high_speed_paper_between_rows() {
     between("high-speed", Method::Paper);
 }
@@ -274,7 +274,7 @@ fn volume_does_not_drift_over_an_empty_belt() {
 /// The `harsh` scene (dust, glints, reflections below a faint line, noise, a troughed belt) on a seed nobody
 /// tuned on: the project's additions to pruning (the small-piece filter with its chain rule, the path line
 /// choice and the continuity test: the defaults) against the paper's topmost rule alone, on the same
-/// frames. Issue 4 sets no target for this scene; the limits are what the additions must at least keep
+/// frames. No accuracy target is set for this scene; the limits are what the additions must at least keep
 /// (measured with the topmost rule and the other two: rows 7.4 → 2.6–3.0 mm, volume +8–9 % → +1.8–3.4 % on
 /// seeds 2026, 4242, 5151; with the path: rows 2.4–2.6 mm, volume −0.8 to −1.0 %).
 #[test]

@@ -91,7 +91,7 @@ fn features_prints_table_one_for_every_method() {
 }
 
 #[test]
-fn run_writes_the_contract_outputs() {
+fn run_writes_the_documented_outputs() {
     let dir = tempfile::tempdir().expect("tempdir");
     let frames = dir.path().join("frames");
     simulate(&frames, "high-speed", 10);
@@ -122,7 +122,7 @@ fn run_writes_the_contract_outputs() {
     );
     let m = std::fs::read_to_string(&metrics).expect("metrics");
     let lines: Vec<&str> = m.lines().collect();
-    assert_eq!(lines[0], flowtwin::geometry::export::METRICS_HEADER);
+    assert_eq!(lines[0], flowtwin::io::export::METRICS_HEADER);
     assert_eq!(lines.len(), 11, "a header and one row per frame");
     // z grows by 100 mm a frame at 6 m/s and 60 fps.
     let z: Vec<f64> = lines[1..]
@@ -143,7 +143,7 @@ fn run_writes_the_contract_outputs() {
 }
 
 #[test]
-fn bench_prints_the_contract_json() {
+fn bench_prints_the_documented_json() {
     let out = flowtwin(&["bench", "--preset", "high-speed", "--frames", "8", "--json"]);
     assert!(
         out.status.success(),
@@ -184,4 +184,73 @@ fn bad_input_is_one_clear_line_not_a_panic() {
     let out = flowtwin(&["run", "--frames", "5", "--zd", "-3"]);
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success() && err.contains("--zd -3"), "{err}");
+}
+
+/// The `--long` flags a `--help` text lists.
+fn flags(help: &str) -> Vec<String> {
+    let mut out: Vec<String> = help
+        .split(|c: char| c.is_whitespace() || c == ',')
+        .filter(|w| w.starts_with("--") && w.len() > 2)
+        .map(|w| {
+            w.trim_end_matches(|c: char| !c.is_ascii_alphanumeric())
+                .to_string()
+        })
+        .filter(|w| w.len() > 2 && w[2..].chars().all(|c| c.is_ascii_lowercase() || c == '-'))
+        .collect();
+    out.sort();
+    out.dedup();
+    out
+}
+
+#[test]
+fn every_flag_of_every_command_is_documented() {
+    let formats = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/formats.md"))
+        .expect("docs/formats.md");
+    for command in [
+        "run",
+        "bench",
+        "features",
+        "simulate",
+        "calibrate",
+        "tare",
+        "eval",
+    ] {
+        let out = flowtwin(&[command, "--help"]);
+        assert!(out.status.success(), "{command} --help");
+        let help = String::from_utf8_lossy(&out.stdout).into_owned();
+        let listed = flags(&help);
+        assert!(listed.len() > 2, "{command}: {listed:?}");
+        for flag in listed {
+            if flag == "--help" || flag == "--version" {
+                continue;
+            }
+            assert!(
+                formats.contains(&format!("`{flag}")),
+                "`flowtwin {command} {flag}` is not in docs/formats.md"
+            );
+        }
+        // `-h` is the short help: shorter, and it points to the long one.
+        let short = String::from_utf8_lossy(&flowtwin(&[command, "-h"]).stdout).into_owned();
+        assert!(short.len() <= help.len(), "{command} -h");
+    }
+}
+
+#[test]
+fn short_help_leaves_the_tuning_knobs_to_long_help() {
+    let short = String::from_utf8_lossy(&flowtwin(&["run", "-h"]).stdout).into_owned();
+    let long = String::from_utf8_lossy(&flowtwin(&["run", "--help"]).stdout).into_owned();
+    for heading in ["Input:", "Detector:", "Geometry:", "Outputs:", "Viewer:"] {
+        assert!(
+            short.contains(heading) && long.contains(heading),
+            "{heading}"
+        );
+    }
+    for knob in ["--c31", "--continuity-piece", "--zd", "--video-format"] {
+        assert!(!short.contains(knob) && long.contains(knob), "{knob}");
+    }
+    for everyday in [
+        "--preset", "--frames", "--method", "--save", "--spawn", "--belt",
+    ] {
+        assert!(short.contains(everyday), "{everyday}");
+    }
 }

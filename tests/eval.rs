@@ -1,4 +1,4 @@
-//! `flowtwin eval` (issue 7) end to end on a small simulated scene: its counts are those of
+//! `flowtwin eval` end to end on a small simulated scene: its counts are those of
 //! `flowtwin features` and `flowtwin bench` on the same scene written to disk, and its accuracy figures
 //! those of `evaluate_preset` (the reconstruction tests' code path); the report's files are all there and
 //! readable (JSON, Markdown with the paper's numbers, PNG histograms, a Rerun recording).

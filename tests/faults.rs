@@ -85,8 +85,13 @@ fn unreadable_truncated_zero_byte_and_missing_images() {
     assert_warned(&r, &["frame 28:", "frame_00028.pgm", "cannot read"]);
     assert_complete(&r, FRAMES);
     for k in [5, 12, 20, 28] {
-        assert_eq!(features(&r, k), 0.0, "frame {k}");
+        // A skipped frame measured nothing: its fields are empty, not 0; the totals carry on.
+        assert!(features(&r, k).is_nan(), "frame {k}");
+        assert_eq!(r.metrics.status_of(k), "skipped: unreadable", "frame {k}");
+        let total = |k: usize| r.metrics.frame(k)["cumulative_volume_m3"];
+        assert!(total(k) >= total(k - 1), "frame {k}: the total carries on");
         assert!(features(&r, k + 1) > 5.0, "frame {} after the fault", k + 1);
+        assert_eq!(r.metrics.status_of(k + 1), "ok");
     }
     // The belt still moved under the skipped frames: z keeps its 100 mm steps.
     let z = r.metrics.col("z_mm");
@@ -105,7 +110,7 @@ fn an_image_of_another_size_or_format() {
     // BT.601 gray is g again, so its features must be the clean frame's).
     flowtwin::io::frames::save_frame(
         &frame_path(&dir, 7),
-        &flowtwin::image::Frame::Gray(::image::GrayImage::from_pixel(
+        &flowtwin::frame::Frame::Gray(::image::GrayImage::from_pixel(
             640,
             480,
             ::image::Luma([20]),
@@ -138,7 +143,9 @@ fn an_image_of_another_size_or_format() {
         ],
     );
     assert_complete(&r, FRAMES);
-    assert_eq!(features(&r, 7), 0.0);
+    assert!(features(&r, 7).is_nan());
+    assert_eq!(r.metrics.status_of(7), "skipped: other size");
+    assert_eq!(r.metrics.status_of(15), "ok", "another layout is processed");
     let lines = |r: &RunOutputs, k: usize| -> Vec<String> {
         r.features_csv
             .lines()
@@ -236,6 +243,9 @@ fn timestamps_that_repeat_go_backwards_or_leave_a_gap() {
     );
     assert!(tri[30] == 0.0 && tri[31] > 0.0, "{tri:?}");
     assert!(!r.stderr.contains("frame 21: a gap"), "{}", r.stderr);
+    assert_eq!(r.metrics.status_of(10), "rejected: repeated timestamp");
+    assert_eq!(r.metrics.status_of(20), "rejected: back in time");
+    assert_eq!(r.metrics.status_of(21), "ok");
     // Nothing else was called a fault.
     assert_eq!(warnings(&r.stderr).len(), 4, "{}", r.stderr);
 }
@@ -288,6 +298,8 @@ fn zero_speed_adds_nothing_and_negative_speed_is_refused() {
         vol[9] > 0.0,
         "the load before the stop was measured: {vol:?}"
     );
+    assert_eq!(r.metrics.status_of(10), "stopped");
+    assert_eq!(r.metrics.status_of(25), "rejected: negative speed");
     assert_warned(
         &r,
         &["frame 25: negative belt speed -1.5 m/s", "no rows added"],
@@ -356,6 +368,9 @@ fn no_laser_line_a_saturated_and_a_dusty_frame() {
             (0.0, 0.0)
         );
     }
+    assert_eq!(r.metrics.status_of(5), "no-line");
+    assert_eq!(r.metrics.status_of(15), "saturated");
+    assert_eq!(r.metrics.status_of(22), "ok", "a dusty frame is measured");
     for k in [10, 16, 23, 39] {
         assert!(features(&r, k) > 5.0, "frame {k}");
     }

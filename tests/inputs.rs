@@ -125,7 +125,7 @@ fn a_video_gives_the_frame_sequence_run() {
         ],
     );
     assert_same_run(&v, &i);
-    // And the contract's sequence (frames.csv with timestamps to the microsecond): the same features,
+    // And the documented sequence (frames.csv with timestamps to the microsecond): the same features,
     // z within the rounding of the logged timestamps.
     let s = run_with_outputs(tmp.path(), "seq", &["--frames", dir.to_str().unwrap()]);
     assert_eq!(s.metrics.col("features"), v.metrics.col("features"));
@@ -303,11 +303,11 @@ fn invalid_configuration_stops_at_start_up_with_one_line() {
     );
     assert_one_line_error(
         &["run", "--frames", d, "--threshold", "-5"],
-        &["'-5'", "--threshold", "outside 0–255"],
+        &["--threshold -5", "outside 0–255"],
     );
     assert_one_line_error(
         &["run", "--frames", d, "--threshold", "300"],
-        &["'300'", "outside 0–255"],
+        &["--threshold 300", "outside 0–255"],
     );
     assert_one_line_error(&["run", "--frames", d, "--c31", "-1"], &["--c31 -1", "≥ 0"]);
     assert_one_line_error(

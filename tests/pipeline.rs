@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use flowtwin::geometry::reconstruct::GeometryParams;
 use flowtwin::image::stage::ImageParams;
-use flowtwin::pipeline::{self, Flow, PipelineConfig, Source};
+use flowtwin::pipeline::{self, Flow, PipelineConfig};
 use flowtwin::sim::{SceneConfig, Simulator};
 
 fn scene(frames: usize) -> Arc<Simulator> {
@@ -37,15 +37,10 @@ fn realtime_releases_each_frame_no_earlier_than_its_capture_time() {
     let stop = AtomicBool::new(false);
     let started = Instant::now();
     let mut captured = Vec::new();
-    let (summary, _) = pipeline::run(
-        &Source::Simulator(sim.clone()),
-        &config(&sim, true),
-        &stop,
-        |out| {
-            captured.push((out.index as usize, out.captured.expect("a capture instant")));
-            Flow::Continue
-        },
-    )
+    let (summary, _) = pipeline::run(sim.as_ref(), &config(&sim, true), &stop, |out| {
+        captured.push((out.index as usize, out.captured.expect("a capture instant")));
+        Flow::Continue
+    })
     .expect("run");
     assert_eq!(summary.frames, 24);
     let t0 = sim.timestamp_s(0);

@@ -1,7 +1,7 @@
 //! The simulator against its own ground truth: calibration, stripe position, volume, determinism.
 
+use flowtwin::frame::{Frame, Roi};
 use flowtwin::geometry::calibration::Calibration;
-use flowtwin::image::{Frame, Roi};
 use flowtwin::sim::{
     BedConfig, HeapConfig, ImageFormat, ScatterConfig, SceneConfig, SimError, Simulator,
     preset_names, write_sequence,

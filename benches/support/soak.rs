@@ -1,5 +1,5 @@
 //! The soak run shared by `benches/soak.rs` (an hour) and `tests/soak.rs` (two minutes): the real
-//! pipeline (`flowtwin::pipeline::run`, a `Source::Simulator`, the geometry keeping the latest N m of
+//! pipeline (`flowtwin::pipeline::run`, the simulator as its source, the geometry keeping the latest N m of
 //! surface, a sink that drops the outputs) over simulated 60 fps input, sampling the resident memory
 //! (`VmRSS` of `/proc/self/status`) every simulated second and reporting each simulated minute's peak,
 //! median and last sample. The check compares the peaks (the memory a minute needed at most): the
@@ -16,7 +16,7 @@ use flowtwin::geometry::cloud::PlanePoint;
 use flowtwin::geometry::measure::BeltProfile;
 use flowtwin::geometry::reconstruct::GeometryParams;
 use flowtwin::image::stage::ImageParams;
-use flowtwin::pipeline::{self, Flow, PipelineConfig, Source};
+use flowtwin::pipeline::{self, Flow, PipelineConfig};
 use flowtwin::sim::{SceneConfig, Simulator};
 
 /// What to run.
@@ -148,13 +148,12 @@ pub fn run(
         limit: None,
         realtime: false,
     };
-    let source = Source::Simulator(sim.clone());
     let stop = AtomicBool::new(false);
     let started = Instant::now();
     let mut samples = Vec::with_capacity(opts.minutes);
     let (mut seen, mut warnings) = (0usize, 0usize);
     let mut minute: Vec<f64> = Vec::with_capacity(per_minute / per_second + 1);
-    let (summary, recon) = pipeline::run(&source, &config, &stop, |out| {
+    let (summary, recon) = pipeline::run(sim.as_ref(), &config, &stop, |out| {
         seen += 1;
         warnings += out.warnings.len();
         drop(out);

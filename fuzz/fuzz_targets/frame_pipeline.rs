@@ -12,8 +12,8 @@ use flowtwin::geometry::measure::BeltProfile;
 use flowtwin::geometry::reconstruct::GeometryParams;
 use flowtwin::image::preprocess::RoiView;
 use flowtwin::image::stage::{self, CentreLine, ImageParams, LineChoice, Method};
-use flowtwin::image::{Frame, Roi};
-use flowtwin::pipeline::{GeometryStage, PipelineConfig};
+use flowtwin::frame::{Frame, Roi};
+use flowtwin::pipeline::{Detection, GeometryStage, PipelineConfig};
 use flowtwin::sim::CameraConfig;
 use flowtwin::sim::camera::Camera;
 use libfuzzer_sys::fuzz_target;
@@ -169,7 +169,7 @@ fuzz_target!(|data: &[u8]| {
                 );
             }
         }
-        let out = stage_g.process(&config, k, t, v, detected, None);
+        let out = stage_g.process(&config, Detection::new(k, t, v, detected));
         assert!(out.profile.len() <= out.features_px.len());
     }
 });

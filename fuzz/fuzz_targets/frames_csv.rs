@@ -1,4 +1,4 @@
-//! `frames.csv` (the contract's `file,timestamp_s,belt_speed_m_s`): any text parses to rows and warnings
+//! `frames.csv` (`file,timestamp_s,belt_speed_m_s`): any text parses to rows and warnings
 //! or to one error, never a panic; every row kept is finite, every row dropped is warned about with the
 //! file and line.
 #![no_main]

@@ -5,7 +5,9 @@
 use flowtwin::eval::{bench_frames, load_source};
 use flowtwin::pipeline::PipelineConfig;
 
-use super::common::{DetectorArgs, GeometryArgs, InputArgs};
+use super::input::InputArgs;
+use super::options::{self, DetectorArgs, GeometryArgs};
+use super::values;
 
 #[derive(Debug, clap::Args)]
 pub struct BenchArgs {
@@ -16,13 +18,13 @@ pub struct BenchArgs {
     #[command(flatten)]
     pub geometry: GeometryArgs,
     /// Empty-belt profile (belt.toml) for the cross-sections (simulated scenes: their own belt).
-    #[arg(long)]
+    #[arg(long, help_heading = "Geometry")]
     pub belt: Option<std::path::PathBuf>,
     /// Run the whole sequence this many times (medians over all runs).
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, value_parser = values::at_least_one, help_heading = "Outputs")]
     pub repeat: usize,
-    /// Print one JSON object (the contract's `bench` output).
-    #[arg(long)]
+    /// Print one JSON object (the fields in docs/formats.md).
+    #[arg(long, help_heading = "Outputs")]
     pub json: bool,
 }
 
@@ -31,29 +33,21 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     for w in &input.warnings {
         eprintln!("flowtwin bench: warning: {w}");
     }
-    let config = PipelineConfig {
-        image: args.detector.params()?,
-        geometry: args.geometry.params()?,
-        calibration: input.calibration.clone(),
-        belt: match &args.belt {
-            Some(p) => Some(flowtwin::geometry::measure::BeltProfile::load(p)?),
-            None => input.simulated_belt(),
-        },
-        bulk_density_kg_m3: None,
-        image_every: 0,
-        keep_skeleton: false,
-        workers: 1,
-        limit: None,
-        realtime: false,
+    let mut config = PipelineConfig::new(
+        args.detector.params(),
+        args.geometry.params(),
+        input.calibration.clone(),
+    );
+    config.belt = match &args.belt {
+        Some(p) => Some(flowtwin::geometry::measure::BeltProfile::load(p)?),
+        None => input.simulated_belt(),
     };
-    anyhow::ensure!(args.repeat >= 1, "--repeat 0: at least one run is needed");
     // Everything into memory first (on every core: loading is not timed).
-    let workers = std::thread::available_parallelism().map_or(1, |n| n.get());
     let set = load_source(
-        &input.source,
+        input.source.as_ref(),
         Some(config.calibration.roi),
         input.limit,
-        workers,
+        options::workers(None),
     );
     for w in &set.warnings {
         eprintln!("flowtwin bench: warning: {}: {w}", input.name);

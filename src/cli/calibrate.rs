@@ -3,8 +3,8 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
+use flowtwin::frame::Roi;
 use flowtwin::geometry::calibration::{Calibration, read_correspondences};
-use flowtwin::image::Roi;
 
 #[derive(Debug, clap::Args)]
 pub struct CalibrateArgs {
@@ -15,25 +15,8 @@ pub struct CalibrateArgs {
     #[arg(long)]
     pub out: PathBuf,
     /// The region of interest `X,Y,W,H` in full-frame pixels (default: the paper's 850 × 500 at 215,150).
-    #[arg(long, value_parser = parse_roi)]
+    #[arg(long, value_parser = super::values::roi)]
     pub roi: Option<Roi>,
-}
-
-fn parse_roi(text: &str) -> Result<Roi, String> {
-    let v: Vec<u32> = text
-        .split(',')
-        .map(|f| f.trim().parse::<u32>())
-        .collect::<Result<_, _>>()
-        .map_err(|e| format!("`{text}`: {e} (expected X,Y,W,H)"))?;
-    match v[..] {
-        [x, y, width, height] if width > 0 && height > 0 => Ok(Roi {
-            x,
-            y,
-            width,
-            height,
-        }),
-        _ => Err(format!("`{text}`: expected X,Y,W,H with W, H > 0")),
-    }
 }
 
 pub fn run(args: CalibrateArgs) -> anyhow::Result<()> {

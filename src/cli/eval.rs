@@ -11,7 +11,8 @@ use flowtwin::eval::output;
 use flowtwin::eval::report::{self, Condition, Plan, Reconstruction};
 use flowtwin::image::stage::Method;
 
-use super::common::ImageArgs;
+use super::options::ImageArgs;
+use super::values;
 
 #[derive(Debug, clap::Args)]
 pub struct EvalArgs {
@@ -19,10 +20,10 @@ pub struct EvalArgs {
     #[arg(long)]
     pub out: PathBuf,
     /// Simulated scenes per condition (the paper used ten videos; default 10, with --quick 2).
-    #[arg(long)]
+    #[arg(long, value_parser = values::at_least_one)]
     pub scenes: Option<usize>,
     /// Frames per scene (default: the preset's 300; with --quick 60).
-    #[arg(long)]
+    #[arg(long, value_parser = values::at_least_one)]
     pub frames: Option<usize>,
     /// A small run: 2 scenes of 60 frames per condition (unless --scenes / --frames say otherwise).
     #[arg(long)]
@@ -37,17 +38,18 @@ pub struct EvalArgs {
     #[arg(long, value_enum, value_delimiter = ',')]
     pub method: Vec<Method>,
     /// Interpolation: the largest distance (mm) between rows before rows are inserted (paper: z_d = 20).
-    #[arg(long, default_value_t = 20.0, allow_negative_numbers = true)]
+    #[arg(long, default_value_t = 20.0, allow_negative_numbers = true, value_parser = values::positive_mm)]
     pub zd: f64,
     /// Interpolation: interpolated points closer than this (mm) are merged (paper: c_f = 10).
-    #[arg(long, default_value_t = 10.0, allow_negative_numbers = true)]
+    #[arg(long, default_value_t = 10.0, allow_negative_numbers = true, value_parser = values::mm)]
     pub cf: f64,
     /// Threads that render the scenes and tare the belt (default: the number of cores; timing uses one).
-    #[arg(long)]
+    #[arg(long, value_parser = values::at_least_one)]
     pub workers: Option<usize>,
-    /// Also rewrite the results block of this README (between the `flowtwin eval` markers; appended if absent).
-    #[arg(long, value_name = "README.md")]
-    pub readme: Option<PathBuf>,
+    /// Also rewrite the results block of this Markdown file (between the `flowtwin eval` markers;
+    /// appended if absent), e.g. docs/accuracy.md.
+    #[arg(long, value_name = "FILE.md", visible_alias = "readme")]
+    pub markdown: Option<PathBuf>,
     /// No progress lines.
     #[arg(long, short)]
     pub quiet: bool,
@@ -100,11 +102,10 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         plan.reconstructions = Reconstruction::standard(&plan.methods);
     }
     // The method is set per use; the other image options apply to every method.
-    plan.image = args.image.params(Method::Paper)?;
+    plan.image = args.image.params(Method::Paper);
     plan.z_d_mm = args.zd;
     plan.c_f_mm = args.cf;
     if let Some(w) = args.workers {
-        anyhow::ensure!(w >= 1, "--workers 0: at least one thread is needed");
         plan.workers = w;
     }
     let command = command_line();
@@ -115,7 +116,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             eprintln!("flowtwin eval: {line}");
         }
     })?;
-    let written = output::write_all(&report, &args.out, args.readme.as_deref())?;
+    let written = output::write_all(&report, &args.out, args.markdown.as_deref())?;
     if !quiet {
         for w in report.conditions.iter().flat_map(|c| &c.warnings).take(10) {
             eprintln!("flowtwin eval: warning: {w}");

@@ -3,18 +3,16 @@
 //! figures come from `flowtwin::eval::feature_table`, as `flowtwin eval`'s Table I.
 
 use std::path::PathBuf;
-use std::sync::Arc;
 
 use anyhow::Context;
 
 use flowtwin::eval::{feature_table, load_source};
+use flowtwin::frame::Roi;
 use flowtwin::geometry::calibration::Calibration;
-use flowtwin::image::Roi;
 use flowtwin::image::stage::Method;
 use flowtwin::io::frames;
-use flowtwin::pipeline::Source;
 
-use super::common::ImageArgs;
+use super::options::{self, ImageArgs};
 
 #[derive(Debug, clap::Args)]
 pub struct FeaturesArgs {
@@ -28,37 +26,16 @@ pub struct FeaturesArgs {
     #[arg(long)]
     pub calib: Option<PathBuf>,
     /// ROI as X,Y,WIDTH,HEIGHT in full-frame pixels (default: the calibration's, else the whole frame).
-    #[arg(long, value_parser = parse_roi)]
+    #[arg(long, value_parser = super::values::roi)]
     pub roi: Option<Roi>,
     /// Process at most this many frames.
-    #[arg(long)]
+    #[arg(long, value_parser = super::values::at_least_one)]
     pub limit: Option<usize>,
     /// Print one JSON object instead of the table.
     #[arg(long)]
     pub json: bool,
     #[command(flatten)]
     pub image: ImageArgs,
-}
-
-pub fn parse_roi(s: &str) -> Result<Roi, String> {
-    let v: Vec<u32> = s
-        .split(',')
-        .map(|p| {
-            p.trim()
-                .parse::<u32>()
-                .map_err(|_| format!("`{p}` is not a whole number"))
-        })
-        .collect::<Result<_, _>>()?;
-    match v[..] {
-        [x, y, width, height] if width > 0 && height > 0 => Ok(Roi {
-            x,
-            y,
-            width,
-            height,
-        }),
-        [_, _, _, _] => Err("the ROI's width and height must be positive".into()),
-        _ => Err(format!("expected X,Y,WIDTH,HEIGHT, got `{s}`")),
-    }
 }
 
 pub fn run(args: FeaturesArgs) -> anyhow::Result<()> {
@@ -76,15 +53,10 @@ pub fn run(args: FeaturesArgs) -> anyhow::Result<()> {
     } else {
         args.method.clone()
     };
-    let params: Vec<_> = methods
-        .iter()
-        .map(|&m| args.image.params(m))
-        .collect::<anyhow::Result<_>>()?;
+    let params: Vec<_> = methods.iter().map(|&m| args.image.params(m)).collect();
 
     let roi = args.roi.or(calibration.as_ref().map(|c| c.roi));
-    let workers = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let source = Source::Sequence(Arc::new(list));
-    let set = load_source(&source, roi, args.limit, workers);
+    let set = load_source(&list, roi, args.limit, options::workers(None));
     for w in &set.warnings {
         eprintln!("flowtwin features: warning: {}: {w}", args.frames.display());
     }

@@ -1,14 +1,17 @@
 //! Subcommands of the `flowtwin` binary. Each module parses its own arguments and calls the library;
-//! `anyhow` lives only here, at the boundary.
+//! `anyhow` lives only here, at the boundary. Option values are checked as they are parsed
+//! ([`values`]); the options shared by several commands are in [`input`] and [`options`].
 
 mod bench;
 mod calibrate;
-mod common;
 mod eval;
 mod features;
+mod input;
+mod options;
 mod run;
 mod simulate;
 mod tare;
+mod values;
 
 use clap::{Parser, Subcommand};
 
@@ -16,7 +19,12 @@ use clap::{Parser, Subcommand};
 #[command(
     name = "flowtwin",
     version,
-    about = "Line-laser conveyor scanner: a live 3-D digital twin of bulk material flow"
+    about = "Line-laser conveyor scanner: a live 3-D digital twin of bulk material flow",
+    long_about = "Line-laser conveyor scanner: a live 3-D digital twin of bulk material flow.\n\n\
+                  Each camera frame's laser line becomes a handful of feature points, the points a \
+                  cross-section on the laser plane, consecutive cross-sections a height-coloured surface \
+                  along the belt, streamed to the Rerun viewer. With no input, `flowtwin run` runs the \
+                  built-in simulated conveyor."
 )]
 pub struct Cli {
     #[command(subcommand)]
@@ -25,7 +33,7 @@ pub struct Cli {
 
 #[derive(Debug, Subcommand)]
 pub enum Command {
-    /// The main job: frames (simulated by default) → feature points → 3-D surface → outputs.
+    /// The main job: frames (simulated by default) → feature points → 3-D surface → Rerun and files.
     Run(Box<run::RunArgs>),
     /// Time the image stage and the geometry per frame on frames held in memory (JSON with --json).
     Bench(Box<bench::BenchArgs>),

@@ -7,86 +7,144 @@ use std::time::Instant;
 
 use anyhow::Context;
 
-use flowtwin::geometry::export::{self, MetricsWriter};
+use flowtwin::geometry::calibration::Calibration;
 use flowtwin::geometry::measure::BeltProfile;
-use flowtwin::pipeline::{self, Flow, PipelineConfig};
+use flowtwin::io::export::{self, MetricsWriter};
+use flowtwin::pipeline::{self, Flow, FrameOutput, PipelineConfig, RunSummary};
 use flowtwin::sim::Simulator;
-use flowtwin::tare;
 use flowtwin::viz::{Interrupt, Layer, Layers, Recorder, RecorderOptions, SceneInfo};
 
-use super::common::{DetectorArgs, GeometryArgs, InputArgs};
+use super::input::{Input, InputArgs};
+use super::options::{self, DetectorArgs, GeometryArgs};
+use super::values;
+
+const EXAMPLES: &str = "\
+Examples:
+  flowtwin run                                    the simulated low-speed conveyor, saved to recordings/low-speed.rrd
+  flowtwin run --preset high-speed --spawn        6 m/s, streamed live to a Rerun viewer
+  flowtwin run --frames DIR --belt belt.toml --metrics m.csv
+  flowtwin run --video rtsp://cam/stream --calib calibration.toml --speed 2.0 --serve";
 
 #[derive(Debug, clap::Args)]
+#[command(after_long_help = EXAMPLES)]
 pub struct RunArgs {
     #[command(flatten)]
     pub input: InputArgs,
+    /// Play the input at its capture rate (frame k after t_k − t_0 s), as a live camera delivers it.
+    #[arg(long, help_heading = "Input")]
+    pub realtime: bool,
     #[command(flatten)]
     pub detector: DetectorArgs,
+    /// Image-stage worker threads (default: the number of cores).
+    #[arg(long, value_parser = values::at_least_one, help_heading = "Detector", hide_short_help = true)]
+    pub workers: Option<usize>,
     #[command(flatten)]
     pub geometry: GeometryArgs,
-    /// Empty-belt profile (belt.toml from `flowtwin tare`) for cross-sections and volume; simulated
-    /// scenes use their own belt when it is not given.
-    #[arg(long)]
+    /// Empty-belt profile (belt.toml from `flowtwin tare`) for cross-sections and volume.
+    ///
+    /// Simulated scenes tare their own empty belt when it is not given.
+    #[arg(long, value_name = "FILE", help_heading = "Geometry")]
     pub belt: Option<PathBuf>,
     /// Bulk density (kg/m³) for mass flow, e.g. 1600 for gravel.
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, value_name = "KG_M3", allow_negative_numbers = true, value_parser = values::density, help_heading = "Geometry")]
     pub density: Option<f64>,
-    /// Write one CSV row of metrics per frame to this file.
-    #[arg(long)]
-    pub metrics: Option<PathBuf>,
-    /// Write every feature point (frame,u,v,x_mm,y_mm) to this CSV file.
-    #[arg(long)]
-    pub features: Option<PathBuf>,
-    /// Write the reconstructed surface at the end: .ply (binary, coloured) or .obj.
-    #[arg(long)]
-    pub export_mesh: Option<PathBuf>,
-    /// Image-stage worker threads (default: the number of cores).
-    #[arg(long)]
-    pub workers: Option<usize>,
-    /// Play the input at its capture rate (frame k after t_k − t_0 s), as a live camera delivers it.
-    #[arg(long)]
-    pub realtime: bool,
     /// Save the Rerun recording here (default: recordings/<name>.rrd).
-    #[arg(long)]
+    #[arg(long, value_name = "FILE.rrd", help_heading = "Outputs")]
     pub save: Option<PathBuf>,
     /// Do not save a recording (live viewing only, or no Rerun output at all).
-    #[arg(long, conflicts_with = "save")]
+    #[arg(long, conflicts_with = "save", help_heading = "Outputs")]
     pub no_save: bool,
-    /// Spawn a Rerun viewer (the `rerun` program on PATH) and stream to it live.
-    #[arg(long)]
-    pub spawn: bool,
-    /// Stream live to a Rerun viewer at this URL (e.g. rerun+http://127.0.0.1:9876/proxy).
-    #[arg(long)]
-    pub connect: Option<String>,
-    /// Serve the recording over gRPC; viewers connect with `rerun --connect`.
-    #[arg(long)]
-    pub serve: bool,
-    /// Debug layers to record: roi, binary, skeleton, features, polyline, profiles, interpolated, mesh,
-    /// metrics, log, or all / default / none; `-name` removes one (default: all but binary).
-    #[arg(long, default_value = "default")]
-    pub layers: Layers,
-    /// Log the ROI image (and the binary one) on every N-th frame.
-    #[arg(long, default_value_t = 10)]
-    pub image_every: usize,
-    /// Length of the conveyor from the scanner to the discharge (m): mesh chunks past it are cleared.
-    #[arg(long, default_value_t = 10.0)]
-    pub conveyor_m: f64,
+    /// Write one CSV row of metrics per frame to this file (columns in docs/formats.md).
+    #[arg(long, value_name = "FILE.csv", help_heading = "Outputs")]
+    pub metrics: Option<PathBuf>,
+    /// Write every feature point (frame,u,v,x_mm,y_mm) to this CSV file.
+    #[arg(long, value_name = "FILE.csv", help_heading = "Outputs")]
+    pub features: Option<PathBuf>,
+    /// Write the reconstructed surface at the end: .ply (binary, coloured) or .obj.
+    #[arg(long, value_name = "FILE", help_heading = "Outputs")]
+    pub export_mesh: Option<PathBuf>,
     /// Print the summary as JSON on stdout.
-    #[arg(long)]
+    #[arg(long, help_heading = "Outputs")]
     pub json: bool,
     /// No progress line.
-    #[arg(long, short)]
+    #[arg(long, short, help_heading = "Outputs")]
     pub quiet: bool,
+    /// Spawn a Rerun viewer (the `rerun` program on PATH) and stream to it live.
+    #[arg(long, help_heading = "Viewer")]
+    pub spawn: bool,
+    /// Stream live to a Rerun viewer at this URL (e.g. rerun+http://127.0.0.1:9876/proxy).
+    #[arg(long, value_name = "URL", help_heading = "Viewer")]
+    pub connect: Option<String>,
+    /// Serve the recording over gRPC; viewers connect with `rerun --connect`.
+    #[arg(long, help_heading = "Viewer")]
+    pub serve: bool,
+    /// Layers to record (default: all but binary; e.g. all,-roi).
+    ///
+    /// roi, binary, skeleton, features, polyline, profiles, interpolated, mesh, metrics, log, or all /
+    /// default / none; `-name` removes one.
+    #[arg(
+        long,
+        value_name = "LIST",
+        default_value = "default",
+        help_heading = "Viewer"
+    )]
+    pub layers: Layers,
+    /// Log the ROI image (and the binary one) on every N-th frame.
+    #[arg(long, default_value_t = 10, value_parser = values::at_least_one, help_heading = "Viewer", hide_short_help = true)]
+    pub image_every: usize,
+    /// Length of the conveyor from the scanner to the discharge (m): mesh chunks past it are cleared.
+    #[arg(long, default_value_t = 10.0, value_parser = values::metres, help_heading = "Viewer", hide_short_help = true)]
+    pub conveyor_m: f64,
 }
 
-/// The belt of a simulated scene, tared as `flowtwin eval` does ([`tare::tare_simulated`]): on an empty
-/// recording of the same conveyor (the scene's own belt, flat or troughed; another seed).
+impl RunArgs {
+    fn recorder_options(&self, name: &str) -> RecorderOptions {
+        let mut o = RecorderOptions::new(name);
+        o.save = match (&self.save, self.no_save) {
+            (Some(p), _) => Some(p.clone()),
+            (None, false) => Some(RecorderOptions::default_save_path(name)),
+            (None, true) => None,
+        };
+        o.spawn = self.spawn;
+        o.connect = self.connect.clone();
+        o.serve = self.serve;
+        o.layers = self.layers;
+        o.image_every = self.image_every;
+        o.conveyor_length_mm = self.conveyor_m * 1000.0;
+        o
+    }
+
+    /// The pipeline's settings; `recording`: whether the debug layers are wanted at all.
+    fn pipeline_config(&self, input: &Input, recording: bool) -> anyhow::Result<PipelineConfig> {
+        let wants = |layer| recording && self.layers.contains(layer);
+        let mut image = self.detector.params();
+        image.keep_binary = wants(Layer::Binary);
+        let mut config =
+            PipelineConfig::new(image, self.geometry.params(), input.calibration.clone());
+        config.belt = self.belt.as_deref().map(BeltProfile::load).transpose()?;
+        config.bulk_density_kg_m3 = self.density;
+        config.image_every = if wants(Layer::Roi) {
+            self.image_every
+        } else {
+            0
+        };
+        config.keep_skeleton = wants(Layer::Skeleton);
+        config.workers = options::workers(self.workers);
+        config.limit = input.limit;
+        config.realtime = self.realtime;
+        Ok(config)
+    }
+}
+
+/// The belt of a simulated scene, tared as `flowtwin eval` does: on an empty recording of the same
+/// conveyor (the scene's own belt, flat or troughed; another seed).
 fn tare_simulated_belt(
     sim: &Simulator,
     config: &PipelineConfig,
     quiet: bool,
 ) -> Option<BeltProfile> {
-    match tare::tare_simulated(sim, config, tare::DEFAULT_STEP_MM) {
+    let step = flowtwin::tare::DEFAULT_STEP_MM;
+    match flowtwin::sim::tare::tare_simulated(sim, config, step) {
         Ok(t) => {
             if !quiet {
                 eprintln!(
@@ -105,60 +163,77 @@ fn tare_simulated_belt(
     }
 }
 
+/// The CSV files written frame by frame (`--metrics`, `--features`).
+struct CsvOutputs {
+    metrics: Option<MetricsWriter<std::io::BufWriter<std::fs::File>>>,
+    features: Option<(PathBuf, std::io::BufWriter<std::fs::File>)>,
+}
+
+impl CsvOutputs {
+    fn create(args: &RunArgs) -> anyhow::Result<CsvOutputs> {
+        let metrics = args
+            .metrics
+            .as_deref()
+            .map(MetricsWriter::create)
+            .transpose()?;
+        let features = match &args.features {
+            Some(p) => {
+                let f = std::fs::File::create(p)
+                    .with_context(|| format!("{}: cannot create", p.display()))?;
+                let mut w = std::io::BufWriter::new(f);
+                writeln!(w, "frame,u,v,x_mm,y_mm")
+                    .with_context(|| format!("{}: cannot write", p.display()))?;
+                Some((p.clone(), w))
+            }
+            None => None,
+        };
+        Ok(CsvOutputs { metrics, features })
+    }
+
+    fn write(&mut self, out: &FrameOutput, cal: &Calibration) -> anyhow::Result<()> {
+        if let Some(m) = self.metrics.as_mut() {
+            m.write(&out.metrics).context("--metrics: cannot write")?;
+        }
+        if let Some((path, w)) = self.features.as_mut() {
+            for p in &out.features_px {
+                let (u, v) = (p.u as f64 + cal.roi.x as f64, p.v as f64 + cal.roi.y as f64);
+                let (x, y) = cal.pixel_to_plane(u, v).unwrap_or((f64::NAN, f64::NAN));
+                writeln!(w, "{},{u:.3},{v:.3},{x:.3},{y:.3}", out.index)
+                    .with_context(|| format!("{}: cannot write", path.display()))?;
+            }
+        }
+        Ok(())
+    }
+
+    fn flush(&mut self) -> anyhow::Result<()> {
+        if let Some(m) = self.metrics.as_mut() {
+            m.flush().context("--metrics: cannot flush")?;
+        }
+        if let Some((path, w)) = self.features.as_mut() {
+            w.flush()
+                .with_context(|| format!("{}: cannot flush", path.display()))?;
+        }
+        Ok(())
+    }
+}
+
+/// A warning that belongs to no frame's output (the input's index, the end): on the console and in
+/// the recording's log.
+fn warn_outside(recorder: &mut Option<Recorder>, frame: u64, w: &str) {
+    eprintln!("flowtwin run: warning: {w}");
+    if let Some(rec) = recorder.as_mut()
+        && let Err(e) = rec.log_warning(frame, w)
+    {
+        eprintln!("flowtwin run: warning: recording: {e}");
+    }
+}
+
 pub fn run(args: RunArgs) -> anyhow::Result<()> {
     let input = args.input.resolve()?;
-    let image = args.detector.params()?;
-    let geometry = args.geometry.params()?;
-    if let Some(d) = args.density {
-        anyhow::ensure!(
-            d.is_finite() && d > 0.0,
-            "--density {d}: must be a positive number of kg/m³"
-        );
-    }
-    let belt = args.belt.as_deref().map(BeltProfile::load).transpose()?;
-    let workers = args
-        .workers
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()))
-        .max(1);
-    anyhow::ensure!(args.image_every >= 1, "--image-every 0: must be at least 1");
-    anyhow::ensure!(
-        args.conveyor_m.is_finite() && args.conveyor_m > 0.0,
-        "--conveyor-m {}: must be a positive number of metres",
-        args.conveyor_m
-    );
-    let mut rec_opts = RecorderOptions::new(input.name.clone());
-    rec_opts.save = match (&args.save, args.no_save) {
-        (Some(p), _) => Some(p.clone()),
-        (None, false) => Some(RecorderOptions::default_save_path(&input.name)),
-        (None, true) => None,
-    };
-    rec_opts.spawn = args.spawn;
-    rec_opts.connect = args.connect.clone();
-    rec_opts.serve = args.serve;
-    rec_opts.layers = args.layers;
-    rec_opts.image_every = args.image_every;
-    rec_opts.conveyor_length_mm = args.conveyor_m * 1000.0;
+    let rec_opts = args.recorder_options(&input.name);
     let recording =
         rec_opts.save.is_some() || rec_opts.spawn || rec_opts.connect.is_some() || rec_opts.serve;
-    let mut image = image;
-    image.keep_binary = recording && args.layers.contains(Layer::Binary);
-    let config = PipelineConfig {
-        image,
-        geometry,
-        calibration: input.calibration.clone(),
-        belt,
-        bulk_density_kg_m3: args.density,
-        image_every: if recording && args.layers.contains(Layer::Roi) {
-            args.image_every
-        } else {
-            0
-        },
-        keep_skeleton: recording && args.layers.contains(Layer::Skeleton),
-        workers,
-        limit: input.limit,
-        realtime: args.realtime,
-    };
-    let mut config = config;
+    let mut config = args.pipeline_config(&input, recording)?;
     if config.belt.is_none()
         && let Some(sim) = &input.simulator
     {
@@ -175,35 +250,10 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
     } else {
         None
     };
-    // What the input's index said (skipped frames.csv rows, …): on the console and in the log.
-    let warn_outside = |recorder: &mut Option<Recorder>, frame: u64, w: &str| {
-        eprintln!("flowtwin run: warning: {w}");
-        if let Some(rec) = recorder.as_mut()
-            && let Err(e) = rec.log_warning(frame, w)
-        {
-            eprintln!("flowtwin run: warning: recording: {e}");
-        }
-    };
     for w in &input.warnings {
         warn_outside(&mut recorder, 0, w);
     }
-
-    let mut metrics = args
-        .metrics
-        .as_deref()
-        .map(MetricsWriter::create)
-        .transpose()?;
-    let mut features = match &args.features {
-        Some(p) => {
-            let f = std::fs::File::create(p)
-                .with_context(|| format!("{}: cannot create", p.display()))?;
-            let mut w = std::io::BufWriter::new(f);
-            writeln!(w, "frame,u,v,x_mm,y_mm")
-                .with_context(|| format!("{}: cannot write", p.display()))?;
-            Some((p.clone(), w))
-        }
-        None => None,
-    };
+    let mut csv = CsvOutputs::create(&args)?;
 
     // Ctrl-C (or SIGTERM) stops the input; the frames already read are still written and the
     // recording is finished. A second one exits at once.
@@ -211,55 +261,46 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         eprintln!("flowtwin run: warning: Ctrl-C will not finish the recording cleanly: {e}");
         Interrupt::never()
     });
-
     let total = input
         .source
-        .len()
+        .frame_count()
         .map(|n| input.limit.map_or(n, |l| l.min(n)))
         .or(input.limit)
         .map_or_else(|| "?".to_string(), |n| n.to_string());
     let started = Instant::now();
     let mut last_progress = Instant::now();
     let mut io_error: Option<anyhow::Error> = None;
-    let (summary, recon) = pipeline::run(&input.source, &config, interrupt.flag(), |out| {
-        for w in &out.warnings {
-            eprintln!("flowtwin run: warning: {w}");
-        }
-        if let Some(rec) = recorder.as_mut()
-            && let Err(e) = rec.log_frame(&out)
-        {
-            io_error = Some(anyhow::anyhow!("recording: {e}"));
-            return Flow::Stop;
-        }
-        if let Some(m) = metrics.as_mut()
-            && let Err(e) = m.write(&out.metrics)
-        {
-            io_error = Some(anyhow::anyhow!("--metrics: cannot write: {e}"));
-            return Flow::Stop;
-        }
-        if let Some((path, w)) = features.as_mut() {
-            let cal = &config.calibration;
-            for p in &out.features_px {
-                let (u, v) = (p.u as f64 + cal.roi.x as f64, p.v as f64 + cal.roi.y as f64);
-                let (x, y) = cal.pixel_to_plane(u, v).unwrap_or((f64::NAN, f64::NAN));
-                if let Err(e) = writeln!(w, "{},{u:.3},{v:.3},{x:.3},{y:.3}", out.index) {
-                    io_error = Some(anyhow::anyhow!("{}: cannot write: {e}", path.display()));
-                    return Flow::Stop;
-                }
+    let (summary, recon) = pipeline::run(
+        input.source.as_ref(),
+        &config,
+        interrupt.flag(),
+        |out| {
+            for w in &out.warnings {
+                eprintln!("flowtwin run: warning: {w}");
             }
-        }
-        if !args.quiet && last_progress.elapsed().as_secs_f64() >= 1.0 {
-            last_progress = Instant::now();
-            let done = out.index + 1;
-            let fps = done as f64 / started.elapsed().as_secs_f64();
-            eprint!(
-                "\rflowtwin run: frame {done}/{total}  {fps:.0} frames/s  {} features  volume {:.4} m³   ",
-                out.features_px.len(),
-                out.metrics.cumulative_volume_m3
-            );
-        }
-        Flow::Continue
-    })?;
+            if let Some(rec) = recorder.as_mut()
+                && let Err(e) = rec.log_frame(&out)
+            {
+                io_error = Some(anyhow::anyhow!("recording: {e}"));
+                return Flow::Stop;
+            }
+            if let Err(e) = csv.write(&out, &config.calibration) {
+                io_error = Some(e);
+                return Flow::Stop;
+            }
+            if !args.quiet && last_progress.elapsed().as_secs_f64() >= 1.0 {
+                last_progress = Instant::now();
+                let done = out.index + 1;
+                let fps = done as f64 / started.elapsed().as_secs_f64();
+                eprint!(
+                    "\rflowtwin run: frame {done}/{total}  {fps:.0} frames/s  {} features  volume {:.4} m³   ",
+                    out.features_px.len(),
+                    out.metrics.cumulative_volume_m3
+                );
+            }
+            Flow::Continue
+        },
+    )?;
     if !args.quiet {
         eprintln!();
     }
@@ -268,23 +309,14 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         warn_outside(&mut recorder, last_frame, w);
     }
     if interrupt.is_set() {
-        warn_outside(
-            &mut recorder,
-            last_frame,
-            &format!(
-                "interrupted after {} frames: the recording, metrics and mesh hold the frames processed so far",
-                summary.frames
-            ),
+        let w = format!(
+            "interrupted after {} frames: the recording, metrics and mesh hold the frames processed so far",
+            summary.frames
         );
+        warn_outside(&mut recorder, last_frame, &w);
     }
     // Whatever happened above, what was recorded is flushed and kept.
-    if let Some(m) = metrics.as_mut() {
-        m.flush().context("--metrics: cannot flush")?;
-    }
-    if let Some((path, w)) = features.as_mut() {
-        w.flush()
-            .with_context(|| format!("{}: cannot flush", path.display()))?;
-    }
+    csv.flush()?;
     if let Some(path) = &args.export_mesh {
         export::export_mesh(path, &recon.surface().to_mesh())?;
     }
@@ -292,53 +324,57 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
     if let Some(e) = io_error {
         return Err(e);
     }
-    let fps = summary.frames as f64 / summary.wall_s.max(1e-9);
     if args.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
-        println!(
-            "{}: {} frames in {:.2} s ({fps:.0} frames/s), {:.1} features/frame, {} triangles, belt travel {:.1} m, \
-             volume {:.4} m³{}{}{}",
-            input.name,
-            summary.frames,
-            summary.wall_s,
-            summary.features as f64 / summary.frames.max(1) as f64,
-            summary.triangles,
-            summary.belt_travel_mm / 1000.0,
-            summary.cumulative_volume_m3,
-            if config.belt.is_none() {
-                " (no empty-belt profile: give --belt belt.toml)"
-            } else {
-                ""
-            },
-            if summary.warnings > 0 {
-                format!(", {} warnings", summary.warnings)
-            } else {
-                String::new()
-            },
-            if summary.stopped_early {
-                " (stopped early)"
-            } else {
-                ""
-            },
-        );
-        if let Some(sim) = &input.simulator {
-            println!(
-                "  simulator truth: volume {:.4} m³ over the same belt travel",
-                sim.true_volume_between(0.0, summary.belt_travel_mm) * 1e-9
-            );
-        }
-        if let Some(r) = &recorded
-            && let Some(path) = &r.save
-        {
-            println!(
-                "  recording: {} ({:.1} MB, {} mesh chunks); open it with `rerun {}`",
-                path.display(),
-                r.file_bytes.unwrap_or(0) as f64 / 1e6,
-                r.mesh_chunks,
-                path.display()
-            );
-        }
+        print_summary(&input, &summary, &config, recorded.as_ref());
     }
     Ok(())
+}
+
+fn print_summary(
+    input: &Input,
+    summary: &RunSummary,
+    config: &PipelineConfig,
+    recorded: Option<&flowtwin::viz::RecordingSummary>,
+) {
+    let fps = summary.frames as f64 / summary.wall_s.max(1e-9);
+    let mut notes = String::new();
+    if config.belt.is_none() {
+        notes.push_str(" (no empty-belt profile: give --belt belt.toml)");
+    }
+    if summary.warnings > 0 {
+        notes.push_str(&format!(", {} warnings", summary.warnings));
+    }
+    if summary.stopped_early {
+        notes.push_str(" (stopped early)");
+    }
+    println!(
+        "{}: {} frames in {:.2} s ({fps:.0} frames/s), {:.1} features/frame, {} triangles, belt travel {:.1} m, \
+         volume {:.4} m³{notes}",
+        input.name,
+        summary.frames,
+        summary.wall_s,
+        summary.features as f64 / summary.frames.max(1) as f64,
+        summary.triangles,
+        summary.belt_travel_mm / 1000.0,
+        summary.cumulative_volume_m3,
+    );
+    if let Some(sim) = &input.simulator {
+        println!(
+            "  simulator truth: volume {:.4} m³ over the same belt travel",
+            sim.true_volume_between(0.0, summary.belt_travel_mm) * 1e-9
+        );
+    }
+    if let Some(r) = recorded
+        && let Some(path) = &r.save
+    {
+        println!(
+            "  recording: {} ({:.1} MB, {} mesh chunks); open it with `rerun {}`",
+            path.display(),
+            r.file_bytes.unwrap_or(0) as f64 / 1e6,
+            r.mesh_chunks,
+            path.display()
+        );
+    }
 }

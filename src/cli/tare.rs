@@ -10,7 +10,9 @@ use flowtwin::geometry::reconstruct::GeometryParams;
 use flowtwin::pipeline::PipelineConfig;
 use flowtwin::tare::{self, tare_source};
 
-use super::common::{DetectorArgs, InputArgs};
+use super::input::InputArgs;
+use super::options::{self, DetectorArgs};
+use super::values;
 
 #[derive(Debug, clap::Args)]
 pub struct TareArgs {
@@ -19,25 +21,20 @@ pub struct TareArgs {
     #[command(flatten)]
     pub detector: DetectorArgs,
     /// Where to write the empty-belt profile (belt.toml).
-    #[arg(long)]
+    #[arg(long, help_heading = "Outputs")]
     pub out: PathBuf,
     /// Spacing (mm) of the profile's points across the belt.
-    #[arg(long, default_value_t = tare::DEFAULT_STEP_MM)]
+    #[arg(long, default_value_t = tare::DEFAULT_STEP_MM, value_parser = values::positive_mm, help_heading = "Outputs")]
     pub step: f64,
     /// Image-stage worker threads (default: the number of cores).
-    #[arg(long)]
+    #[arg(long, value_parser = values::at_least_one, help_heading = "Detector")]
     pub workers: Option<usize>,
     /// Print nothing but errors and the result line.
-    #[arg(long, short)]
+    #[arg(long, short, help_heading = "Outputs")]
     pub quiet: bool,
 }
 
 pub fn run(mut args: TareArgs) -> anyhow::Result<()> {
-    anyhow::ensure!(
-        args.step.is_finite() && args.step > 0.0,
-        "--step {}: must be a positive number of mm",
-        args.step
-    );
     // Without a recording the simulated empty belt is tared (not the default loaded scene).
     let is_dir = args
         .input
@@ -51,23 +48,15 @@ pub fn run(mut args: TareArgs) -> anyhow::Result<()> {
     for w in &input.warnings {
         eprintln!("flowtwin tare: warning: {w}");
     }
-    let config = PipelineConfig {
-        image: args.detector.params()?,
-        geometry: GeometryParams::default(),
-        calibration: input.calibration.clone(),
-        belt: None,
-        bulk_density_kg_m3: None,
-        image_every: 0,
-        keep_skeleton: false,
-        workers: args
-            .workers
-            .unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()))
-            .max(1),
-        limit: input.limit,
-        realtime: false,
-    };
+    let mut config = PipelineConfig::new(
+        args.detector.params(),
+        GeometryParams::default(),
+        input.calibration.clone(),
+    );
+    config.workers = options::workers(args.workers);
+    config.limit = input.limit;
     let stop = AtomicBool::new(false);
-    let outcome = tare_source(&input.source, &config, args.step, &stop)
+    let outcome = tare_source(input.source.as_ref(), &config, args.step, &stop)
         .with_context(|| format!("{}: no empty-belt profile", input.name))?;
     if !args.quiet {
         for w in &outcome.warnings {

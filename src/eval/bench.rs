@@ -1,4 +1,4 @@
-//! The per-frame benchmark of `flowtwin bench` (the contract's JSON object) and of `flowtwin eval`'s
+//! The per-frame benchmark of `flowtwin bench` (its JSON object, docs/formats.md) and of `flowtwin eval`'s
 //! Tables II and III: frames held in memory run through the image stage and the geometry stage on the
 //! calling thread, each frame timed, the counts summed, the mesh's aspect ratios measured at the end.
 //! One function, [`bench_frames`], serves both commands.
@@ -13,7 +13,7 @@ use crate::geometry::quality::{MeshQuality, QualitySpace, mesh_quality};
 use crate::geometry::reconstruct::Reconstructor;
 use crate::image::preprocess::RoiView;
 use crate::image::stage::{self, Method};
-use crate::pipeline::{FrameOutput, GeometryStage, PipelineConfig};
+use crate::pipeline::{Detection, FrameOutput, GeometryStage, PipelineConfig};
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum BenchError {
@@ -57,7 +57,7 @@ impl BenchRun {
             .collect()
     }
 
-    /// The contract's `bench` object.
+    /// The `bench --json` object.
     pub fn report(&self, method: Method) -> BenchReport {
         let n = self.frames.max(1) as f64;
         let frame_ms = self.frame_ms();
@@ -89,7 +89,7 @@ impl BenchRun {
     }
 }
 
-/// The contract's `bench` object (`flowtwin bench --json`), with a few more figures.
+/// The `bench --json` object (docs/formats.md), with a few more figures.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct BenchReport {
     pub frames: usize,
@@ -148,14 +148,8 @@ pub fn bench_frames(
                 }
             };
             let t1 = Instant::now();
-            let out = geometry.process(
-                config,
-                f.index,
-                f.timestamp_s,
-                f.belt_speed_m_s,
-                detected,
-                None,
-            );
+            let detection = Detection::new(f.index, f.timestamp_s, f.belt_speed_m_s, detected);
+            let out = geometry.process(config, detection);
             let t2 = Instant::now();
             image_ms.push((t1 - t0).as_secs_f64() * 1e3);
             geometry_ms.push((t2 - t1).as_secs_f64() * 1e3);

@@ -7,10 +7,11 @@ use serde::Serialize;
 
 use super::frameset::FrameSet;
 use super::stats::{Stat, median};
+use crate::eval::measure;
+use crate::frame::Roi;
 use crate::geometry::calibration::Calibration;
 use crate::image::preprocess::RoiView;
 use crate::image::stage::{self, FrameFeatures, ImageParams, Method};
-use crate::image::{Roi, measure};
 
 /// What one frame gives one detector.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]

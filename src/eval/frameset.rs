@@ -1,8 +1,9 @@
 //! Frames held in memory, so that decoding (or rendering) is never timed: what `flowtwin features`,
 //! `flowtwin bench` and `flowtwin eval` all measure on.
 
-use crate::image::{Frame, Roi};
-use crate::pipeline::{self, Flow, Source};
+use crate::frame::{Frame, Roi};
+use crate::io::FrameSource;
+use crate::pipeline::{self, Flow};
 
 /// One frame in memory, with what the pipeline needs besides its pixels.
 #[derive(Debug, Clone)]
@@ -40,7 +41,7 @@ impl FrameSet {
 /// Loads (decodes, or renders) the first `limit` frames of `source` on `workers` threads. `roi`: the
 /// region of interest in full-frame pixels (the calibration's); `None` for a sequence reads whole frames.
 pub fn load_source(
-    source: &Source,
+    source: &dyn FrameSource,
     roi: Option<Roi>,
     limit: Option<usize>,
     workers: usize,
@@ -49,7 +50,7 @@ pub fn load_source(
     // Without a calibration a frame is read whole.
     let view_of =
         |frame: &Frame, r: Roi| roi.map_or(Roi::full(frame.width(), frame.height()), |_| r);
-    let Some(len) = source.len() else {
+    let Some(len) = source.frame_count() else {
         // A stream (a video, a camera): read in order on this thread.
         let read = pipeline::read_frames(source, roi.unwrap_or_default(), limit, |k, t, v, f| {
             match f {
@@ -79,18 +80,18 @@ pub fn load_source(
         let (t, v) = source
             .meta(k)
             .ok_or_else(|| format!("frame {k}: not in the input"))?;
-        let (frame, r, notes) = source
+        let loaded = source
             .load(k, roi.unwrap_or_default())
-            .map_err(|(_, e)| e)?;
+            .map_err(|f| f.message)?;
         Ok((
             LoadedFrame {
                 index: k,
-                roi: view_of(&frame, r),
-                frame,
+                roi: view_of(&loaded.frame, loaded.roi),
+                frame: loaded.frame,
                 timestamp_s: t,
                 belt_speed_m_s: v,
             },
-            notes.into_iter().map(|(_, n)| n).collect(),
+            loaded.remarks.into_iter().map(|r| r.message).collect(),
         ))
     };
     // Strided over the workers, then merged back into capture order.
@@ -125,11 +126,9 @@ pub fn load_source(
             Err(e) => set.warnings.push(format!("{e}; left out")),
         }
     }
-    set.origin = match (roi, source, set.frames.first()) {
-        (Some(r), _, _) => r,
-        (None, Source::Simulator(sim), _) => sim.calibration().roi,
-        (None, _, Some(f)) => f.roi,
-        (None, _, None) => Roi::default(),
-    };
+    set.origin = roi
+        .or_else(|| source.crop())
+        .or_else(|| set.frames.first().map(|f| f.roi))
+        .unwrap_or_default();
     set
 }

@@ -145,7 +145,7 @@ fn intro(w: &mut String, r: &Report) {
     let _ = writeln!(w, "- **Machine**: {}.", m.describe());
     let _ = writeln!(
         w,
-        "  The machine is shared with other engineers' builds: the load average above says how busy it was. \
+        "  The load average above says how busy the machine was. \
          Every time is measured on one thread (frames held in memory, rendering not timed); medians are the \
          steadier figure."
     );
@@ -388,7 +388,7 @@ fn accuracy(w: &mut String, r: &Report) {
          volume over the pass (every method measures on the same centre line, so their volumes agree); the \
          mesh's own volume above the tared belt beside it. RMSEs \
          pool the squared errors of all scenes; volume: mean ± std over the scenes \
-         and the largest |error|. Issue 4's targets: rows ≤ 1.0 mm (Algorithm 1) and ≤ 0.5 mm (the best), \
+         and the largest |error|. The project's targets: rows ≤ 1.0 mm (Algorithm 1) and ≤ 0.5 mm (the best), \
          between rows ≤ 1.2× the floor, volume within 1%. For scale, the paper's method in OpenCV/SciPy on \
          held-out scenes: 0.9 mm, 1.3–1.5× the floor, 5–6%; the best published line-laser volume measurement: \
          2.8% mean relative error. The paper itself reports no accuracy figure.\n",

@@ -2,23 +2,27 @@
 //! one set of plain functions so that the three commands (and the tests) measure the same way.
 //!
 //! - [`frameset`]: frames held in memory (decoded or rendered once, never timed).
+//! - [`measure`]: the paper's measures of a detector (refining rate, error area; §V-A).
 //! - [`features`]: the paper's Table I per detector ([`features::feature_table`]).
 //! - [`bench`]: the per-frame benchmark of the image stage and the geometry ([`bench::bench_frames`]).
-//! - [`accuracy`]: row RMSE of the measured profiles, RMSE of the mesh between rows against the floor the
-//!   row spacing sets, volume error over a pass and the mesh-quality shares, against the simulator's truth
-//!   ([`accuracy::Accumulator`] over the pipeline's outputs).
-//! - [`report`]: `flowtwin eval` (issue 7): all of the above over ten simulated scenes per condition, with
+//! - [`compare`]: row RMSE of the measured profiles, RMSE of the mesh between rows against the floor the
+//!   row spacing sets, volume error over a pass and the mesh-quality shares, against the simulator's truth;
+//!   [`accuracy`] gathers them over the pipeline's outputs ([`accuracy::Accumulator`]).
+//! - [`plan`] and [`report`]: `flowtwin eval`: all of the above over ten simulated scenes per condition, with
 //!   the paper's published numbers ([`paper`]) beside; written by [`output`] as Markdown ([`markdown`]),
 //!   JSON, PNG histograms ([`plots`]) and a Rerun recording ([`record`]), with the [`machine`] it ran on.
 
 pub mod accuracy;
 pub mod bench;
+pub mod compare;
 pub mod features;
 pub mod frameset;
 pub mod machine;
 pub mod markdown;
+pub mod measure;
 pub mod output;
 pub mod paper;
+pub mod plan;
 pub mod plots;
 #[cfg(feature = "viz")]
 pub mod record;

@@ -152,7 +152,7 @@ pub fn write_all(
 
     if let Some(readme) = readme {
         let text = std::fs::read_to_string(readme).map_err(|e| io(readme, e))?;
-        // Pictures relative to the README when the report is under its directory.
+        // Pictures relative to the Markdown file.
         let base = readme.parent().unwrap_or(Path::new(""));
         let rel = relative(dir, base);
         let readme_pictures = Pictures {
@@ -173,7 +173,8 @@ pub fn write_all(
     Ok(written)
 }
 
-/// `dir` relative to `base`, when `dir` lies under it (both made absolute first).
+/// `dir` relative to `base` (both made absolute first), climbing out of `base` with `..` where
+/// needed: `results/eval` seen from `docs/` is `../results/eval`.
 fn relative(dir: &Path, base: &Path) -> Option<PathBuf> {
     let abs = |p: &Path| {
         if p.as_os_str().is_empty() {
@@ -183,5 +184,39 @@ fn relative(dir: &Path, base: &Path) -> Option<PathBuf> {
         }
     };
     let (d, b) = (abs(dir)?, abs(base)?);
-    d.strip_prefix(&b).ok().map(Path::to_path_buf)
+    let common = d
+        .components()
+        .zip(b.components())
+        .take_while(|(x, y)| x == y)
+        .count();
+    let mut rel = PathBuf::new();
+    for _ in b.components().skip(common) {
+        rel.push("..");
+    }
+    for c in d.components().skip(common) {
+        rel.push(c);
+    }
+    Some(rel)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn relative_paths_climb_out_where_needed() {
+        let root = tempfile::tempdir().expect("tempdir");
+        let (docs, results) = (root.path().join("docs"), root.path().join("results/eval"));
+        std::fs::create_dir_all(&docs).expect("docs");
+        std::fs::create_dir_all(&results).expect("results");
+        assert_eq!(
+            relative(&results, &docs),
+            Some(PathBuf::from("../results/eval"))
+        );
+        assert_eq!(
+            relative(&results, root.path()),
+            Some(PathBuf::from("results/eval"))
+        );
+        assert_eq!(relative(&results, &results), Some(PathBuf::new()));
+    }
 }

@@ -1,4 +1,4 @@
-//! The paper's published figures (`../shared/paper.md`, §V: Tables I–III, Figs. 9 and 11), put beside ours in
+//! The paper's published figures (§V: Tables I–III, Figs. 9 and 11), put beside ours in
 //! every table of `flowtwin eval`. Mean ± standard deviation as printed; per-frame figures the paper gives
 //! only in its text are marked so.
 

@@ -1,4 +1,4 @@
-//! The camera-to-laser-plane calibration of `../shared/CONTRACT.md` (`calibration.toml`):
+//! The camera-to-laser-plane calibration (`calibration.toml`, docs/formats.md):
 //! an optional OpenCV lens-distortion model undone first, then a homography from full-frame pixels
 //! `(u, v, 1)` to `(x_mm, y_mm, w)` on the laser plane (paper §IV-A, Fig. 5).
 
@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
-use crate::image::Roi;
+use crate::frame::Roi;
 
 #[derive(Debug, thiserror::Error)]
 pub enum CalibrationError {

@@ -3,7 +3,7 @@
 
 use crate::geometry::calibration::Calibration;
 
-/// A point on the laser plane, millimetres (`x` across the belt, `y` height; CONTRACT.md).
+/// A point on the laser plane, millimetres (`x` across the belt, `y` height; docs/formats.md).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct PlanePoint {
     pub x: f64,
@@ -193,7 +193,7 @@ impl Profile {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::image::Roi;
+    use crate::frame::Roi;
     use nalgebra::Matrix3;
 
     #[test]

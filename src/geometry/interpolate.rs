@@ -14,28 +14,14 @@
 
 use crate::geometry::cloud::{PlanePoint, Row, polyline_y_at};
 
-/// Which interpolation [`Interpolator`] runs.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+/// Which interpolation [`Interpolator`] runs (`--interpolation`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
 pub enum InterpolationMethod {
     /// The paper's iterative-filtering interpolation, eqs. (3)–(8).
     Paper,
-    /// Uniform, staggered arc-length stations on every row (this project's; better triangles).
+    /// Uniform, staggered arc-length stations on every row (better triangles).
     #[default]
     Resampled,
-}
-
-impl std::str::FromStr for InterpolationMethod {
-    type Err = String;
-    /// `paper` or `resampled` (for command-line options).
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s.to_ascii_lowercase().as_str() {
-            "paper" => Ok(InterpolationMethod::Paper),
-            "resampled" => Ok(InterpolationMethod::Resampled),
-            other => Err(format!(
-                "unknown interpolation `{other}` (paper, resampled)"
-            )),
-        }
-    }
 }
 
 /// Coefficients of the interpolation (paper §IV-B and §V: `z_d = 20`, `c_f = 10`).

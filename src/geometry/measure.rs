@@ -357,7 +357,7 @@ impl FlowMeter {
 }
 
 /// Per-frame measurement of the load: the cross-section of a frame's dense profile above the belt and the
-/// flow figures. Without an empty-belt profile every area is 0 (CONTRACT.md: `area_mm2` is 0 where no belt
+/// flow figures. Without an empty-belt profile every area is 0 (docs/formats.md: `area_mm2` is 0 where no belt
 /// profile is known).
 #[derive(Debug, Clone, Default)]
 pub struct LoadMeter {

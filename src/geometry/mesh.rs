@@ -73,26 +73,14 @@ impl Colormap {
     }
 }
 
-/// How a strip is triangulated in the plan view.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+/// How a strip is triangulated in the plan view (`--triangulation`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
 pub enum Triangulator {
     /// Delaunay of all rows of the strip at once (spade), as in the paper.
     Delaunay,
     /// Delaunay row pair by row pair ([`zip_rows`]): linear time, no slivers along the convex hull.
     #[default]
     Zipper,
-}
-
-impl std::str::FromStr for Triangulator {
-    type Err = String;
-    /// `delaunay` or `zipper` (for command-line options).
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s.to_ascii_lowercase().as_str() {
-            "delaunay" => Ok(Triangulator::Delaunay),
-            "zipper" => Ok(Triangulator::Zipper),
-            other => Err(format!("unknown triangulator `{other}` (delaunay, zipper)")),
-        }
-    }
 }
 
 /// How a [`Surface`] triangulates, colours and keeps its triangles.
@@ -629,11 +617,15 @@ mod tests {
 
     #[test]
     fn triangulator_and_method_names_parse() {
-        assert_eq!("Zipper".parse::<Triangulator>(), Ok(Triangulator::Zipper));
-        assert!("spade".parse::<Triangulator>().is_err());
+        use clap::ValueEnum;
+        assert_eq!(
+            Triangulator::from_str("Zipper", true),
+            Ok(Triangulator::Zipper)
+        );
+        assert!(Triangulator::from_str("spade", true).is_err());
         use crate::geometry::interpolate::InterpolationMethod;
         assert_eq!(
-            "paper".parse::<InterpolationMethod>(),
+            InterpolationMethod::from_str("paper", true),
             Ok(InterpolationMethod::Paper)
         );
     }

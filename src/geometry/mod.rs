@@ -4,14 +4,12 @@
 //! [`calibration`] (pixel → laser plane) → [`cloud`] (rows of points with their belt position z) →
 //! [`interpolate`] (rows between frames, §IV-B) → [`mesh`] (Delaunay strips appended to a surface, §IV-C) →
 //! [`quality`] (triangle aspect ratios, §V) and [`measure`] (cross-section, volume and mass flow), with
-//! [`export`] for meshes and metrics, and [`reconstruct`] chaining them frame by frame.
+//! [`reconstruct`] chaining them frame by frame.
 
 pub mod calibration;
 pub mod cloud;
-pub mod export;
 pub mod interpolate;
 pub mod measure;
 pub mod mesh;
 pub mod quality;
 pub mod reconstruct;
-pub mod synthetic;

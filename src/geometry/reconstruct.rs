@@ -169,7 +169,7 @@ mod tests {
     use crate::geometry::interpolate::InterpolationMethod;
     use crate::geometry::measure::{BeltProfile, FlowMeter, cross_section};
     use crate::geometry::mesh::{Triangulator, triangulate_rows, zip_rows};
-    use crate::geometry::synthetic::SyntheticHeap;
+    use crate::sim::synthetic::SyntheticHeap;
 
     fn sorted(mut v: Vec<[u32; 3]>) -> Vec<[u32; 3]> {
         for t in v.iter_mut() {

@@ -72,8 +72,8 @@ pub struct PaperParams {
 /// adjacent points"; Algorithm 1: m(x_k, y_k) = m(x_{k-1}, y_{k-1})).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum SameClass {
-    /// With S1(k−1), wherever it lies (issue 2's wording): on a staircase of one slope class every
-    /// step after the first is dropped, so one point stands for a whole run of that class.
+    /// With S1(k−1), wherever it lies (the literal wording of step 2): on a staircase of one slope
+    /// class every step after the first is dropped, so one point stands for a whole run of that class.
     #[default]
     Previous,
     /// With S1(k−1) only when it is an 8-neighbour of S1(k) (the prose's "adjacent points"): the
@@ -228,8 +228,8 @@ pub fn step3(s2: &[(i32, i32)], c31: f64, c32: u32) -> Vec<(i32, i32)> {
     s3
 }
 
-/// Algorithm 1 on a pruned skeleton: S3, the feature points, left to right (step 2 as issue 2
-/// words it, [`SameClass::Previous`]).
+/// Algorithm 1 on a pruned skeleton: S3, the feature points, left to right (step 2 in its literal
+/// wording, [`SameClass::Previous`]).
 pub fn paper(skeleton: &Skeleton, params: &PaperParams) -> Vec<PixelPoint> {
     paper_with(skeleton, params, SameClass::Previous)
 }
@@ -499,7 +499,7 @@ mod tests {
             cl(14, 8, 5),
             cl(15, 7, 5),
         ];
-        // Issue 2's reading: after (4,10) (class 5 ≠ 9) every point repeats the previous class.
+        // The literal reading: after (4,10) (class 5 ≠ 9) every point repeats the previous class.
         assert_eq!(step2(&s1, 2), vec![(0, 10), (4, 10)]);
         // Adjacent: (5,9) is an 8-neighbour of (4,10) with its class → dropped; (9,9) repeats the class
         // of (5,9) but lies 4 columns away → compared with nothing, and 5+1 = 6 ≥ c2 from (4,10) →
@@ -542,7 +542,7 @@ mod tests {
         let p = PaperParams::default();
         let previous = paper(&s, &p);
         let adjacent = paper_with(&s, &p, SameClass::Adjacent);
-        // Issue 2's reading keeps about one point per class run: the chord from the foot to the apex
+        // The literal reading keeps about one point per class run: the chord from the foot to the apex
         // sags by about a quarter of the arc's 40 rows.
         assert!(previous.len() <= 6, "{previous:?}");
         assert!(polyline_deviation(&rows, &previous) > 5.0, "{previous:?}");

@@ -10,7 +10,7 @@
 //!   at a time with bitwise adders.
 
 use super::bitmap::Bitmap;
-use super::{Frame, Roi};
+use crate::frame::{Frame, Roi};
 
 /// ITU-R BT.601 luma weights in OpenCV's 14-bit fixed point (`R2Y`, `G2Y`, `B2Y`; they sum to 2^14).
 const R2Y: u32 = 4899;

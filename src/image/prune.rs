@@ -651,7 +651,7 @@ mod tests {
         );
     }
 
-    /// Session 2's walk over every component: the reference the column-filtered walk must match.
+    /// The walk over every component: the reference the column-filtered walk must match.
     fn remove_small_components_reference(skeleton: &mut Bitmap, min_px: usize) -> usize {
         let mut removed = 0;
         if min_px <= 1 {

@@ -10,13 +10,13 @@ use super::preprocess::{self, PreprocessError, PreprocessParams, RoiView};
 use super::prune::{self, Skeleton};
 use super::subpixel::{self, SubpixelParams};
 use super::thin;
-use super::{Frame, Roi};
+use crate::frame::{Frame, Roi};
 
 /// The feature detector (`--method`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Method {
-    /// Algorithm 1 of the paper (§III-C), step 2 as issue 2 words it: a point is dropped when its
+    /// Algorithm 1 of the paper (§III-C), step 2 in its literal wording: a point is dropped when its
     /// class equals the previous S1 point's, wherever that lies.
     #[default]
     Paper,
@@ -76,8 +76,8 @@ pub struct ImageParams {
     pub subpixel: SubpixelParams,
     /// Keep the binary image in the result (for the debug layer); costs a copy.
     pub keep_binary: bool,
-    /// The full-resolution line areas and volume are measured on (issue 4: "compute areas and volume
-    /// from the full-resolution profile").
+    /// The full-resolution line areas and volume are measured on (areas and volume come from the
+    /// full-resolution profile, whatever the detector).
     pub centre_line: CentreLine,
     /// Skeleton components smaller than this (pixels) that lie above other skeleton pixels (dust, specks
     /// of light above the line): removed before the topmost rule, only counted with the path, which

@@ -121,7 +121,7 @@ pub fn run_centres(binary: &Bitmap, skeleton: &Skeleton, half_window: u16) -> Ve
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::image::Frame;
+    use crate::frame::Frame;
 
     /// A gray column image with a symmetric Gaussian stripe centred at `c` (sub-pixel).
     fn stripe(c: f64, w: u32, h: u32) -> Frame {

@@ -1,9 +1,10 @@
-//! The frame-sequence directory of `../shared/CONTRACT.md`: images plus `frames.csv`
+//! The frame-sequence directory (docs/formats.md): images plus `frames.csv`
 //! (`file,timestamp_s,belt_speed_m_s`, rows in capture order).
 
 use std::path::{Path, PathBuf};
 
-use crate::image::Frame;
+use crate::frame::{Frame, Roi};
+use crate::io::source::{FrameFault, FrameSource, InputFault, SourceFrame};
 
 pub const FRAMES_CSV: &str = "frames.csv";
 pub const CSV_HEADER: &str = "file,timestamp_s,belt_speed_m_s";
@@ -97,6 +98,81 @@ pub fn format_name(f: ::image::ImageFormat) -> String {
 impl FrameList {
     pub fn path_of(&self, record: &FrameRecord) -> PathBuf {
         self.dir.join(&record.file)
+    }
+
+    /// Decodes frame `k` and checks it against the sequence's [`FrameList::reference`]: another size
+    /// is a fault (the frame is skipped), another pixel layout or file format a remark (it is used).
+    fn load_checked(&self, k: usize) -> Result<(Frame, Vec<FrameFault>), FrameFault> {
+        let Some(record) = self.records.get(k) else {
+            return Err(FrameFault::unreadable(format!(
+                "frame {k}: not in the list"
+            )));
+        };
+        let path = self.path_of(record);
+        let (frame, format) = load_frame_and_format(&path)
+            .map_err(|e| FrameFault::unreadable(format!("frame {k}: {e}")))?;
+        let mut remarks = Vec::new();
+        if let Some(reference) = &self.reference {
+            let shape = ImageShape {
+                format,
+                ..ImageShape::of_frame(&frame)
+            };
+            if (shape.width, shape.height) != (reference.width, reference.height) {
+                return Err(FrameFault::new(
+                    InputFault::OtherSize,
+                    format!(
+                        "frame {k}: {}: {}x{}, the sequence's frames are {}x{}",
+                        path.display(),
+                        shape.width,
+                        shape.height,
+                        reference.width,
+                        reference.height
+                    ),
+                ));
+            }
+            let other_format = matches!((format, reference.format), (Some(a), Some(b)) if a != b);
+            if shape.channels != reference.channels || other_format {
+                remarks.push(FrameFault::new(
+                    InputFault::OtherLayout,
+                    format!(
+                        "frame {k}: {}: {}, the sequence's frames are {}; processed as it is",
+                        path.display(),
+                        shape.describe(),
+                        reference.describe()
+                    ),
+                ));
+            }
+        }
+        Ok((frame, remarks))
+    }
+}
+
+impl FrameSource for FrameList {
+    fn name(&self) -> &str {
+        self.dir.to_str().unwrap_or("the frame sequence")
+    }
+
+    fn frame_count(&self) -> Option<usize> {
+        Some(self.records.len())
+    }
+
+    fn stated_fps(&self) -> Option<f64> {
+        self.fps
+    }
+
+    fn meta(&self, k: usize) -> Option<(f64, f64)> {
+        self.records
+            .get(k)
+            .map(|r| (r.timestamp_s, r.belt_speed_m_s))
+    }
+
+    fn load(&self, k: usize, roi: Roi) -> Result<SourceFrame, FrameFault> {
+        let (frame, remarks) = self.load_checked(k)?;
+        Ok(SourceFrame {
+            frame,
+            roi,
+            remarks,
+        })
     }
 }
 

@@ -1,11 +1,16 @@
-//! Reading and writing the program's files (the formats of `../shared/CONTRACT.md`), and the inputs
-//! that are streams of unknown length (videos and cameras through `ffmpeg`).
+//! The program's files and inputs (docs/formats.md): frame sequences, videos and cameras through
+//! `ffmpeg`, belt-speed logs, and the files `run` writes; [`source::FrameSource`] is the face every
+//! input shows the pipeline.
 
+pub mod export;
 pub mod frames;
+pub mod source;
 pub mod speed;
 pub mod video;
 
-use crate::image::Frame;
+pub use source::{FrameFault, FrameSource, InputFault, SourceError, SourceFrame, StreamSource};
+
+use crate::frame::Frame;
 
 /// One frame of a stream: the decoded image (or why there is none), its capture time and belt speed.
 #[derive(Debug)]

@@ -13,7 +13,7 @@ use std::sync::{Arc, Condvar, Mutex};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
-use crate::image::Frame;
+use crate::frame::Frame;
 use crate::io::speed::{CoverageWarner, SpeedModel};
 use crate::io::{FrameStream, StreamFrame};
 

@@ -6,6 +6,8 @@ use std::collections::BTreeMap;
 
 use crate::image::preprocess::{RoiView, luma};
 use crate::image::prune::Skeleton;
+use crate::io::InputFault;
+use crate::io::export::FrameStatus;
 
 /// The kinds of fault (and of notable state) a frame can have.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
@@ -60,6 +62,41 @@ impl Kind {
             Kind::Stopped => "had the belt standing still (no rows, no volume)",
         }
     }
+}
+
+impl From<InputFault> for Kind {
+    fn from(f: InputFault) -> Kind {
+        match f {
+            InputFault::Unreadable => Kind::Unreadable,
+            InputFault::OtherSize => Kind::OtherSize,
+            InputFault::OtherLayout => Kind::OtherLayout,
+        }
+    }
+}
+
+/// What a frame's faults make of it (the `status` column of `--metrics`): skipped before refused, refused
+/// before an image without a line; faults that leave the frame measured (a gap, dust, another layout)
+/// leave it `ok`.
+pub fn frame_status(faults: &[(Kind, String)]) -> FrameStatus {
+    let status = |kind: Kind| match kind {
+        Kind::Unreadable => Some((0, FrameStatus::Skipped("unreadable"))),
+        Kind::OtherSize => Some((0, FrameStatus::Skipped("other size"))),
+        Kind::Roi => Some((0, FrameStatus::Skipped("ROI outside the frame"))),
+        Kind::StageFailed => Some((0, FrameStatus::Skipped("image stage failed"))),
+        Kind::NonFinite => Some((1, FrameStatus::Rejected("not a number"))),
+        Kind::TimeBackwards => Some((1, FrameStatus::Rejected("back in time"))),
+        Kind::TimeRepeated => Some((1, FrameStatus::Rejected("repeated timestamp"))),
+        Kind::NegativeSpeed => Some((1, FrameStatus::Rejected("negative speed"))),
+        Kind::Saturated => Some((2, FrameStatus::Saturated)),
+        Kind::NoLine => Some((3, FrameStatus::NoLine)),
+        Kind::Stopped => Some((4, FrameStatus::Stopped)),
+        Kind::OtherLayout | Kind::Dust | Kind::Gap => None,
+    };
+    faults
+        .iter()
+        .filter_map(|(kind, _)| status(*kind))
+        .min_by_key(|(rank, _)| *rank)
+        .map_or(FrameStatus::Ok, |(_, s)| s)
 }
 
 /// Frames of an episode told in full before the rest are only counted.
@@ -451,6 +488,25 @@ mod tests {
     }
 
     #[test]
+    fn the_worst_fault_names_the_status() {
+        assert_eq!(frame_status(&[]), FrameStatus::Ok);
+        let gap_and_dust = msgs(&[(Kind::Gap, "g"), (Kind::Dust, "d")]);
+        assert_eq!(frame_status(&gap_and_dust), FrameStatus::Ok);
+        let stopped_no_line = msgs(&[(Kind::Stopped, "s"), (Kind::NoLine, "n")]);
+        assert_eq!(frame_status(&stopped_no_line), FrameStatus::NoLine);
+        let unreadable_backwards = msgs(&[(Kind::TimeBackwards, "b"), (Kind::Unreadable, "u")]);
+        assert_eq!(
+            frame_status(&unreadable_backwards).to_string(),
+            "skipped: unreadable"
+        );
+        let backwards = msgs(&[(Kind::Saturated, "s"), (Kind::TimeBackwards, "b")]);
+        assert_eq!(
+            frame_status(&backwards).to_string(),
+            "rejected: back in time"
+        );
+    }
+
+    #[test]
     fn a_stated_rate_judges_gaps_from_the_first_frames() {
         let mut c = TimeCheck::new(Some(10.0));
         assert!(c.check(0, 0.0, 1.0).faults.is_empty());
@@ -496,7 +552,7 @@ mod tests {
 
     #[test]
     fn bright_share_of_a_white_and_a_dark_frame() {
-        use crate::image::Frame;
+        use crate::frame::Frame;
         let white = Frame::Gray(::image::GrayImage::from_pixel(40, 30, ::image::Luma([250])));
         let dark = Frame::Rgb(::image::RgbImage::from_pixel(
             40,

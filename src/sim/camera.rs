@@ -1,7 +1,7 @@
 //! The pinhole camera, its pose over the belt, and the calibration it implies.
 //!
-//! World frame of the simulator: `x` across the belt (the contract's x: to the right as the camera
-//! sees it), `y` up (the contract's height, 0 = belt surface at the centre line), `w` along the
+//! World frame of the simulator: `x` across the belt (x of docs/formats.md: to the right as the camera
+//! sees it), `y` up (the height of docs/formats.md, 0 = belt surface at the centre line), `w` along the
 //! belt, the laser plane at `w = 0`, the camera at `w = +distance_mm`. Which way the material runs
 //! relative to `w` is [`CameraSide`]: downstream cameras see material that has passed the line.
 
@@ -108,7 +108,7 @@ impl Camera {
 
     /// The calibration this geometry implies: `image_to_plane` normalised to `[2][2] = 1`, the ROI,
     /// and the intrinsics with their distortion.
-    pub fn calibration(&self, roi: crate::image::Roi) -> Result<Calibration, SimError> {
+    pub fn calibration(&self, roi: crate::frame::Roi) -> Result<Calibration, SimError> {
         let inv = self
             .plane_to_image()
             .try_inverse()

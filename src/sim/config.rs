@@ -6,7 +6,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::SimError;
-use crate::image::Roi;
+use crate::frame::Roi;
 
 /// The preset files, embedded so they work from any working directory.
 pub const PRESETS: &[(&str, &str)] = &[

@@ -10,9 +10,11 @@
 //! field), [`field`] (the height field streamed in tiles along z: any scene length in bounded
 //! memory), [`camera`] (pinhole, pose, calibration), [`noise`] (precomputed background and speckle),
 //! [`render`] (the stripe), [`truth`] (true profiles and `truth.json`), [`rng`] (SplitMix64),
-//! [`output`] (writing a frame sequence to disk).
+//! [`output`] (writing a frame sequence to disk), [`tare`] (the simulated belt learned as a real one),
+//! [`synthetic`] (rows of feature points without an image, for the geometry's tests). The simulator is a
+//! [`crate::io::FrameSource`] like any recorded input.
 //!
-//! Coordinates are the contract's: `x` across the belt (0 at the centre line, positive to the right
+//! Coordinates are those of docs/formats.md: `x` across the belt (0 at the centre line, positive to the right
 //! as the camera sees it), `y` the height on the laser plane (0 = the belt surface at the centre
 //! line), `z` the belt travel since frame 0 (`z_k = z_{k-1} + v_k (t_k - t_{k-1})`); mm, s, m/s.
 
@@ -24,6 +26,9 @@ pub mod output;
 pub mod render;
 pub mod rng;
 pub mod scene;
+mod source;
+pub mod synthetic;
+pub mod tare;
 pub mod truth;
 
 use std::path::PathBuf;
@@ -38,8 +43,8 @@ pub use output::{ImageFormat, write_sequence};
 pub use scene::{Particle, PlacedHeap};
 pub use truth::TrueProfile;
 
+use crate::frame::Frame;
 use crate::geometry::calibration::Calibration;
-use crate::image::Frame;
 use camera::Camera;
 use field::{FieldView, HeightField};
 use noise::{MARGIN, NoiseFields};
@@ -76,7 +81,7 @@ pub struct SimFrame {
     pub index: usize,
     pub timestamp_s: f64,
     pub belt_speed_m_s: f64,
-    /// Belt travel since frame 0, mm (the contract's z).
+    /// Belt travel since frame 0, mm (z of docs/formats.md).
     pub z_mm: f64,
     /// The ROI-sized RGB buffer (what the image stage reads); the ROI is in `calibration().roi`.
     pub roi_image: Frame,

@@ -1,10 +1,10 @@
-//! Writing a simulated scene as a frame sequence (`../shared/CONTRACT.md`): the images,
+//! Writing a simulated scene as a frame sequence (docs/formats.md): the images,
 //! `frames.csv`, `calibration.toml` and the ground truth `truth.json` ([`super::truth`]).
 
 use std::path::{Path, PathBuf};
 
 use super::{SimError, Simulator};
-use crate::image::Frame;
+use crate::frame::Frame;
 use crate::io::frames::{FrameRecord, save_frame, write_frame_list};
 
 /// The image files' format.

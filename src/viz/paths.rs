@@ -1,4 +1,10 @@
-//! Entity paths and timeline names of the recording (`../shared/CONTRACT.md`, "Rerun recording layout").
+//! Entity paths and timeline names of the recording (docs/formats.md, "Rerun recording layout"),
+//! each defined once: as a `&str` constant, and under [`entity`] as the [`EntityPath`] the recorder
+//! logs to (parsed on first use).
+
+use std::sync::LazyLock;
+
+use rerun::EntityPath;
 
 pub const APPLICATION_ID: &str = "flowtwin";
 
@@ -7,43 +13,77 @@ pub const TIMELINE_FRAME: &str = "frame";
 /// Duration timeline: seconds since the first frame.
 pub const TIMELINE_CAPTURE: &str = "capture_time";
 
-pub const CAMERA_ROI: &str = "camera/roi";
-pub const CAMERA_BINARY: &str = "camera/binary";
-pub const CAMERA_SKELETON: &str = "camera/skeleton";
-pub const CAMERA_FEATURES: &str = "camera/features";
-pub const CAMERA_POLYLINE: &str = "camera/polyline";
+macro_rules! entities {
+    ($($(#[$doc:meta])* $name:ident = $path:literal;)*) => {
+        $($(#[$doc])* pub const $name: &str = $path;)*
 
-/// The 3-D space: x across the belt, y up (height), z along the conveyor (right-handed, y up).
-pub const WORLD: &str = "world";
-/// The static drawing of the conveyor (outline, scanner, discharge), in world coordinates.
-pub const CONVEYOR: &str = "world/conveyor";
-/// The moving belt: everything below is in belt coordinates (the contract's x, y, z).
-pub const BELT: &str = "world/belt";
-pub const BELT_PROFILES: &str = "world/belt/profiles";
-pub const BELT_INTERPOLATED: &str = "world/belt/interpolated";
-/// Parent of the mesh chunks `world/belt/mesh/<chunk id>`.
-pub const BELT_MESH: &str = "world/belt/mesh";
+        /// The same paths as [`EntityPath`]s.
+        pub mod entity {
+            use super::*;
+            $(pub static $name: LazyLock<EntityPath> = LazyLock::new(|| EntityPath::from(super::$name));)*
+        }
+    };
+}
 
-pub const METRIC_SKELETON: &str = "metrics/skeleton_px";
-pub const METRIC_FEATURES: &str = "metrics/features";
-pub const METRIC_INTERPOLATED: &str = "metrics/interpolated";
-pub const METRIC_TRIANGLES: &str = "metrics/triangles";
-pub const METRIC_AREA: &str = "metrics/area_mm2";
-pub const METRIC_VOLUME_FLOW: &str = "metrics/volume_flow_m3_h";
-pub const METRIC_CUMULATIVE: &str = "metrics/cumulative_volume_m3";
-pub const METRIC_IMAGE_US: &str = "metrics/image_stage_us";
-pub const METRIC_GEOMETRY_US: &str = "metrics/geometry_stage_us";
-pub const METRIC_LOAD_OFFSET: &str = "metrics/load_offset_mm";
-pub const METRIC_PEAK_HEIGHT: &str = "metrics/peak_height_mm";
-pub const METRIC_MASS_FLOW: &str = "metrics/mass_flow_t_h";
-pub const METRIC_BELT_SPEED: &str = "metrics/belt_speed_m_s";
-/// Milliseconds from the frame's capture (the source delivering it) to its logging.
-pub const METRIC_PIPELINE_LATENCY: &str = "metrics/pipeline_latency_ms";
+entities! {
+    CAMERA_ROI = "camera/roi";
+    CAMERA_BINARY = "camera/binary";
+    CAMERA_SKELETON = "camera/skeleton";
+    CAMERA_FEATURES = "camera/features";
+    CAMERA_POLYLINE = "camera/polyline";
 
-/// Warnings, as a text log.
-pub const LOG: &str = "log";
+    /// The 3-D space: x across the belt, y up (height), z along the conveyor (right-handed, y up).
+    WORLD = "world";
+    /// The static drawing of the conveyor (outline, scanner, discharge), in world coordinates.
+    CONVEYOR = "world/conveyor";
+    CONVEYOR_BELT = "world/conveyor/belt";
+    CONVEYOR_METRES = "world/conveyor/metres";
+    CONVEYOR_SCANNER = "world/conveyor/scanner";
+    CONVEYOR_DISCHARGE = "world/conveyor/discharge";
+    /// The moving belt: everything below is in belt coordinates (x, y, z of docs/formats.md).
+    BELT = "world/belt";
+    BELT_PROFILES = "world/belt/profiles";
+    BELT_INTERPOLATED = "world/belt/interpolated";
+    /// Parent of the mesh chunks `world/belt/mesh/<chunk id>`.
+    BELT_MESH = "world/belt/mesh";
+
+    METRIC_SKELETON = "metrics/skeleton_px";
+    METRIC_FEATURES = "metrics/features";
+    METRIC_INTERPOLATED = "metrics/interpolated";
+    METRIC_TRIANGLES = "metrics/triangles";
+    METRIC_AREA = "metrics/area_mm2";
+    METRIC_VOLUME_FLOW = "metrics/volume_flow_m3_h";
+    METRIC_CUMULATIVE = "metrics/cumulative_volume_m3";
+    METRIC_IMAGE_US = "metrics/image_stage_us";
+    METRIC_GEOMETRY_US = "metrics/geometry_stage_us";
+    METRIC_LOAD_OFFSET = "metrics/load_offset_mm";
+    METRIC_PEAK_HEIGHT = "metrics/peak_height_mm";
+    METRIC_MASS_FLOW = "metrics/mass_flow_t_h";
+    METRIC_BELT_SPEED = "metrics/belt_speed_m_s";
+    /// Milliseconds from the frame's capture (the source delivering it) to its logging.
+    METRIC_PIPELINE_LATENCY = "metrics/pipeline_latency_ms";
+
+    /// Warnings, as a text log.
+    LOG = "log";
+}
 
 /// The entity of mesh chunk `id`.
 pub fn mesh_chunk(id: u64) -> String {
     format!("{BELT_MESH}/{id:06}")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn entity_paths_are_the_constants() {
+        assert_eq!(entity::CAMERA_ROI.to_string(), format!("/{CAMERA_ROI}"));
+        assert_eq!(
+            *entity::METRIC_PIPELINE_LATENCY,
+            EntityPath::from(METRIC_PIPELINE_LATENCY)
+        );
+        assert!(entity::BELT_PROFILES.starts_with(&entity::BELT));
+        assert_eq!(mesh_chunk(7), "world/belt/mesh/000007");
+    }
 }

@@ -39,10 +39,12 @@ pub fn simulate(dir: &Path, preset: &str, frames: usize, format: &str) {
     assert!(out.status.success(), "{}", stderr(&out));
 }
 
-/// The `--metrics` CSV: one map column → value per row.
+/// The `--metrics` CSV: one map column → value per row (an empty field, a skipped frame's
+/// measurement, is NaN), and each row's `status`.
 #[derive(Debug, Default)]
 pub struct Metrics {
     pub rows: Vec<BTreeMap<String, f64>>,
+    pub status: Vec<String>,
 }
 
 impl Metrics {
@@ -52,23 +54,39 @@ impl Metrics {
         let header: Vec<&str> = lines.next().expect("a header").split(',').collect();
         assert_eq!(
             header.join(","),
-            flowtwin::geometry::export::METRICS_HEADER,
-            "the contract's header"
+            flowtwin::io::export::METRICS_HEADER,
+            "the documented header"
         );
-        let rows = lines
-            .map(|l| {
-                let v: Vec<f64> = l
-                    .split(',')
-                    .map(|f| {
-                        f.parse()
-                            .unwrap_or_else(|_| panic!("a number: `{f}` in `{l}`"))
-                    })
-                    .collect();
-                assert_eq!(v.len(), header.len(), "a full row: {l}");
-                header.iter().map(|h| h.to_string()).zip(v).collect()
-            })
-            .collect();
-        Metrics { rows }
+        assert_eq!(header.last(), Some(&"status"), "status is the last column");
+        let mut m = Metrics::default();
+        for l in lines {
+            let fields: Vec<&str> = l.split(',').collect();
+            assert_eq!(fields.len(), header.len(), "a full row: {l}");
+            let (status, numbers) = fields.split_last().expect("fields");
+            let v: Vec<f64> = numbers
+                .iter()
+                .map(|f| match *f {
+                    "" => f64::NAN,
+                    f => f
+                        .parse()
+                        .unwrap_or_else(|_| panic!("a number: `{f}` in `{l}`")),
+                })
+                .collect();
+            m.rows
+                .push(header.iter().map(|h| h.to_string()).zip(v).collect());
+            m.status.push(status.to_string());
+        }
+        m
+    }
+
+    /// The status of frame `k`.
+    pub fn status_of(&self, k: usize) -> &str {
+        let i = self
+            .rows
+            .iter()
+            .position(|r| r["frame"] == k as f64)
+            .unwrap_or_else(|| panic!("no row for frame {k}"));
+        &self.status[i]
     }
 
     pub fn col(&self, name: &str) -> Vec<f64> {

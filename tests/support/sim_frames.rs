@@ -10,7 +10,7 @@ use flowtwin::geometry::measure::BeltProfile;
 use flowtwin::geometry::reconstruct::GeometryParams;
 use flowtwin::image::preprocess::{RoiView, grayscale};
 use flowtwin::image::stage::{ImageParams, detect};
-use flowtwin::pipeline::{FrameOutput, GeometryStage, PipelineConfig};
+use flowtwin::pipeline::{Detection, FrameOutput, GeometryStage, PipelineConfig};
 use flowtwin::sim::Simulator;
 
 pub struct SimDriver {
@@ -69,13 +69,8 @@ impl SimDriver {
         let roi_gray = (k as u64)
             .is_multiple_of(self.image_every)
             .then(|| grayscale(&view));
-        self.geometry.process(
-            &self.config,
-            k,
-            sf.timestamp_s,
-            sf.belt_speed_m_s,
-            detected,
-            roi_gray,
-        )
+        let mut detection = Detection::new(k, sf.timestamp_s, sf.belt_speed_m_s, detected);
+        detection.gray = roi_gray;
+        self.geometry.process(&self.config, detection)
     }
 }

@@ -2,13 +2,13 @@
 //! with aspect ratio below 2 and above 5 for the paper's interpolation and the resampled one, at 100 mm
 //! (6 m/s) and 20 mm (1.2 m/s) between frames.
 //!
-//! `cargo run --release --example mesh_quality [FRAMES] [SEED] [CLUSTER_SHARE]`
+//! `cargo run --release --features experiments --example mesh_quality [FRAMES] [SEED] [CLUSTER_SHARE]`
 
 use flowtwin::geometry::interpolate::{InterpolationMethod, InterpolationParams, Interpolator};
 use flowtwin::geometry::mesh::{SurfaceParams, Triangulator};
 use flowtwin::geometry::quality::{QualitySpace, mesh_quality};
 use flowtwin::geometry::reconstruct::{GeometryParams, Reconstructor};
-use flowtwin::geometry::synthetic::SyntheticHeap;
+use flowtwin::sim::synthetic::SyntheticHeap;
 
 fn main() {
     let mut args = std::env::args().skip(1);

@@ -1,7 +1,7 @@
-//! Issue 4's accuracy figures on simulated scenes: rows, between rows against the floor, volume, mesh quality,
+//! The accuracy figures on simulated scenes: rows, between rows against the floor, volume, mesh quality,
 //! with the belt tared first from the simulated empty belt (same camera, same method).
 //!
-//! `cargo run --example accuracy -- [PRESET] [METHOD] [SEED...]` (default: both presets, paper and
+//! `cargo run --release --features experiments --example accuracy -- [PRESET] [METHOD] [SEED...]` (default: both presets, paper and
 //! subpixel, seed 101); `FRAMES=N` renders only the first N frames, `EPSILON=PX` sets the
 //! simplification tolerance of `simplify`/`subpixel`, `MIN_COMPONENT=PX` the smallest skeleton component kept,
 //! `LINE_CHOICE=topmost|path` how the line is chosen in each column (`PATH_*` set the path's costs).

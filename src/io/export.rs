@@ -1,5 +1,5 @@
-//! Exports (CONTRACT.md): the surface as binary little-endian PLY with per-vertex colours or as OBJ
-//! (`--export-mesh`), and the per-frame `--metrics` CSV.
+//! The files `flowtwin run` writes besides the recording: the surface as binary little-endian PLY with
+//! per-vertex colours or as OBJ (`--export-mesh`), and the per-frame `--metrics` CSV (docs/formats.md).
 
 use std::io::{self, BufWriter, Write};
 use std::path::{Path, PathBuf};
@@ -108,11 +108,50 @@ pub fn export_mesh(path: &Path, mesh: &MeshChunk) -> Result<(), ExportError> {
     .map_err(err)
 }
 
-/// The `--metrics` header (CONTRACT.md).
-pub const METRICS_HEADER: &str = "frame,timestamp_s,z_mm,skeleton_px,features,interpolated,triangles,area_mm2,volume_flow_m3_h,cumulative_volume_m3,image_stage_us,geometry_stage_us";
+/// The `--metrics` header (docs/formats.md): the measurement columns, then what became of the frame.
+pub const METRICS_HEADER: &str = "frame,timestamp_s,z_mm,skeleton_px,features,interpolated,triangles,area_mm2,volume_flow_m3_h,cumulative_volume_m3,image_stage_us,geometry_stage_us,status";
+
+/// What became of a frame: the `status` column of `--metrics`.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub enum FrameStatus {
+    /// Measured.
+    #[default]
+    Ok,
+    /// The frame could not be used (unreadable, another size, the ROI outside it, the image stage
+    /// failed): its measurement fields are empty, the belt still moves.
+    Skipped(&'static str),
+    /// No laser line was found: no row.
+    NoLine,
+    /// Most of the ROI was above the threshold: no row.
+    Saturated,
+    /// The frame's time or speed was refused (not a number, back in time, repeated, negative): no row.
+    Rejected(&'static str),
+    /// The belt stood still: no row, no volume.
+    Stopped,
+}
+
+impl FrameStatus {
+    /// Whether the frame's measurement fields are unknown (empty in the CSV, not logged).
+    pub fn is_skipped(&self) -> bool {
+        matches!(self, FrameStatus::Skipped(_))
+    }
+}
+
+impl std::fmt::Display for FrameStatus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            FrameStatus::Ok => f.write_str("ok"),
+            FrameStatus::Skipped(why) => write!(f, "skipped: {why}"),
+            FrameStatus::NoLine => f.write_str("no-line"),
+            FrameStatus::Saturated => f.write_str("saturated"),
+            FrameStatus::Rejected(why) => write!(f, "rejected: {why}"),
+            FrameStatus::Stopped => f.write_str("stopped"),
+        }
+    }
+}
 
 /// One `--metrics` row.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct FrameMetrics {
     pub frame: u64,
     pub timestamp_s: f64,
@@ -129,6 +168,7 @@ pub struct FrameMetrics {
     pub cumulative_volume_m3: f64,
     pub image_stage_us: f64,
     pub geometry_stage_us: f64,
+    pub status: FrameStatus,
 }
 
 /// Writes the `--metrics` CSV: the header, then one line per frame.
@@ -161,22 +201,26 @@ impl<W: Write> MetricsWriter<W> {
             writeln!(self.w, "{METRICS_HEADER}")?;
             self.header_written = true;
         }
-        writeln!(
-            self.w,
-            "{},{:.6},{:.3},{},{},{},{},{:.3},{:.6},{:.9},{:.1},{:.1}",
-            m.frame,
-            m.timestamp_s,
-            m.z_mm,
-            m.skeleton_px,
-            m.features,
-            m.interpolated,
-            m.triangles,
-            m.area_mm2,
-            m.volume_flow_m3_h,
-            m.cumulative_volume_m3,
-            m.image_stage_us,
-            m.geometry_stage_us
-        )
+        // A skipped frame measured nothing: its fields are empty; where the belt is and the running
+        // total carry on.
+        let (f, t, z, total) = (m.frame, m.timestamp_s, m.z_mm, m.cumulative_volume_m3);
+        if m.status.is_skipped() {
+            writeln!(self.w, "{f},{t:.6},{z:.3},,,,,,,{total:.9},,,{}", m.status)
+        } else {
+            writeln!(
+                self.w,
+                "{f},{t:.6},{z:.3},{},{},{},{},{:.3},{:.6},{total:.9},{:.1},{:.1},{}",
+                m.skeleton_px,
+                m.features,
+                m.interpolated,
+                m.triangles,
+                m.area_mm2,
+                m.volume_flow_m3_h,
+                m.image_stage_us,
+                m.geometry_stage_us,
+                m.status
+            )
+        }
     }
 
     pub fn flush(&mut self) -> io::Result<()> {
@@ -242,7 +286,7 @@ mod tests {
     }
 
     #[test]
-    fn metrics_csv_has_the_contract_header() {
+    fn metrics_csv_has_the_documented_header() {
         let mut w = MetricsWriter::new(Vec::new());
         w.write(&FrameMetrics {
             frame: 3,
@@ -258,5 +302,30 @@ mod tests {
         let row: Vec<&str> = lines.next().expect("row").split(',').collect();
         assert_eq!(row.len(), METRICS_HEADER.split(',').count());
         assert_eq!((row[0], row[2], row[4]), ("3", "300.000", "54"));
+        assert_eq!(row[12], "ok");
+    }
+
+    #[test]
+    fn a_skipped_frame_has_empty_fields_and_carries_the_totals_on() {
+        let mut w = MetricsWriter::new(Vec::new());
+        w.write(&FrameMetrics {
+            frame: 7,
+            timestamp_s: 0.1,
+            z_mm: 120.0,
+            cumulative_volume_m3: 0.25,
+            status: FrameStatus::Skipped("unreadable"),
+            ..Default::default()
+        })
+        .expect("write");
+        let text = String::from_utf8(w.into_inner()).expect("utf8");
+        let row: Vec<&str> = text.lines().nth(1).expect("row").split(',').collect();
+        assert_eq!(row.len(), METRICS_HEADER.split(',').count());
+        assert_eq!(row[..3], ["7", "0.100000", "120.000"]);
+        assert_eq!(row[9], "0.250000000");
+        assert!(
+            row[3..9].iter().chain(&row[10..12]).all(|f| f.is_empty()),
+            "{row:?}"
+        );
+        assert_eq!(row[12], "skipped: unreadable");
     }
 }

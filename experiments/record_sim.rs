@@ -5,7 +5,7 @@
 //! so the measured time is the recorder's alone.
 //!
 //! ```text
-//! cargo run --release --example record_sim -- [--preset high-speed] [--frames 3600] [--out recordings/sample.rrd]
+//! cargo run --release --features experiments --example record_sim -- [--preset high-speed] [--frames 3600] [--out recordings/sample.rrd]
 //!     [--layers default] [--image-every 10] [--spawn] [--connect URL] [--serve] [--seed 1]
 //! ```
 //! Prints frames, the wall time of `log_frame` per frame, the process CPU time per frame while logging

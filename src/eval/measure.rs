@@ -7,10 +7,10 @@
 //! the region between the skeleton segment and the polyline is a quadrilateral, or two triangles
 //! where the curves cross. In mm² the strip's corners are first mapped onto the laser plane.
 
-use super::Roi;
-use super::features::PixelPoint;
-use super::prune::Skeleton;
+use crate::frame::Roi;
 use crate::geometry::calibration::Calibration;
+use crate::image::features::PixelPoint;
+use crate::image::prune::Skeleton;
 
 /// Features per skeleton pixel (0 for an empty skeleton).
 pub fn refining_rate(features: usize, skeleton_px: usize) -> f64 {

@@ -1,6 +1,6 @@
 //! Where each line choice goes wrong, column by column, against the simulator's true line in the image.
 //!
-//! `cargo run --release --example line_choice -- [PRESET] [SEED...]` (default `harsh 2026`): for every frame
+//! `cargo run --release --features experiments --example line_choice -- [PRESET] [SEED...]` (default `harsh 2026`): for every frame
 //! the true surface's visible samples are projected into the ROI; a chosen column is *right* within 3 rows
 //! of the true line there, *wrong* (above or below) further, *spurious* where the camera sees no line;
 //! a true column with nothing chosen is *missed*. Same environment variables as `accuracy` for the path's
@@ -10,8 +10,8 @@ mod support;
 
 use flowtwin::image::preprocess::RoiView;
 use flowtwin::image::stage::{self, ImageParams, LineChoice};
+use flowtwin::sim::tare::TARE_SEED_OFFSET;
 use flowtwin::sim::{SceneConfig, Simulator};
-use flowtwin::tare::TARE_SEED_OFFSET;
 use support::env_f64;
 
 #[derive(Default, Debug)]

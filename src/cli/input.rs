@@ -1,0 +1,318 @@
+//! Where the frames come from: a simulated preset (the default), a frame-sequence directory or a
+//! video; resolved into a [`FrameSource`] with its calibration.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use anyhow::Context;
+
+use super::values;
+
+use flowtwin::geometry::calibration::Calibration;
+use flowtwin::geometry::cloud::PlanePoint;
+use flowtwin::geometry::measure::BeltProfile;
+use flowtwin::io::frames;
+use flowtwin::io::speed::{self, SpeedModel};
+use flowtwin::io::video::{VideoOptions, VideoStream};
+use flowtwin::io::{FrameSource, StreamSource};
+use flowtwin::sim::{self, Simulator};
+
+/// Where the frames come from: a simulated preset (the default), a frame-sequence directory or a video.
+#[derive(Debug, Clone, clap::Args)]
+#[command(next_help_heading = "Input")]
+pub struct InputArgs {
+    /// Simulated scene: low-speed (the default), high-speed, empty-belt, harsh.
+    ///
+    /// Used when no recorded input (--frames DIR, --video) is given; assets/presets/NAME.toml.
+    #[arg(long, value_name = "NAME")]
+    pub preset: Option<String>,
+    /// A frame-sequence directory (images + frames.csv), or a number of frames.
+    ///
+    /// With a preset or a video, N limits the frames processed.
+    #[arg(long, value_name = "DIR|N")]
+    pub frames: Option<String>,
+    /// Random seed of the simulated scene.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Calibration file (calibration.toml; needed for --video).
+    ///
+    /// Default: DIR/calibration.toml for a frame sequence, the simulator's own for presets.
+    #[arg(long, value_name = "FILE")]
+    pub calib: Option<PathBuf>,
+    /// A video file, stream URL or camera, read through ffmpeg (e.g. belt.mkv, rtsp://…, /dev/video0).
+    #[arg(long, value_name = "PATH_OR_URL", conflicts_with = "preset")]
+    pub video: Option<String>,
+    /// Frames per second of a video or of images without frames.csv.
+    ///
+    /// Given, frame k of a video is at k / fps (its timestamps are ignored); not given, a video's frames
+    /// are timed by their presentation timestamps.
+    #[arg(long, allow_negative_numbers = true, value_parser = values::fps)]
+    pub fps: Option<f64>,
+    /// Constant belt speed (m/s) for a video or images without frames.csv.
+    ///
+    /// Overrides the speeds of frames.csv.
+    #[arg(long, value_name = "M/S", allow_negative_numbers = true, conflicts_with = "speed_csv", value_parser = values::belt_speed)]
+    pub speed: Option<f64>,
+    /// Belt speed log: CSV `timestamp_s,belt_speed_m_s`, interpolated to the frame times.
+    ///
+    /// Overrides the speeds of frames.csv; outside the log the end samples' speeds hold, with a warning.
+    #[arg(long, value_name = "FILE")]
+    pub speed_csv: Option<PathBuf>,
+    /// Frame size of the video as WIDTHxHEIGHT (default: from ffprobe; other sizes are scaled to it).
+    #[arg(long, value_name = "WxH", value_parser = values::frame_size, hide_short_help = true)]
+    pub video_size: Option<(u32, u32)>,
+    /// ffmpeg's input format for --video (`-f`), e.g. v4l2 for /dev/video0.
+    #[arg(long, value_name = "FMT", hide_short_help = true)]
+    pub video_format: Option<String>,
+    /// The ffmpeg program for --video (ffprobe is looked for beside it).
+    #[arg(
+        long,
+        value_name = "PATH",
+        default_value = "ffmpeg",
+        hide_short_help = true
+    )]
+    pub ffmpeg: PathBuf,
+}
+
+/// Frames probed for the sequence's size and layout before giving up.
+const PROBE_TRIES: usize = 10;
+
+/// A resolved input.
+pub struct Input {
+    pub source: Arc<dyn FrameSource>,
+    pub calibration: Calibration,
+    /// A short name for output files (the preset or the directory's name).
+    pub name: String,
+    /// The simulator, for ground truth and its known empty belt.
+    pub simulator: Option<Arc<Simulator>>,
+    /// Warnings found while reading the input's index.
+    pub warnings: Vec<String>,
+    /// The most frames to process (`--frames N` with a video).
+    pub limit: Option<usize>,
+}
+
+impl InputArgs {
+    /// The belt speed given on the command line, if any.
+    fn speed_model(&self) -> anyhow::Result<Option<(SpeedModel, Vec<String>)>> {
+        if let Some(path) = &self.speed_csv {
+            let (log, warnings) = speed::read_speed_csv(path)?;
+            return Ok(Some((SpeedModel::Log(log), warnings)));
+        }
+        match self.speed {
+            Some(v) => Ok(Some((SpeedModel::constant(v)?, Vec::new()))),
+            None => Ok(None),
+        }
+    }
+
+    /// The calibration of recorded input: `--calib`, else `DIR/calibration.toml`.
+    fn recorded_calibration(&self, dir: Option<&Path>) -> anyhow::Result<Calibration> {
+        let path = match (&self.calib, dir) {
+            (Some(p), _) => p.clone(),
+            (None, Some(d)) => d.join("calibration.toml"),
+            (None, None) => anyhow::bail!(
+                "--video {}: a calibration is needed: give --calib FILE (calibration.toml)",
+                self.video.as_deref().unwrap_or("")
+            ),
+        };
+        if self.calib.is_none() && !path.exists() {
+            anyhow::bail!(
+                "{}: no calibration (give --calib FILE or put calibration.toml there)",
+                path.display()
+            );
+        }
+        Ok(Calibration::load(&path)?)
+    }
+
+    fn calibration_path(&self, dir: Option<&Path>) -> String {
+        match (&self.calib, dir) {
+            (Some(p), _) => p.display().to_string(),
+            (None, Some(d)) => d.join("calibration.toml").display().to_string(),
+            (None, None) => "the calibration".into(),
+        }
+    }
+
+    fn resolve_video(&self, url: &str) -> anyhow::Result<Input> {
+        anyhow::ensure!(
+            self.frames
+                .as_deref()
+                .is_none_or(|f| f.parse::<usize>().is_ok()),
+            "--video and --frames DIR: give one input (with --video, --frames N limits the frames)"
+        );
+        let limit = match self.frames.as_deref().map(str::parse::<usize>) {
+            Some(Ok(0)) => anyhow::bail!("--frames 0: at least one frame is needed"),
+            Some(Ok(n)) => Some(n),
+            _ => None,
+        };
+        let Some((speed, mut warnings)) = self.speed_model()? else {
+            anyhow::bail!(
+                "--video {url}: the belt speed is needed: give --speed M/S or --speed-csv FILE"
+            );
+        };
+        let calibration = self.recorded_calibration(None)?;
+        let mut opts = VideoOptions::new(url);
+        opts.size = self.video_size;
+        opts.fps = self.fps;
+        opts.format = self.video_format.clone();
+        opts.ffmpeg = self.ffmpeg.clone();
+        let stream = VideoStream::open(&opts, speed)?;
+        let (w, h) = stream.size();
+        anyhow::ensure!(
+            calibration.roi.fits(w, h),
+            "{}: the ROI {} lies outside the {w}x{h} frames of {url}",
+            self.calibration_path(None),
+            calibration.roi
+        );
+        let fps = stream.fps();
+        // A file's stem; a URL, device or filter graph is just "video".
+        let name = Some(Path::new(url))
+            .filter(|p| p.is_file())
+            .and_then(Path::file_stem)
+            .map(|n| n.to_string_lossy().into_owned())
+            .filter(|n| !n.is_empty())
+            .unwrap_or_else(|| "video".into());
+        if self.fps.is_none() {
+            warnings.push(format!(
+                "{url}: {w}x{h} at {fps:.3} frames/s (the stream's rate; frames are timed by their timestamps, give --fps to place frame k at k / fps instead)"
+            ))
+        }
+        Ok(Input {
+            source: Arc::new(StreamSource::new(Box::new(stream), Some(fps))),
+            calibration,
+            name,
+            simulator: None,
+            warnings,
+            limit,
+        })
+    }
+
+    fn resolve_dir(&self, dir: &Path) -> anyhow::Result<Input> {
+        let speed = self.speed_model()?;
+        let has_csv = dir.join(frames::FRAMES_CSV).is_file();
+        let mut warnings = Vec::new();
+        let mut list = if has_csv {
+            let mut list = frames::read_frame_list(dir)?;
+            if self.fps.is_some() {
+                warnings.push(format!(
+                    "--fps is not used: {} gives the timestamps",
+                    dir.join(frames::FRAMES_CSV).display()
+                ));
+            }
+            if let Some((model, w)) = &speed {
+                warnings.extend(w.iter().cloned());
+                frames::apply_speed(&mut list, model);
+            }
+            list
+        } else {
+            match (self.fps, &speed) {
+                (Some(fps), Some((model, w))) => {
+                    warnings.extend(w.iter().cloned());
+                    frames::frame_list_from_images(dir, fps, model)?
+                }
+                _ => {
+                    // The sequence's own error (no frames.csv), with what else would work.
+                    let e = frames::read_frame_list(dir)
+                        .err()
+                        .map_or_else(|| "no frames.csv".to_string(), |e| e.to_string());
+                    anyhow::bail!(
+                        "{e} (a directory of images without frames.csv needs --fps and --speed or --speed-csv)"
+                    );
+                }
+            }
+        };
+        warnings.splice(0..0, list.warnings.drain(..));
+        anyhow::ensure!(
+            !list.records.is_empty(),
+            "{}: frames.csv lists no frame",
+            dir.display()
+        );
+        let calibration = self.recorded_calibration(Some(dir))?;
+        warnings.extend(frames::probe_reference(&mut list, PROBE_TRIES));
+        if let Some(shape) = &list.reference {
+            anyhow::ensure!(
+                calibration.roi.fits(shape.width, shape.height),
+                "{}: the ROI {} lies outside the {}x{} frames of {}",
+                self.calibration_path(Some(dir)),
+                calibration.roi,
+                shape.width,
+                shape.height,
+                dir.display()
+            );
+        }
+        let name = dir
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "frames".into());
+        Ok(Input {
+            source: Arc::new(list),
+            calibration,
+            name,
+            simulator: None,
+            warnings,
+            limit: None,
+        })
+    }
+
+    pub fn resolve(&self) -> anyhow::Result<Input> {
+        if let Some(url) = &self.video {
+            return self.resolve_video(url);
+        }
+        let dir = self
+            .frames
+            .as_deref()
+            .filter(|f| self.preset.is_none() || f.parse::<usize>().is_err());
+        if let Some(dir) = dir.filter(|d| d.parse::<usize>().is_err() || Path::new(d).is_dir()) {
+            return self.resolve_dir(Path::new(dir));
+        }
+        for (given, flag) in [
+            (self.fps.is_some(), "--fps"),
+            (self.speed.is_some(), "--speed"),
+            (self.speed_csv.is_some(), "--speed-csv"),
+            (self.video_size.is_some(), "--video-size"),
+            (self.video_format.is_some(), "--video-format"),
+        ] {
+            anyhow::ensure!(
+                !given,
+                "{flag} is for recorded input (--frames DIR or --video), not for a simulated scene"
+            );
+        }
+        let preset = self
+            .preset
+            .clone()
+            .unwrap_or_else(|| sim::DEFAULT_PRESET.to_string());
+        let mut config = sim::SceneConfig::preset(&preset)?;
+        if let Some(n) = &self.frames {
+            let n: usize = n
+                .parse()
+                .with_context(|| format!("--frames {n}: not a directory nor a frame count"))?;
+            anyhow::ensure!(n > 0, "--frames 0: at least one frame is needed");
+            config.frames = n;
+        }
+        let simulator = Arc::new(Simulator::new(&config, self.seed)?);
+        let calibration = match &self.calib {
+            Some(p) => Calibration::load(p)?,
+            None => simulator.calibration().clone(),
+        };
+        Ok(Input {
+            source: simulator.clone(),
+            calibration,
+            name: preset,
+            simulator: Some(simulator),
+            warnings: Vec::new(),
+            limit: None,
+        })
+    }
+}
+
+impl Input {
+    /// The empty belt the simulator built its scene on (every 5 mm across it).
+    pub fn simulated_belt(&self) -> Option<BeltProfile> {
+        let sim = self.simulator.as_ref()?;
+        let h = sim.belt_half_extent_mm();
+        let n = (2.0 * h / 5.0).ceil() as usize;
+        let points = (0..=n)
+            .map(|i| -h + 2.0 * h * i as f64 / n as f64)
+            .map(|x| PlanePoint::new(x, sim.belt_y(x)))
+            .collect();
+        BeltProfile::new(points).ok()
+    }
+}

@@ -1,0 +1,157 @@
+//! The options shared by the commands that run the image stage and the geometry: the detector
+//! (`--method` and the paper's coefficients) and the geometry (`--zd`, `--cf`, the variants).
+//! The tuning knobs are in `--help` only; `-h` shows what a user sets.
+
+use flowtwin::geometry::interpolate::InterpolationMethod;
+use flowtwin::geometry::mesh::Triangulator;
+use flowtwin::geometry::reconstruct::GeometryParams;
+use flowtwin::image::stage::{CentreLine, ImageParams, LineChoice, Method};
+
+use super::values;
+
+/// The image-stage options (`--threshold`, the paper's `--c2`, `--c31`, `--c32`, the project's knobs).
+#[derive(Debug, Clone, clap::Args)]
+#[command(next_help_heading = "Detector")]
+pub struct ImageArgs {
+    /// Binarisation threshold (0–255): a pixel is laser when its gray value is above it (paper §III-A).
+    #[arg(long, default_value_t = 60, allow_negative_numbers = true, value_parser = values::gray_level)]
+    pub threshold: u8,
+    /// Algorithm 1, step 2: minimum Manhattan distance (px) between retained points (paper: 2).
+    #[arg(long, default_value_t = 2, allow_negative_numbers = true, value_parser = values::pixels, hide_short_help = true)]
+    pub c2: u32,
+    /// Algorithm 1, step 3: collinearity tolerance (px) to the neighbours' line (paper: 0.5).
+    #[arg(long, default_value_t = 0.5, allow_negative_numbers = true, value_parser = values::non_negative, hide_short_help = true)]
+    pub c31: f64,
+    /// Algorithm 1, step 3: Manhattan distance (px) after which a point is always kept (paper: 30).
+    #[arg(long, default_value_t = 30, allow_negative_numbers = true, value_parser = values::pixels, hide_short_help = true)]
+    pub c32: u32,
+    /// `simplify` method: the largest vertical distance (px) of the polyline from the skeleton.
+    #[arg(long, default_value_t = 1.5, allow_negative_numbers = true, value_parser = values::non_negative, hide_short_help = true)]
+    pub epsilon: f64,
+    /// `subpixel` method: the largest vertical distance (px) of the polyline from the sub-pixel line.
+    #[arg(long, default_value_t = 0.5, allow_negative_numbers = true, value_parser = values::non_negative, hide_short_help = true)]
+    pub subpixel_epsilon: f64,
+    /// The full-resolution line cross-sections and volume are measured on: skeleton (the paper's
+    /// pixels), run (binary stripe midpoints) or gray (stripe centroids); `subpixel` uses its own.
+    #[arg(long, value_enum, default_value_t = CentreLine::Gray, hide_short_help = true)]
+    pub centre_line: CentreLine,
+    /// Skeleton pieces smaller than this (px) lying above the line (dust, specks): removed before
+    /// --line-choice topmost, counted for the dusty-frame warning with path (which passes over them);
+    /// 0 keeps everything, as the paper.
+    #[arg(long, default_value_t = 6, hide_short_help = true)]
+    pub min_component: usize,
+    /// After pruning, judge pieces of the line this many columns long or shorter against the line
+    /// around them, and replace or drop those further than --continuity-offset (dust, glints,
+    /// reflections in a gap of the line); 0 keeps them, as the paper.
+    #[arg(long, default_value_t = 12, hide_short_help = true)]
+    pub continuity_piece: usize,
+    /// Rows (px) a judged piece may lie from the line around it; also the jump that splits the line
+    /// into pieces (see --continuity-piece).
+    #[arg(long, default_value_t = 20, hide_short_help = true)]
+    pub continuity_offset: u16,
+    /// Pieces up to this many columns are judged too, but only when they lie below the line (a
+    /// reflection filling a gap of a faint line; see --continuity-piece).
+    #[arg(long, default_value_t = 24, hide_short_help = true)]
+    pub continuity_sunk_piece: usize,
+    /// How the line is chosen among the thinned skeleton's pixels of each column: path (the best path
+    /// through all of them: dust above the line and reflections in its gaps are excursions it does not
+    /// take) or topmost (the paper: the topmost pixel of each column).
+    #[arg(long, value_enum, default_value_t = LineChoice::Path, hide_short_help = true)]
+    pub line_choice: LineChoice,
+}
+
+impl ImageArgs {
+    /// The image-stage parameters for one detector.
+    pub fn params(&self, method: Method) -> ImageParams {
+        let mut p = ImageParams {
+            method,
+            centre_line: self.centre_line,
+            min_component_px: self.min_component,
+            line_choice: self.line_choice,
+            ..Default::default()
+        };
+        p.preprocess.threshold = self.threshold;
+        p.continuity.max_piece_px = self.continuity_piece;
+        p.continuity.max_offset_px = self.continuity_offset;
+        p.continuity.max_sunk_piece_px = self.continuity_sunk_piece;
+        p.paper.c2 = self.c2;
+        p.paper.c31 = self.c31;
+        p.paper.c32 = self.c32;
+        p.simplify.epsilon = self.epsilon;
+        p.subpixel.epsilon = self.subpixel_epsilon;
+        p
+    }
+}
+
+/// The feature detector and its options, shared by `run`, `bench` and `tare`.
+#[derive(Debug, Clone, clap::Args)]
+#[command(next_help_heading = "Detector")]
+pub struct DetectorArgs {
+    /// Feature detector (subpixel is the most accurate; paper is Algorithm 1 as published).
+    ///
+    /// Tare the empty belt with the same detector as the run.
+    #[arg(long, value_enum, default_value_t = Method::Paper)]
+    pub method: Method,
+    #[command(flatten)]
+    pub image: ImageArgs,
+}
+
+impl DetectorArgs {
+    pub fn params(&self) -> ImageParams {
+        self.image.params(self.method)
+    }
+}
+
+/// The geometry options (`--zd`, `--cf`, the interpolation and triangulation variants).
+#[derive(Debug, Clone, clap::Args)]
+#[command(next_help_heading = "Geometry")]
+pub struct GeometryArgs {
+    /// Interpolation: the largest distance (mm) between rows before rows are inserted (paper: z_d = 20).
+    #[arg(long, default_value_t = 20.0, allow_negative_numbers = true, value_parser = values::positive_mm, hide_short_help = true)]
+    pub zd: f64,
+    /// Interpolation: interpolated points closer than this (mm) are merged (paper: c_f = 10).
+    #[arg(long, default_value_t = 10.0, allow_negative_numbers = true, value_parser = values::mm, hide_short_help = true)]
+    pub cf: f64,
+    /// Interpolation between rows (paper: eqs. 3–8; resampled: uniform stations, better triangles).
+    #[arg(long, value_enum, default_value_t = InterpolationMethod::Resampled)]
+    pub interpolation: InterpolationMethod,
+    /// Triangulation (delaunay: all rows of a strip, as the paper; zipper: row pair by row pair).
+    #[arg(long, value_enum, default_value_t = Triangulator::Zipper)]
+    pub triangulation: Triangulator,
+    /// Leave a hole in the surface where consecutive meshed rows are more than this many mm apart
+    /// (lost frames, a gap in the stream) instead of interpolating across it; 0 joins every row, as
+    /// the paper.
+    #[arg(long, default_value_t = 250.0, allow_negative_numbers = true, value_parser = values::mm, hide_short_help = true)]
+    pub max_span: f64,
+    /// Keep only the latest N metres of surface in memory (default: all).
+    #[arg(long, allow_negative_numbers = true, value_parser = values::metres, hide_short_help = true)]
+    pub keep_m: Option<f64>,
+    /// Height colour range, mm above the calibration's datum, as LOW,HIGH.
+    #[arg(long, default_value = "0,150", value_parser = values::range, hide_short_help = true)]
+    pub height_range: (f64, f64),
+}
+
+impl GeometryArgs {
+    pub fn params(&self) -> GeometryParams {
+        let mut p = GeometryParams::default();
+        p.interpolation.z_d = self.zd;
+        p.interpolation.c_f = self.cf;
+        p.interpolation.method = self.interpolation;
+        p.surface.triangulator = self.triangulation;
+        p.surface.keep_mm = self.keep_m.map(|m| m * 1000.0);
+        p.surface.height_range_mm = self.height_range;
+        p.max_span_mm = if self.max_span == 0.0 {
+            f64::INFINITY
+        } else {
+            self.max_span
+        };
+        p
+    }
+}
+
+/// The image-stage worker threads: `--workers`, else one per core.
+pub fn workers(given: Option<usize>) -> usize {
+    given
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()))
+        .max(1)
+}

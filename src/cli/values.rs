@@ -1,0 +1,156 @@
+//! Every option value is checked here, as clap parses it: the one place a bad value is refused, with
+//! one line naming the value and why (`main` puts the flag in front: `--zd -3: must be …`).
+
+use flowtwin::frame::Roi;
+
+/// A gray level, 0–255 (`--threshold`).
+pub fn gray_level(s: &str) -> Result<u8, String> {
+    match s.trim().parse::<i64>() {
+        Ok(v) if (0..=255).contains(&v) => Ok(v as u8),
+        Ok(_) => Err("outside 0–255 (a gray level)".into()),
+        Err(_) => Err("not a whole number from 0 to 255".into()),
+    }
+}
+
+/// A whole number of pixels ≥ 0 (`--c2`, `--c32`).
+pub fn pixels(s: &str) -> Result<u32, String> {
+    match s.trim().parse::<i64>() {
+        Ok(v) if v >= 0 && v <= i64::from(u32::MAX) => Ok(v as u32),
+        Ok(_) => Err("must be a whole number of pixels ≥ 0".into()),
+        Err(_) => Err("not a whole number of pixels".into()),
+    }
+}
+
+/// A count ≥ 1 (`--workers`, `--image-every`, `--repeat`, `--frames N`, `--scenes`).
+pub fn at_least_one(s: &str) -> Result<usize, String> {
+    match s.trim().parse::<i64>() {
+        Ok(v) if v >= 1 => Ok(v as usize),
+        Ok(_) => Err("must be at least 1".into()),
+        Err(_) => Err("not a whole number".into()),
+    }
+}
+
+fn number(s: &str) -> Result<f64, String> {
+    s.trim()
+        .parse::<f64>()
+        .map_err(|_| "not a number".to_string())
+}
+
+/// A finite number > 0 (lengths, rates, densities).
+pub fn positive(s: &str) -> Result<f64, String> {
+    match number(s)? {
+        v if v.is_finite() && v > 0.0 => Ok(v),
+        _ => Err("must be a positive number".into()),
+    }
+}
+
+/// A finite number ≥ 0 (tolerances, belt speed).
+pub fn non_negative(s: &str) -> Result<f64, String> {
+    match number(s)? {
+        v if v.is_finite() && v >= 0.0 => Ok(v),
+        _ => Err("must be a finite number ≥ 0".into()),
+    }
+}
+
+/// Frames per second: a positive number.
+pub fn fps(s: &str) -> Result<f64, String> {
+    positive(s).map_err(|_| "must be a positive number of frames per second".into())
+}
+
+/// A belt speed in m/s, ≥ 0 (a belt running backwards builds nothing).
+pub fn belt_speed(s: &str) -> Result<f64, String> {
+    non_negative(s).map_err(|_| {
+        "must be a belt speed ≥ 0 m/s (a belt running backwards builds nothing)".into()
+    })
+}
+
+/// A length in mm > 0 (`--zd`, `--step`).
+pub fn positive_mm(s: &str) -> Result<f64, String> {
+    positive(s).map_err(|_| "must be a positive number of mm".into())
+}
+
+/// A length in mm ≥ 0 (`--cf`; `--max-span`, where 0 joins every row).
+pub fn mm(s: &str) -> Result<f64, String> {
+    non_negative(s).map_err(|_| "must be a number of mm ≥ 0".into())
+}
+
+/// A length in metres > 0 (`--keep-m`, `--conveyor-m`).
+pub fn metres(s: &str) -> Result<f64, String> {
+    positive(s).map_err(|_| "must be a positive number of metres".into())
+}
+
+/// A bulk density in kg/m³ > 0.
+pub fn density(s: &str) -> Result<f64, String> {
+    positive(s).map_err(|_| "must be a positive number of kg/m³".into())
+}
+
+/// `LOW,HIGH` with LOW < HIGH (`--height-range`).
+pub fn range(s: &str) -> Result<(f64, f64), String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|p| {
+            p.trim()
+                .parse::<f64>()
+                .map_err(|_| format!("`{p}` is not a number"))
+        })
+        .collect::<Result<_, _>>()?;
+    match v[..] {
+        [a, b] if a.is_finite() && b.is_finite() && a < b => Ok((a, b)),
+        _ => Err("expected LOW,HIGH with LOW < HIGH".into()),
+    }
+}
+
+/// `X,Y,WIDTH,HEIGHT` in full-frame pixels, WIDTH and HEIGHT > 0 (`--roi`).
+pub fn roi(s: &str) -> Result<Roi, String> {
+    let v: Vec<u32> = s
+        .split(',')
+        .map(|p| {
+            p.trim()
+                .parse::<u32>()
+                .map_err(|_| format!("`{}` is not a whole number", p.trim()))
+        })
+        .collect::<Result<_, _>>()?;
+    match v[..] {
+        [x, y, width, height] if width > 0 && height > 0 => Ok(Roi {
+            x,
+            y,
+            width,
+            height,
+        }),
+        [_, _, _, _] => Err("the ROI's width and height must be positive".into()),
+        _ => Err("expected X,Y,WIDTH,HEIGHT".into()),
+    }
+}
+
+/// `WIDTHxHEIGHT` (`--video-size`).
+pub fn frame_size(s: &str) -> Result<(u32, u32), String> {
+    flowtwin::io::video::parse_size(s).map_err(|e| e.to_string())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn values_in_range_pass_and_the_rest_say_why() {
+        assert_eq!(gray_level("60"), Ok(60));
+        assert!(gray_level("-5").unwrap_err().contains("0–255"));
+        assert_eq!(pixels("0"), Ok(0));
+        assert!(pixels("1.5").is_err());
+        assert_eq!(at_least_one("3"), Ok(3));
+        assert!(at_least_one("0").unwrap_err().contains("at least 1"));
+        assert!(
+            positive_mm("-3")
+                .unwrap_err()
+                .contains("positive number of mm")
+        );
+        assert!(positive("inf").is_err() && positive("NaN").is_err());
+        assert_eq!(mm("0"), Ok(0.0));
+        assert!(belt_speed("-2").unwrap_err().contains("backwards"));
+        assert_eq!(range("0,150"), Ok((0.0, 150.0)));
+        assert!(range("5,5").is_err() && range("a,b").is_err());
+        assert_eq!(roi("215,150,850,500"), Ok(Roi::PAPER));
+        assert!(roi("1,2,0,4").unwrap_err().contains("positive"));
+        assert!(roi("1,2,3").is_err());
+    }
+}

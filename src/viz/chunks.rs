@@ -1,0 +1,196 @@
+//! Mesh chunks: the per-frame mesh strips merged into chunks of a few frames (fewer, larger entities:
+//! cheaper to log and to render), each logged once on `world/belt/mesh/<id>` at the frame that
+//! completes it with vertex colours and normals, and cleared once the whole chunk has passed the
+//! conveyor's end, so the live view holds only what is on the belt.
+
+use std::collections::VecDeque;
+
+use rerun::EntityPath;
+use rerun::archetypes::{Clear, Mesh3D};
+
+use super::items::FrameItems;
+use super::paths;
+use crate::geometry::mesh::MeshChunk;
+
+/// The mesh strips waiting for their chunk and the chunks still on the conveyor.
+#[derive(Debug, Default)]
+pub(crate) struct MeshChunks {
+    pending: PendingChunk,
+    /// Chunks still on the conveyor: (entity, largest belt z).
+    on_belt: VecDeque<(EntityPath, f32)>,
+    next_id: u64,
+    /// Chunks logged, their triangles, and chunks cleared.
+    pub logged: u64,
+    pub triangles: u64,
+    pub cleared: u64,
+}
+
+impl MeshChunks {
+    /// Adds a frame's strip (if any), logs the chunk when it holds `frames_per_chunk` frames, and
+    /// clears the chunks that lie more than `conveyor_mm` behind the scanner (at belt travel `z`).
+    pub fn frame(
+        &mut self,
+        strip: Option<&MeshChunk>,
+        frames_per_chunk: usize,
+        z: f32,
+        conveyor_mm: f32,
+        items: &mut FrameItems,
+    ) {
+        if let Some(m) = strip.filter(|m| !m.is_empty()) {
+            self.pending.add(m);
+            self.pending.frames += 1;
+        }
+        if self.pending.frames >= frames_per_chunk.max(1) {
+            self.flush(items);
+        }
+        while let Some((path, z_max)) = self.on_belt.front() {
+            if z - *z_max <= conveyor_mm {
+                break;
+            }
+            items.push(path, &Clear::flat(), false);
+            self.on_belt.pop_front();
+            self.cleared += 1;
+        }
+    }
+
+    /// Logs the pending chunk, if it has any triangle.
+    pub fn flush(&mut self, items: &mut FrameItems) {
+        let pending = std::mem::take(&mut self.pending);
+        if pending.mesh.indices.is_empty() {
+            return;
+        }
+        let path = EntityPath::from(paths::mesh_chunk(self.next_id));
+        self.next_id += 1;
+        let normals = vertex_normals(&pending.mesh.positions, &pending.mesh.indices);
+        self.logged += 1;
+        self.triangles += pending.mesh.indices.len() as u64;
+        let MeshChunk {
+            positions,
+            indices,
+            colors,
+        } = pending.mesh;
+        items.push(
+            &path,
+            &Mesh3D::new(positions)
+                .with_triangle_indices(indices)
+                .with_vertex_colors(colors)
+                .with_vertex_normals(normals),
+            false,
+        );
+        self.on_belt.push_back((path, pending.z_max));
+    }
+}
+
+/// A merged run of per-frame mesh strips, waiting to be logged as one chunk.
+#[derive(Debug, Default)]
+struct PendingChunk {
+    mesh: MeshChunk,
+    frames: usize,
+    z_max: f32,
+}
+
+impl PendingChunk {
+    fn add(&mut self, m: &MeshChunk) {
+        let base = self.mesh.positions.len() as u32;
+        self.mesh.positions.extend_from_slice(&m.positions);
+        self.mesh.indices.extend(
+            m.indices
+                .iter()
+                .map(|t| [t[0] + base, t[1] + base, t[2] + base]),
+        );
+        if m.colors.len() == m.positions.len() {
+            self.mesh.colors.extend_from_slice(&m.colors);
+        } else {
+            self.mesh
+                .colors
+                .extend(std::iter::repeat_n([200, 200, 200], m.positions.len()));
+        }
+        for p in &m.positions {
+            if p[2] > self.z_max {
+                self.z_max = p[2];
+            }
+        }
+    }
+}
+
+/// Area-weighted vertex normals, oriented up (+y) for the height field.
+fn vertex_normals(positions: &[[f32; 3]], indices: &[[u32; 3]]) -> Vec<[f32; 3]> {
+    let mut n = vec![[0.0f32; 3]; positions.len()];
+    for t in indices {
+        let (Some(a), Some(b), Some(c)) = (
+            positions.get(t[0] as usize),
+            positions.get(t[1] as usize),
+            positions.get(t[2] as usize),
+        ) else {
+            continue;
+        };
+        let u = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+        let v = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
+        let mut f = [
+            u[1] * v[2] - u[2] * v[1],
+            u[2] * v[0] - u[0] * v[2],
+            u[0] * v[1] - u[1] * v[0],
+        ];
+        if f[1] < 0.0 {
+            f = [-f[0], -f[1], -f[2]];
+        }
+        for &i in t {
+            let ni = &mut n[i as usize];
+            ni[0] += f[0];
+            ni[1] += f[1];
+            ni[2] += f[2];
+        }
+    }
+    for ni in &mut n {
+        let l = (ni[0] * ni[0] + ni[1] * ni[1] + ni[2] * ni[2]).sqrt();
+        *ni = if l > 0.0 {
+            [ni[0] / l, ni[1] / l, ni[2] / l]
+        } else {
+            [0.0, 1.0, 0.0]
+        };
+    }
+    n
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn normals_point_up() {
+        let pos = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]];
+        let n = vertex_normals(&pos, &[[0, 1, 2]]);
+        assert!(n.iter().all(|v| (v[1] - 1.0).abs() < 1e-6));
+    }
+
+    fn strip(z: f32) -> MeshChunk {
+        MeshChunk {
+            positions: vec![[0.0, 0.0, z], [1.0, 0.0, z], [0.0, 0.0, z + 10.0]],
+            indices: vec![[0, 1, 2]],
+            colors: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn strips_make_chunks_that_are_cleared_past_the_conveyor() {
+        let mut chunks = MeshChunks::default();
+        let mut logged = Vec::new();
+        for k in 0..7 {
+            let z = 10.0 * k as f32;
+            let mut items = FrameItems::at(k, 0.0);
+            chunks.frame(Some(&strip(z)), 3, z, 25.0, &mut items);
+            logged.push(items.items.len());
+        }
+        // Chunk 0 (frames 0-2, z ≤ 30) is logged at frame 2, chunk 1 at frame 5; chunk 0 is cleared
+        // when the belt has moved 25 mm past its last row (z = 60 at frame 6).
+        assert_eq!(logged, [0, 0, 1, 0, 0, 1, 1]);
+        assert_eq!((chunks.logged, chunks.triangles, chunks.cleared), (2, 6, 1));
+        let mut end = FrameItems::at(7, 0.0);
+        chunks.flush(&mut end);
+        assert_eq!(end.items.len(), 1, "the last frame's strip");
+        assert_eq!(
+            end.items[0].path,
+            EntityPath::from("world/belt/mesh/000002")
+        );
+    }
+}

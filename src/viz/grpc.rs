@@ -1,0 +1,183 @@
+//! The live sinks: a viewer spawned from PATH (`--spawn`), a viewer or proxy at a URL (`--connect`), and
+//! a gRPC server of our own viewers connect to (`--serve`). Viewer links are watched so the operator is
+//! told when a viewer goes away.
+
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use rerun::sink::{GrpcSink, LogSink};
+
+use super::VizError;
+
+/// Where the live stream goes.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct LiveTargets {
+    pub spawn: bool,
+    pub spawn_port: u16,
+    pub connect: Option<String>,
+    pub serve: bool,
+    pub serve_port: u16,
+}
+
+impl LiveTargets {
+    pub fn any(&self) -> bool {
+        self.spawn || self.connect.is_some() || self.serve
+    }
+}
+
+/// A gRPC proxy URL from what the user typed: a full `rerun+http://host:port/proxy` URL, or `host:port`.
+pub fn normalize_url(url: &str) -> String {
+    let u = url.trim();
+    if u.contains("://") {
+        u.to_owned()
+    } else {
+        format!("rerun+http://{u}/proxy")
+    }
+}
+
+/// The state of the connection to a viewer we stream to (`--spawn`, `--connect`).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum LinkState {
+    Connecting,
+    Connected,
+    /// The viewer went away (or never answered); rerun makes no new attempt.
+    Disconnected(String),
+}
+
+/// A viewer link as the recorder sees it: its URL, its state, and when we started.
+#[derive(Debug, Clone)]
+pub(crate) struct Link {
+    pub url: String,
+    pub state: Arc<Mutex<LinkState>>,
+}
+
+/// A [`GrpcSink`] that publishes its connection state after every message, so the recorder can tell
+/// the operator when the viewer went away (rerun's SDK itself only writes that to its log, which
+/// nobody reads, and silently drops what is sent after it).
+struct WatchedGrpcSink {
+    inner: GrpcSink,
+    state: Arc<Mutex<LinkState>>,
+}
+
+impl WatchedGrpcSink {
+    fn publish(&self) {
+        use rerun::sink::GrpcSinkConnectionState as S;
+        let now = match self.inner.status() {
+            S::Connecting { .. } => LinkState::Connecting,
+            S::Connected => LinkState::Connected,
+            S::Disconnected(Ok(())) => {
+                LinkState::Disconnected("the viewer closed the connection".into())
+            }
+            S::Disconnected(Err(e)) => LinkState::Disconnected(e.to_string()),
+        };
+        if let Ok(mut s) = self.state.lock() {
+            *s = now;
+        }
+    }
+}
+
+impl LogSink for WatchedGrpcSink {
+    fn send(&self, msg: rerun::log::LogMsg) {
+        self.inner.send(msg);
+        self.publish();
+    }
+
+    fn flush_blocking(&self, timeout: Duration) -> Result<(), rerun::sink::SinkFlushError> {
+        let r = self.inner.flush_blocking(timeout);
+        self.publish();
+        r
+    }
+
+    fn default_batcher_config(&self) -> rerun::log::ChunkBatcherConfig {
+        self.inner.default_batcher_config()
+    }
+}
+
+fn watched(url: &str, links: &mut Vec<Link>) -> Result<Box<dyn LogSink>, VizError> {
+    let state = Arc::new(Mutex::new(LinkState::Connecting));
+    links.push(Link {
+        url: url.to_owned(),
+        state: state.clone(),
+    });
+    Ok(Box::new(WatchedGrpcSink {
+        inner: grpc_sink(url)?,
+        state,
+    }))
+}
+
+/// The live sinks, their URLs and the watched viewer links.
+pub(crate) type Sinks = (Vec<Box<dyn LogSink>>, Vec<String>, Vec<Link>);
+
+pub(crate) fn live_sinks(t: &LiveTargets) -> Result<Sinks, VizError> {
+    let mut sinks: Vec<Box<dyn LogSink>> = Vec::new();
+    let mut urls = Vec::new();
+    let mut links = Vec::new();
+    if t.serve {
+        if t.spawn && t.spawn_port == t.serve_port {
+            return Err(VizError::Options(format!(
+                "--spawn and --serve both want port {}: the spawned viewer listens there itself; \
+                 use one of them or another --serve port",
+                t.serve_port
+            )));
+        }
+        // The server binds in a background thread and only logs a failure: check the port first.
+        std::net::TcpListener::bind(("0.0.0.0", t.serve_port)).map_err(|source| {
+            VizError::Serve {
+                addr: format!("0.0.0.0:{}", t.serve_port),
+                source,
+            }
+        })?;
+        let server = rerun::grpc_server::GrpcServerSink::new(
+            "0.0.0.0",
+            t.serve_port,
+            rerun::ServerOptions {
+                memory_limit: rerun::MemoryLimit::from_fraction_of_total(0.25),
+                ..Default::default()
+            },
+        )
+        .map_err(|e| VizError::Options(format!("cannot serve on 0.0.0.0:{}: {e}", t.serve_port)))?;
+        urls.push(format!("rerun+http://127.0.0.1:{}/proxy", t.serve_port));
+        sinks.push(Box::new(server));
+    }
+    if t.spawn {
+        let opts = rerun::SpawnOptions {
+            port: t.spawn_port,
+            ..Default::default()
+        };
+        let info = rerun::spawn(&opts).map_err(VizError::Spawn)?;
+        let url = format!("rerun+http://127.0.0.1:{}/proxy", info.port);
+        sinks.push(watched(&url, &mut links)?);
+        urls.push(url);
+    }
+    if let Some(url) = &t.connect {
+        let url = normalize_url(url);
+        sinks.push(watched(&url, &mut links)?);
+        urls.push(url);
+    }
+    Ok((sinks, urls, links))
+}
+
+fn grpc_sink(url: &str) -> Result<GrpcSink, VizError> {
+    let uri: rerun::external::re_uri::ProxyUri = url.parse().map_err(|e| VizError::BadUrl {
+        url: url.to_owned(),
+        reason: format!("{e} (expected e.g. rerun+http://127.0.0.1:9876/proxy or 127.0.0.1:9876)"),
+    })?;
+    Ok(GrpcSink::new(uri))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn urls() {
+        assert_eq!(
+            normalize_url("127.0.0.1:9876"),
+            "rerun+http://127.0.0.1:9876/proxy"
+        );
+        assert_eq!(
+            normalize_url("rerun+http://h:1/proxy"),
+            "rerun+http://h:1/proxy"
+        );
+    }
+}

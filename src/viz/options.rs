@@ -1,0 +1,150 @@
+//! What the recorder is told (its options, the set-up for the conveyor drawing) and what it reports.
+
+use std::path::PathBuf;
+
+use super::Layers;
+use super::grpc::LiveTargets;
+use crate::frame::Roi;
+use crate::geometry::calibration::Calibration;
+
+/// How to record.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RecorderOptions {
+    /// The recording's name (shown by the viewer; the default file is `recordings/<name>.rrd`).
+    pub name: String,
+    /// Save everything to this `.rrd`.
+    pub save: Option<PathBuf>,
+    /// Spawn a `rerun` viewer (from PATH) and stream to it.
+    pub spawn: bool,
+    /// The port the spawned viewer listens on.
+    pub spawn_port: u16,
+    /// Stream to a viewer or proxy at this URL (`rerun+http://host:port/proxy`, or `host:port`).
+    pub connect: Option<String>,
+    /// Host a gRPC server viewers connect to (`rerun --connect rerun+http://<host>:<serve_port>/proxy`).
+    pub serve: bool,
+    pub serve_port: u16,
+    pub layers: Layers,
+    /// Log the ROI (and binary) image on every `image_every`-th frame (≥ 1).
+    pub image_every: usize,
+    /// ROI pixels darker than this are logged as 0 (0: the exact image). The dark background is sensor
+    /// noise below the binarisation threshold; flattening it lets the recording's LZ4 compression shrink
+    /// an image several-fold at the cost of one pass over it.
+    pub image_floor: u8,
+    /// Scanner to discharge (mm): mesh chunks further than this past the scanner are cleared.
+    pub conveyor_length_mm: f64,
+    /// Per-frame mesh strips merged into one chunk entity (≥ 1). A strip waits for its chunk: at 60 fps
+    /// 3 frames keep the oldest strip within ~45 ms of its capture at the viewer (6 frames: ~92 ms median,
+    /// 106 ms worst, `benches/live_latency.rs`).
+    pub mesh_chunk_frames: usize,
+    /// Frames the live queue holds before debug layers are decimated / dropped.
+    pub live_queue_frames: usize,
+}
+
+impl RecorderOptions {
+    /// Defaults for a recording called `name`: no sink (set `save` and/or a live one), default layers,
+    /// the ROI image every 10th frame, a 10 m conveyor.
+    pub fn new(name: impl Into<String>) -> RecorderOptions {
+        RecorderOptions {
+            name: name.into(),
+            save: None,
+            spawn: false,
+            spawn_port: rerun::DEFAULT_SERVER_PORT,
+            connect: None,
+            serve: false,
+            serve_port: rerun::DEFAULT_SERVER_PORT,
+            layers: Layers::default(),
+            image_every: 10,
+            image_floor: 40,
+            conveyor_length_mm: 10_000.0,
+            mesh_chunk_frames: 3,
+            live_queue_frames: 64,
+        }
+    }
+
+    /// `recordings/<name>.rrd`, the default of `--save`.
+    pub fn default_save_path(name: &str) -> PathBuf {
+        PathBuf::from("recordings").join(format!("{name}.rrd"))
+    }
+
+    pub(crate) fn live_targets(&self) -> LiveTargets {
+        LiveTargets {
+            spawn: self.spawn,
+            spawn_port: self.spawn_port,
+            connect: self.connect.clone(),
+            serve: self.serve,
+            serve_port: self.serve_port,
+        }
+    }
+}
+
+/// What the recorder knows of the set-up, for the static conveyor drawing.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SceneInfo {
+    /// The ROI in full-frame pixels (the 2-D entities are relative to it).
+    pub roi: Roi,
+    /// Half the belt's width as the scanner sees it (mm): the outline's |x|.
+    pub belt_half_width_mm: f64,
+    /// Height (the calibration's y, mm) at which the belt outline is drawn.
+    pub belt_y_mm: f64,
+}
+
+impl SceneInfo {
+    /// From the calibration: the laser plane seen by the ROI's bottom corners gives the belt's width
+    /// and the lowest height seen.
+    pub fn from_calibration(cal: &Calibration) -> SceneInfo {
+        let r = cal.roi;
+        let (l, t) = (r.x as f64, r.y as f64);
+        let (rr, b) = (l + r.width as f64 - 1.0, t + r.height as f64 - 1.0);
+        let corners: Vec<(f64, f64)> = [(l, t), (rr, t), (l, b), (rr, b)]
+            .into_iter()
+            .filter_map(|(u, v)| cal.pixel_to_plane(u, v))
+            .filter(|(x, y)| x.is_finite() && y.is_finite())
+            .collect();
+        if corners.is_empty() {
+            return SceneInfo {
+                roi: r,
+                ..SceneInfo::default()
+            };
+        }
+        let half = corners.iter().map(|c| c.0.abs()).fold(0.0, f64::max);
+        let y_min = corners.iter().map(|c| c.1).fold(f64::INFINITY, f64::min);
+        SceneInfo {
+            roi: r,
+            belt_half_width_mm: half,
+            belt_y_mm: y_min,
+        }
+    }
+}
+
+impl Default for SceneInfo {
+    fn default() -> Self {
+        SceneInfo {
+            roi: Roi::default(),
+            belt_half_width_mm: 600.0,
+            belt_y_mm: 0.0,
+        }
+    }
+}
+
+/// What a finished recording holds.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RecordingSummary {
+    pub save: Option<PathBuf>,
+    /// Size of the finished `.rrd` (bytes).
+    pub file_bytes: Option<u64>,
+    /// The live viewers' URLs.
+    pub live_urls: Vec<String>,
+    pub frames: u64,
+    pub images: u64,
+    pub mesh_chunks: u64,
+    /// Triangles in all mesh chunks logged.
+    pub triangles: u64,
+    pub chunks_cleared: u64,
+    pub warnings: u64,
+    /// Frames whose debug layers the live view skipped (it was behind). The file has them all.
+    pub live_frames_decimated: u64,
+    /// Frames the live view missed altogether (queue full); their mesh and metrics came later.
+    pub live_frames_deferred: u64,
+    /// Wall time spent in `log_frame` (the caller's thread).
+    pub log_time_s: f64,
+}

@@ -1,0 +1,294 @@
+//! [`Recorder`]: logs [`FrameOutput`]s to the `.rrd` (everything, in the caller's thread) and to the
+//! live view (through its queue, never waiting for a viewer).
+
+use std::time::{Duration, Instant};
+
+use rerun::RecordingStream;
+
+use super::chunks::MeshChunks;
+use super::items::{FrameItems, log_items, log_static};
+use super::live::Live;
+use super::{Layer, RecorderOptions, RecordingSummary, SceneInfo, VizError, conveyor, file, frame};
+use crate::pipeline::FrameOutput;
+
+/// Logs [`FrameOutput`]s to the `.rrd` and/or live viewers. Finish it with [`Recorder::finish`]; if it is
+/// dropped instead (an error path, a panic unwinding) the file is still finalised.
+pub struct Recorder {
+    opts: RecorderOptions,
+    file: Option<RecordingStream>,
+    live: Option<Live>,
+    chunks: MeshChunks,
+    last_frame: i64,
+    last_time_s: f64,
+    summary: RecordingSummary,
+    finished: bool,
+}
+
+impl std::fmt::Debug for Recorder {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Recorder")
+            .field("opts", &self.opts)
+            .field("summary", &self.summary)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Recorder {
+    /// Opens the sinks (creating the `.rrd`'s directory), sends the blueprint and the static drawing.
+    pub fn new(opts: &RecorderOptions, scene: &SceneInfo) -> Result<Recorder, VizError> {
+        if opts.image_every == 0 {
+            return Err(VizError::Options("--image-every must be at least 1".into()));
+        }
+        if !(opts.conveyor_length_mm.is_finite() && opts.conveyor_length_mm > 0.0) {
+            return Err(VizError::Options(format!(
+                "the conveyor length must be a positive number of mm, not {}",
+                opts.conveyor_length_mm
+            )));
+        }
+        let nanos = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos());
+        let recording_id = format!("{}-{nanos:x}-{:x}", opts.name, std::process::id());
+        let file = opts
+            .save
+            .as_deref()
+            .map(|path| file::file_stream(path, &opts.name, &recording_id, opts.layers))
+            .transpose()?;
+        let targets = opts.live_targets();
+        let live = targets
+            .any()
+            .then(|| {
+                Live::start(
+                    &targets,
+                    &opts.name,
+                    &recording_id,
+                    opts.layers,
+                    opts.live_queue_frames,
+                )
+            })
+            .transpose()?;
+        let statics = conveyor::drawing(scene, opts.conveyor_length_mm);
+        if let Some(f) = &file {
+            log_static(f, &statics)?;
+        }
+        if let Some(l) = &live {
+            l.send_static(statics);
+        }
+        Ok(Recorder {
+            summary: RecordingSummary {
+                save: opts.save.clone(),
+                live_urls: live.as_ref().map(|l| l.urls.clone()).unwrap_or_default(),
+                ..Default::default()
+            },
+            opts: opts.clone(),
+            file,
+            live,
+            chunks: MeshChunks::default(),
+            last_frame: 0,
+            last_time_s: 0.0,
+            finished: false,
+        })
+    }
+
+    /// The live viewers' URLs (for `--serve`: the one to give `rerun --connect`).
+    pub fn live_urls(&self) -> &[String] {
+        &self.summary.live_urls
+    }
+
+    pub fn options(&self) -> &RecorderOptions {
+        &self.opts
+    }
+
+    /// The summary so far.
+    pub fn summary(&self) -> &RecordingSummary {
+        &self.summary
+    }
+
+    /// Logs one frame (the layers chosen in the options). Never waits for a live viewer.
+    pub fn log_frame(&mut self, f: &FrameOutput) -> Result<(), VizError> {
+        let t0 = Instant::now();
+        let mut items = self.frame_items(f);
+        for text in self.link_notices() {
+            eprintln!("flowtwin: warning: {text}");
+            self.warning(&mut items, &text);
+        }
+        let r = self.dispatch(items);
+        self.summary.frames += 1;
+        self.summary.log_time_s += t0.elapsed().as_secs_f64();
+        r
+    }
+
+    /// Logs a warning on the `log` entity at `frame` (at the last frame's time if it was the last one
+    /// logged).
+    pub fn log_warning(&mut self, frame: u64, text: &str) -> Result<(), VizError> {
+        let mut items = FrameItems::at(frame as i64, self.last_time_s.max(0.0));
+        self.warning(&mut items, text);
+        if items.items.is_empty() {
+            return Ok(());
+        }
+        self.dispatch(items)
+    }
+
+    /// Logs a layer of the caller's own on `entity` at frame `f`'s time, into the same recording (file
+    /// and live view; a live view that falls behind drops it first, like the debug layers).
+    pub fn log_custom(
+        &mut self,
+        f: &FrameOutput,
+        entity: &str,
+        archetype: &dyn rerun::AsComponents,
+    ) -> Result<(), VizError> {
+        let mut items = FrameItems::at(f.index as i64, f.capture_time_s);
+        items.push(&rerun::EntityPath::from(entity), archetype, true);
+        self.dispatch(items)
+    }
+
+    fn warning(&mut self, items: &mut FrameItems, text: &str) {
+        if self.opts.layers.contains(Layer::Log) {
+            frame::warning(items, text);
+            self.summary.warnings += 1;
+        }
+    }
+
+    fn frame_items(&mut self, f: &FrameOutput) -> FrameItems {
+        let layers = self.opts.layers;
+        let mut items = FrameItems::at(f.index as i64, f.capture_time_s);
+        self.last_frame = items.frame;
+        self.last_time_s = f.capture_time_s;
+        let image_frame = f.index.is_multiple_of(self.opts.image_every as u64);
+        if image_frame
+            && layers.contains(Layer::Roi)
+            && let Some(img) = &f.roi_gray
+        {
+            frame::roi_image(&mut items, img, self.opts.image_floor);
+            self.summary.images += 1;
+        }
+        if image_frame && layers.contains(Layer::Binary) {
+            frame::binary_image(&mut items, f);
+        }
+        if layers.contains(Layer::Skeleton) {
+            frame::skeleton(&mut items, f);
+        }
+        if layers.contains(Layer::Features) || layers.contains(Layer::Polyline) {
+            let pixels = frame::feature_pixels(f);
+            if layers.contains(Layer::Polyline) {
+                frame::polyline(&mut items, &pixels);
+            }
+            if layers.contains(Layer::Features) {
+                frame::features(&mut items, pixels);
+            }
+        }
+        let z = f.z_mm as f32;
+        frame::belt_transform(&mut items, z);
+        if layers.contains(Layer::Profiles) {
+            frame::profiles(&mut items, f);
+        }
+        if layers.contains(Layer::Interpolated) {
+            frame::interpolated(&mut items, f);
+        }
+        if layers.contains(Layer::Mesh) {
+            let length = self.opts.conveyor_length_mm as f32;
+            let per_chunk = self.opts.mesh_chunk_frames;
+            self.chunks
+                .frame(f.mesh.as_ref(), per_chunk, z, length, &mut items);
+            self.count_chunks();
+        }
+        if layers.contains(Layer::Metrics) {
+            frame::metrics(&mut items, f);
+        }
+        for w in &f.warnings {
+            self.warning(&mut items, w);
+        }
+        items
+    }
+
+    fn count_chunks(&mut self) {
+        self.summary.mesh_chunks = self.chunks.logged;
+        self.summary.triangles = self.chunks.triangles;
+        self.summary.chunks_cleared = self.chunks.cleared;
+    }
+
+    /// What changed on the live viewer links, for the operator (a viewer gone, one not answering).
+    fn link_notices(&mut self) -> Vec<String> {
+        let keeps = match &self.opts.save {
+            Some(p) => format!("the recording to {} goes on", p.display()),
+            None => "nothing is being saved (no --save)".into(),
+        };
+        self.live
+            .as_mut()
+            .map(|l| l.link_notices(&keeps))
+            .unwrap_or_default()
+    }
+
+    /// Sends a frame's items to the file (all) and the live queue (decimated when it is behind).
+    fn dispatch(&mut self, items: FrameItems) -> Result<(), VizError> {
+        if let Some(live) = &mut self.live {
+            let queued = live.queue(&items);
+            self.summary.live_frames_decimated += u64::from(queued.decimated);
+            self.summary.live_frames_deferred += u64::from(queued.deferred);
+            if let Some(text) = queued.notice {
+                eprintln!("flowtwin: {text}");
+            }
+        }
+        if let Some(f) = &self.file {
+            log_items(f, &items)?;
+        }
+        Ok(())
+    }
+
+    /// Logs the last mesh chunk, flushes every sink and closes them: the `.rrd` is complete (footer
+    /// included) when this returns.
+    pub fn finish(mut self) -> Result<RecordingSummary, VizError> {
+        self.finish_inner()?;
+        Ok(self.summary.clone())
+    }
+
+    fn finish_inner(&mut self) -> Result<(), VizError> {
+        if self.finished {
+            return Ok(());
+        }
+        self.finished = true;
+        let mut items = FrameItems::at(self.last_frame, self.last_time_s);
+        if self.opts.layers.contains(Layer::Mesh) {
+            self.chunks.flush(&mut items);
+            self.count_chunks();
+        }
+        let mut first_err = None;
+        if !items.items.is_empty() {
+            first_err = self.dispatch(items).err();
+        }
+        // Live first: its worker may still be sending; a gone viewer gets a bounded wait.
+        if let Some(mut live) = self.live.take()
+            && !live.close(Duration::from_secs(10))
+        {
+            eprintln!("flowtwin: the live viewer did not take the end of the recording in time");
+        }
+        if let Some(file) = self.file.take() {
+            let path = self.opts.save.clone().unwrap_or_default();
+            let flushed = file.flush_blocking();
+            // Dropping the last handle joins the writer thread, which writes the footer.
+            drop(file);
+            if let Err(e) = flushed {
+                first_err.get_or_insert(VizError::Finish {
+                    path: path.clone(),
+                    reason: e.to_string(),
+                });
+            }
+            self.summary.file_bytes = file::file_size(&path);
+            if self.summary.file_bytes.is_none() {
+                first_err.get_or_insert(VizError::Finish {
+                    path,
+                    reason: "the file is missing after writing".into(),
+                });
+            }
+        }
+        first_err.map_or(Ok(()), Err)
+    }
+}
+
+impl Drop for Recorder {
+    fn drop(&mut self) {
+        if let Err(e) = self.finish_inner() {
+            eprintln!("flowtwin: {e}");
+        }
+    }
+}
