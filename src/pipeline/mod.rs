@@ -13,6 +13,8 @@ pub mod faults;
 mod feed;
 mod geometry;
 mod output;
+#[cfg(test)]
+mod tests;
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
