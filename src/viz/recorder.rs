@@ -152,6 +152,8 @@ impl Recorder {
     fn frame_items(&mut self, f: &FrameOutput) -> FrameItems {
         let layers = self.opts.layers;
         let mut items = FrameItems::at(f.index as i64, f.capture_time_s);
+        // A frame logs up to ~20 items: one allocation.
+        items.items.reserve(24);
         self.last_frame = items.frame;
         self.last_time_s = f.capture_time_s;
         let image_frame = f.index.is_multiple_of(self.opts.image_every as u64);
