@@ -12,6 +12,7 @@
 //! - [`eval`]: the reconstruction against the simulator's ground truth.
 //! - [`viz`]: the Rerun recording (file and live viewers) and its default blueprint.
 
+pub mod csv;
 pub mod eval;
 pub mod frame;
 pub mod geometry;

@@ -17,7 +17,7 @@ fn main() -> std::process::ExitCode {
         },
     };
     match cli::run(args) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
+        Ok(code) => code,
         Err(err) => {
             eprintln!("flowtwin: error: {}", describe(&err));
             std::process::ExitCode::FAILURE

@@ -33,7 +33,13 @@ pub struct TareOutcome {
     pub frames_used: usize,
     /// Frames that could not be read or showed no line, phrased for a person (they name the frame).
     pub warnings: Vec<String>,
+    /// What is doubtful about the profile itself (a belt that was not empty).
+    pub belt_warnings: Vec<String>,
 }
+
+/// Profiles that differ by more than this (mm, the 95th percentile of the points' standard
+/// deviations) were not of an empty belt: material passed, or the belt moved.
+pub const LOADED_SPREAD_MM: f64 = 3.0;
 
 /// Runs `source` (an empty belt) through the pipeline with `config` (its belt is ignored) and averages the
 /// frames' full-resolution lines on the grid `x = k · step_mm`.
@@ -76,10 +82,19 @@ pub fn tare_source(
             first,
         });
     }
+    let belt_warnings = match tare.spread_mm() {
+        Some(spread) if spread > LOADED_SPREAD_MM => vec![format!(
+            "the belt does not look empty: its line differs by {spread:.1} mm from frame to frame \
+             (an empty belt's by a few tenths): material on it would be taken for the belt and \
+             subtracted from every load; tare on a recording of the empty belt"
+        )],
+        _ => Vec::new(),
+    };
     Ok(TareOutcome {
         belt: tare.finish()?,
         frames: summary.frames,
         frames_used: used,
         warnings,
+        belt_warnings,
     })
 }

@@ -405,7 +405,9 @@ fn endless_camera(tmp: &Path) -> Vec<String> {
 /// (no ffmpeg, a bad argument) fails the test at once with its own message.
 fn wait_for_frames(child: &mut std::process::Child, metrics: &Path) {
     let t = Instant::now();
-    while std::fs::metadata(metrics).map_or(0, |m| m.len()) < 20_000 {
+    // Until the run ends, the file is written beside its path.
+    let writing = flowtwin::io::output::temp_path(metrics);
+    while std::fs::metadata(&writing).map_or(0, |m| m.len()) < 20_000 {
         if let Some(status) = child.try_wait().expect("the child's status") {
             let mut err = String::new();
             if let Some(mut e) = child.stderr.take() {
@@ -460,19 +462,23 @@ fn ctrl_c_leaves_complete_outputs() {
     };
     let out = child.wait_with_output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(status.success(), "{err}");
+    // The outputs are finished, and the exit status says Ctrl-C stopped the run (128 + SIGINT).
+    assert_eq!(status.code(), Some(130), "{err}");
     assert!(String::from_utf8_lossy(&out.stdout).contains("(stopped early)"));
     let m = Metrics::read(&metrics);
     let n = m.rows.len();
     assert!(n > 50, "{n} frames");
-    assert!(
-        err.contains(&format!("interrupted after {n} frames")),
-        "{err}"
-    );
+    assert!(err.contains(&format!("SIGINT after {n} frames")), "{err}");
     assert!(support::rrd::has_footer(&rrd));
+    for f in [&rrd, &metrics, &mesh] {
+        assert!(
+            !flowtwin::io::output::temp_path(f).exists(),
+            "{f:?} left its temporary file"
+        );
+    }
     let d = support::rrd::read(&rrd);
     assert_eq!(d.frames, (0..n as i64).collect());
-    assert!(d.log_contains(&format!("interrupted after {n} frames")));
+    assert!(d.log_contains(&format!("SIGINT after {n} frames")));
     assert_eq!(m.frames(), (0..n).collect::<Vec<_>>());
     let (v, f) = ply_counts(&mesh);
     assert!(v > 0 && f > 0);

@@ -316,7 +316,7 @@ fn invalid_configuration_stops_at_start_up_with_one_line() {
     );
     assert_one_line_error(
         &["run", "--frames", d, "--speed", "-2"],
-        &["--speed -2", "≥ 0"],
+        &["--speed -2", "from 0 to 50 m/s"],
     );
     // A calibration whose ROI leaves the 1280×720 frames, and a singular one.
     let cal = std::fs::read_to_string(dir.join("calibration.toml")).unwrap();

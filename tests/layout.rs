@@ -1,26 +1,28 @@
 //! The library's layering, checked on its sources: each module uses only the modules below it in the
-//! data flow (frame → image → geometry → io → pipeline → tare, viz), and no product module uses the
+//! data flow (frame, csv → image → geometry → io → pipeline → tare, viz), and no product module uses the
 //! harness (the simulator, the evaluation). Tests inside a module may use anything.
 
 use std::collections::BTreeSet;
 use std::path::Path;
 
-/// Each module and the modules its non-test code may use (besides itself).
+/// The ground floor, which every module may use: frames and the ROI, the CSV dialect.
+const GROUND: &[&str] = &["frame", "csv"];
+
+/// Each module and the modules its non-test code may use (besides itself and the ground floor).
 const ALLOWED: &[(&str, &[&str])] = &[
     ("frame", &[]),
-    ("image", &["frame"]),
-    ("geometry", &["frame"]),
-    ("io", &["frame", "geometry"]),
-    ("pipeline", &["frame", "image", "geometry", "io"]),
+    ("csv", &[]),
+    ("image", &[]),
+    ("geometry", &[]),
+    ("io", &["geometry"]),
+    ("pipeline", &["image", "geometry", "io"]),
     ("tare", &["geometry", "io", "pipeline"]),
-    ("viz", &["frame", "geometry", "io", "pipeline"]),
+    ("viz", &["geometry", "io", "pipeline"]),
     // The harness stands on the product, never the other way round.
-    ("sim", &["frame", "geometry", "io", "pipeline", "tare"]),
+    ("sim", &["geometry", "io", "pipeline", "tare"]),
     (
         "eval",
-        &[
-            "frame", "image", "geometry", "io", "pipeline", "tare", "sim", "viz",
-        ],
+        &["image", "geometry", "io", "pipeline", "tare", "sim", "viz"],
     ),
 ];
 
@@ -60,7 +62,9 @@ fn modules_use_only_the_layers_below_them() {
             let text = std::fs::read_to_string(&file).expect("a source file");
             for used in used_modules(&text) {
                 assert!(
-                    used == *module || allowed.contains(&used.as_str()),
+                    used == *module
+                        || allowed.contains(&used.as_str())
+                        || GROUND.contains(&used.as_str()) && !GROUND.contains(module),
                     "{}: `{module}` uses `crate::{used}`, which is not below it",
                     file.display()
                 );

@@ -32,7 +32,8 @@ fn check_calibration_round_trip(config: &SceneConfig) {
     let sim = Simulator::new(config, 3).expect("builds");
     let dir = tempfile::tempdir().expect("tempdir");
     let path = dir.path().join("calibration.toml");
-    sim.calibration().save(&path).expect("saves");
+    flowtwin::io::output::write_atomic(&path, sim.calibration().to_toml().as_bytes())
+        .expect("saves");
     let cal = Calibration::load(&path).expect("loads");
     assert_eq!(cal.roi, Roi::PAPER);
     let mut checked = 0;

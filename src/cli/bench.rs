@@ -59,9 +59,9 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     }
     let report = run.report(args.detector.method);
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
+        out!("{}", serde_json::to_string_pretty(&report)?);
     } else {
-        println!(
+        out!(
             "{} ({} frames, method {}): image stage {:.3} ms, geometry {:.3} ms, frame {:.3} ms median \
              ({:.0} frames/s on one core); {:.1} features and {:.1} skeleton px per frame, {} triangles \
              ({:.0}% below aspect 2, {:.1}% above 5)",

@@ -122,7 +122,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             eprintln!("flowtwin eval: warning: {w}");
         }
     }
-    println!(
+    out!(
         "flowtwin eval: {} conditions × {} scenes in {:.1} s (evaluation {:.1} s); wrote {}",
         report.conditions.len(),
         plan.scenes,

@@ -74,18 +74,18 @@ pub fn run(args: FeaturesArgs) -> anyhow::Result<()> {
 
     if args.json {
         let out = serde_json::json!({ "frames_dir": args.frames, "roi": roi, "methods": rows });
-        println!(
+        out!(
             "{}",
             serde_json::to_string_pretty(&out).context("serialising the table")?
         );
         return Ok(());
     }
-    println!(
+    out!(
         "Table I on {} ({} frames, ROI {roi}):",
         args.frames.display(),
         set.len()
     );
-    println!(
+    out!(
         "| {:<14} | {:>16} | {:>16} | {:>8} | {:>18} | {:>18} | {:>15} |",
         "method",
         "skeleton px",
@@ -95,16 +95,22 @@ pub fn run(args: FeaturesArgs) -> anyhow::Result<()> {
         "error area (mm²)",
         "time (ms)"
     );
-    println!(
+    out!(
         "|{:-<16}|{:-<18}|{:-<18}|{:-<10}|{:-<20}|{:-<20}|{:-<17}|",
-        "", "", "", "", "", "", ""
+        "",
+        "",
+        "",
+        "",
+        "",
+        "",
+        ""
     );
     for r in &rows {
         let mm = r
             .error_area_mm2
             .map(|s| format!("{s:.1}"))
             .unwrap_or_else(|| "n/a".into());
-        println!(
+        out!(
             "| {:<14} | {:>16} | {:>16} | {:>7.2}% | {:>18} | {:>18} | {:>15} |",
             r.method.name(),
             format!("{:.1}", r.skeleton_px),

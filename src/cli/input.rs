@@ -72,6 +72,10 @@ pub struct InputArgs {
         hide_short_help = true
     )]
     pub ffmpeg: PathBuf,
+    /// Let frames.csv name images outside its directory (absolute paths, `..`); off, such rows are
+    /// skipped so that a sequence from elsewhere cannot make the run read any file.
+    #[arg(long, hide_short_help = true)]
+    pub allow_outside_paths: bool,
 }
 
 /// Frames probed for the sequence's size and layout before giving up.
@@ -89,6 +93,10 @@ pub struct Input {
     pub warnings: Vec<String>,
     /// The most frames to process (`--frames N` with a video).
     pub limit: Option<usize>,
+    /// The files the run reads (calibration, speed log, a video file), which no output may overwrite.
+    pub files: Vec<PathBuf>,
+    /// The frame-sequence directory, which no output may be written into.
+    pub dir: Option<PathBuf>,
 }
 
 impl InputArgs {
@@ -175,6 +183,10 @@ impl InputArgs {
                 "{url}: {w}x{h} at {fps:.3} frames/s (the stream's rate; frames are timed by their timestamps, give --fps to place frame k at k / fps instead)"
             ))
         }
+        let mut files: Vec<PathBuf> = self.calib.iter().chain(&self.speed_csv).cloned().collect();
+        if Path::new(url).is_file() {
+            files.push(PathBuf::from(url));
+        }
         Ok(Input {
             source: Arc::new(StreamSource::new(Box::new(stream), Some(fps))),
             calibration,
@@ -182,6 +194,8 @@ impl InputArgs {
             simulator: None,
             warnings,
             limit,
+            files,
+            dir: None,
         })
     }
 
@@ -190,7 +204,10 @@ impl InputArgs {
         let has_csv = dir.join(frames::FRAMES_CSV).is_file();
         let mut warnings = Vec::new();
         let mut list = if has_csv {
-            let mut list = frames::read_frame_list(dir)?;
+            let opts = frames::ListOptions {
+                allow_outside_paths: self.allow_outside_paths,
+            };
+            let mut list = frames::read_frame_list_with(dir, opts)?;
             if self.fps.is_some() {
                 warnings.push(format!(
                     "--fps is not used: {} gives the timestamps",
@@ -249,6 +266,8 @@ impl InputArgs {
             simulator: None,
             warnings,
             limit: None,
+            files: self.calib.iter().chain(&self.speed_csv).cloned().collect(),
+            dir: Some(dir.to_owned()),
         })
     }
 
@@ -299,6 +318,8 @@ impl InputArgs {
             simulator: Some(simulator),
             warnings: Vec::new(),
             limit: None,
+            files: self.calib.iter().cloned().collect(),
+            dir: None,
         })
     }
 }

@@ -2,6 +2,14 @@
 //! `anyhow` lives only here, at the boundary. Option values are checked as they are parsed
 //! ([`values`]); the options shared by several commands are in [`input`] and [`options`].
 
+/// `println!` for a command's results: a closed stdout (`flowtwin bench --json | head -c 5`) is an
+/// error of one line, not a panic.
+macro_rules! out {
+    ($($arg:tt)*) => {
+        $crate::cli::stdout_line(format_args!($($arg)*))?
+    };
+}
+
 mod bench;
 mod calibrate;
 mod eval;
@@ -49,14 +57,31 @@ pub enum Command {
     Eval(Box<eval::EvalArgs>),
 }
 
-pub fn run(cli: Cli) -> anyhow::Result<()> {
+/// Runs the command; its exit status (128 + the signal's number after one that stopped it).
+pub fn run(cli: Cli) -> anyhow::Result<std::process::ExitCode> {
+    let done = |r: anyhow::Result<()>| r.map(|()| std::process::ExitCode::SUCCESS);
     match cli.command {
         Command::Run(args) => run::run(*args),
-        Command::Bench(args) => bench::run(*args),
-        Command::Features(args) => features::run(args),
-        Command::Simulate(args) => simulate::run(args),
-        Command::Calibrate(args) => calibrate::run(args),
-        Command::Tare(args) => tare::run(args),
-        Command::Eval(args) => eval::run(*args),
+        Command::Bench(args) => done(bench::run(*args)),
+        Command::Features(args) => done(features::run(args)),
+        Command::Simulate(args) => done(simulate::run(args)),
+        Command::Calibrate(args) => done(calibrate::run(args)),
+        Command::Tare(args) => done(tare::run(args)),
+        Command::Eval(args) => done(eval::run(*args)),
     }
+}
+
+/// One line on stdout; a reader that went away is said plainly.
+pub fn stdout_line(args: std::fmt::Arguments) -> anyhow::Result<()> {
+    use std::io::Write;
+    let mut o = std::io::stdout().lock();
+    o.write_fmt(args)
+        .and_then(|()| o.write_all(b"\n"))
+        .and_then(|()| o.flush())
+        .map_err(|e| match e.kind() {
+            std::io::ErrorKind::BrokenPipe => {
+                anyhow::anyhow!("stdout was closed before the output was written (broken pipe)")
+            }
+            _ => anyhow::anyhow!("cannot write to stdout: {e}"),
+        })
 }

@@ -9,10 +9,15 @@ use anyhow::Context;
 
 use flowtwin::geometry::calibration::Calibration;
 use flowtwin::geometry::measure::BeltProfile;
-use flowtwin::io::export::{self, MetricsWriter};
+use flowtwin::io::export::MetricsWriter;
+use flowtwin::io::mesh_file::MeshWriter;
+use flowtwin::io::output::{OutputFile, OutputKind, PlannedOutput, check_outputs};
 use flowtwin::pipeline::{self, Flow, FrameOutput, PipelineConfig, RunSummary};
 use flowtwin::sim::Simulator;
-use flowtwin::viz::{Interrupt, Layer, Layers, Recorder, RecorderOptions, SceneInfo};
+use flowtwin::viz::{
+    DEFAULT_PART_MINUTES, Interrupt, Layer, Layers, Recorder, RecorderOptions, SceneInfo,
+    free_default_path,
+};
 
 use super::input::{Input, InputArgs};
 use super::options::{self, DetectorArgs, GeometryArgs};
@@ -54,6 +59,12 @@ pub struct RunArgs {
     /// Do not save a recording (live viewing only, or no Rerun output at all).
     #[arg(long, conflicts_with = "save", help_heading = "Outputs")]
     pub no_save: bool,
+    /// Cut the recording into parts of this many minutes of capture time (0: one file).
+    ///
+    /// NAME.rrd, then NAME-part2.rrd, …: each part is a whole recording of the same recording id, so a
+    /// crash loses at most the part being written and memory stays flat over a long run.
+    #[arg(long, value_name = "MIN", default_value_t = DEFAULT_PART_MINUTES, value_parser = values::minutes, help_heading = "Outputs", hide_short_help = true)]
+    pub save_every: f64,
     /// Write one CSV row of metrics per frame to this file (columns in docs/formats.md).
     #[arg(long, value_name = "FILE.csv", help_heading = "Outputs")]
     pub metrics: Option<PathBuf>,
@@ -78,6 +89,14 @@ pub struct RunArgs {
     /// Serve the recording over gRPC; viewers connect with `rerun --connect`.
     #[arg(long, help_heading = "Viewer")]
     pub serve: bool,
+    /// The address --serve listens on (default: this machine only; 0.0.0.0 for every interface).
+    #[arg(
+        long,
+        value_name = "ADDR",
+        default_value = "127.0.0.1",
+        help_heading = "Viewer"
+    )]
+    pub bind: std::net::IpAddr,
     /// Layers to record (default: all but binary; e.g. all,-roi).
     ///
     /// roi, binary, skeleton, features, polyline, profiles, interpolated, mesh, metrics, log, or all /
@@ -102,12 +121,15 @@ impl RunArgs {
         let mut o = RecorderOptions::new(name);
         o.save = match (&self.save, self.no_save) {
             (Some(p), _) => Some(p.clone()),
-            (None, false) => Some(RecorderOptions::default_save_path(name)),
+            // The default name, or a free one beside it when another run is writing it.
+            (None, false) => Some(free_default_path(&RecorderOptions::default_save_path(name))),
             (None, true) => None,
         };
+        o.part_minutes = (self.save_every > 0.0).then_some(self.save_every);
         o.spawn = self.spawn;
         o.connect = self.connect.clone();
         o.serve = self.serve;
+        o.bind = self.bind;
         o.layers = self.layers;
         o.image_every = self.image_every;
         o.conveyor_length_mm = self.conveyor_m * 1000.0;
@@ -136,21 +158,45 @@ impl RunArgs {
     }
 }
 
+/// Every file the run will write, checked before the first frame.
+fn planned_outputs(args: &RunArgs, rec: &RecorderOptions) -> Vec<PlannedOutput> {
+    let mut out = Vec::new();
+    if let Some(p) = &rec.save {
+        let mut o = PlannedOutput::new("--save", p, OutputKind::Recording);
+        o.create_dir = args.save.is_none();
+        out.push(o);
+    }
+    for (flag, path, kind) in [
+        ("--metrics", &args.metrics, OutputKind::Csv),
+        ("--features", &args.features, OutputKind::Csv),
+        ("--export-mesh", &args.export_mesh, OutputKind::Mesh),
+    ] {
+        if let Some(p) = path {
+            out.push(PlannedOutput::new(flag, p, kind));
+        }
+    }
+    out
+}
+
 /// The belt of a simulated scene, tared as `flowtwin eval` does: on an empty recording of the same
 /// conveyor (the scene's own belt, flat or troughed; another seed).
 fn tare_simulated_belt(
     sim: &Simulator,
     config: &PipelineConfig,
+    stop: &std::sync::atomic::AtomicBool,
     quiet: bool,
 ) -> Option<BeltProfile> {
     let step = flowtwin::tare::DEFAULT_STEP_MM;
-    match flowtwin::sim::tare::tare_simulated(sim, config, step) {
+    match flowtwin::sim::tare::tare_simulated(sim, config, step, stop) {
         Ok(t) => {
             if !quiet {
                 eprintln!(
                     "flowtwin run: belt tared on the simulated empty belt ({} frames)",
                     t.frames_used
                 );
+            }
+            for w in &t.belt_warnings {
+                eprintln!("flowtwin run: warning: {w}");
             }
             Some(t.belt)
         }
@@ -163,14 +209,16 @@ fn tare_simulated_belt(
     }
 }
 
-/// The CSV files written frame by frame (`--metrics`, `--features`).
-struct CsvOutputs {
-    metrics: Option<MetricsWriter<std::io::BufWriter<std::fs::File>>>,
-    features: Option<(PathBuf, std::io::BufWriter<std::fs::File>)>,
+/// The files written frame by frame (`--metrics`, `--features`, `--export-mesh`), each beside its
+/// path until it is whole.
+struct FrameFiles {
+    metrics: Option<MetricsWriter<std::io::BufWriter<OutputFile>>>,
+    features: Option<std::io::BufWriter<OutputFile>>,
+    mesh: Option<MeshWriter>,
 }
 
-impl CsvOutputs {
-    fn create(args: &RunArgs) -> anyhow::Result<CsvOutputs> {
+impl FrameFiles {
+    fn create(args: &RunArgs) -> anyhow::Result<FrameFiles> {
         let metrics = args
             .metrics
             .as_deref()
@@ -178,42 +226,80 @@ impl CsvOutputs {
             .transpose()?;
         let features = match &args.features {
             Some(p) => {
-                let f = std::fs::File::create(p)
-                    .with_context(|| format!("{}: cannot create", p.display()))?;
-                let mut w = std::io::BufWriter::new(f);
+                let mut w = std::io::BufWriter::new(OutputFile::create(p)?);
                 writeln!(w, "frame,u,v,x_mm,y_mm")
                     .with_context(|| format!("{}: cannot write", p.display()))?;
-                Some((p.clone(), w))
+                Some(w)
             }
             None => None,
         };
-        Ok(CsvOutputs { metrics, features })
+        let mesh = args
+            .export_mesh
+            .as_deref()
+            .map(MeshWriter::create)
+            .transpose()?;
+        Ok(FrameFiles {
+            metrics,
+            features,
+            mesh,
+        })
     }
 
     fn write(&mut self, out: &FrameOutput, cal: &Calibration) -> anyhow::Result<()> {
         if let Some(m) = self.metrics.as_mut() {
-            m.write(&out.metrics).context("--metrics: cannot write")?;
+            m.write(&out.metrics).map_err(|e| {
+                anyhow::anyhow!(
+                    "--metrics: cannot write: {}",
+                    flowtwin::io::output::describe(&e)
+                )
+            })?;
         }
-        if let Some((path, w)) = self.features.as_mut() {
+        if let Some(w) = self.features.as_mut() {
             for p in &out.features_px {
                 let (u, v) = (p.u as f64 + cal.roi.x as f64, p.v as f64 + cal.roi.y as f64);
                 let (x, y) = cal.pixel_to_plane(u, v).unwrap_or((f64::NAN, f64::NAN));
-                writeln!(w, "{},{u:.3},{v:.3},{x:.3},{y:.3}", out.index)
-                    .with_context(|| format!("{}: cannot write", path.display()))?;
+                writeln!(w, "{},{u:.3},{v:.3},{x:.3},{y:.3}", out.index).map_err(|e| {
+                    anyhow::anyhow!(
+                        "{}: cannot write: {}",
+                        w.get_ref().path().display(),
+                        flowtwin::io::output::describe(&e)
+                    )
+                })?;
             }
+        }
+        if let (Some(m), Some(piece)) = (self.mesh.as_mut(), &out.surface_piece) {
+            m.add(piece)?;
         }
         Ok(())
     }
 
-    fn flush(&mut self) -> anyhow::Result<()> {
-        if let Some(m) = self.metrics.as_mut() {
-            m.flush().context("--metrics: cannot flush")?;
+    /// Finishes every file (the mesh with the surface still kept), renaming each into place. A file
+    /// that fails is reported; the others are still finished.
+    fn finish(self, recon: &flowtwin::geometry::reconstruct::Reconstructor) -> anyhow::Result<()> {
+        let mut first: Option<anyhow::Error> = None;
+        if let Some(m) = self.metrics
+            && let Err(e) = m.finish()
+        {
+            first.get_or_insert(e.into());
         }
-        if let Some((path, w)) = self.features.as_mut() {
-            w.flush()
-                .with_context(|| format!("{}: cannot flush", path.display()))?;
+        if let Some(w) = self.features {
+            let done = w
+                .into_inner()
+                .map_err(|e| anyhow::anyhow!("--features: cannot write: {}", e.error()))
+                .and_then(|f| Ok(f.commit()?));
+            if let Err(e) = done {
+                first.get_or_insert(e);
+            }
         }
-        Ok(())
+        if let Some(mut m) = self.mesh {
+            let done = m
+                .add(&recon.surface().kept())
+                .and_then(|()| m.finish().map(|_| ()));
+            if let Err(e) = done {
+                first.get_or_insert(e.into());
+            }
+        }
+        first.map_or(Ok(()), Err)
     }
 }
 
@@ -228,18 +314,63 @@ fn warn_outside(recorder: &mut Option<Recorder>, frame: u64, w: &str) {
     }
 }
 
-pub fn run(args: RunArgs) -> anyhow::Result<()> {
+/// The x range the ROI sees on the belt against the range `belt` covers: a belt profile narrower than
+/// what is measured is extrapolated at its end heights, which misreads a troughed belt's wings.
+fn belt_coverage_warning(belt: &BeltProfile, cal: &Calibration, path: &str) -> Option<String> {
+    let seen = SceneInfo::from_calibration(cal).belt_half_width_mm;
+    let (first, last) = (belt.points().first()?, belt.points().last()?);
+    let margin = 0.02 * 2.0 * seen;
+    (first.x > -seen + margin || last.x < seen - margin).then(|| {
+        format!(
+            "{path} covers x {:.0} … {:.0} mm, but the ROI sees {:.0} … {seen:.0} mm of the belt: outside it the \
+             empty belt is taken at its end heights, which overstates the load on a troughed belt (tare with \
+             this camera's ROI)",
+            first.x, last.x, -seen
+        )
+    })
+}
+
+/// Frames whose line lies this far (mm) below the empty-belt profile over a tenth of it are told once:
+/// the profile does not fit the belt (another conveyor, calibration or ROI).
+const BELOW_BELT_MM: f64 = 5.0;
+
+pub fn run(args: RunArgs) -> anyhow::Result<std::process::ExitCode> {
+    // Ctrl-C, SIGTERM or SIGHUP stops the input; the frames already read are still written and every
+    // output is finished. The exit status says which signal it was (130 for Ctrl-C), whenever it came.
+    let interrupt = Interrupt::install().unwrap_or_else(|e| {
+        eprintln!("flowtwin run: warning: Ctrl-C will not finish the outputs cleanly: {e}");
+        Interrupt::never()
+    });
     let input = args.input.resolve()?;
     let rec_opts = args.recorder_options(&input.name);
+    let mut read: Vec<&std::path::Path> = input.files.iter().map(PathBuf::as_path).collect();
+    read.extend(args.belt.as_deref());
+    check_outputs(
+        &planned_outputs(&args, &rec_opts),
+        &read,
+        input.dir.as_deref(),
+    )?;
     let recording =
         rec_opts.save.is_some() || rec_opts.spawn || rec_opts.connect.is_some() || rec_opts.serve;
     let mut config = args.pipeline_config(&input, recording)?;
+    if let (Some(belt), Some(path)) = (&config.belt, &args.belt)
+        && let Some(w) =
+            belt_coverage_warning(belt, &config.calibration, &path.display().to_string())
+    {
+        eprintln!("flowtwin run: warning: {w}");
+    }
     if config.belt.is_none()
         && let Some(sim) = &input.simulator
     {
         // A simulated scene is measured as a user would: above a tare of the simulated empty belt,
         // same camera and method (the image stage's bias cancels as it does on a real belt).
-        config.belt = tare_simulated_belt(sim, &config, args.quiet);
+        config.belt = tare_simulated_belt(sim, &config, interrupt.flag(), args.quiet);
+    }
+    if let Some((name, _)) = interrupt.signal() {
+        eprintln!(
+            "flowtwin run: {name} during start-up: stopped before the first frame, nothing written"
+        );
+        return Ok(exit_status(&interrupt));
     }
     let mut recorder = if recording {
         let rec = Recorder::new(&rec_opts, &SceneInfo::from_calibration(&config.calibration))?;
@@ -253,14 +384,8 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
     for w in &input.warnings {
         warn_outside(&mut recorder, 0, w);
     }
-    let mut csv = CsvOutputs::create(&args)?;
+    let mut files = FrameFiles::create(&args)?;
 
-    // Ctrl-C (or SIGTERM) stops the input; the frames already read are still written and the
-    // recording is finished. A second one exits at once.
-    let interrupt = Interrupt::install().unwrap_or_else(|e| {
-        eprintln!("flowtwin run: warning: Ctrl-C will not finish the recording cleanly: {e}");
-        Interrupt::never()
-    });
     let total = input
         .source
         .frame_count()
@@ -270,21 +395,34 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
     let started = Instant::now();
     let mut last_progress = Instant::now();
     let mut io_error: Option<anyhow::Error> = None;
+    let mut below_told = false;
     let (summary, recon) = pipeline::run(
         input.source.as_ref(),
         &config,
         interrupt.flag(),
-        |out| {
+        |mut out| {
+            if !below_told
+                && let Some(cs) = &out.cross_section
+                && cs.below_mm > BELOW_BELT_MM
+                && cs.below_width_mm > 0.1 * cs.measured_width_mm
+            {
+                below_told = true;
+                out.warnings.push(format!(
+                "frame {}: the laser line lies up to {:.0} mm below the empty-belt profile over {:.0} mm of the belt: \
+                 the profile does not fit this belt (another conveyor, calibration or ROI?)",
+                out.index, cs.below_mm, cs.below_width_mm
+            ));
+            }
             for w in &out.warnings {
                 eprintln!("flowtwin run: warning: {w}");
             }
             if let Some(rec) = recorder.as_mut()
                 && let Err(e) = rec.log_frame(&out)
             {
-                io_error = Some(anyhow::anyhow!("recording: {e}"));
+                io_error = Some(anyhow::anyhow!("{e}"));
                 return Flow::Stop;
             }
-            if let Err(e) = csv.write(&out, &config.calibration) {
+            if let Err(e) = files.write(&out, &config.calibration) {
                 io_error = Some(e);
                 return Flow::Stop;
             }
@@ -308,28 +446,45 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
     for w in &summary.closing_warnings {
         warn_outside(&mut recorder, last_frame, w);
     }
-    if interrupt.is_set() {
+    if let Some((name, _)) = interrupt.signal() {
         let w = format!(
-            "interrupted after {} frames: the recording, metrics and mesh hold the frames processed so far",
+            "{name} after {} frames: the recording, metrics and mesh hold the frames processed so far",
             summary.frames
         );
         warn_outside(&mut recorder, last_frame, &w);
     }
-    // Whatever happened above, what was recorded is flushed and kept.
-    csv.flush()?;
-    if let Some(path) = &args.export_mesh {
-        export::export_mesh(path, &recon.surface().to_mesh())?;
-    }
-    let recorded = recorder.map(|r| r.finish()).transpose()?;
+    // Whatever happened above, what was recorded is finished and kept.
+    let finished = files.finish(&recon);
+    let recorded = recorder.map(|r| r.finish()).transpose();
     if let Some(e) = io_error {
         return Err(e);
     }
-    if args.json {
-        println!("{}", serde_json::to_string_pretty(&summary)?);
-    } else {
-        print_summary(&input, &summary, &config, recorded.as_ref());
+    finished?;
+    let recorded = recorded?;
+    if summary.frames > 0 && summary.skipped == summary.frames {
+        anyhow::bail!(
+            "{}: none of the {} frames could be used ({}): nothing was measured",
+            input.name,
+            summary.frames,
+            summary
+                .first_skip
+                .as_deref()
+                .unwrap_or("every frame was skipped")
+        );
     }
-    Ok(())
+    if args.json {
+        out!("{}", serde_json::to_string_pretty(&summary)?);
+    } else {
+        print_summary(&input, &summary, &config, recorded.as_ref())?;
+    }
+    Ok(exit_status(&interrupt))
+}
+
+fn exit_status(interrupt: &Interrupt) -> std::process::ExitCode {
+    interrupt.exit_status().map_or(
+        std::process::ExitCode::SUCCESS,
+        std::process::ExitCode::from,
+    )
 }
 
 fn print_summary(
@@ -337,7 +492,7 @@ fn print_summary(
     summary: &RunSummary,
     config: &PipelineConfig,
     recorded: Option<&flowtwin::viz::RecordingSummary>,
-) {
+) -> anyhow::Result<()> {
     let fps = summary.frames as f64 / summary.wall_s.max(1e-9);
     let mut notes = String::new();
     if config.belt.is_none() {
@@ -346,10 +501,13 @@ fn print_summary(
     if summary.warnings > 0 {
         notes.push_str(&format!(", {} warnings", summary.warnings));
     }
+    if summary.skipped > 0 {
+        notes.push_str(&format!(", {} frames skipped", summary.skipped));
+    }
     if summary.stopped_early {
         notes.push_str(" (stopped early)");
     }
-    println!(
+    out!(
         "{}: {} frames in {:.2} s ({fps:.0} frames/s), {:.1} features/frame, {} triangles, belt travel {:.1} m, \
          volume {:.4} m³{notes}",
         input.name,
@@ -361,7 +519,7 @@ fn print_summary(
         summary.cumulative_volume_m3,
     );
     if let Some(sim) = &input.simulator {
-        println!(
+        out!(
             "  simulator truth: volume {:.4} m³ over the same belt travel",
             sim.true_volume_between(0.0, summary.belt_travel_mm) * 1e-9
         );
@@ -369,12 +527,21 @@ fn print_summary(
     if let Some(r) = recorded
         && let Some(path) = &r.save
     {
-        println!(
-            "  recording: {} ({:.1} MB, {} mesh chunks); open it with `rerun {}`",
+        let parts = match r.parts.len() {
+            0 | 1 => String::new(),
+            n => format!(
+                " in {n} parts, {} to {}",
+                path.display(),
+                r.parts[n - 1].display()
+            ),
+        };
+        out!(
+            "  recording: {} ({:.1} MB{parts}, {} mesh chunks); open it with `rerun {}`",
             path.display(),
             r.file_bytes.unwrap_or(0) as f64 / 1e6,
             r.mesh_chunks,
             path.display()
         );
     }
+    Ok(())
 }

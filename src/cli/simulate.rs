@@ -64,7 +64,7 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
         }
     })?;
     if !quiet {
-        println!(
+        out!(
             "wrote {n} frames of `{}` (seed {}) to {}: belt travel {:.1} mm, true volume {:.6} m³",
             sim.config().name,
             args.seed,

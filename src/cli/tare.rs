@@ -6,7 +6,10 @@ use std::sync::atomic::AtomicBool;
 
 use anyhow::Context;
 
+use std::io::Write;
+
 use flowtwin::geometry::reconstruct::GeometryParams;
+use flowtwin::io::output::{OutputFile, OutputKind, PlannedOutput, check_outputs, describe};
 use flowtwin::pipeline::PipelineConfig;
 use flowtwin::tare::{self, tare_source};
 
@@ -48,6 +51,14 @@ pub fn run(mut args: TareArgs) -> anyhow::Result<()> {
     for w in &input.warnings {
         eprintln!("flowtwin tare: warning: {w}");
     }
+    let read: Vec<&std::path::Path> = input.files.iter().map(PathBuf::as_path).collect();
+    check_outputs(
+        &[PlannedOutput::new("--out", &args.out, OutputKind::Toml)],
+        &read,
+        input.dir.as_deref(),
+    )?;
+    // Locked and checked before the first frame; written in place only when the profile is whole.
+    let mut out_file = OutputFile::create(&args.out)?;
     let mut config = PipelineConfig::new(
         args.detector.params(),
         GeometryParams::default(),
@@ -63,11 +74,13 @@ pub fn run(mut args: TareArgs) -> anyhow::Result<()> {
             eprintln!("flowtwin tare: warning: {w}");
         }
     }
-    // The error names the file and the reason; its source would only repeat the reason.
-    outcome
-        .belt
-        .save(&args.out)
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    for w in &outcome.belt_warnings {
+        eprintln!("flowtwin tare: warning: {w}");
+    }
+    out_file
+        .write_all(outcome.belt.to_toml().as_bytes())
+        .map_err(|e| anyhow::anyhow!("{}: cannot write: {}", args.out.display(), describe(&e)))?;
+    out_file.commit()?;
     let pts = outcome.belt.points();
     let (x0, x1) = (
         pts.first().map_or(f64::NAN, |p| p.x),
@@ -78,7 +91,7 @@ pub fn run(mut args: TareArgs) -> anyhow::Result<()> {
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
             (a.min(p.y), b.max(p.y))
         });
-    println!(
+    out!(
         "{}: {} of {} frames of `{}` averaged ({}); belt x {x0:.1} … {x1:.1} mm ({:.1} mm wide, {} points every {} mm), y {y0:.2} … {y1:.2} mm",
         args.out.display(),
         outcome.frames_used,

@@ -52,16 +52,29 @@ pub fn non_negative(s: &str) -> Result<f64, String> {
     }
 }
 
-/// Frames per second: a positive number.
+/// The fastest camera a frame rate may state (frames per second).
+pub const MAX_FPS: f64 = 100_000.0;
+/// The fastest belt a speed may state (m/s): the fastest conveyors run at 10–15 m/s.
+pub const MAX_BELT_SPEED: f64 = 50.0;
+
+/// Frames per second: a positive number up to [`MAX_FPS`].
 pub fn fps(s: &str) -> Result<f64, String> {
-    positive(s).map_err(|_| "must be a positive number of frames per second".into())
+    match positive(s) {
+        Ok(v) if v <= MAX_FPS => Ok(v),
+        _ => Err(format!(
+            "must be a positive number of frames per second, at most {MAX_FPS}"
+        )),
+    }
 }
 
-/// A belt speed in m/s, ≥ 0 (a belt running backwards builds nothing).
+/// A belt speed in m/s, from 0 (a belt running backwards builds nothing) to [`MAX_BELT_SPEED`].
 pub fn belt_speed(s: &str) -> Result<f64, String> {
-    non_negative(s).map_err(|_| {
-        "must be a belt speed ≥ 0 m/s (a belt running backwards builds nothing)".into()
-    })
+    match non_negative(s) {
+        Ok(v) if v <= MAX_BELT_SPEED => Ok(v),
+        _ => Err(format!(
+            "must be a belt speed from 0 to {MAX_BELT_SPEED} m/s (a belt running backwards builds nothing)"
+        )),
+    }
 }
 
 /// A length in mm > 0 (`--zd`, `--step`).
@@ -77,6 +90,11 @@ pub fn mm(s: &str) -> Result<f64, String> {
 /// A length in metres > 0 (`--keep-m`, `--conveyor-m`).
 pub fn metres(s: &str) -> Result<f64, String> {
     positive(s).map_err(|_| "must be a positive number of metres".into())
+}
+
+/// Minutes ≥ 0 (`--save-every`, where 0 means never).
+pub fn minutes(s: &str) -> Result<f64, String> {
+    non_negative(s).map_err(|_| "must be a number of minutes ≥ 0".into())
 }
 
 /// A bulk density in kg/m³ > 0.
@@ -147,6 +165,8 @@ mod tests {
         assert!(positive("inf").is_err() && positive("NaN").is_err());
         assert_eq!(mm("0"), Ok(0.0));
         assert!(belt_speed("-2").unwrap_err().contains("backwards"));
+        assert!(belt_speed("300").is_err() && fps("1e308").is_err());
+        assert_eq!(fps("60"), Ok(60.0));
         assert_eq!(range("0,150"), Ok((0.0, 150.0)));
         assert!(range("5,5").is_err() && range("a,b").is_err());
         assert_eq!(roi("215,150,850,500"), Ok(Roi::PAPER));

@@ -336,10 +336,12 @@ pub fn tare_simulated(
     config: &PipelineConfig,
     options: &EvalOptions,
 ) -> Result<TareOutcome, EvalError> {
+    let stop = AtomicBool::new(false);
     Ok(crate::sim::tare::tare_simulated(
         sim,
         config,
         options.tare_step_mm,
+        &stop,
     )?)
 }
 

@@ -8,6 +8,7 @@ use super::plots::{self, Series};
 #[cfg(feature = "viz")]
 use super::record;
 use super::report::Report;
+use crate::io::output::write_atomic;
 
 #[derive(Debug, thiserror::Error)]
 pub enum OutputError {
@@ -53,7 +54,7 @@ pub fn write_all(
 
     let json_path = dir.join("report.json");
     let json = serde_json::to_string_pretty(report).map_err(|e| io(&json_path, e))?;
-    std::fs::write(&json_path, json + "\n").map_err(|e| io(&json_path, e))?;
+    write_atomic(&json_path, (json + "\n").as_bytes()).map_err(|e| io(&json_path, e))?;
     written.files.push(json_path);
 
     let mut pictures = Pictures::default();
@@ -140,7 +141,7 @@ pub fn write_all(
 
     let md = markdown::render(report, 1, &pictures);
     let md_path = dir.join("report.md");
-    std::fs::write(&md_path, &md).map_err(|e| io(&md_path, e))?;
+    write_atomic(&md_path, md.as_bytes()).map_err(|e| io(&md_path, e))?;
     written.files.push(md_path);
 
     #[cfg(feature = "viz")]
@@ -167,7 +168,7 @@ pub fn write_all(
         };
         let block = markdown::render(report, 3, &readme_pictures);
         let new = markdown::rewrite_readme(&text, &block).map_err(|e| io(readme, e))?;
-        std::fs::write(readme, new).map_err(|e| io(readme, e))?;
+        write_atomic(readme, new.as_bytes()).map_err(|e| io(readme, e))?;
         written.files.push(readme.to_path_buf());
     }
     Ok(written)

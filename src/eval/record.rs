@@ -15,6 +15,7 @@ use rerun::{EntityPath, EntityPathPart, RecordingStream, RecordingStreamBuilder}
 use super::plots::shares_pct;
 use super::report::Report;
 use crate::geometry::quality::HISTOGRAM_EDGES;
+use crate::io::output::OutputFile;
 use crate::viz::paths::APPLICATION_ID;
 
 /// The scene timeline (scene `i` of a condition).
@@ -75,14 +76,14 @@ impl Log<'_> {
 /// Writes `report` (and its Markdown `markdown`) to the `.rrd` at `path`.
 pub fn write_recording(report: &Report, markdown: &str, path: &Path) -> Result<(), RecordError> {
     let where_ = path.display().to_string();
-    // Fail early with the OS's reason (the file sink reports only a generic error).
-    std::fs::File::create(path).map_err(|e| RecordError::Create {
+    // Written beside the path, renamed into place when whole.
+    let out = OutputFile::create(path).map_err(|e| RecordError::Create {
         path: where_.clone(),
         reason: e.to_string(),
     })?;
     let rec = RecordingStreamBuilder::new(APPLICATION_ID)
         .recording_name("flowtwin eval")
-        .save(path)
+        .save(out.temp())
         .map_err(|e| RecordError::Create {
             path: where_.clone(),
             reason: e.to_string(),
@@ -180,11 +181,15 @@ pub fn write_recording(report: &Report, markdown: &str, path: &Path) -> Result<(
     })?;
     // Dropping the last handle joins the writer thread, which writes the footer.
     drop(rec);
-    match std::fs::metadata(path) {
-        Ok(m) if m.len() > 0 => Ok(()),
-        _ => Err(RecordError::Finish {
+    match out.commit() {
+        Ok(bytes) if bytes > 0 => Ok(()),
+        Ok(_) => Err(RecordError::Finish {
             path: where_,
             reason: "the file is empty after writing".into(),
+        }),
+        Err(e) => Err(RecordError::Finish {
+            path: where_,
+            reason: e.to_string(),
         }),
     }
 }

@@ -16,11 +16,6 @@ pub enum CalibrationError {
         path: PathBuf,
         source: std::io::Error,
     },
-    #[error("{path}: cannot write the calibration: {source}")]
-    Write {
-        path: PathBuf,
-        source: std::io::Error,
-    },
     #[error("{path}: not a valid calibration file: {reason}")]
     Parse { path: PathBuf, reason: String },
     #[error("calibration: {0}")]
@@ -195,13 +190,6 @@ impl Calibration {
         format!(
             "# pixel (u, v, 1) of the full frame -> (x_mm, y_mm, w) on the laser plane, row-major\n{body}"
         )
-    }
-
-    pub fn save(&self, path: &Path) -> Result<(), CalibrationError> {
-        std::fs::write(path, self.to_toml()).map_err(|source| CalibrationError::Write {
-            path: path.to_owned(),
-            source,
-        })
     }
 
     /// A full-frame pixel to `(x_mm, y_mm)` on the laser plane; `None` at the horizon (w ≈ 0).
@@ -452,13 +440,13 @@ pub fn parse_correspondences(
     };
     let mut columns: Option<[usize; 4]> = None;
     let mut out = Vec::new();
-    for (i, raw) in text.lines().enumerate() {
+    for (i, raw) in crate::csv::strip_bom(text).lines().enumerate() {
         let line = i + 1;
         let trimmed = raw.trim();
         if trimmed.is_empty() || trimmed.starts_with('#') {
             continue;
         }
-        let fields: Vec<&str> = trimmed.split(',').map(str::trim).collect();
+        let fields = crate::csv::fields(trimmed);
         if columns.is_none() && out.is_empty() && fields.iter().any(|f| f.parse::<f64>().is_err()) {
             let find = |name: &str| {
                 fields

@@ -16,11 +16,6 @@ pub enum MeasureError {
         path: PathBuf,
         source: std::io::Error,
     },
-    #[error("{path}: cannot write the belt profile: {source}")]
-    Write {
-        path: PathBuf,
-        source: std::io::Error,
-    },
     #[error("{path}: not a valid belt profile: {reason}")]
     Parse { path: PathBuf, reason: String },
     #[error("belt profile: {0}")]
@@ -121,13 +116,6 @@ impl BeltProfile {
             other => other,
         })
     }
-
-    pub fn save(&self, path: &Path) -> Result<(), MeasureError> {
-        std::fs::write(path, self.to_toml()).map_err(|source| MeasureError::Write {
-            path: path.to_owned(),
-            source,
-        })
-    }
 }
 
 /// Averages empty-belt profiles, frame by frame (`flowtwin tare`): every profile is sampled on the grid
@@ -137,7 +125,8 @@ impl BeltProfile {
 pub struct Tare {
     step_mm: f64,
     profiles: usize,
-    bins: BTreeMap<i64, (f64, usize)>,
+    /// Per grid point: the sum of the heights, of their squares, and their count.
+    bins: BTreeMap<i64, (f64, f64, usize)>,
 }
 
 impl Tare {
@@ -165,9 +154,10 @@ impl Tare {
         let k1 = (last.x / self.step_mm).floor() as i64;
         for k in k0..=k1 {
             let y = polyline_y_at(&row.points, k as f64 * self.step_mm).unwrap_or(0.0);
-            let bin = self.bins.entry(k).or_insert((0.0, 0));
+            let bin = self.bins.entry(k).or_insert((0.0, 0.0, 0));
             bin.0 += y;
-            bin.1 += 1;
+            bin.1 += y * y;
+            bin.2 += 1;
         }
     }
 
@@ -175,13 +165,34 @@ impl Tare {
         self.profiles
     }
 
+    /// How much the profiles differ from frame to frame (mm): the 95th percentile over the grid of
+    /// each point's standard deviation. An empty belt gives the measurement's noise (a few tenths of a
+    /// mm); material passing gives tens of mm.
+    pub fn spread_mm(&self) -> Option<f64> {
+        let need = self.profiles.div_ceil(2).max(2);
+        let mut sd: Vec<f64> = self
+            .bins
+            .values()
+            .filter(|(_, _, n)| *n >= need)
+            .map(|&(sum, sq, n)| {
+                let mean = sum / n as f64;
+                (sq / n as f64 - mean * mean).max(0.0).sqrt()
+            })
+            .collect();
+        if sd.is_empty() {
+            return None;
+        }
+        sd.sort_by(f64::total_cmp);
+        Some(sd[(sd.len() - 1) * 95 / 100])
+    }
+
     pub fn finish(&self) -> Result<BeltProfile, MeasureError> {
         let need = self.profiles.div_ceil(2).max(1);
         let points = self
             .bins
             .iter()
-            .filter(|(_, (_, n))| *n >= need)
-            .map(|(&k, &(sum, n))| PlanePoint::new(k as f64 * self.step_mm, sum / n as f64))
+            .filter(|(_, (_, _, n))| *n >= need)
+            .map(|(&k, &(sum, _, n))| PlanePoint::new(k as f64 * self.step_mm, sum / n as f64))
             .collect();
         BeltProfile::new(points).map_err(|e| {
             MeasureError::Invalid(format!(
@@ -216,6 +227,12 @@ pub struct CrossSection {
     pub peak_height_mm: f64,
     /// Width (mm) over which the profile is above the belt.
     pub loaded_width_mm: f64,
+    /// How far (mm) the profile dips below the belt at its lowest (0 if never), and over what width
+    /// it is below: a profile well below its belt over a wide stretch says the belt does not fit.
+    pub below_mm: f64,
+    pub below_width_mm: f64,
+    /// The width of belt the profile covers (mm).
+    pub measured_width_mm: f64,
 }
 
 /// `∫ max(0, h)`, `∫ x · max(0, h)` and the loaded width over a segment where `h` is linear.
@@ -265,9 +282,12 @@ pub fn cross_section(profile: &[PlanePoint], belt: &BeltProfile) -> CrossSection
             positive += a;
             moment += m;
             out.loaded_width_mm += w;
+            out.below_width_mm += positive_part(xa, -ha, x, -h).2;
+            out.measured_width_mm += x - xa;
             signed += 0.5 * (ha + h) * (x - xa);
         }
         out.peak_height_mm = out.peak_height_mm.max(h);
+        out.below_mm = out.below_mm.max(-h);
         prev = Some((x, h));
     };
     while i < pts.len() {
@@ -353,6 +373,17 @@ impl FlowMeter {
 
     pub fn cumulative_volume_m3(&self) -> f64 {
         self.cumulative_mm3 * 1e-9
+    }
+
+    /// The totals so far, for a frame that measured nothing (its area and flow are unknown, 0 here).
+    pub fn current(&self) -> FlowSample {
+        let cumulative_volume_m3 = self.cumulative_volume_m3();
+        FlowSample {
+            cumulative_volume_m3,
+            cumulative_mass_t: cumulative_volume_m3
+                * self.bulk_density_kg_m3.map_or(0.0, |d| d / 1000.0),
+            ..Default::default()
+        }
     }
 }
 

@@ -92,6 +92,9 @@ pub struct SurfaceParams {
     /// Keep only strips whose far row is within this many mm of the newest row (`None`: keep all), so that
     /// memory stays flat over an endless stream.
     pub keep_mm: Option<f64>,
+    /// Hand what leaves the kept window to [`Surface::take_evicted`] (for an export of the whole surface)
+    /// instead of forgetting it.
+    pub keep_evicted: bool,
     pub triangulator: Triangulator,
 }
 
@@ -101,6 +104,7 @@ impl Default for SurfaceParams {
             colormap: Colormap::Viridis,
             height_range_mm: (0.0, 150.0),
             keep_mm: None,
+            keep_evicted: false,
             triangulator: Triangulator::Zipper,
         }
     }
@@ -287,6 +291,24 @@ pub struct Surface {
     boundary: Option<(f64, u64, usize)>,
     scratch: Vec<[u32; 3]>,
     scratch_row: Row,
+    /// What left the kept window since the last [`Surface::take_evicted`] (with `keep_evicted`).
+    evicted: SurfacePiece,
+}
+
+/// Part of a surface in the surface's own numbering: its vertices in order (the first is vertex
+/// number `first_vertex` of the whole surface) and its triangles by those global numbers.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SurfacePiece {
+    pub first_vertex: u64,
+    pub positions: Vec<[f64; 3]>,
+    pub colors: Vec<[u8; 3]>,
+    pub triangles: Vec<[u64; 3]>,
+}
+
+impl SurfacePiece {
+    pub fn is_empty(&self) -> bool {
+        self.positions.is_empty() && self.triangles.is_empty()
+    }
 }
 
 impl Surface {
@@ -426,12 +448,37 @@ impl Surface {
         };
         while self.strips.len() > 1 && z_new - self.strips[0].z_top > keep {
             let old = self.strips.pop_front().expect("len > 1");
-            self.triangles.drain(..old.triangles);
             let keep_from = self.strips[0].first_vertex;
             let n = (keep_from - self.base) as usize;
-            self.positions.drain(..n);
-            self.colors.drain(..n);
+            let triangles = self.triangles.drain(..old.triangles);
+            let positions = self.positions.drain(..n);
+            let colors = self.colors.drain(..n);
+            if self.params.keep_evicted {
+                let e = &mut self.evicted;
+                if e.positions.is_empty() {
+                    e.first_vertex = self.base;
+                }
+                e.triangles.extend(triangles);
+                e.positions.extend(positions);
+                e.colors.extend(colors);
+            }
             self.base = keep_from;
+        }
+    }
+
+    /// What left the kept window since the last call (with [`SurfaceParams::keep_evicted`]), in
+    /// order: the pieces of successive calls, then [`Surface::kept`], make the whole surface.
+    pub fn take_evicted(&mut self) -> Option<SurfacePiece> {
+        (!self.evicted.is_empty()).then(|| std::mem::take(&mut self.evicted))
+    }
+
+    /// The kept window in the surface's own numbering.
+    pub fn kept(&self) -> SurfacePiece {
+        SurfacePiece {
+            first_vertex: self.base,
+            positions: self.positions.iter().copied().collect(),
+            colors: self.colors.iter().copied().collect(),
+            triangles: self.triangles.iter().copied().collect(),
         }
     }
 

@@ -89,6 +89,12 @@ impl Reconstructor {
         &self.params
     }
 
+    /// What the surface dropped from its kept window since the last call (see
+    /// [`crate::geometry::mesh::SurfaceParams::keep_evicted`]).
+    pub fn take_evicted(&mut self) -> Option<crate::geometry::mesh::SurfacePiece> {
+        self.surface.take_evicted()
+    }
+
     pub fn surface(&self) -> &Surface {
         &self.surface
     }

@@ -176,20 +176,64 @@ impl FrameSource for FrameList {
     }
 }
 
+/// What a frame list may refer to.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ListOptions {
+    /// Let `file` entries name images outside the sequence directory (absolute paths, `..`). Off by
+    /// default: a sequence from elsewhere must not make the run read any file it names.
+    pub allow_outside_paths: bool,
+}
+
+/// The largest `frames.csv` or other index read (bytes): far more than a day of frames.
+pub const MAX_INDEX_BYTES: u64 = 256 << 20;
+
 /// Reads `DIR/frames.csv`. A malformed row is skipped with a warning naming the file, line and reason;
 /// a missing file or a missing header is an error.
 pub fn read_frame_list(dir: &Path) -> Result<FrameList, FramesError> {
+    read_frame_list_with(dir, ListOptions::default())
+}
+
+/// [`read_frame_list`] with options.
+pub fn read_frame_list_with(dir: &Path, opts: ListOptions) -> Result<FrameList, FramesError> {
     let path = dir.join(FRAMES_CSV);
-    let text = std::fs::read_to_string(&path).map_err(|source| FramesError::Read {
-        path: path.clone(),
-        source,
+    let text = read_regular(&path, MAX_INDEX_BYTES).and_then(|bytes| {
+        String::from_utf8(bytes).map_err(|_| FramesError::Format {
+            path: path.clone(),
+            reason: "not UTF-8 text".into(),
+        })
     })?;
-    parse_frame_list(dir, &path, &text)
+    parse_frame_list_with(dir, &path, &text, opts)
 }
 
 /// Parses the text of a `frames.csv` (`path` only names it in warnings and errors): the pure half of
 /// [`read_frame_list`], and what the `frames_csv` fuzz target feeds.
 pub fn parse_frame_list(dir: &Path, path: &Path, text: &str) -> Result<FrameList, FramesError> {
+    parse_frame_list_with(dir, path, text, ListOptions::default())
+}
+
+/// Why a `file` entry may not be read: it leaves the sequence directory.
+fn outside(file: &Path) -> Option<&'static str> {
+    if file.is_absolute() || file.has_root() {
+        return Some("an absolute path");
+    }
+    file.components()
+        .any(|c| {
+            matches!(
+                c,
+                std::path::Component::ParentDir | std::path::Component::Prefix(_)
+            )
+        })
+        .then_some("a path out of the sequence directory (`..`)")
+}
+
+/// [`parse_frame_list`] with options.
+pub fn parse_frame_list_with(
+    dir: &Path,
+    path: &Path,
+    text: &str,
+    opts: ListOptions,
+) -> Result<FrameList, FramesError> {
+    let text = crate::csv::strip_bom(text);
     let mut lines = text
         .lines()
         .enumerate()
@@ -200,8 +244,8 @@ pub fn parse_frame_list(dir: &Path, path: &Path, text: &str) -> Result<FrameList
             reason: "empty file, expected a header".into(),
         });
     };
-    let columns: Vec<&str> = header.split(',').map(str::trim).collect();
-    let find = |name: &str| columns.iter().position(|c| *c == name);
+    let columns = crate::csv::fields(header);
+    let find = |name: &str| columns.iter().position(|c| c == name);
     let (Some(i_file), Some(i_t), Some(i_v)) =
         (find("file"), find("timestamp_s"), find("belt_speed_m_s"))
     else {
@@ -216,11 +260,11 @@ pub fn parse_frame_list(dir: &Path, path: &Path, text: &str) -> Result<FrameList
     };
     let mut seen_files = std::collections::HashSet::new();
     for (index, line) in lines {
-        let fields: Vec<&str> = line.split(',').map(str::trim).collect();
+        let fields = crate::csv::fields(line);
         let line_no = index + 1;
         let field = |i: usize, name: &str| -> Result<&str, String> {
             match fields.get(i) {
-                Some(s) if !s.is_empty() => Ok(*s),
+                Some(s) if !s.is_empty() => Ok(s.as_str()),
                 _ => Err(format!("missing field `{name}`")),
             }
         };
@@ -238,6 +282,13 @@ pub fn parse_frame_list(dir: &Path, path: &Path, text: &str) -> Result<FrameList
                 belt_speed_m_s: number(i_v, "belt_speed_m_s")?,
             })
         })();
+        let row = row.and_then(|r| match outside(&r.file) {
+            Some(why) if !opts.allow_outside_paths => Err(format!(
+                "`{}` is {why}; give --allow-outside-paths to read it",
+                r.file.display()
+            )),
+            _ => Ok(r),
+        });
         let row = row.and_then(|r| {
             if seen_files.insert(r.file.clone()) {
                 Ok(r)
@@ -390,6 +441,7 @@ pub fn probe_image(path: &Path) -> Result<ImageShape, FramesError> {
         path: path.to_owned(),
         reason,
     };
+    check_regular(path, MAX_IMAGE_BYTES)?;
     let reader = ::image::ImageReader::open(path)
         .map_err(|source| FramesError::Read {
             path: path.to_owned(),
@@ -408,6 +460,11 @@ pub fn probe_image(path: &Path) -> Result<ImageShape, FramesError> {
     if width == 0 || height == 0 {
         return Err(decode_err("the image has zero size".into()));
     }
+    if width > MAX_IMAGE_SIDE || height > MAX_IMAGE_SIDE {
+        return Err(decode_err(format!(
+            "{width}x{height}, larger than the {MAX_IMAGE_SIDE}x{MAX_IMAGE_SIDE} pixels an image may have"
+        )));
+    }
     use ::image::ColorType as C;
     let channels = match decoder.color_type() {
         C::L8 | C::L16 | C::La8 | C::La16 => 1,
@@ -421,21 +478,35 @@ pub fn probe_image(path: &Path) -> Result<ImageShape, FramesError> {
     })
 }
 
-/// Probes the listed images in order until one can be read: that one's shape is the sequence's.
-/// Returns the warnings for the images that could not be probed on the way (at most `max_tries`).
+/// Probes the listed images in order and takes the shape most of the first readable ones share
+/// (of up to [`REFERENCE_VOTES`]; the earliest wins a tie) as the sequence's: one odd image at the
+/// start does not decide the size every other frame is held to. Returns the warnings for the images
+/// that could not be probed on the way (at most `max_tries` are tried).
 pub fn probe_reference(list: &mut FrameList, max_tries: usize) -> Vec<String> {
     let mut notes = Vec::new();
-    for (k, r) in list.records.iter().enumerate().take(max_tries) {
+    let mut shapes: Vec<ImageShape> = Vec::new();
+    for (k, r) in list.records.iter().enumerate().take(max_tries.max(1)) {
         match probe_image(&list.dir.join(&r.file)) {
-            Ok(shape) => {
-                list.reference = Some(shape);
-                break;
-            }
+            Ok(shape) => shapes.push(shape),
             Err(e) => notes.push(format!("frame {k}: {e}")),
         }
+        if shapes.len() == REFERENCE_VOTES {
+            break;
+        }
     }
+    let votes = |s: &ImageShape| {
+        shapes
+            .iter()
+            .filter(|o| (o.width, o.height) == (s.width, s.height))
+            .count()
+    };
+    let best = shapes.iter().map(votes).max().unwrap_or(0);
+    list.reference = shapes.iter().find(|s| votes(s) == best).cloned();
     notes
 }
+
+/// The images whose shapes vote for the sequence's size.
+pub const REFERENCE_VOTES: usize = 5;
 
 /// The file format a decoded image's bytes are in.
 pub fn guess_format(bytes: &[u8]) -> Option<::image::ImageFormat> {
@@ -464,35 +535,101 @@ pub fn load_frame(path: &Path) -> Result<Frame, FramesError> {
     load_frame_and_format(path).map(|(f, _)| f)
 }
 
+/// The largest image file read (bytes): a 1280×720 frame is 1–3 MB, a raw 8K one under 100 MB.
+pub const MAX_IMAGE_BYTES: u64 = 256 << 20;
+/// The largest width or height an image may have (pixels): checked from its header, before the
+/// pixels are decoded.
+pub const MAX_IMAGE_SIDE: u32 = 16_384;
+/// The most memory one decoded image may take (bytes).
+const MAX_DECODED_BYTES: u64 = 1 << 30;
+
+/// Reads a regular file of at most `max` bytes. A FIFO, a device, a directory or a larger file is
+/// refused before anything is read: a path from a sequence's index must not hang or flood the run.
+pub fn read_regular(path: &Path, max: u64) -> Result<Vec<u8>, FramesError> {
+    let read_err = |source| FramesError::Read {
+        path: path.to_owned(),
+        source,
+    };
+    let meta = check_regular(path, max)?;
+    let mut bytes = Vec::with_capacity(meta.len() as usize);
+    use std::io::Read;
+    std::fs::File::open(path)
+        .and_then(|f| f.take(max + 1).read_to_end(&mut bytes))
+        .map_err(read_err)?;
+    if bytes.len() as u64 > max {
+        return Err(FramesError::Format {
+            path: path.to_owned(),
+            reason: format!("grew past {} MiB while it was read: not read", max >> 20),
+        });
+    }
+    Ok(bytes)
+}
+
+/// A regular file of at most `max` bytes, or why not (nothing is opened).
+fn check_regular(path: &Path, max: u64) -> Result<std::fs::Metadata, FramesError> {
+    let meta = std::fs::metadata(path).map_err(|source| FramesError::Read {
+        path: path.to_owned(),
+        source,
+    })?;
+    if !meta.is_file() {
+        let what = if meta.is_dir() {
+            "a directory"
+        } else {
+            "not a regular file (a FIFO, a socket or a device)"
+        };
+        return Err(FramesError::Format {
+            path: path.to_owned(),
+            reason: format!("{what}: not read"),
+        });
+    }
+    if meta.len() > max {
+        return Err(FramesError::Format {
+            path: path.to_owned(),
+            reason: format!(
+                "{} bytes, more than the {} MiB such a file may have: not read",
+                meta.len(),
+                max >> 20
+            ),
+        });
+    }
+    Ok(meta)
+}
+
 /// Decodes one image and says which file format it was in.
 pub fn load_frame_and_format(
     path: &Path,
 ) -> Result<(Frame, Option<::image::ImageFormat>), FramesError> {
-    let bytes = std::fs::read(path).map_err(|source| FramesError::Read {
-        path: path.to_owned(),
-        source,
-    })?;
+    let bytes = read_regular(path, MAX_IMAGE_BYTES)?;
     let format = guess_format(&bytes);
     decode_frame(path, &bytes).map(|f| (f, format))
 }
 
-/// Decodes image bytes; `path` only names the source in errors.
+/// Decodes image bytes; `path` only names the source in errors. An image larger than
+/// [`MAX_IMAGE_SIDE`] on a side is refused from its header, before its pixels are decoded.
 pub fn decode_frame(path: &Path, bytes: &[u8]) -> Result<Frame, FramesError> {
-    if bytes.is_empty() {
-        return Err(FramesError::Decode {
-            path: path.to_owned(),
-            reason: "the file is empty (0 bytes)".into(),
-        });
-    }
-    let img = ::image::load_from_memory(bytes).map_err(|e| FramesError::Decode {
+    let decode_err = |reason: String| FramesError::Decode {
         path: path.to_owned(),
-        reason: e.to_string(),
+        reason,
+    };
+    if bytes.is_empty() {
+        return Err(decode_err("the file is empty (0 bytes)".into()));
+    }
+    let mut reader = ::image::ImageReader::new(std::io::Cursor::new(bytes))
+        .with_guessed_format()
+        .map_err(|e| decode_err(e.to_string()))?;
+    let mut limits = ::image::Limits::default();
+    limits.max_image_width = Some(MAX_IMAGE_SIDE);
+    limits.max_image_height = Some(MAX_IMAGE_SIDE);
+    limits.max_alloc = Some(MAX_DECODED_BYTES);
+    reader.limits(limits);
+    let img = reader.decode().map_err(|e| match e {
+        ::image::ImageError::Limits(_) => decode_err(format!(
+            "larger than the {MAX_IMAGE_SIDE}x{MAX_IMAGE_SIDE} pixels an image may have: not decoded"
+        )),
+        e => decode_err(e.to_string()),
     })?;
     if img.width() == 0 || img.height() == 0 {
-        return Err(FramesError::Decode {
-            path: path.to_owned(),
-            reason: "the image has zero size".into(),
-        });
+        return Err(decode_err("the image has zero size".into()));
     }
     Ok(Frame::from_dynamic(img))
 }

@@ -1,9 +1,12 @@
 //! The program's files and inputs (docs/formats.md): frame sequences, videos and cameras through
-//! `ffmpeg`, belt-speed logs, and the files `run` writes; [`source::FrameSource`] is the face every
-//! input shows the pipeline.
+//! `ffmpeg`, belt-speed logs, and the files `run` writes ([`export`]: the metrics CSV, [`mesh_file`]: the
+//! surface), every one through [`output`] (written beside the path, renamed into place when whole);
+//! [`source::FrameSource`] is the face every input shows the pipeline.
 
 pub mod export;
 pub mod frames;
+pub mod mesh_file;
+pub mod output;
 pub mod source;
 pub mod speed;
 pub mod video;

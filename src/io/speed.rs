@@ -103,15 +103,29 @@ impl SpeedLog {
 /// Reads a speed log. Rows with a missing or non-numeric field, or whose timestamp does not increase,
 /// are skipped with a warning naming the file and line; no usable row at all is an error.
 pub fn read_speed_csv(path: &Path) -> Result<(SpeedLog, Vec<String>), SpeedError> {
-    let text = std::fs::read_to_string(path).map_err(|source| SpeedError::Read {
+    let bytes =
+        crate::io::frames::read_regular(path, crate::io::frames::MAX_INDEX_BYTES).map_err(|e| {
+            match e {
+                crate::io::frames::FramesError::Read { source, .. } => SpeedError::Read {
+                    path: path.to_owned(),
+                    source,
+                },
+                other => SpeedError::Format {
+                    path: path.to_owned(),
+                    reason: other.to_string(),
+                },
+            }
+        })?;
+    let text = String::from_utf8(bytes).map_err(|_| SpeedError::Format {
         path: path.to_owned(),
-        source,
+        reason: "not UTF-8 text".into(),
     })?;
     parse_speed_csv(path, &text)
 }
 
 /// Parses a speed log's text; `path` names it in warnings and errors.
 pub fn parse_speed_csv(path: &Path, text: &str) -> Result<(SpeedLog, Vec<String>), SpeedError> {
+    let text = crate::csv::strip_bom(text);
     let mut lines = text
         .lines()
         .enumerate()
@@ -122,8 +136,8 @@ pub fn parse_speed_csv(path: &Path, text: &str) -> Result<(SpeedLog, Vec<String>
             reason: format!("empty file, expected the header {SPEED_CSV_HEADER}"),
         });
     };
-    let columns: Vec<&str> = header.split(',').map(str::trim).collect();
-    let find = |name: &str| columns.iter().position(|c| *c == name);
+    let columns = crate::csv::fields(header);
+    let find = |name: &str| columns.iter().position(|c| c == name);
     let (Some(i_t), Some(i_v)) = (find("timestamp_s"), find("belt_speed_m_s")) else {
         return Err(SpeedError::Format {
             path: path.to_owned(),
@@ -133,7 +147,7 @@ pub fn parse_speed_csv(path: &Path, text: &str) -> Result<(SpeedLog, Vec<String>
     let mut samples: Vec<(f64, f64)> = Vec::new();
     let mut warnings = Vec::new();
     for (index, line) in lines {
-        let fields: Vec<&str> = line.split(',').map(str::trim).collect();
+        let fields = crate::csv::fields(line);
         let number = |i: usize, name: &str| -> Result<f64, String> {
             match fields.get(i) {
                 Some(s) if !s.is_empty() => match s.parse::<f64>() {

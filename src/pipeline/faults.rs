@@ -40,6 +40,8 @@ pub enum Kind {
     NegativeSpeed,
     /// The belt stands still (not a fault: told when it starts and ends).
     Stopped,
+    /// The timestamps were taken on a new base after a jump of the clock.
+    Resync,
 }
 
 impl Kind {
@@ -60,6 +62,7 @@ impl Kind {
             Kind::Gap => "came after a gap in time",
             Kind::NegativeSpeed => "had a negative belt speed (no rows)",
             Kind::Stopped => "had the belt standing still (no rows, no volume)",
+            Kind::Resync => "were timed on a new base after a jump of the clock",
         }
     }
 }
@@ -90,7 +93,7 @@ pub fn frame_status(faults: &[(Kind, String)]) -> FrameStatus {
         Kind::Saturated => Some((2, FrameStatus::Saturated)),
         Kind::NoLine => Some((3, FrameStatus::NoLine)),
         Kind::Stopped => Some((4, FrameStatus::Stopped)),
-        Kind::OtherLayout | Kind::Dust | Kind::Gap => None,
+        Kind::OtherLayout | Kind::Dust | Kind::Gap | Kind::Resync => None,
     };
     faults
         .iter()
@@ -178,13 +181,16 @@ fn summary(kind: Kind, e: &Episode) -> Option<String> {
     })
 }
 
-/// Checks each frame's timestamp and speed against the last frame the belt travel accepted.
+/// Checks each frame's timestamp and speed against the last frame the belt travel accepted, and keeps
+/// the time going over a jump of the clock: a lone absurd timestamp is refused and forgotten, and when
+/// the timestamps start over (a video's presentation time reset, a camera's clock set) the frames
+/// after the jump are taken on the new base once [`RESYNC_FRAMES`] of them agree (warned once).
 #[derive(Debug, Clone, Default)]
 pub struct TimeCheck {
-    /// The last timestamp the belt travel accepted.
+    /// The last timestamp the belt travel accepted (on the corrected base).
     last_t: Option<f64>,
-    /// The last finite timestamp of any frame (gaps are judged from it: a frame refused for its
-    /// speed still took its place in time).
+    /// The last finite timestamp of any frame on the corrected base (gaps are judged from it: a frame
+    /// refused for its speed still took its place in time).
     last_seen_t: Option<f64>,
     /// The nominal frame interval, when the input states it (a frame rate).
     nominal_s: Option<f64>,
@@ -193,6 +199,11 @@ pub struct TimeCheck {
     /// Frames refused for their time since the last accepted one: they took their place in time, so
     /// the next interval may be that much longer without being a gap.
     refused: usize,
+    /// Added to every raw timestamp: the correction of the clock jumps so far.
+    offset: f64,
+    /// A run of frames after a jump that agree with each other: (first frame, its raw time, the last
+    /// raw time, how many).
+    candidate: Option<(usize, f64, f64, usize)>,
 }
 
 /// A gap: more than this many nominal frame intervals between two frames.
@@ -200,13 +211,19 @@ pub const GAP_FACTOR: f64 = 1.5;
 /// Intervals needed before a gap can be judged when no frame rate is stated.
 const MIN_INTERVALS: usize = 4;
 const RECENT: usize = 15;
+/// A timestamp this far (s) past the previous one is a jump of the clock, not a pause of the camera.
+pub const MAX_FORWARD_S: f64 = 600.0;
+/// Frames on a new time base that must agree before the time goes on from them.
+pub const RESYNC_FRAMES: usize = 3;
 
 /// What the time check found.
 #[derive(Debug, Clone, Default)]
 pub struct TimeVerdict {
     pub faults: Vec<(Kind, String)>,
-    /// The belt travel will refuse the frame (no rows): its own error message is redundant.
+    /// The frame gets no rows: the belt travel must not see it.
     pub rejected: bool,
+    /// The frame's time on the corrected base (its timestamp, unless the clock jumped before).
+    pub t: f64,
 }
 
 impl TimeCheck {
@@ -230,20 +247,32 @@ impl TimeCheck {
         Some(v[v.len() / 2])
     }
 
-    /// Frame `k` at `t` s, belt at `v` m/s.
-    pub fn check(&mut self, k: usize, t: f64, v: f64) -> TimeVerdict {
-        let mut out = TimeVerdict::default();
-        if !t.is_finite() || !v.is_finite() {
+    /// The longest interval between two frames that continue one another.
+    fn continuing_s(&self) -> f64 {
+        self.nominal().map_or(1.0, |n| (10.0 * n).max(0.5))
+    }
+
+    /// Frame `k` with raw timestamp `raw_t` s, belt at `v` m/s.
+    pub fn check(&mut self, k: usize, raw_t: f64, v: f64) -> TimeVerdict {
+        let mut out = TimeVerdict {
+            t: raw_t + self.offset,
+            ..Default::default()
+        };
+        if !raw_t.is_finite() || !v.is_finite() {
             self.refused += 1;
             out.faults.push((
                 Kind::NonFinite,
                 format!(
-                    "frame {k}: timestamp {t} s or belt speed {v} m/s is not a number: no rows"
+                    "frame {k}: timestamp {raw_t} s or belt speed {v} m/s is not a number: no rows"
                 ),
             ));
             out.rejected = true;
             return out;
         }
+        if let Some(jump) = self.after_jump(k, raw_t, &mut out) {
+            return jump;
+        }
+        let t = out.t;
         let seen_dt = self.last_seen_t.map(|p| t - p);
         if self.last_seen_t.is_none_or(|p| t > p) {
             self.last_seen_t = Some(t);
@@ -260,14 +289,20 @@ impl TimeCheck {
         }
         if let Some(prev) = self.last_t {
             let dt = t - prev;
-            if dt < 0.0 {
+            if !(0.0..=MAX_FORWARD_S).contains(&dt) {
+                // Perhaps the clock jumped: the next frames tell.
+                self.candidate = Some((k, raw_t, raw_t, 1));
                 self.refused += 1;
+                let what = if dt < 0.0 {
+                    format!("is {:.6} s before the previous frame's {prev} s", -dt)
+                } else {
+                    format!(
+                        "is {dt:.0} s after the previous frame's {prev} s (a jump of the clock?)"
+                    )
+                };
                 out.faults.push((
                     Kind::TimeBackwards,
-                    format!(
-                        "frame {k}: timestamp {t} s is {:.6} s before the previous frame's {prev} s: no rows added",
-                        -dt
-                    ),
+                    format!("frame {k}: timestamp {raw_t} s {what}: no rows added"),
                 ));
                 out.rejected = true;
                 return out;
@@ -276,40 +311,40 @@ impl TimeCheck {
                 out.faults.push((
                     Kind::TimeRepeated,
                     format!(
-                        "frame {k}: timestamp {t} s repeats the previous frame's: no belt travel, no row"
+                        "frame {k}: timestamp {raw_t} s repeats the previous frame's: no belt travel, no row"
                     ),
                 ));
                 // Its true time is unknown: the next interval may hold it.
                 self.refused += 1;
+                out.rejected = true;
                 return out;
-            } else {
-                let gap_dt = seen_dt.filter(|d| *d > 0.0).unwrap_or(dt);
-                let allowed = (1 + self.refused) as f64;
-                if let Some(nom) = self.nominal()
-                    && gap_dt > GAP_FACTOR * nom * allowed
-                {
-                    let dt = gap_dt;
-                    let missing = ((dt / nom).round() as i64 - 1).max(1);
-                    out.faults.push((
-                        Kind::Gap,
-                        format!(
-                            "frame {k}: a gap of {dt:.4} s since the previous frame ({:.1} frame intervals, about {missing} frame{} missing): \
-                             the belt moved {:.0} mm",
-                            dt / nom,
-                            if missing == 1 { "" } else { "s" },
-                            1000.0 * v * dt
-                        ),
-                    ));
-                }
-                if self.nominal_s.is_none() {
-                    // Gaps do not teach the interval: only intervals near the current estimate do.
-                    let typical = self.nominal().is_none_or(|n| dt <= GAP_FACTOR * n);
-                    if typical {
-                        if self.recent.len() == RECENT {
-                            self.recent.remove(0);
-                        }
-                        self.recent.push(dt);
+            }
+            let gap_dt = seen_dt.filter(|d| *d > 0.0).unwrap_or(dt);
+            let allowed = (1 + self.refused) as f64;
+            if let Some(nom) = self.nominal()
+                && gap_dt > GAP_FACTOR * nom * allowed
+            {
+                let dt = gap_dt;
+                let missing = ((dt / nom).round() as i64 - 1).max(1);
+                out.faults.push((
+                    Kind::Gap,
+                    format!(
+                        "frame {k}: a gap of {dt:.4} s since the previous frame ({:.1} frame intervals, about {missing} frame{} missing): \
+                         the belt moved {:.0} mm",
+                        dt / nom,
+                        if missing == 1 { "" } else { "s" },
+                        1000.0 * v * dt
+                    ),
+                ));
+            }
+            if self.nominal_s.is_none() {
+                // Gaps do not teach the interval: only intervals near the current estimate do.
+                let typical = self.nominal().is_none_or(|n| dt <= GAP_FACTOR * n);
+                if typical {
+                    if self.recent.len() == RECENT {
+                        self.recent.remove(0);
                     }
+                    self.recent.push(dt);
                 }
             }
         }
@@ -324,6 +359,57 @@ impl TimeCheck {
         }
         self.last_t = Some(t);
         out
+    }
+
+    /// After a jump: a frame that continues the old base ends the suspicion (the jump was one odd
+    /// timestamp), one that continues the frames after the jump counts towards taking their base. Returns
+    /// the verdict when the frame is refused.
+    fn after_jump(&mut self, k: usize, raw_t: f64, out: &mut TimeVerdict) -> Option<TimeVerdict> {
+        let (first_k, first_raw, last_raw, n) = self.candidate?;
+        let limit = self.continuing_s();
+        let on_old = self
+            .last_t
+            .is_some_and(|p| out.t > p && out.t - p <= limit * (2 + self.refused) as f64);
+        if on_old {
+            self.candidate = None;
+            return None;
+        }
+        let on_new = raw_t > last_raw && raw_t - last_raw <= limit;
+        if !on_new {
+            // Another jump: the run starts again here.
+            self.candidate = Some((k, raw_t, raw_t, 1));
+        } else if n + 1 >= RESYNC_FRAMES {
+            // The clock was set: time goes on from the last accepted frame, one interval later.
+            let prev = self.last_t.unwrap_or(first_raw);
+            let step = self.nominal().unwrap_or(raw_t - last_raw);
+            let old_offset = self.offset;
+            self.offset = prev + step - first_raw;
+            self.candidate = None;
+            self.refused = 0;
+            self.last_seen_t = Some(prev);
+            out.t = raw_t + self.offset;
+            out.faults.push((
+                Kind::Resync,
+                format!(
+                    "frame {k}: the timestamps jumped by {:.3} s at frame {first_k} and went on from there: \
+                     taken as a reset of the clock, time goes on from the last good frame (frames {first_k}–{} had no rows)",
+                    first_raw + old_offset - prev,
+                    k - 1
+                ),
+            ));
+            return None;
+        } else {
+            self.candidate = Some((first_k, first_raw, raw_t, n + 1));
+        }
+        self.refused += 1;
+        out.faults.push((
+            Kind::TimeBackwards,
+            format!(
+                "frame {k}: timestamp {raw_t} s does not follow the last good frame's: no rows added"
+            ),
+        ));
+        out.rejected = true;
+        Some(std::mem::take(out))
     }
 }
 
@@ -455,11 +541,11 @@ mod tests {
         for k in 0..6 {
             assert!(c.check(k, k as f64 * 0.1, 1.0).faults.is_empty(), "{k}");
         }
-        // A repeat (its true time unknown: the next double interval is no gap), a step back (rejected,
-        // the last good time is kept), a gap of 3 intervals.
+        // A repeat (no rows; its true time unknown: the next double interval is no gap), a step back
+        // (rejected, the last good time is kept), a gap of 3 intervals.
         let v = c.check(6, 0.5, 1.0);
         assert_eq!(v.faults[0].0, Kind::TimeRepeated);
-        assert!(!v.rejected);
+        assert!(v.rejected);
         assert!(c.check(7, 0.6, 1.0).faults.is_empty());
         let v = c.check(8, 0.3, 1.0);
         assert!(v.rejected && v.faults[0].0 == Kind::TimeBackwards, "{v:?}");
@@ -485,6 +571,41 @@ mod tests {
             "{v:?}"
         );
         assert!(c.check(16, f64::NAN, 1.0).rejected);
+    }
+
+    #[test]
+    fn one_absurd_timestamp_is_refused_and_forgotten() {
+        let mut c = TimeCheck::new(Some(10.0));
+        for k in 0..5 {
+            assert!(c.check(k, k as f64 * 0.1, 1.0).faults.is_empty(), "{k}");
+        }
+        let v = c.check(5, 1e300, 1.0);
+        assert!(v.rejected, "{v:?}");
+        assert!(v.faults[0].1.contains("a jump of the clock"), "{v:?}");
+        // The next frame continues the old clock: no gap (the refused frame held its place), on time.
+        let v = c.check(6, 0.6, 1.0);
+        assert!(!v.rejected && v.faults.is_empty(), "{v:?}");
+        assert!((v.t - 0.6).abs() < 1e-12);
+    }
+
+    #[test]
+    fn timestamps_that_start_over_are_taken_on_a_new_base() {
+        let mut c = TimeCheck::new(Some(10.0));
+        for k in 0..5 {
+            c.check(k, 100.0 + k as f64 * 0.1, 1.0);
+        }
+        // The clock starts over at 0 (a video's timestamps reset): two frames are refused, the
+        // third agrees with them and the time goes on from the last good frame (100.4 s).
+        assert!(c.check(5, 0.0, 1.0).rejected);
+        assert!(c.check(6, 0.1, 1.0).rejected);
+        let v = c.check(7, 0.2, 1.0);
+        assert!(!v.rejected, "{v:?}");
+        assert_eq!(v.faults[0].0, Kind::Resync, "{v:?}");
+        assert!(v.faults[0].1.contains("frames 5–6 had no rows"), "{v:?}");
+        // Frame 5 sits one interval after frame 4, frame 7 two after that.
+        assert!((v.t - 100.7).abs() < 1e-9, "{}", v.t);
+        let v = c.check(8, 0.3, 1.0);
+        assert!(v.faults.is_empty() && (v.t - 100.8).abs() < 1e-9, "{v:?}");
     }
 
     #[test]

@@ -42,6 +42,8 @@ pub(super) fn run(
                 GeometryStage::new(config, if t.is_finite() { t } else { 0.0 })
             });
             let verdict = timing.check(k, t, v);
+            // The time on the corrected base (the clock may have jumped before).
+            let t = verdict.t;
             det.notes.extend(verdict.faults);
             let status = faults::frame_status(&det.notes);
             // A frame that could not be read still moves the belt: it is pushed without points.
@@ -151,18 +153,22 @@ impl GeometryStage {
         // Projected once: the row the reconstruction meshes and the profile the outputs show.
         let profile = project_pixels(cal, &pixel_coords(&det.features.features), PixelOrigin::Roi);
         let mut warnings = Vec::new();
-        let geo = match self.recon.push(t, v, profile.clone()) {
-            Ok(g) => {
+        // A frame refused for its time or speed never reaches the belt travel.
+        let refused = matches!(status, FrameStatus::Rejected(_));
+        let pushed = (!refused).then(|| self.recon.push(t, v, profile.clone()));
+        let geo = match pushed {
+            Some(Ok(g)) => {
                 warnings.extend(self.hole_warning(k, &g));
                 Some(g)
             }
-            Err(e) => {
+            Some(Err(e)) => {
                 warnings.push(format!("frame {k}: {e}; no rows added"));
                 if status == FrameStatus::Ok {
                     status = FrameStatus::Rejected("refused by the belt travel");
                 }
                 None
             }
+            None => None,
         };
         let z_mm = geo.as_ref().map_or(self.recon.travel().z_mm(), |g| g.z_mm);
         let dense_profile = project_pixels(
@@ -175,9 +181,14 @@ impl GeometryStage {
             .as_ref()
             .map(|belt| cross_section(&dense_profile, belt));
         let area = section.map_or(0.0, |s| s.area_mm2);
-        let sample = match geo {
-            Some(_) => self.flow.push(z_mm, area, v),
-            None => self.flow.push(z_mm, 0.0, 0.0),
+        // A frame that measured nothing leaves the flow meter alone: the next measured frame's
+        // cross-section is joined to the last one's across it.
+        let sample = if status.is_skipped() || matches!(status, FrameStatus::Rejected(_)) {
+            self.flow.current()
+        } else if geo.is_some() {
+            self.flow.push(z_mm, area, v)
+        } else {
+            self.flow.push(z_mm, 0.0, 0.0)
         };
         let geometry_us = started.elapsed().as_secs_f64() * 1e6;
         let (interpolated, strip) = geo.map_or_else(Default::default, |g| {
@@ -217,6 +228,7 @@ impl GeometryStage {
             dense_profile,
             interpolated,
             mesh: (!strip.chunk.is_empty()).then_some(strip.chunk),
+            surface_piece: self.recon.take_evicted(),
             cross_section: section,
             mass_flow_t_h: mass_flow(config, &sample),
             metrics,

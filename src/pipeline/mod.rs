@@ -95,6 +95,9 @@ pub struct RunSummary {
     pub belt_travel_mm: f64,
     pub wall_s: f64,
     pub stopped_early: bool,
+    /// Frames that could not be used (status `skipped`), and the first one's warning.
+    pub skipped: usize,
+    pub first_skip: Option<String>,
     /// Warnings that belong to no single frame, raised at the end: the summaries of faults still
     /// going on at the last frame, the input's own end (a decoder's exit status). Not in `warnings`.
     pub closing_warnings: Vec<String>,
@@ -108,6 +111,12 @@ impl RunSummary {
         self.cumulative_volume_m3 = out.metrics.cumulative_volume_m3;
         self.belt_travel_mm = out.z_mm;
         self.warnings += out.warnings.len();
+        if out.metrics.status.is_skipped() {
+            self.skipped += 1;
+            if self.first_skip.is_none() {
+                self.first_skip = out.warnings.first().cloned();
+            }
+        }
     }
 }
 

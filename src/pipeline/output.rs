@@ -5,7 +5,7 @@ use std::time::Instant;
 use crate::frame::Roi;
 use crate::geometry::cloud::PlanePoint;
 use crate::geometry::measure::CrossSection;
-use crate::geometry::mesh::MeshChunk;
+use crate::geometry::mesh::{MeshChunk, SurfacePiece};
 use crate::image::bitmap::Bitmap;
 use crate::image::features::PixelPoint;
 use crate::image::prune::Skeleton;
@@ -40,6 +40,9 @@ pub struct FrameOutput {
     pub interpolated: Vec<(f64, Vec<PlanePoint>)>,
     /// The height-coloured mesh strip this frame appended (logged once), if any.
     pub mesh: Option<MeshChunk>,
+    /// What the surface dropped from its kept window with this frame, when it keeps it for an export
+    /// ([`crate::geometry::mesh::SurfaceParams::keep_evicted`]).
+    pub surface_piece: Option<SurfacePiece>,
     /// The load above the empty belt, when an empty-belt profile is known.
     pub cross_section: Option<CrossSection>,
     /// Mass flow (t/h) when a bulk density is known.

@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 use super::{SimError, Simulator};
 use crate::frame::Frame;
 use crate::io::frames::{FrameRecord, save_frame, write_frame_list};
+use crate::io::output::write_atomic;
 
 /// The image files' format.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -79,8 +80,7 @@ pub fn write_sequence(
     }
     write_frame_list(dir, &records)?;
     let cal_path = dir.join("calibration.toml");
-    sim.calibration()
-        .save(&cal_path)
+    write_atomic(&cal_path, sim.calibration().to_toml().as_bytes())
         .map_err(|e| SimError::Output(e.to_string()))?;
     // Streamed: each frame's profile is made, written and dropped.
     let truth = sim.truth_file(|k| frame_file_name(k, format));

@@ -1,6 +1,8 @@
 //! The belt of a simulated scene learned as a user would learn a real one: [`crate::tare::tare_source`]
 //! on an empty recording of the same conveyor, with the scene's camera and the run's image stage.
 
+use std::sync::atomic::AtomicBool;
+
 use crate::pipeline::PipelineConfig;
 use crate::sim::{SimError, Simulator};
 use crate::tare::{TareError, TareOutcome, tare_source};
@@ -21,11 +23,12 @@ pub enum SimTareError {
 
 /// [`tare_source`] on an empty recording of `sim`'s conveyor ([`crate::sim::SceneConfig::emptied`],
 /// seed + [`TARE_SEED_OFFSET`]) with `config`'s image stage and the scene's calibration, averaged on
-/// the grid `x = k · step_mm`.
+/// the grid `x = k · step_mm`. `stop` ends it early (Ctrl-C).
 pub fn tare_simulated(
     sim: &Simulator,
     config: &PipelineConfig,
     step_mm: f64,
+    stop: &AtomicBool,
 ) -> Result<TareOutcome, SimTareError> {
     let empty = Simulator::new(
         &sim.config().emptied()?,
@@ -38,6 +41,5 @@ pub fn tare_simulated(
         calibration: sim.calibration().clone(),
         ..config.clone()
     };
-    let stop = std::sync::atomic::AtomicBool::new(false);
-    Ok(tare_source(&empty, &config, step_mm, &stop)?)
+    Ok(tare_source(&empty, &config, step_mm, stop)?)
 }

@@ -10,12 +10,13 @@ use rerun::sink::{GrpcSink, LogSink};
 use super::VizError;
 
 /// Where the live stream goes.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub(crate) struct LiveTargets {
     pub spawn: bool,
     pub spawn_port: u16,
     pub connect: Option<String>,
     pub serve: bool,
+    pub bind: std::net::IpAddr,
     pub serve_port: u16,
 }
 
@@ -121,22 +122,31 @@ pub(crate) fn live_sinks(t: &LiveTargets) -> Result<Sinks, VizError> {
             )));
         }
         // The server binds in a background thread and only logs a failure: check the port first.
-        std::net::TcpListener::bind(("0.0.0.0", t.serve_port)).map_err(|source| {
-            VizError::Serve {
-                addr: format!("0.0.0.0:{}", t.serve_port),
-                source,
-            }
+        let addr = std::net::SocketAddr::new(t.bind, t.serve_port);
+        std::net::TcpListener::bind(addr).map_err(|source| VizError::Serve {
+            addr: addr.to_string(),
+            source,
         })?;
+        let bind = match t.bind {
+            std::net::IpAddr::V6(a) => format!("[{a}]"),
+            a => a.to_string(),
+        };
         let server = rerun::grpc_server::GrpcServerSink::new(
-            "0.0.0.0",
+            &bind,
             t.serve_port,
             rerun::ServerOptions {
                 memory_limit: rerun::MemoryLimit::from_fraction_of_total(0.25),
                 ..Default::default()
             },
         )
-        .map_err(|e| VizError::Options(format!("cannot serve on 0.0.0.0:{}: {e}", t.serve_port)))?;
-        urls.push(format!("rerun+http://127.0.0.1:{}/proxy", t.serve_port));
+        .map_err(|e| VizError::Options(format!("cannot serve on {addr}: {e}")))?;
+        // What viewers connect to: the address itself, or this machine for "every interface".
+        let host = if t.bind.is_unspecified() {
+            "127.0.0.1".to_owned()
+        } else {
+            bind
+        };
+        urls.push(format!("rerun+http://{host}:{}/proxy", t.serve_port));
         sinks.push(Box::new(server));
     }
     if t.spawn {

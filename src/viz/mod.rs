@@ -48,25 +48,16 @@ use std::path::PathBuf;
 
 use rerun::{RecordingStream, RecordingStreamBuilder};
 
+pub use file::{free_default_path, part_path};
 pub use grpc::{LinkState, normalize_url};
 pub use interrupt::Interrupt;
 pub use layers::{Layer, Layers, UnknownLayer};
-pub use options::{RecorderOptions, RecordingSummary, SceneInfo};
+pub use options::{DEFAULT_PART_MINUTES, RecorderOptions, RecordingSummary, SceneInfo};
 pub use recorder::Recorder;
 
 /// What can go wrong while recording.
 #[derive(Debug, thiserror::Error)]
 pub enum VizError {
-    #[error("cannot create the directory {path} for the recording: {source}")]
-    CreateDir {
-        path: PathBuf,
-        source: std::io::Error,
-    },
-    #[error("cannot create the recording {path}: {source}")]
-    CreateFile {
-        path: PathBuf,
-        source: std::io::Error,
-    },
     #[error("cannot record to {path}: {source}")]
     Save {
         path: PathBuf,
@@ -98,6 +89,8 @@ pub enum VizError {
     },
     #[error("cannot finish the recording {path}: {reason}")]
     Finish { path: PathBuf, reason: String },
+    #[error("recording: {0}")]
+    Output(#[from] crate::io::output::OutputError),
     #[error("{0}")]
     Options(String),
 }

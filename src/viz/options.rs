@@ -7,6 +7,9 @@ use super::grpc::LiveTargets;
 use crate::frame::Roi;
 use crate::geometry::calibration::Calibration;
 
+/// Minutes of capture time in one part of a long recording (see [`RecorderOptions::part_minutes`]).
+pub const DEFAULT_PART_MINUTES: f64 = 10.0;
+
 /// How to record.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RecorderOptions {
@@ -22,6 +25,8 @@ pub struct RecorderOptions {
     pub connect: Option<String>,
     /// Host a gRPC server viewers connect to (`rerun --connect rerun+http://<host>:<serve_port>/proxy`).
     pub serve: bool,
+    /// The address the server listens on (this machine only by default).
+    pub bind: std::net::IpAddr,
     pub serve_port: u16,
     pub layers: Layers,
     /// Log the ROI (and binary) image on every `image_every`-th frame (≥ 1).
@@ -38,6 +43,8 @@ pub struct RecorderOptions {
     pub mesh_chunk_frames: usize,
     /// Frames the live queue holds before debug layers are decimated / dropped.
     pub live_queue_frames: usize,
+    /// Cut the saved recording into parts of this many minutes of capture time (`None`: one file).
+    pub part_minutes: Option<f64>,
 }
 
 impl RecorderOptions {
@@ -51,6 +58,7 @@ impl RecorderOptions {
             spawn_port: rerun::DEFAULT_SERVER_PORT,
             connect: None,
             serve: false,
+            bind: std::net::IpAddr::V4(std::net::Ipv4Addr::LOCALHOST),
             serve_port: rerun::DEFAULT_SERVER_PORT,
             layers: Layers::default(),
             image_every: 10,
@@ -58,6 +66,7 @@ impl RecorderOptions {
             conveyor_length_mm: 10_000.0,
             mesh_chunk_frames: 3,
             live_queue_frames: 64,
+            part_minutes: Some(DEFAULT_PART_MINUTES),
         }
     }
 
@@ -72,6 +81,7 @@ impl RecorderOptions {
             spawn_port: self.spawn_port,
             connect: self.connect.clone(),
             serve: self.serve,
+            bind: self.bind,
             serve_port: self.serve_port,
         }
     }
@@ -130,7 +140,9 @@ impl Default for SceneInfo {
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct RecordingSummary {
     pub save: Option<PathBuf>,
-    /// Size of the finished `.rrd` (bytes).
+    /// The files written: `save`, then its further parts (`NAME-part2.rrd`, …) of a long recording.
+    pub parts: Vec<PathBuf>,
+    /// Size of the finished `.rrd` (all its parts, bytes).
     pub file_bytes: Option<u64>,
     /// The live viewers' URLs.
     pub live_urls: Vec<String>,

@@ -3,19 +3,18 @@
 
 use std::time::{Duration, Instant};
 
-use rerun::RecordingStream;
-
 use super::chunks::MeshChunks;
-use super::items::{FrameItems, log_items, log_static};
+use super::file::RrdFile;
+use super::items::FrameItems;
 use super::live::Live;
-use super::{Layer, RecorderOptions, RecordingSummary, SceneInfo, VizError, conveyor, file, frame};
+use super::{Layer, RecorderOptions, RecordingSummary, SceneInfo, VizError, conveyor, frame};
 use crate::pipeline::FrameOutput;
 
 /// Logs [`FrameOutput`]s to the `.rrd` and/or live viewers. Finish it with [`Recorder::finish`]; if it is
 /// dropped instead (an error path, a panic unwinding) the file is still finalised.
 pub struct Recorder {
     opts: RecorderOptions,
-    file: Option<RecordingStream>,
+    file: Option<RrdFile>,
     live: Option<Live>,
     chunks: MeshChunks,
     last_frame: i64,
@@ -49,10 +48,21 @@ impl Recorder {
             .duration_since(std::time::UNIX_EPOCH)
             .map_or(0, |d| d.as_nanos());
         let recording_id = format!("{}-{nanos:x}-{:x}", opts.name, std::process::id());
+        let statics = conveyor::drawing(scene, opts.conveyor_length_mm);
+        let part_s = opts.part_minutes.map(|m| m * 60.0);
         let file = opts
             .save
             .as_deref()
-            .map(|path| file::file_stream(path, &opts.name, &recording_id, opts.layers))
+            .map(|path| {
+                RrdFile::create(
+                    path,
+                    &opts.name,
+                    &recording_id,
+                    opts.layers,
+                    part_s,
+                    statics.clone(),
+                )
+            })
             .transpose()?;
         let targets = opts.live_targets();
         let live = targets
@@ -67,10 +77,6 @@ impl Recorder {
                 )
             })
             .transpose()?;
-        let statics = conveyor::drawing(scene, opts.conveyor_length_mm);
-        if let Some(f) = &file {
-            log_static(f, &statics)?;
-        }
         if let Some(l) = &live {
             l.send_static(statics);
         }
@@ -231,8 +237,8 @@ impl Recorder {
                 eprintln!("flowtwin: {text}");
             }
         }
-        if let Some(f) = &self.file {
-            log_items(f, &items)?;
+        if let Some(f) = &mut self.file {
+            f.log(&items)?;
         }
         Ok(())
     }
@@ -264,23 +270,16 @@ impl Recorder {
         {
             eprintln!("flowtwin: the live viewer did not take the end of the recording in time");
         }
-        if let Some(file) = self.file.take() {
-            let path = self.opts.save.clone().unwrap_or_default();
-            let flushed = file.flush_blocking();
-            // Dropping the last handle joins the writer thread, which writes the footer.
-            drop(file);
-            if let Err(e) = flushed {
-                first_err.get_or_insert(VizError::Finish {
-                    path: path.clone(),
-                    reason: e.to_string(),
-                });
-            }
-            self.summary.file_bytes = file::file_size(&path);
-            if self.summary.file_bytes.is_none() {
-                first_err.get_or_insert(VizError::Finish {
-                    path,
-                    reason: "the file is missing after writing".into(),
-                });
+        if let Some(mut file) = self.file.take() {
+            match file.finish() {
+                Ok(parts) => {
+                    self.summary.file_bytes = Some(parts.iter().map(|(_, b)| b).sum());
+                    self.summary.parts = parts.iter().map(|(p, _)| p.clone()).collect();
+                }
+                Err(e) => {
+                    self.summary.parts = file.done.iter().map(|(p, _)| p.clone()).collect();
+                    first_err.get_or_insert(e);
+                }
             }
         }
         first_err.map_or(Ok(()), Err)
