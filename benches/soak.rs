@@ -8,6 +8,7 @@
 //! cargo bench --bench soak                        # the hour (≈ 10 min of wall time on 2 cores)
 //! cargo bench --bench soak -- --minutes 2         # a short one
 //! cargo bench --bench soak -- --keep-m 5 --workers 2 --seed 7 --tolerance 0.1
+//! cargo bench --bench soak -- --save /tmp/soak.rrd   # recording every frame, as `run --save`
 //! ```
 
 #[path = "support/soak.rs"]
@@ -17,7 +18,7 @@ use std::process::ExitCode;
 
 fn usage() -> &'static str {
     "usage: cargo bench --bench soak -- [--minutes N] [--keep-m M] [--workers W] [--seed S] \
-     [--preset NAME] [--repeat-mm MM] [--tolerance F]"
+     [--preset NAME] [--repeat-mm MM] [--tolerance F] [--save PATH.rrd]"
 }
 
 fn parse() -> Result<soak::SoakOptions, String> {
@@ -50,6 +51,7 @@ fn parse() -> Result<soak::SoakOptions, String> {
             "--preset" => o.preset = value("--preset")?,
             "--repeat-mm" => o.repeat_mm = num("--repeat-mm", value("--repeat-mm")?)?,
             "--tolerance" => o.tolerance = num("--tolerance", value("--tolerance")?)?,
+            "--save" => o.save = Some(value("--save")?.into()),
             "-h" | "--help" => return Err(usage().into()),
             other => return Err(format!("unknown argument `{other}`; {}", usage())),
         }
@@ -61,6 +63,8 @@ fn parse() -> Result<soak::SoakOptions, String> {
 }
 
 fn main() -> ExitCode {
+    // As the binary does.
+    flowtwin::runtime::limit_malloc_arenas();
     let opts = match parse() {
         Ok(o) => o,
         Err(e) => {
@@ -117,6 +121,19 @@ fn main() -> ExitCode {
         report.samples.iter().map(|s| s.peak_mb).fold(0.0, f64::max),
         bytes as f64 / 1e6
     );
+    if let Some((parts, bytes)) = &report.recorded {
+        println!(
+            "recorded: {} part(s), {:.1} MB in all, {} … {}",
+            parts.len(),
+            *bytes as f64 / 1e6,
+            parts
+                .first()
+                .map_or_else(String::new, |p| p.display().to_string()),
+            parts
+                .last()
+                .map_or_else(String::new, |p| p.display().to_string())
+        );
+    }
     let mut ok = true;
     if report.rss_growth() > opts.tolerance {
         eprintln!(

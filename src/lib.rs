@@ -19,6 +19,7 @@ pub mod geometry;
 pub mod image;
 pub mod io;
 pub mod pipeline;
+pub mod runtime;
 pub mod sim;
 pub mod tare;
 #[cfg(feature = "viz")]

@@ -4,7 +4,8 @@
 
 use std::sync::atomic::AtomicBool;
 
-use crate::geometry::measure::{BeltProfile, MeasureError, Tare};
+use crate::geometry::cloud::PlanePoint;
+use crate::geometry::measure::{BeltProfile, MeasureError, Tare, cross_section};
 use crate::io::FrameSource;
 use crate::pipeline::{self, Flow, PipelineConfig, PipelineError};
 
@@ -37,6 +38,22 @@ pub struct TareOutcome {
     pub belt_warnings: Vec<String>,
 }
 
+/// Profiles of the empty belt its cross-sections' noise is measured on.
+const NOISE_PROFILES: usize = 256;
+
+/// The standard deviation of the empty belt's own cross-sections above its mean profile (mm²).
+fn noise_area_mm2(belt: &BeltProfile, profiles: &[Vec<PlanePoint>]) -> f64 {
+    let areas: Vec<f64> = profiles
+        .iter()
+        .map(|p| cross_section(p, belt).signed_area_mm2)
+        .collect();
+    if areas.len() < 2 {
+        return 0.0;
+    }
+    let mean = areas.iter().sum::<f64>() / areas.len() as f64;
+    (areas.iter().map(|a| (a - mean).powi(2)).sum::<f64>() / (areas.len() - 1) as f64).sqrt()
+}
+
 /// Profiles that differ by more than this (mm, the 95th percentile of the points' standard
 /// deviations) were not of an empty belt: material passed, or the belt moved.
 pub const LOADED_SPREAD_MM: f64 = 3.0;
@@ -58,11 +75,25 @@ pub fn tare_source(
     };
     let mut warnings = Vec::new();
     let mut used = 0usize;
+    // Profiles kept for the noise of the cross-sections (every other one once the store is full).
+    let mut kept: Vec<Vec<PlanePoint>> = Vec::new();
+    let mut keep_every = 1usize;
     let (summary, _) = pipeline::run(source, &config, stop, |out| {
         let had_warnings = !out.warnings.is_empty();
         warnings.extend(out.warnings);
         if out.dense_profile.len() >= 2 {
             tare.add(&out.dense_profile);
+            if used.is_multiple_of(keep_every) {
+                if kept.len() == NOISE_PROFILES {
+                    let mut i = 0;
+                    kept.retain(|_| {
+                        i += 1;
+                        i % 2 == 1
+                    });
+                    keep_every *= 2;
+                }
+                kept.push(out.dense_profile);
+            }
             used += 1;
         } else if !had_warnings {
             warnings.push(format!(
@@ -90,8 +121,10 @@ pub fn tare_source(
         )],
         _ => Vec::new(),
     };
+    let belt = tare.finish()?;
+    let noise = noise_area_mm2(&belt, &kept);
     Ok(TareOutcome {
-        belt: tare.finish()?,
+        belt: belt.with_noise(noise),
         frames: summary.frames,
         frames_used: used,
         warnings,

@@ -294,9 +294,10 @@ fn zero_speed_adds_nothing_and_negative_speed_is_refused() {
     for k in 10..20 {
         assert_eq!((z[k], tri[k], vol[k]), (z[9], 0.0, vol[9]), "frame {k}");
     }
+    // The load comes during the stop (the bed starts at frame 11): it is measured once the belt moves.
     assert!(
-        vol[9] > 0.0,
-        "the load before the stop was measured: {vol:?}"
+        vol[39] > vol[20] && vol[20] > vol[19],
+        "the load after the stop was measured: {vol:?}"
     );
     assert_eq!(r.metrics.status_of(10), "stopped");
     assert_eq!(r.metrics.status_of(25), "rejected: negative speed");

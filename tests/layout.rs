@@ -12,6 +12,7 @@ const GROUND: &[&str] = &["frame", "csv"];
 const ALLOWED: &[(&str, &[&str])] = &[
     ("frame", &[]),
     ("csv", &[]),
+    ("runtime", &[]),
     ("image", &[]),
     ("geometry", &[]),
     ("io", &["geometry"]),

@@ -151,7 +151,7 @@ fn synthetic_frames_decode_with_every_layer() {
     let dir = tempfile::tempdir().unwrap();
     let mut opts = options(dir.path(), "synthetic", Layers::all());
     opts.image_every = 2;
-    opts.mesh_chunk_frames = 3;
+    opts.file_mesh_chunk_frames = 3;
     opts.conveyor_length_mm = 50.0;
     let mut rec = Recorder::new(&opts, &SceneInfo::default()).unwrap();
     let n = 10u64;

@@ -6,6 +6,10 @@
 #[path = "../benches/support/soak.rs"]
 mod soak;
 
+mod support {
+    pub mod rrd;
+}
+
 #[test]
 fn two_simulated_minutes_keep_memory_flat_and_lose_no_frame() {
     let opts = soak::SoakOptions {
@@ -39,4 +43,34 @@ fn two_simulated_minutes_keep_memory_flat_and_lose_no_frame() {
         "peak resident memory grew {:.1} %",
         100.0 * growth
     );
+}
+
+/// The same two minutes recorded as `run --save` records them: memory stays flat with the file's
+/// writer and its footer, and the recording is whole.
+#[test]
+fn two_recorded_minutes_keep_memory_flat() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let rrd = dir.path().join("soak.rrd");
+    let opts = soak::SoakOptions {
+        minutes: 2,
+        workers: 2,
+        save: Some(rrd.clone()),
+        ..Default::default()
+    };
+    let report = soak::run(&opts, |s| eprintln!("{s:?}")).expect("runs");
+    assert_eq!(report.frames, 7200);
+    let growth = report.rss_growth();
+    assert!(
+        growth <= 0.10,
+        "peak resident memory grew {:.1} % with the recording",
+        100.0 * growth
+    );
+    let (parts, bytes) = report.recorded.expect("recorded");
+    assert_eq!(
+        parts,
+        std::slice::from_ref(&rrd),
+        "two minutes are one part"
+    );
+    assert!(bytes > 10_000_000, "{bytes} bytes");
+    assert!(support::rrd::has_footer(&rrd));
 }

@@ -1,6 +1,6 @@
 //! The soak run shared by `benches/soak.rs` (an hour) and `tests/soak.rs` (two minutes): the real
 //! pipeline (`flowtwin::pipeline::run`, the simulator as its source, the geometry keeping the latest N m of
-//! surface, a sink that drops the outputs) over simulated 60 fps input, sampling the resident memory
+//! surface, a sink that drops the outputs or records them to an `.rrd` as `run --save` does) over simulated 60 fps input, sampling the resident memory
 //! (`VmRSS` of `/proc/self/status`) every simulated second and reporting each simulated minute's peak,
 //! median and last sample. The check compares the peaks (the memory a minute needed at most): the
 //! first minute's median is pulled down by the start-up ramp (caches filling), its peak is not.
@@ -18,6 +18,7 @@ use flowtwin::geometry::reconstruct::GeometryParams;
 use flowtwin::image::stage::ImageParams;
 use flowtwin::pipeline::{self, Flow, PipelineConfig};
 use flowtwin::sim::{SceneConfig, Simulator};
+use flowtwin::viz::{Recorder, RecorderOptions, SceneInfo};
 
 /// What to run.
 #[derive(Debug, Clone)]
@@ -34,6 +35,8 @@ pub struct SoakOptions {
     pub seed: u64,
     /// Largest allowed growth of the resident memory from the first minute to the last.
     pub tolerance: f64,
+    /// Record every frame (the default layers) to this `.rrd`, in parts of 5 minutes, as `run --save`.
+    pub save: Option<std::path::PathBuf>,
 }
 
 impl Default for SoakOptions {
@@ -46,6 +49,7 @@ impl Default for SoakOptions {
             repeat_mm: 28_000.0,
             seed: 60,
             tolerance: 0.10,
+            save: None,
         }
     }
 }
@@ -82,6 +86,8 @@ pub struct SoakReport {
     pub surface: (usize, usize, usize),
     pub belt_travel_m: f64,
     pub volume_m3: f64,
+    /// The recording's parts and their bytes in all, with `save`.
+    pub recorded: Option<(Vec<std::path::PathBuf>, u64)>,
 }
 
 impl SoakReport {
@@ -148,6 +154,17 @@ pub fn run(
         limit: None,
         realtime: false,
     };
+    let mut recorder = match &opts.save {
+        Some(path) => {
+            let mut o = RecorderOptions::new("soak");
+            o.save = Some(path.clone());
+            o.conveyor_length_mm = opts.keep_m * 1000.0;
+            let scene = SceneInfo::from_calibration(sim.calibration());
+            Some(Recorder::new(&o, &scene).map_err(|e| e.to_string())?)
+        }
+        None => None,
+    };
+    let mut record_error = None;
     let stop = AtomicBool::new(false);
     let started = Instant::now();
     let mut samples = Vec::with_capacity(opts.minutes);
@@ -156,6 +173,12 @@ pub fn run(
     let (summary, recon) = pipeline::run(sim.as_ref(), &config, &stop, |out| {
         seen += 1;
         warnings += out.warnings.len();
+        if let Some(rec) = recorder.as_mut()
+            && let Err(e) = rec.log_frame(&out)
+        {
+            record_error = Some(e.to_string());
+            return Flow::Stop;
+        }
         drop(out);
         if seen % per_second == 0 {
             minute.push(rss_mb());
@@ -181,6 +204,13 @@ pub fn run(
         Flow::Continue
     })
     .map_err(|e| e.to_string())?;
+    if let Some(e) = record_error {
+        return Err(e);
+    }
+    let recorded = recorder
+        .map(|r| r.finish())
+        .transpose()
+        .map_err(|e| e.to_string())?;
     let wall_s = started.elapsed().as_secs_f64();
     let s = recon.surface();
     Ok(SoakReport {
@@ -193,5 +223,6 @@ pub fn run(
         surface: (s.vertex_count(), s.triangle_count(), s.heap_bytes()),
         belt_travel_m: summary.belt_travel_mm / 1000.0,
         volume_m3: summary.cumulative_volume_m3,
+        recorded: recorded.map(|r| (r.parts, r.file_bytes.unwrap_or(0))),
     })
 }

@@ -97,6 +97,15 @@ pub struct RunArgs {
         help_heading = "Viewer"
     )]
     pub bind: std::net::IpAddr,
+    /// The port --serve listens on.
+    #[arg(
+        long,
+        value_name = "PORT",
+        default_value_t = 9876,
+        help_heading = "Viewer",
+        hide_short_help = true
+    )]
+    pub serve_port: u16,
     /// Layers to record (default: all but binary; e.g. all,-roi).
     ///
     /// roi, binary, skeleton, features, polyline, profiles, interpolated, mesh, metrics, log, or all /
@@ -130,6 +139,7 @@ impl RunArgs {
         o.connect = self.connect.clone();
         o.serve = self.serve;
         o.bind = self.bind;
+        o.serve_port = self.serve_port;
         o.layers = self.layers;
         o.image_every = self.image_every;
         o.conveyor_length_mm = self.conveyor_m * 1000.0;
@@ -141,8 +151,14 @@ impl RunArgs {
         let wants = |layer| recording && self.layers.contains(layer);
         let mut image = self.detector.params();
         image.keep_binary = wants(Layer::Binary);
-        let mut config =
-            PipelineConfig::new(image, self.geometry.params(), input.calibration.clone());
+        let mut geometry = self.geometry.params();
+        // The surface kept in memory is what is on the conveyor; an export gets the rest as it leaves.
+        geometry
+            .surface
+            .keep_mm
+            .get_or_insert(self.conveyor_m * 1000.0);
+        geometry.surface.keep_evicted = self.export_mesh.is_some();
+        let mut config = PipelineConfig::new(image, geometry, input.calibration.clone());
         config.belt = self.belt.as_deref().map(BeltProfile::load).transpose()?;
         config.bulk_density_kg_m3 = self.density;
         config.image_every = if wants(Layer::Roi) {
@@ -187,7 +203,12 @@ fn tare_simulated_belt(
     quiet: bool,
 ) -> Option<BeltProfile> {
     let step = flowtwin::tare::DEFAULT_STEP_MM;
-    match flowtwin::sim::tare::tare_simulated(sim, config, step, stop) {
+    let tared = flowtwin::sim::tare::tare_simulated(sim, config, step, stop);
+    if stop.load(std::sync::atomic::Ordering::Relaxed) {
+        // Interrupted during the tare: the caller says so.
+        return None;
+    }
+    match tared {
         Ok(t) => {
             if !quiet {
                 eprintln!(
@@ -314,25 +335,86 @@ fn warn_outside(recorder: &mut Option<Recorder>, frame: u64, w: &str) {
     }
 }
 
-/// The x range the ROI sees on the belt against the range `belt` covers: a belt profile narrower than
-/// what is measured is extrapolated at its end heights, which misreads a troughed belt's wings.
-fn belt_coverage_warning(belt: &BeltProfile, cal: &Calibration, path: &str) -> Option<String> {
-    let seen = SceneInfo::from_calibration(cal).belt_half_width_mm;
-    let (first, last) = (belt.points().first()?, belt.points().last()?);
-    let margin = 0.02 * 2.0 * seen;
-    (first.x > -seen + margin || last.x < seen - margin).then(|| {
-        format!(
-            "{path} covers x {:.0} … {:.0} mm, but the ROI sees {:.0} … {seen:.0} mm of the belt: outside it the \
-             empty belt is taken at its end heights, which overstates the load on a troughed belt (tare with \
-             this camera's ROI)",
-            first.x, last.x, -seen
-        )
-    })
+/// Whether the belt profile fits the belt the run sees, judged on frames in a row so that a passing
+/// reflection or a heap against a wing is not taken for a misfit: a line well below the profile over a
+/// tenth of the belt (a profile from another conveyor, calibration or ROI), or reaching past its ends
+/// (beyond them the belt is taken at the end heights, which overstates a troughed belt's wings).
+struct BeltFit {
+    name: String,
+    below: usize,
+    beyond: usize,
+    told: (bool, bool),
 }
 
-/// Frames whose line lies this far (mm) below the empty-belt profile over a tenth of it are told once:
-/// the profile does not fit the belt (another conveyor, calibration or ROI).
+/// Frames in a row that make a misfit worth telling (half a second at 60 fps).
+const MISFIT_FRAMES: usize = 30;
+/// How far (mm) the line may lie below the profile, and reach past its ends, before a frame counts.
 const BELOW_BELT_MM: f64 = 5.0;
+const BEYOND_BELT_MM: f64 = 20.0;
+
+impl BeltFit {
+    fn new(path: Option<&std::path::Path>) -> BeltFit {
+        BeltFit {
+            name: path.map_or_else(
+                || "the tared belt profile".into(),
+                |p| p.display().to_string(),
+            ),
+            below: 0,
+            beyond: 0,
+            told: (false, false),
+        }
+    }
+
+    /// The warnings a frame adds (each at most once in a run).
+    fn check(&mut self, out: &FrameOutput, belt: &BeltProfile) -> Vec<String> {
+        let mut warnings = Vec::new();
+        let below = out.cross_section.filter(|cs| {
+            cs.below_mm > BELOW_BELT_MM && cs.below_width_mm > 0.1 * cs.measured_width_mm
+        });
+        self.below = if below.is_some() { self.below + 1 } else { 0 };
+        if let Some(cs) = below
+            && self.below >= MISFIT_FRAMES
+            && !self.told.0
+        {
+            self.told.0 = true;
+            warnings.push(format!(
+                "frames {}–{}: the laser line lies up to {:.0} mm below {} over {:.0} mm of the belt: the profile \
+                 does not fit this belt (another conveyor, calibration or ROI?)",
+                out.index + 1 - MISFIT_FRAMES as u64,
+                out.index,
+                cs.below_mm,
+                self.name,
+                cs.below_width_mm
+            ));
+        }
+        let (Some(first), Some(last)) = (belt.points().first(), belt.points().last()) else {
+            return warnings;
+        };
+        let reach = out.dense_profile.first().zip(out.dense_profile.last());
+        let beyond = reach
+            .filter(|(lo, hi)| lo.x < first.x - BEYOND_BELT_MM || hi.x > last.x + BEYOND_BELT_MM);
+        self.beyond = if beyond.is_some() { self.beyond + 1 } else { 0 };
+        if let Some((lo, hi)) = beyond
+            && self.beyond >= MISFIT_FRAMES
+            && !self.told.1
+        {
+            self.told.1 = true;
+            warnings.push(format!(
+                "frames {}–{}: {} covers x {:.0} … {:.0} mm, but the line reaches {:.0} … {:.0} mm: beyond the \
+                 profile the empty belt is taken at its end heights, which overstates the load on a troughed \
+                 belt (tare with this camera's ROI)",
+                out.index + 1 - MISFIT_FRAMES as u64,
+                out.index,
+                self.name,
+                first.x,
+                last.x,
+                lo.x,
+                hi.x
+            ));
+        }
+        warnings
+    }
+}
 
 pub fn run(args: RunArgs) -> anyhow::Result<std::process::ExitCode> {
     // Ctrl-C, SIGTERM or SIGHUP stops the input; the frames already read are still written and every
@@ -353,12 +435,6 @@ pub fn run(args: RunArgs) -> anyhow::Result<std::process::ExitCode> {
     let recording =
         rec_opts.save.is_some() || rec_opts.spawn || rec_opts.connect.is_some() || rec_opts.serve;
     let mut config = args.pipeline_config(&input, recording)?;
-    if let (Some(belt), Some(path)) = (&config.belt, &args.belt)
-        && let Some(w) =
-            belt_coverage_warning(belt, &config.calibration, &path.display().to_string())
-    {
-        eprintln!("flowtwin run: warning: {w}");
-    }
     if config.belt.is_none()
         && let Some(sim) = &input.simulator
     {
@@ -395,23 +471,14 @@ pub fn run(args: RunArgs) -> anyhow::Result<std::process::ExitCode> {
     let started = Instant::now();
     let mut last_progress = Instant::now();
     let mut io_error: Option<anyhow::Error> = None;
-    let mut below_told = false;
+    let mut fit = BeltFit::new(args.belt.as_deref());
     let (summary, recon) = pipeline::run(
         input.source.as_ref(),
         &config,
         interrupt.flag(),
         |mut out| {
-            if !below_told
-                && let Some(cs) = &out.cross_section
-                && cs.below_mm > BELOW_BELT_MM
-                && cs.below_width_mm > 0.1 * cs.measured_width_mm
-            {
-                below_told = true;
-                out.warnings.push(format!(
-                "frame {}: the laser line lies up to {:.0} mm below the empty-belt profile over {:.0} mm of the belt: \
-                 the profile does not fit this belt (another conveyor, calibration or ROI?)",
-                out.index, cs.below_mm, cs.below_width_mm
-            ));
+            if let Some(belt) = &config.belt {
+                out.warnings.extend(fit.check(&out, belt));
             }
             for w in &out.warnings {
                 eprintln!("flowtwin run: warning: {w}");

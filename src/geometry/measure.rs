@@ -27,13 +27,24 @@ pub enum MeasureError {
 struct BeltFile {
     x_mm: Vec<f64>,
     y_mm: Vec<f64>,
+    /// The standard deviation (mm²) of the empty belt's cross-sections around 0, from the tare.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    noise_area_mm2: Option<f64>,
 }
+
+/// A cross-section below this many standard deviations of the empty belt's noise is taken for an
+/// empty belt: without the floor, noise above the belt adds up frame after frame over an empty belt,
+/// while noise below it is clipped (a 3 mm² creep on every frame of an empty 800 mm belt).
+pub const NOISE_FLOOR_SIGMAS: f64 = 3.0;
 
 /// The empty belt's cross-section on the laser plane: `y(x)` piecewise linear through points of strictly
 /// increasing `x`, held constant beyond the ends.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BeltProfile {
     points: Vec<PlanePoint>,
+    /// The standard deviation (mm²) of the empty belt's own cross-sections above this profile, as the
+    /// tare measured it (0: not known, no noise floor).
+    noise_area_mm2: f64,
 }
 
 impl BeltProfile {
@@ -52,7 +63,30 @@ impl BeltProfile {
         if row.len() < n {
             return Err(MeasureError::Invalid("two points have the same x".into()));
         }
-        Ok(BeltProfile { points: row.points })
+        Ok(BeltProfile {
+            points: row.points,
+            noise_area_mm2: 0.0,
+        })
+    }
+
+    /// The same profile with the measured noise of its cross-sections (mm², a standard deviation).
+    pub fn with_noise(mut self, noise_area_mm2: f64) -> Self {
+        self.noise_area_mm2 = if noise_area_mm2.is_finite() {
+            noise_area_mm2.max(0.0)
+        } else {
+            0.0
+        };
+        self
+    }
+
+    /// The noise of the empty belt's cross-sections (mm², a standard deviation; 0 if unknown).
+    pub fn noise_area_mm2(&self) -> f64 {
+        self.noise_area_mm2
+    }
+
+    /// Cross-sections at or below this (mm²) are taken for an empty belt.
+    pub fn noise_floor_mm2(&self) -> f64 {
+        NOISE_FLOOR_SIGMAS * self.noise_area_mm2
     }
 
     /// A flat belt at height `y_mm` across `[x_min, x_max]`.
@@ -83,19 +117,27 @@ impl BeltProfile {
                 file.y_mm.len()
             )));
         }
-        Self::new(
+        let belt = Self::new(
             file.x_mm
                 .iter()
                 .zip(&file.y_mm)
                 .map(|(&x, &y)| PlanePoint::new(x, y))
                 .collect(),
-        )
+        )?;
+        match file.noise_area_mm2 {
+            Some(n) if !(n.is_finite() && n >= 0.0) => Err(MeasureError::Invalid(format!(
+                "noise_area_mm2 = {n}: must be a finite number ≥ 0"
+            ))),
+            Some(n) => Ok(belt.with_noise(n)),
+            None => Ok(belt),
+        }
     }
 
     pub fn to_toml(&self) -> String {
         let file = BeltFile {
             x_mm: self.points.iter().map(|p| p.x).collect(),
             y_mm: self.points.iter().map(|p| p.y).collect(),
+            noise_area_mm2: (self.noise_area_mm2 > 0.0).then_some(self.noise_area_mm2),
         };
         let body = toml::to_string(&file).unwrap_or_default();
         format!("# the empty belt's cross-section on the laser plane (mm), x increasing\n{body}")
@@ -233,6 +275,8 @@ pub struct CrossSection {
     pub below_width_mm: f64,
     /// The width of belt the profile covers (mm).
     pub measured_width_mm: f64,
+    /// The signed integral of the height above the belt (mm²), before the noise floor and the clamp.
+    pub signed_area_mm2: f64,
 }
 
 /// `∫ max(0, h)`, `∫ x · max(0, h)` and the loaded width over a segment where `h` is linear.
@@ -302,11 +346,17 @@ pub fn cross_section(profile: &[PlanePoint], belt: &BeltProfile) -> CrossSection
             i += 1;
         }
     }
-    // The area is the signed integral, clamped at 0: measurement noise around an empty belt then
-    // cancels instead of adding its positive half frame after frame (over a long empty stretch the
-    // clipped integral reads several percent of a pass's volume). Centroid and width are of the part
-    // above the belt.
-    out.area_mm2 = signed.max(0.0);
+    // The area is the signed integral: measurement noise around an empty belt cancels across the
+    // belt instead of adding its positive half point by point. What is left of it (the clipped
+    // integral reads several percent of a pass's volume over a long empty stretch) is a few mm² per
+    // frame, either side of 0: at or below the noise floor the tare measured, the belt is empty.
+    // Centroid and width are of the part above the belt.
+    out.signed_area_mm2 = signed;
+    out.area_mm2 = if signed > belt.noise_floor_mm2() {
+        signed
+    } else {
+        0.0
+    };
     if positive > 0.0 {
         out.centre_offset_mm = moment / positive;
     }
@@ -537,6 +587,36 @@ mod tests {
         assert!((s.area_mm2 - 8000.0).abs() < 1e-9);
         assert!((f.cumulative_volume_m3 - 8000.0 * 100.0 * 1e-9).abs() < 1e-15);
         assert!((f.volume_flow_m3_h - 8000.0e-6 * 3600.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn the_noise_floor_zeroes_an_empty_belts_small_cross_sections() {
+        let belt = BeltProfile::flat(0.0, -100.0, 100.0)
+            .unwrap()
+            .with_noise(2.0);
+        assert_eq!(belt.noise_floor_mm2(), 6.0);
+        let at = |h: f64| {
+            let p = [PlanePoint::new(-100.0, h), PlanePoint::new(100.0, h)];
+            cross_section(&p, &belt)
+        };
+        // 0.025 mm over 200 mm: 5 mm², below the floor; 0.05 mm: 10 mm², above it.
+        assert_eq!(at(0.025).area_mm2, 0.0);
+        assert!((at(0.025).signed_area_mm2 - 5.0).abs() < 1e-9);
+        assert!((at(0.05).area_mm2 - 10.0).abs() < 1e-9);
+        assert_eq!(at(-1.0).area_mm2, 0.0);
+        assert!(
+            (at(-1.0).below_mm - 1.0).abs() < 1e-12
+                && (at(-1.0).below_width_mm - 200.0).abs() < 1e-9
+        );
+        // The noise goes into belt.toml and comes back.
+        let back = BeltProfile::from_toml(&belt.to_toml()).unwrap();
+        assert_eq!(back, belt);
+        assert!(
+            BeltProfile::from_toml("x_mm = [0.0, 1.0]\ny_mm = [0.0, 0.0]\nnoise_area_mm2 = -1.0\n")
+                .is_err()
+        );
+        let plain = BeltProfile::from_toml("x_mm = [0.0, 1.0]\ny_mm = [0.0, 0.0]\n").unwrap();
+        assert_eq!(plain.noise_floor_mm2(), 0.0);
     }
 
     #[test]

@@ -69,6 +69,20 @@ pub struct FrameMetrics {
     pub status: FrameStatus,
 }
 
+/// A number with `.1` digits after the point, in exponent notation beyond 1e12 (a timestamp of
+/// 1e300 s from a broken clock is 1e300 in the file, not 301 digits).
+struct Fixed(f64, usize);
+
+impl std::fmt::Display for Fixed {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.0.abs() < 1e12 || !self.0.is_finite() {
+            write!(f, "{:.*}", self.1, self.0)
+        } else {
+            write!(f, "{:e}", self.0)
+        }
+    }
+}
+
 /// Writes the `--metrics` CSV: the header, then one line per frame.
 #[derive(Debug)]
 pub struct MetricsWriter<W: Write> {
@@ -109,13 +123,15 @@ impl<W: Write> MetricsWriter<W> {
         }
         // A skipped frame measured nothing: its fields are empty; where the belt is and the running
         // total carry on.
-        let (f, t, z, total) = (m.frame, m.timestamp_s, m.z_mm, m.cumulative_volume_m3);
+        let (f, total) = (m.frame, m.cumulative_volume_m3);
+        // A timestamp is written as the input gave it, but never as hundreds of digits.
+        let (t, z) = (Fixed(m.timestamp_s, 6), Fixed(m.z_mm, 3));
         if m.status.is_skipped() {
-            writeln!(self.w, "{f},{t:.6},{z:.3},,,,,,,{total:.9},,,{}", m.status)
+            writeln!(self.w, "{f},{t},{z},,,,,,,{total:.9},,,{}", m.status)
         } else {
             writeln!(
                 self.w,
-                "{f},{t:.6},{z:.3},{},{},{},{},{:.3},{:.6},{total:.9},{:.1},{:.1},{}",
+                "{f},{t},{z},{},{},{},{},{:.3},{:.6},{total:.9},{:.1},{:.1},{}",
                 m.skeleton_px,
                 m.features,
                 m.interpolated,

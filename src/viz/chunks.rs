@@ -8,13 +8,16 @@ use std::collections::VecDeque;
 use rerun::EntityPath;
 use rerun::archetypes::{Clear, Mesh3D};
 
-use super::items::FrameItems;
-use super::paths;
+use super::items::{For, FrameItems};
 use crate::geometry::mesh::MeshChunk;
 
-/// The mesh strips waiting for their chunk and the chunks still on the conveyor.
+/// The mesh strips waiting for their chunk and the chunks still on the conveyor, for one sink.
 #[derive(Debug, Default)]
 pub(crate) struct MeshChunks {
+    /// The sink the chunks are for, and the entity the chunks go under (`world/belt/mesh` for the
+    /// file, `world/belt/mesh/live` for the live view, whose chunks are smaller).
+    to: For,
+    parent: &'static str,
     pending: PendingChunk,
     /// Chunks still on the conveyor: (entity, largest belt z).
     on_belt: VecDeque<(EntityPath, f32)>,
@@ -26,6 +29,14 @@ pub(crate) struct MeshChunks {
 }
 
 impl MeshChunks {
+    pub fn new(to: For, parent: &'static str) -> MeshChunks {
+        MeshChunks {
+            to,
+            parent,
+            ..Default::default()
+        }
+    }
+
     /// Adds a frame's strip (if any), logs the chunk when it holds `frames_per_chunk` frames, and
     /// clears the chunks that lie more than `conveyor_mm` behind the scanner (at belt travel `z`).
     pub fn frame(
@@ -47,7 +58,7 @@ impl MeshChunks {
             if z - *z_max <= conveyor_mm {
                 break;
             }
-            items.push(path, &Clear::flat(), false);
+            items.push_for(path, &Clear::flat(), false, self.to);
             self.on_belt.pop_front();
             self.cleared += 1;
         }
@@ -59,7 +70,7 @@ impl MeshChunks {
         if pending.mesh.indices.is_empty() {
             return;
         }
-        let path = EntityPath::from(paths::mesh_chunk(self.next_id));
+        let path = EntityPath::from(format!("{}/{:06}", self.parent, self.next_id));
         self.next_id += 1;
         let normals = vertex_normals(&pending.mesh.positions, &pending.mesh.indices);
         self.logged += 1;
@@ -69,13 +80,14 @@ impl MeshChunks {
             indices,
             colors,
         } = pending.mesh;
-        items.push(
+        items.push_for(
             &path,
             &Mesh3D::new(positions)
                 .with_triangle_indices(indices)
                 .with_vertex_colors(colors)
                 .with_vertex_normals(normals),
             false,
+            self.to,
         );
         self.on_belt.push_back((path, pending.z_max));
     }
@@ -155,6 +167,7 @@ fn vertex_normals(positions: &[[f32; 3]], indices: &[[u32; 3]]) -> Vec<[f32; 3]>
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::viz::paths;
 
     #[test]
     fn normals_point_up() {
@@ -173,7 +186,7 @@ mod tests {
 
     #[test]
     fn strips_make_chunks_that_are_cleared_past_the_conveyor() {
-        let mut chunks = MeshChunks::default();
+        let mut chunks = MeshChunks::new(For::File, paths::BELT_MESH);
         let mut logged = Vec::new();
         for k in 0..7 {
             let z = 10.0 * k as f32;

@@ -4,21 +4,36 @@
 //! when it is finished, so a run that dies never leaves a broken file at the path. A long recording
 //! is cut into parts of `part_s` seconds of capture time (`NAME.rrd`, `NAME-part2.rrd`, …), each a
 //! whole recording with the same recording id (a viewer opening them together shows one recording):
-//! a crash loses at most the part being written, and the footer rerun builds for each file (about
-//! 3 KB per mesh chunk) never grows past one part's.
+//! a crash loses at most the part being written, and the footer rerun builds for each file (a few KB
+//! per chunk) never grows past one part's.
 
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use rerun::RecordingStream;
 
-use super::items::{FrameItems, Item, log_items, log_static};
+use super::items::{For, FrameItems, Item, log_items, log_static};
 use super::{Layers, VizError, quiet, stream_builder};
 use crate::io::output::{OutputError, OutputFile};
 
-/// Frames between two waits for the file writer: a run faster than the disk is held back to its
-/// pace instead of queueing the recording in memory.
-const FLUSH_EVERY_FRAMES: u64 = 120;
+/// Bytes logged between two waits for the file writer: a run faster than the disk is held back to
+/// its pace instead of queueing the recording in memory (rerun's file sink queues whole chunks).
+const FLUSH_EVERY_BYTES: u64 = 32 << 20;
+
+/// Seconds of capture time between two waits for the writer (the batching's own tick).
+const FLUSH_EVERY_S: f64 = 10.0;
+
+/// The file's batching: chunks of up to 10 s or 8 MiB (a live view wants every frame at once, a file
+/// does not), so the footer's manifest stays small. rerun keeps that manifest in memory until the file
+/// is finished, as a table of a row per chunk and a column per (timeline, component): about 4.5 KB a
+/// chunk for this recording's entities, ~60 MB for 10 minutes of 200 ms chunks, ~5 MB for a 5-minute
+/// part with these.
+const FILE_BATCHING: rerun::log::ChunkBatcherConfig = rerun::log::ChunkBatcherConfig {
+    flush_tick: Duration::from_secs(10),
+    flush_num_bytes: 8 << 20,
+    max_bytes_in_flight: 32 << 20,
+    ..rerun::log::ChunkBatcherConfig::DEFAULT
+};
 
 /// How long `finish` waits for the writer.
 const FINISH_WAIT: Duration = Duration::from_secs(60);
@@ -52,7 +67,8 @@ pub(crate) struct RrdFile {
     part: Option<Part>,
     /// The parts finished so far, with their sizes.
     pub done: Vec<(PathBuf, u64)>,
-    frames: u64,
+    unflushed_bytes: u64,
+    flushed_at_s: f64,
 }
 
 impl RrdFile {
@@ -86,7 +102,8 @@ impl RrdFile {
             statics,
             part: None,
             done: Vec::new(),
-            frames: 0,
+            unflushed_bytes: 0,
+            flushed_at_s: 0.0,
         };
         f.open_part(0.0)?;
         Ok(f)
@@ -101,6 +118,7 @@ impl RrdFile {
         let path = self.current_path();
         let out = OutputFile::create(&path).map_err(VizError::Output)?;
         let rec = stream_builder(&self.name, &self.recording_id, self.layers)
+            .batcher_config(FILE_BATCHING)
             .save(out.temp())
             .map(quiet)
             .map_err(|source| VizError::Save {
@@ -117,7 +135,7 @@ impl RrdFile {
     }
 
     /// Logs a frame's items; starts the next part first when this one is `part_s` long, and waits for
-    /// the writer every [`FLUSH_EVERY_FRAMES`] frames.
+    /// the writer every [`FLUSH_EVERY_S`] seconds of capture time or [`FLUSH_EVERY_BYTES`] bytes.
     pub fn log(&mut self, items: &FrameItems) -> Result<(), VizError> {
         if let (Some(every), Some(part)) = (self.part_s, &self.part)
             && items.capture_time_s - part.started_s >= every
@@ -128,9 +146,13 @@ impl RrdFile {
         let Some(part) = &self.part else {
             return Ok(());
         };
-        log_items(&part.rec, items)?;
-        self.frames += 1;
-        if self.frames.is_multiple_of(FLUSH_EVERY_FRAMES) {
+        self.unflushed_bytes += log_items(&part.rec, items, For::File)?;
+        // Waiting for the writer now and then holds a fast run to the disk's pace, and finds a writer
+        // that has died (a full disk) within seconds rather than at the end.
+        let due = items.capture_time_s - self.flushed_at_s >= FLUSH_EVERY_S;
+        if self.unflushed_bytes >= FLUSH_EVERY_BYTES || due {
+            self.unflushed_bytes = 0;
+            self.flushed_at_s = items.capture_time_s;
             part.rec
                 .flush_with_timeout(FINISH_WAIT)
                 .map_err(|e| self.write_failed(&e.to_string()))?;

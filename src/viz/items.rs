@@ -6,6 +6,15 @@ use rerun::{EntityPath, RecordingStream, SerializedComponentBatch};
 use super::VizError;
 use super::paths;
 
+/// Which sinks an item is for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub(crate) enum For {
+    #[default]
+    Both,
+    File,
+    Live,
+}
+
 /// One entity's components at one time.
 #[derive(Debug, Clone)]
 pub(crate) struct Item {
@@ -13,6 +22,18 @@ pub(crate) struct Item {
     pub batches: Vec<SerializedComponentBatch>,
     /// A debug layer (dropped first from a live view that cannot keep up).
     pub debug: bool,
+    pub to: For,
+}
+
+impl Item {
+    /// The item's payload in memory (bytes).
+    pub fn bytes(&self) -> u64 {
+        use rerun::external::arrow::array::Array as _;
+        self.batches
+            .iter()
+            .map(|b| b.array.get_array_memory_size() as u64)
+            .sum()
+    }
 }
 
 /// What one frame logs, at the frame's time.
@@ -33,10 +54,21 @@ impl FrameItems {
     }
 
     pub fn push(&mut self, path: &EntityPath, arch: &dyn rerun::AsComponents, debug: bool) {
+        self.push_for(path, arch, debug, For::Both);
+    }
+
+    pub fn push_for(
+        &mut self,
+        path: &EntityPath,
+        arch: &dyn rerun::AsComponents,
+        debug: bool,
+        to: For,
+    ) {
         self.items.push(Item {
             path: path.clone(),
             batches: arch.as_serialized_batches(),
             debug,
+            to,
         });
     }
 
@@ -54,11 +86,20 @@ impl FrameItems {
     }
 }
 
-/// Logs a frame's items on `rec` at the frame's time.
-pub(crate) fn log_items(rec: &RecordingStream, f: &FrameItems) -> Result<(), VizError> {
+/// Logs a frame's items meant for `sink` on `rec` at the frame's time; returns their payload's bytes.
+pub(crate) fn log_items(rec: &RecordingStream, f: &FrameItems, sink: For) -> Result<u64, VizError> {
     rec.set_time_sequence(paths::TIMELINE_FRAME, f.frame);
     rec.set_duration_secs(paths::TIMELINE_CAPTURE, f.capture_time_s);
-    log_each(rec, &f.items, false)
+    let mut bytes = 0;
+    for item in f.items.iter().filter(|i| i.to == For::Both || i.to == sink) {
+        rec.log_serialized_batches(item.path.clone(), false, item.batches.iter().cloned())
+            .map_err(|source| VizError::Log {
+                entity: item.path.to_string(),
+                source,
+            })?;
+        bytes += item.bytes();
+    }
+    Ok(bytes)
 }
 
 /// Logs timeless items (the conveyor drawing, the world's axes).

@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 use crossbeam_channel::{Receiver, Sender, TrySendError};
 
 use super::grpc::{Link, LinkState, LiveTargets, live_sinks};
-use super::items::{FrameItems, Item, log_items, log_static};
+use super::items::{For, FrameItems, Item, log_items, log_static};
 use super::paths::entity;
 use super::{Layers, VizError, quiet, stream_builder};
 
@@ -84,7 +84,7 @@ impl Live {
                 for msg in rx {
                     let r = match &msg {
                         LiveMsg::Static(items) => log_static(&rec, items),
-                        LiveMsg::Frame(f) => log_items(&rec, f),
+                        LiveMsg::Frame(f) => log_items(&rec, f, For::Live).map(|_| ()),
                     };
                     if let Err(e) = r {
                         eprintln!("flowtwin: live view: {e}");

@@ -8,7 +8,7 @@ use crate::frame::Roi;
 use crate::geometry::calibration::Calibration;
 
 /// Minutes of capture time in one part of a long recording (see [`RecorderOptions::part_minutes`]).
-pub const DEFAULT_PART_MINUTES: f64 = 10.0;
+pub const DEFAULT_PART_MINUTES: f64 = 5.0;
 
 /// How to record.
 #[derive(Debug, Clone, PartialEq)]
@@ -41,6 +41,9 @@ pub struct RecorderOptions {
     /// 3 frames keep the oldest strip within ~45 ms of its capture at the viewer (6 frames: ~92 ms median,
     /// 106 ms worst, `benches/live_latency.rs`).
     pub mesh_chunk_frames: usize,
+    /// The same for the saved file, whose chunks need no hurry: fewer, larger chunks keep the file's
+    /// footer (a few KB per chunk, held in memory until the part is finished) small.
+    pub file_mesh_chunk_frames: usize,
     /// Frames the live queue holds before debug layers are decimated / dropped.
     pub live_queue_frames: usize,
     /// Cut the saved recording into parts of this many minutes of capture time (`None`: one file).
@@ -65,6 +68,7 @@ impl RecorderOptions {
             image_floor: 40,
             conveyor_length_mm: 10_000.0,
             mesh_chunk_frames: 3,
+            file_mesh_chunk_frames: 30,
             live_queue_frames: 64,
             part_minutes: Some(DEFAULT_PART_MINUTES),
         }

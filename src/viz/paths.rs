@@ -46,6 +46,8 @@ entities! {
     BELT_INTERPOLATED = "world/belt/interpolated";
     /// Parent of the mesh chunks `world/belt/mesh/<chunk id>`.
     BELT_MESH = "world/belt/mesh";
+    /// Parent of the live view's smaller mesh chunks (`world/belt/mesh/live/<chunk id>`).
+    BELT_MESH_LIVE = "world/belt/mesh/live";
 
     METRIC_SKELETON = "metrics/skeleton_px";
     METRIC_FEATURES = "metrics/features";

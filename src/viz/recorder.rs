@@ -5,9 +5,11 @@ use std::time::{Duration, Instant};
 
 use super::chunks::MeshChunks;
 use super::file::RrdFile;
-use super::items::FrameItems;
+use super::items::{For, FrameItems};
 use super::live::Live;
-use super::{Layer, RecorderOptions, RecordingSummary, SceneInfo, VizError, conveyor, frame};
+use super::{
+    Layer, RecorderOptions, RecordingSummary, SceneInfo, VizError, conveyor, frame, paths,
+};
 use crate::pipeline::FrameOutput;
 
 /// Logs [`FrameOutput`]s to the `.rrd` and/or live viewers. Finish it with [`Recorder::finish`]; if it is
@@ -16,7 +18,9 @@ pub struct Recorder {
     opts: RecorderOptions,
     file: Option<RrdFile>,
     live: Option<Live>,
-    chunks: MeshChunks,
+    /// The mesh chunks of the file and of the live view.
+    file_chunks: MeshChunks,
+    live_chunks: MeshChunks,
     last_frame: i64,
     last_time_s: f64,
     summary: RecordingSummary,
@@ -89,7 +93,8 @@ impl Recorder {
             opts: opts.clone(),
             file,
             live,
-            chunks: MeshChunks::default(),
+            file_chunks: MeshChunks::new(For::File, paths::BELT_MESH),
+            live_chunks: MeshChunks::new(For::Live, paths::BELT_MESH_LIVE),
             last_frame: 0,
             last_time_s: 0.0,
             finished: false,
@@ -195,9 +200,16 @@ impl Recorder {
         }
         if layers.contains(Layer::Mesh) {
             let length = self.opts.conveyor_length_mm as f32;
-            let per_chunk = self.opts.mesh_chunk_frames;
-            self.chunks
-                .frame(f.mesh.as_ref(), per_chunk, z, length, &mut items);
+            if self.file.is_some() {
+                let per_chunk = self.opts.file_mesh_chunk_frames;
+                self.file_chunks
+                    .frame(f.mesh.as_ref(), per_chunk, z, length, &mut items);
+            }
+            if self.live.is_some() {
+                let per_chunk = self.opts.mesh_chunk_frames;
+                self.live_chunks
+                    .frame(f.mesh.as_ref(), per_chunk, z, length, &mut items);
+            }
             self.count_chunks();
         }
         if layers.contains(Layer::Metrics) {
@@ -209,10 +221,16 @@ impl Recorder {
         items
     }
 
+    /// The summary counts the file's chunks, or the live view's when nothing is saved.
     fn count_chunks(&mut self) {
-        self.summary.mesh_chunks = self.chunks.logged;
-        self.summary.triangles = self.chunks.triangles;
-        self.summary.chunks_cleared = self.chunks.cleared;
+        let c = if self.file.is_some() {
+            &self.file_chunks
+        } else {
+            &self.live_chunks
+        };
+        self.summary.mesh_chunks = c.logged;
+        self.summary.triangles = c.triangles;
+        self.summary.chunks_cleared = c.cleared;
     }
 
     /// What changed on the live viewer links, for the operator (a viewer gone, one not answering).
@@ -257,7 +275,8 @@ impl Recorder {
         self.finished = true;
         let mut items = FrameItems::at(self.last_frame, self.last_time_s);
         if self.opts.layers.contains(Layer::Mesh) {
-            self.chunks.flush(&mut items);
+            self.file_chunks.flush(&mut items);
+            self.live_chunks.flush(&mut items);
             self.count_chunks();
         }
         let mut first_err = None;
