@@ -28,6 +28,21 @@ fn s(p: &Path) -> &str {
     p.to_str().expect("a UTF-8 path")
 }
 
+/// `flowtwin run --frames DIR --no-save --metrics M EXTRA -q`.
+fn run_into(dir: &Path, metrics: &Path, extra: &[&str]) -> std::process::Output {
+    let mut args = vec![
+        "run",
+        "--frames",
+        s(dir),
+        "--no-save",
+        "--metrics",
+        s(metrics),
+    ];
+    args.extend_from_slice(extra);
+    args.push("-q");
+    flowtwin(&args)
+}
+
 /// A run of a simulated preset that lasts a few seconds (played at its capture rate).
 fn long_run(extra: &[&str]) -> Child {
     Command::new(env!("CARGO_BIN_EXE_flowtwin"))
@@ -280,15 +295,7 @@ fn an_odd_first_frame_does_not_decide_the_sequence_size() {
     let dir = scene(tmp.path(), "seq");
     std::fs::write(dir.join("frame_00000.pgm"), huge_png_header(20000, 20000)).unwrap();
     let m = tmp.path().join("m.csv");
-    let out = flowtwin(&[
-        "run",
-        "--frames",
-        s(&dir),
-        "--no-save",
-        "--metrics",
-        s(&m),
-        "-q",
-    ]);
+    let out = run_into(&dir, &m, &[]);
     let err = stderr(&out);
     assert!(out.status.success(), "{err}");
     assert!(err.contains("larger than the 16384x16384"), "{err}");
@@ -319,15 +326,7 @@ fn one_absurd_timestamp_does_not_stop_the_time() {
     let dir = scene(tmp.path(), "seq");
     set_field(&dir, 10, 1, "1e300");
     let m = tmp.path().join("m.csv");
-    let out = flowtwin(&[
-        "run",
-        "--frames",
-        s(&dir),
-        "--no-save",
-        "--metrics",
-        s(&m),
-        "-q",
-    ]);
+    let out = run_into(&dir, &m, &[]);
     let err = stderr(&out);
     assert!(out.status.success(), "{err}");
     let metrics = Metrics::read(&m);
@@ -361,15 +360,7 @@ fn a_skipped_frames_metrics_are_empty_not_zero() {
     let dir = scene(tmp.path(), "seq");
     std::fs::write(dir.join("frame_00012.pgm"), b"").unwrap();
     let m = tmp.path().join("m.csv");
-    let out = flowtwin(&[
-        "run",
-        "--frames",
-        s(&dir),
-        "--no-save",
-        "--metrics",
-        s(&m),
-        "-q",
-    ]);
+    let out = run_into(&dir, &m, &[]);
     assert!(out.status.success(), "{}", stderr(&out));
     let text = std::fs::read_to_string(&m).unwrap();
     let row: Vec<&str> = text.lines().nth(13).unwrap().split(',').collect();
@@ -455,15 +446,7 @@ fn devices_fifos_and_huge_files_are_not_read() {
     std::fs::write(path(9), huge_png_header(20000, 20000)).unwrap();
     let m = tmp.path().join("m.csv");
     let t = Instant::now();
-    let out = flowtwin(&[
-        "run",
-        "--frames",
-        s(&dir),
-        "--no-save",
-        "--metrics",
-        s(&m),
-        "-q",
-    ]);
+    let out = run_into(&dir, &m, &[]);
     let err = stderr(&out);
     assert!(out.status.success(), "{err}");
     assert!(
@@ -711,15 +694,7 @@ fn frames_csv_paths_stay_inside_the_sequence() {
     set_field(&dir, 4, 0, "../elsewhere.pgm");
     set_field(&dir, 6, 0, "/etc/hostname");
     let m = tmp.path().join("m.csv");
-    let out = flowtwin(&[
-        "run",
-        "--frames",
-        s(&dir),
-        "--no-save",
-        "--metrics",
-        s(&m),
-        "-q",
-    ]);
+    let out = run_into(&dir, &m, &[]);
     let err = stderr(&out);
     assert!(out.status.success(), "{err}");
     assert!(
@@ -728,16 +703,7 @@ fn frames_csv_paths_stay_inside_the_sequence() {
     );
     assert!(err.contains("`/etc/hostname` is an absolute path"), "{err}");
     assert_eq!(Metrics::read(&m).rows.len(), FRAMES - 2);
-    let out = flowtwin(&[
-        "run",
-        "--frames",
-        s(&dir),
-        "--no-save",
-        "--metrics",
-        s(&m),
-        "--allow-outside-paths",
-        "-q",
-    ]);
+    let out = run_into(&dir, &m, &["--allow-outside-paths"]);
     assert!(out.status.success(), "{}", stderr(&out));
     let metrics = Metrics::read(&m);
     assert_eq!(metrics.rows.len(), FRAMES);
@@ -760,15 +726,7 @@ fn a_bom_and_quoted_fields_are_read() {
         .collect();
     std::fs::write(&path, format!("\u{feff}{}\n", quoted.join("\n"))).unwrap();
     let m = tmp.path().join("m.csv");
-    let out = flowtwin(&[
-        "run",
-        "--frames",
-        s(&dir),
-        "--no-save",
-        "--metrics",
-        s(&m),
-        "-q",
-    ]);
+    let out = run_into(&dir, &m, &[]);
     assert!(out.status.success(), "{}", stderr(&out));
     let metrics = Metrics::read(&m);
     assert_eq!(metrics.rows.len(), FRAMES);
