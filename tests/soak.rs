@@ -10,8 +10,25 @@ mod support {
     pub mod rrd;
 }
 
+/// Resident memory is the process's: the two soaks run one at a time, each after the heap the other
+/// freed has gone back to the system, so neither counts the other's.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    let guard = ONE_AT_A_TIME
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: malloc_trim only returns free heap pages to the system.
+    unsafe {
+        libc::malloc_trim(0);
+    }
+    guard
+}
+
 #[test]
 fn two_simulated_minutes_keep_memory_flat_and_lose_no_frame() {
+    let _alone = one_at_a_time();
     let opts = soak::SoakOptions {
         minutes: 2,
         workers: 2,
@@ -49,6 +66,7 @@ fn two_simulated_minutes_keep_memory_flat_and_lose_no_frame() {
 /// writer and its footer, and the recording is whole.
 #[test]
 fn two_recorded_minutes_keep_memory_flat() {
+    let _alone = one_at_a_time();
     let dir = tempfile::tempdir().expect("tempdir");
     let rrd = dir.path().join("soak.rrd");
     let opts = soak::SoakOptions {
