@@ -10,6 +10,7 @@
 //! - [`pipeline`]: threads and channels from the frame source to the outputs,
 //! - [`tare`]: the empty belt's profile from a recording of it (`flowtwin tare`),
 //! - [`eval`]: the reconstruction against the simulator's ground truth.
+//! - [`service`]: the plant service (`flowtwin serve`): measurements, totals and alarms over MQTT,
 //! - [`viz`]: the Rerun recording (file and live viewers) and its default blueprint.
 
 pub mod csv;
@@ -20,6 +21,8 @@ pub mod image;
 pub mod io;
 pub mod pipeline;
 pub mod runtime;
+#[cfg(feature = "viz")]
+pub mod service;
 pub mod sim;
 pub mod tare;
 #[cfg(feature = "viz")]

@@ -214,6 +214,7 @@ fn every_flag_of_every_command_is_documented() {
         "calibrate",
         "tare",
         "eval",
+        "serve",
     ] {
         let out = flowtwin(&[command, "--help"]);
         assert!(out.status.success(), "{command} --help");

@@ -17,6 +17,7 @@ mod features;
 mod input;
 mod options;
 mod run;
+mod serve;
 mod simulate;
 mod tare;
 mod values;
@@ -55,6 +56,8 @@ pub enum Command {
     Tare(tare::TareArgs),
     /// Reproduce the paper's Tables I–III and Figs. 9/11 on simulated scenes, with accuracy (report.md/json/rrd).
     Eval(Box<eval::EvalArgs>),
+    /// The plant service: conveyors measured around the clock; flow, totals and alarms over MQTT.
+    Serve(Box<serve::ServeArgs>),
 }
 
 /// Runs the command; its exit status (128 + the signal's number after one that stopped it).
@@ -68,6 +71,7 @@ pub fn run(cli: Cli) -> anyhow::Result<std::process::ExitCode> {
         Command::Calibrate(args) => done(calibrate::run(args)),
         Command::Tare(args) => done(tare::run(args)),
         Command::Eval(args) => done(eval::run(*args)),
+        Command::Serve(args) => serve::run(*args),
     }
 }
 

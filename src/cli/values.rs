@@ -97,6 +97,14 @@ pub fn minutes(s: &str) -> Result<f64, String> {
     non_negative(s).map_err(|_| "must be a number of minutes ≥ 0".into())
 }
 
+/// Seconds > 0, at most a year (`serve --duration`).
+pub fn seconds(s: &str) -> Result<f64, String> {
+    positive(s)
+        .ok()
+        .filter(|v| *v <= 3.2e7)
+        .ok_or_else(|| "must be a positive number of seconds (at most a year)".into())
+}
+
 /// A bulk density in kg/m³ > 0.
 pub fn density(s: &str) -> Result<f64, String> {
     positive(s).map_err(|_| "must be a positive number of kg/m³".into())

@@ -36,13 +36,24 @@ impl Stops<'_> {
     }
 }
 
+/// How the feeder holds frames back to their capture times.
+#[derive(Debug, Clone, Copy)]
+pub(super) enum Pace {
+    /// As fast as it goes.
+    None,
+    /// Frame k at `start + (t_k − t0)`.
+    From(Instant, f64),
+    /// Like `From`, from the first frame read.
+    FirstFrame,
+}
+
 /// Feeds frame indices with their time and speed (sources of known length), or a stream's frames, to
 /// `job_tx`. Returns the frames fed and the stream's closing remarks.
 pub(super) fn feed(
     source: &dyn FrameSource,
     mut stream: Option<Box<dyn FrameStream>>,
     n: Option<usize>,
-    pace: Option<(Instant, f64)>,
+    mut pace: Pace,
     stops: Stops<'_>,
     job_tx: Sender<Job>,
 ) -> (usize, Vec<String>) {
@@ -54,7 +65,12 @@ pub(super) fn feed(
                     index: k,
                     t: f.timestamp_s,
                     v: f.belt_speed_m_s,
-                    captured: Instant::now(),
+                    captured: {
+                        if matches!(pace, Pace::FirstFrame) && f.timestamp_s.is_finite() {
+                            pace = Pace::From(Instant::now(), f.timestamp_s);
+                        }
+                        release_at(&mut pace, f.timestamp_s)
+                    },
                     warnings: f.warnings,
                     frame: Some(f.frame),
                 },
@@ -65,7 +81,7 @@ pub(super) fn feed(
                     index: k,
                     t,
                     v,
-                    captured: release_at(pace, t),
+                    captured: release_at(&mut pace, t),
                     warnings: Vec::new(),
                     frame: None,
                 },
@@ -82,16 +98,24 @@ pub(super) fn feed(
 }
 
 /// Waits until a frame captured at `t` is due (with `pace` = (start, first timestamp)) and returns the
-/// instant it is released: now, without pacing.
-fn release_at(pace: Option<(Instant, f64)>, t: f64) -> Instant {
-    if let Some((started, t0)) = pace
+/// instant it is released: now, without pacing. A frame due more than [`MAX_WAIT`] ahead (the
+/// source's clock jumped) is released at once and the pace starts again from it.
+fn release_at(pace: &mut Pace, t: f64) -> Instant {
+    if let Pace::From(started, t0) = *pace
         && let Ok(due) = Duration::try_from_secs_f64((t - t0).max(0.0))
         && let Some(wait) = (started + due).checked_duration_since(Instant::now())
     {
-        std::thread::sleep(wait);
+        if wait > MAX_WAIT {
+            *pace = Pace::From(Instant::now(), t);
+        } else {
+            std::thread::sleep(wait);
+        }
     }
     Instant::now()
 }
+
+/// The longest a paced frame is held back.
+const MAX_WAIT: Duration = Duration::from_secs(1);
 
 /// Reads the frames of `source` one after the other on the calling thread (no image stage), for
 /// callers that want them in memory (`flowtwin bench`): `each(k, t, v, frame and ROI or why not)`.

@@ -146,10 +146,15 @@ pub fn run(
     }
     let stream = source.open_stream()?;
     let started = Instant::now();
-    // A stream (a video, a camera) comes at its own pace; the others are paced here if asked.
-    let pace = (config.realtime && stream.is_none())
-        .then(|| source.meta(0).map(|(t0, _)| (started, t0)))
-        .flatten();
+    // Paced by the frames' own times when asked: a source of known length from its first frame's
+    // time, a stream (a video file replayed, a camera: already late, never held) from its first frame.
+    let pace = match (config.realtime, stream.is_none()) {
+        (false, _) => feed::Pace::None,
+        (true, true) => source
+            .meta(0)
+            .map_or(feed::Pace::None, |(t0, _)| feed::Pace::From(started, t0)),
+        (true, false) => feed::Pace::FirstFrame,
+    };
     let workers = config.workers.max(1);
     let sink_stop = AtomicBool::new(false);
     let (job_tx, job_rx) = bounded(2 * workers);

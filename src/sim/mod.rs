@@ -20,6 +20,7 @@
 
 pub mod camera;
 pub mod config;
+pub mod endless;
 pub mod field;
 pub mod noise;
 pub mod output;

@@ -1,0 +1,337 @@
+//! `flowtwin serve`: the plant service. One process for one or several conveyors (a pipeline thread
+//! each), their measurements, totals and alarms over MQTT, their twins streamed to Rerun.
+
+use std::path::PathBuf;
+use std::sync::atomic::AtomicBool;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use clap::Parser;
+
+use flowtwin::geometry::calibration::Calibration;
+use flowtwin::geometry::measure::BeltProfile;
+use flowtwin::pipeline::PipelineConfig;
+use flowtwin::service::config::{ConveyorSection, SiteConfig, SourceSpec};
+use flowtwin::service::mqtt::{MqttLink, MqttSettings};
+use flowtwin::service::speed::{SpeedCell, SpeedFromTopic};
+use flowtwin::service::{self, ConveyorPlan, OpenedSource, ServicePlan, SourceOpener};
+use flowtwin::sim::endless::EndlessSim;
+use flowtwin::viz::{Interrupt, RecorderOptions};
+
+use super::input::InputArgs;
+use super::options::{DetectorArgs, GeometryArgs};
+use super::values;
+
+const EXAMPLES: &str = "\
+Examples:
+  flowtwin serve                                  a simulated conveyor, an embedded broker on 127.0.0.1:1883
+  mosquitto_sub -t 'flowtwin/#' -v                watch what it publishes
+  flowtwin serve --config site.toml               the conveyors and broker of a site file (docs/formats.md)
+  flowtwin serve --config site.toml --duration 60";
+
+#[derive(Debug, clap::Args)]
+#[command(after_long_help = EXAMPLES)]
+pub struct ServeArgs {
+    /// The site file: site name, state directory, broker, shifts, conveyors (docs/formats.md).
+    ///
+    /// Without it: one simulated conveyor (sim:high-speed, real time) and an embedded MQTT broker on
+    /// 127.0.0.1:1883.
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Stop cleanly after this many seconds (default: run until Ctrl-C or SIGTERM).
+    #[arg(long, value_name = "S", value_parser = values::seconds)]
+    pub duration: Option<f64>,
+    /// Keep the totals here instead of the site file's state_dir.
+    #[arg(long, value_name = "DIR")]
+    pub state_dir: Option<PathBuf>,
+    /// Where the embedded broker listens when the site names none (default: the site file's
+    /// [mqtt] listen, 127.0.0.1:1883).
+    #[arg(long, value_name = "HOST:PORT")]
+    pub mqtt_listen: Option<String>,
+    /// Print the summary at the stop as JSON on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// The run command's detector and geometry defaults, as `flowtwin run` has them.
+#[derive(Debug, Parser)]
+struct Defaults {
+    #[command(flatten)]
+    detector: DetectorArgs,
+    #[command(flatten)]
+    geometry: GeometryArgs,
+}
+
+/// Opens one conveyor's source as its site file says.
+struct Opener {
+    name: String,
+    spec: SourceSpec,
+    conveyor: ConveyorSection,
+    speed: Option<SpeedCell>,
+    /// The belt tared on a simulated conveyor's empty belt, once.
+    tared: Mutex<Option<BeltProfile>>,
+}
+
+impl Opener {
+    fn base_config(&self, calibration: Calibration) -> PipelineConfig {
+        let d = Defaults::parse_from(["serve"]);
+        let mut geometry = d.geometry.params();
+        geometry.surface.keep_mm = Some(self.conveyor.conveyor_m * 1000.0);
+        let mut config = PipelineConfig::new(d.detector.params(), geometry, calibration);
+        config.bulk_density_kg_m3 = self.conveyor.density_t_m3.map(|d| d * 1000.0);
+        config.workers = self.conveyor.workers;
+        config.realtime = self.conveyor.realtime;
+        config
+    }
+
+    fn belt(&self) -> Result<Option<BeltProfile>, String> {
+        self.conveyor
+            .belt
+            .as_deref()
+            .map(|p| BeltProfile::load(p).map_err(|e| e.to_string()))
+            .transpose()
+    }
+}
+
+impl SourceOpener for Opener {
+    fn open(&self, stop: &AtomicBool) -> Result<OpenedSource, String> {
+        let (source, mut config, warnings): (Arc<dyn flowtwin::io::FrameSource>, _, _) = match &self
+            .spec
+        {
+            SourceSpec::Sim { preset, seed } => {
+                let sim = EndlessSim::new(preset, *seed).map_err(|e| e.to_string())?;
+                let mut config = self.base_config(sim.calibration().clone());
+                config.belt = self.belt()?;
+                if config.belt.is_none() {
+                    let mut tared = self.tared.lock().unwrap_or_else(|p| p.into_inner());
+                    if tared.is_none() {
+                        let first = sim.first_chunk().map_err(|e| e.to_string())?;
+                        let t = flowtwin::sim::tare::tare_simulated(
+                            &first,
+                            &config,
+                            flowtwin::tare::DEFAULT_STEP_MM,
+                            stop,
+                        )
+                        .map_err(|e| format!("cannot tare the simulated empty belt: {e}"))?;
+                        *tared = Some(t.belt);
+                    }
+                    config.belt = tared.clone();
+                }
+                (Arc::new(sim), config, Vec::new())
+            }
+            SourceSpec::Frames(_) | SourceSpec::Video(_) => {
+                let args = self.input_args();
+                let input = args.resolve().map_err(|e| format!("{e:#}"))?;
+                let mut config = self.base_config(input.calibration.clone());
+                config.belt = self.belt()?;
+                let mut warnings = input.warnings;
+                if config.belt.is_none() {
+                    warnings.push(format!(
+                            "no belt profile (belt = \"belt.toml\" from `flowtwin tare`): {} measures no cross-section",
+                            self.name
+                        ));
+                }
+                (input.source, config, warnings)
+            }
+        };
+        let source = match &self.speed {
+            Some(cell) => Arc::new(SpeedFromTopic::new(source, cell.clone())) as Arc<_>,
+            None => source,
+        };
+        config.limit = None;
+        Ok(OpenedSource {
+            source,
+            config,
+            warnings,
+        })
+    }
+}
+
+impl Opener {
+    fn input_args(&self) -> InputArgs {
+        let c = &self.conveyor;
+        let mut args = InputArgs {
+            preset: None,
+            frames: None,
+            seed: 1,
+            calib: c.calibration.clone(),
+            video: None,
+            fps: c.fps,
+            speed: c.speed_m_s,
+            speed_csv: c.speed_csv.clone(),
+            video_size: None,
+            video_format: None,
+            ffmpeg: PathBuf::from("ffmpeg"),
+            allow_outside_paths: false,
+        };
+        // A speed from a topic replaces the frames' own: any valid one opens the input.
+        if self.speed.is_some() {
+            args.speed = Some(1.0);
+        }
+        match &self.spec {
+            SourceSpec::Frames(dir) => args.frames = Some(dir.display().to_string()),
+            SourceSpec::Video(v) => {
+                args.video = Some(v.clone());
+                if v.starts_with("/dev/video") {
+                    args.video_format = Some("v4l2".into());
+                }
+            }
+            SourceSpec::Sim { .. } => {}
+        }
+        args
+    }
+}
+
+pub fn run(args: ServeArgs) -> anyhow::Result<std::process::ExitCode> {
+    let interrupt = Interrupt::install().unwrap_or_else(|e| {
+        eprintln!("flowtwin serve: warning: Ctrl-C will not stop the service cleanly: {e}");
+        Interrupt::never()
+    });
+    let mut site = match &args.config {
+        Some(p) => SiteConfig::load(p)?,
+        None => SiteConfig::demo(),
+    };
+    if let Some(d) = &args.state_dir {
+        site.site.state_dir = d.clone();
+    }
+    if let Some(l) = &args.mqtt_listen {
+        site.mqtt.listen = l.clone();
+    }
+    let log = |line: &str| eprintln!("flowtwin serve: {line}");
+    if site.opcua.is_some() {
+        log("warning: [opcua]: this build serves no OPC UA; the section is ignored");
+    }
+    let site_name = site.site.name.get_ref().clone();
+    // Without a broker named, the embedded one.
+    let url = match (&site.mqtt.url, site.mqtt.enabled) {
+        (_, false) => None,
+        (Some(u), true) => Some(u.get_ref().clone()),
+        (None, true) => {
+            let addr = flowtwin::service::broker::start_embedded(&site.mqtt.listen)?;
+            log(&format!("embedded MQTT broker on {addr}"));
+            Some(format!("mqtt://{addr}"))
+        }
+    };
+    let ca_pem =
+        match &site.mqtt.ca_file {
+            Some(p) => Some(std::fs::read(p).map_err(|e| {
+                anyhow::anyhow!("{}: [mqtt] ca_file: cannot read: {e}", p.display())
+            })?),
+            None => None,
+        };
+    let shifts = site.shift_starts();
+    let mut conveyors = Vec::new();
+    for c in &site.conveyor {
+        let name = c.name.get_ref().clone();
+        let spec = SourceSpec::parse(c.source.get_ref()).map_err(|e| anyhow::anyhow!("{e}"))?;
+        let speed = c.speed_topic.as_ref().map(|_| SpeedCell::default());
+        let status = site.topic(&name, "status");
+        let mqtt = match &url {
+            Some(url) => {
+                let (tx, rx) = crossbeam_channel::bounded::<(String, Vec<u8>)>(64);
+                let settings = MqttSettings {
+                    url: url.clone(),
+                    client_id: format!("flowtwin-{site_name}-{name}-{}", std::process::id()),
+                    username: site.mqtt.username.clone(),
+                    password: site.mqtt.password.clone(),
+                    ca_pem: ca_pem.clone(),
+                    will: Some((status.clone(), service::offline_status(chrono::Utc::now()))),
+                    queue_limit: site.mqtt.queue_messages,
+                    subscribe: c.speed_topic.iter().cloned().collect(),
+                };
+                let who = name.clone();
+                let link = MqttLink::start(
+                    settings,
+                    move |l| eprintln!("flowtwin serve: {who}: {l}"),
+                    speed.as_ref().map(|_| tx),
+                )?;
+                if let (Some(cell), Some(topic)) = (speed.clone(), c.speed_topic.clone()) {
+                    let who = name.clone();
+                    std::thread::Builder::new()
+                        .name(format!("speed-{name}"))
+                        .spawn(move || {
+                            let mut told = false;
+                            for (_, payload) in rx.iter() {
+                                match cell.set_from_payload(&payload) {
+                                    Ok(_) => told = false,
+                                    Err(e) if !told => {
+                                        told = true;
+                                        eprintln!("flowtwin serve: {who}: warning: {topic}: {e}; the last speed holds");
+                                    }
+                                    Err(_) => {}
+                                }
+                            }
+                        })?;
+                }
+                Some(link)
+            }
+            None => None,
+        };
+        let recorder = site.rerun.as_ref().map(|r| {
+            let mut o = RecorderOptions::new(format!("{site_name}/{name}"));
+            o.connect = Some(r.connect.clone());
+            o.part_minutes = None;
+            o.conveyor_length_mm = c.conveyor_m * 1000.0;
+            o
+        });
+        conveyors.push(ConveyorPlan {
+            name: name.clone(),
+            live: spec.is_live(),
+            density_t_m3: c.density_t_m3,
+            limits: c.limits,
+            recorder,
+            opener: Box::new(Opener {
+                name: name.clone(),
+                spec,
+                conveyor: c.clone(),
+                speed,
+                tared: Mutex::new(None),
+            }),
+            mqtt,
+            topic_measurements: site.topic(&name, "measurements"),
+            topic_status: status,
+            topic_events: site.topic(&name, "events"),
+        });
+    }
+    log(&format!(
+        "site {site_name}: {} conveyor(s), a measurement every {} s{}, totals in {}",
+        conveyors.len(),
+        site.mqtt.publish_every_s,
+        url.as_ref().map_or_else(
+            || ", no MQTT".to_string(),
+            |u| format!(" to {u} under {}/{site_name}/", site.mqtt.topic_prefix)
+        ),
+        site.site.state_dir.display()
+    ));
+    let plan = ServicePlan {
+        conveyors,
+        state_dir: site.site.state_dir.clone(),
+        shifts,
+        publish_every_s: site.mqtt.publish_every_s,
+        alarms: site.alarms,
+        duration: args.duration.map(Duration::from_secs_f64),
+    };
+    let summary = service::run(plan, interrupt.flag(), &log).map_err(anyhow::Error::msg)?;
+    if args.json {
+        out!("{}", serde_json::to_string_pretty(&summary)?);
+    } else {
+        for c in &summary.conveyors {
+            out!(
+                "{}: {} frames, total {:.3} m³ / {:.3} t{}",
+                c.name,
+                c.frames,
+                c.total_m3,
+                c.total_t,
+                if c.unsent > 0 {
+                    format!(", {} messages the broker did not acknowledge", c.unsent)
+                } else {
+                    String::new()
+                }
+            );
+        }
+    }
+    Ok(interrupt.exit_status().map_or(
+        std::process::ExitCode::SUCCESS,
+        std::process::ExitCode::from,
+    ))
+}

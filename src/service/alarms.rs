@@ -1,0 +1,443 @@
+//! A conveyor's states and alarms, judged once a period: each with a minimum duration (a condition
+//! must hold that long before it is raised, its opposite as long before it clears) and, for limits,
+//! hysteresis (a high-flow alarm clears only below the limit by the hysteresis fraction).
+
+use super::config::{AlarmSettings, Limits};
+use super::period::PeriodStats;
+
+/// Every alarm, by its name in `events` and `status`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum Alarm {
+    CameraLost,
+    NoLaserLine,
+    OverExposure,
+    DustyOptics,
+    BeltStopped,
+    BeltEmpty,
+    FlowHigh,
+    FlowLow,
+    PeakHeightHigh,
+    LoadOffCentre,
+    LumpOversize,
+}
+
+/// How bad an alarm is: a fault means the figures cannot be trusted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Severity {
+    /// A state of the belt worth knowing (stopped, empty): the conveyor is still `ok`.
+    Info,
+    Warning,
+    Fault,
+}
+
+impl Alarm {
+    pub const ALL: [Alarm; 11] = [
+        Alarm::CameraLost,
+        Alarm::NoLaserLine,
+        Alarm::OverExposure,
+        Alarm::DustyOptics,
+        Alarm::BeltStopped,
+        Alarm::BeltEmpty,
+        Alarm::FlowHigh,
+        Alarm::FlowLow,
+        Alarm::PeakHeightHigh,
+        Alarm::LoadOffCentre,
+        Alarm::LumpOversize,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Alarm::CameraLost => "camera_lost",
+            Alarm::NoLaserLine => "no_laser_line",
+            Alarm::OverExposure => "over_exposure",
+            Alarm::DustyOptics => "dusty_optics",
+            Alarm::BeltStopped => "belt_stopped",
+            Alarm::BeltEmpty => "belt_empty",
+            Alarm::FlowHigh => "flow_high",
+            Alarm::FlowLow => "flow_low",
+            Alarm::PeakHeightHigh => "peak_height_high",
+            Alarm::LoadOffCentre => "load_off_centre",
+            Alarm::LumpOversize => "lump_oversize",
+        }
+    }
+
+    pub fn severity(self) -> Severity {
+        match self {
+            Alarm::CameraLost | Alarm::NoLaserLine | Alarm::OverExposure => Severity::Fault,
+            Alarm::BeltStopped | Alarm::BeltEmpty => Severity::Info,
+            _ => Severity::Warning,
+        }
+    }
+
+    /// Its bit in the status word (docs/formats.md).
+    pub fn bit(self) -> u16 {
+        1 << (self as u16)
+    }
+}
+
+/// The conveyor's state from its raised alarms (`ok`, `warning`, `fault`).
+pub fn state_of(raised: &[Alarm]) -> &'static str {
+    match raised.iter().map(|a| a.severity()).max() {
+        Some(Severity::Fault) => "fault",
+        Some(Severity::Warning) => "warning",
+        _ => "ok",
+    }
+}
+
+/// An alarm raised or cleared.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AlarmEvent {
+    pub alarm: Alarm,
+    pub raised: bool,
+    pub detail: String,
+}
+
+/// What a period says of one alarm's condition.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Verdict {
+    /// The raise condition holds.
+    Raise,
+    /// The clear condition holds (inside the hysteresis band for limits).
+    Clear,
+    /// Neither (between the limit and its hysteresis band), or the period cannot tell: no change.
+    Hold,
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct Debounce {
+    raised: bool,
+    /// Since when (s) the verdict that would flip the state has held.
+    pending_since: Option<f64>,
+}
+
+/// The alarms of one conveyor.
+#[derive(Debug, Clone)]
+pub struct AlarmBoard {
+    limits: Limits,
+    settings: AlarmSettings,
+    states: [Debounce; 11],
+    details: [String; 11],
+}
+
+impl AlarmBoard {
+    pub fn new(limits: Limits, settings: AlarmSettings) -> AlarmBoard {
+        AlarmBoard {
+            limits,
+            settings,
+            states: [Debounce::default(); 11],
+            details: Default::default(),
+        }
+    }
+
+    /// The alarms raised now, in [`Alarm::ALL`] order.
+    pub fn raised(&self) -> Vec<Alarm> {
+        Alarm::ALL
+            .into_iter()
+            .filter(|a| self.states[*a as usize].raised)
+            .collect()
+    }
+
+    /// Judges a period ending at `now_s` (any monotonic clock, s): `stats` of its frames, `frame_age_s`
+    /// the time since the conveyor's last frame (`None`: never had one). Returns what was raised or
+    /// cleared.
+    pub fn update(
+        &mut self,
+        now_s: f64,
+        stats: &PeriodStats,
+        frame_age_s: Option<f64>,
+        volume_flow_m3_h: f64,
+    ) -> Vec<AlarmEvent> {
+        let l = self.limits;
+        let h = self.settings.hysteresis;
+        let lost = frame_age_s.is_none_or(|a| a > self.settings.camera_timeout_s);
+        let mut verdicts: Vec<(Alarm, Verdict, String)> = vec![(
+            Alarm::CameraLost,
+            if lost { Verdict::Raise } else { Verdict::Clear },
+            match frame_age_s {
+                Some(a) => format!("no frame for {a:.1} s"),
+                None => "no frame yet".into(),
+            },
+        )];
+        // The frame-based alarms keep their state while no frames come.
+        if stats.frames > 0 {
+            let n = stats.frames as f64;
+            let share = |k: usize| k as f64 / n;
+            let running = stats.belt_speed_m_s >= l.stopped_speed_m_s;
+            let loaded = stats.measured > 0 && stats.area_mm2 >= l.empty_area_mm2;
+            let by = |raise: bool, clear: bool| {
+                if raise {
+                    Verdict::Raise
+                } else if clear {
+                    Verdict::Clear
+                } else {
+                    Verdict::Hold
+                }
+            };
+            verdicts.push((
+                Alarm::NoLaserLine,
+                by(share(stats.no_line) > 0.5, share(stats.no_line) < 0.2),
+                format!(
+                    "{:.0} % of the frames without a line",
+                    100.0 * share(stats.no_line)
+                ),
+            ));
+            verdicts.push((
+                Alarm::OverExposure,
+                by(share(stats.saturated) > 0.2, share(stats.saturated) < 0.05),
+                format!(
+                    "{:.0} % of the frames over-exposed",
+                    100.0 * share(stats.saturated)
+                ),
+            ));
+            if let Some(c) = stats.line_coverage {
+                verdicts.push((
+                    Alarm::DustyOptics,
+                    by(c < l.line_coverage_low, c > l.line_coverage_low + h),
+                    format!(
+                        "the line covers {:.0} % of the belt (limit {:.0} %)",
+                        100.0 * c,
+                        100.0 * l.line_coverage_low
+                    ),
+                ));
+            }
+            let v = stats.belt_speed_m_s;
+            verdicts.push((
+                Alarm::BeltStopped,
+                by(v < l.stopped_speed_m_s, v > l.stopped_speed_m_s * (1.0 + h)),
+                format!("belt speed {v:.3} m/s"),
+            ));
+            if stats.measured > 0 {
+                let a = stats.area_mm2;
+                verdicts.push((
+                    Alarm::BeltEmpty,
+                    by(
+                        running && a < l.empty_area_mm2,
+                        a > l.empty_area_mm2 * (1.0 + h),
+                    ),
+                    format!("cross-section {a:.0} mm²"),
+                ));
+            }
+            let high = |value: f64, limit: Option<f64>, what: &str, unit: &str| {
+                limit.map(|lim| {
+                    (
+                        by(value > lim, value < lim * (1.0 - h)),
+                        format!("{what} {value:.1} {unit}, limit {lim:.1} {unit}"),
+                    )
+                })
+            };
+            if stats.measured > 0 {
+                for (alarm, hit) in [
+                    (
+                        Alarm::FlowHigh,
+                        high(
+                            volume_flow_m3_h,
+                            l.volume_flow_high_m3_h,
+                            "volume flow",
+                            "m³/h",
+                        ),
+                    ),
+                    (
+                        Alarm::PeakHeightHigh,
+                        high(
+                            stats.peak_height_mm,
+                            l.peak_height_high_mm,
+                            "peak height",
+                            "mm",
+                        ),
+                    ),
+                    (
+                        Alarm::LoadOffCentre,
+                        high(
+                            if loaded {
+                                stats.load_offset_mm.abs()
+                            } else {
+                                0.0
+                            },
+                            l.load_offset_abs_mm,
+                            "load offset",
+                            "mm",
+                        ),
+                    ),
+                    (
+                        Alarm::LumpOversize,
+                        high(stats.lump_height_mm, l.lump_height_mm, "lump", "mm"),
+                    ),
+                ] {
+                    if let Some((verdict, detail)) = hit {
+                        verdicts.push((alarm, verdict, detail));
+                    }
+                }
+                if let Some(lim) = l.volume_flow_low_m3_h {
+                    let f = volume_flow_m3_h;
+                    // A stopped belt is its own alarm, not a low flow.
+                    let verdict = if !running {
+                        Verdict::Clear
+                    } else {
+                        by(f < lim, f > lim * (1.0 + h))
+                    };
+                    verdicts.push((
+                        Alarm::FlowLow,
+                        verdict,
+                        format!("volume flow {f:.1} m³/h, limit {lim:.1} m³/h"),
+                    ));
+                }
+            }
+        }
+        let min = self.settings.min_duration_s;
+        let mut events = Vec::new();
+        for (alarm, verdict, detail) in verdicts {
+            let d = &mut self.states[alarm as usize];
+            let flips = match verdict {
+                Verdict::Raise => !d.raised,
+                Verdict::Clear => d.raised,
+                Verdict::Hold => {
+                    d.pending_since = None;
+                    continue;
+                }
+            };
+            if !flips {
+                d.pending_since = None;
+                continue;
+            }
+            let since = *d.pending_since.get_or_insert(now_s);
+            if now_s - since >= min - 1e-9 {
+                d.raised = !d.raised;
+                d.pending_since = None;
+                self.details[alarm as usize] = detail.clone();
+                events.push(AlarmEvent {
+                    alarm,
+                    raised: d.raised,
+                    detail,
+                });
+            }
+        }
+        events
+    }
+
+    /// Raises or clears an alarm at once (the service's own judgement, e.g. a source that cannot be
+    /// opened), when it is not in that state already.
+    pub fn force(&mut self, alarm: Alarm, raised: bool, detail: &str) -> Option<AlarmEvent> {
+        let d = &mut self.states[alarm as usize];
+        if d.raised == raised {
+            return None;
+        }
+        d.raised = raised;
+        d.pending_since = None;
+        Some(AlarmEvent {
+            alarm,
+            raised,
+            detail: detail.to_owned(),
+        })
+    }
+
+    /// The status word: one bit per raised alarm ([`Alarm::bit`]).
+    pub fn status_word(&self) -> u16 {
+        self.raised().iter().fold(0, |w, a| w | a.bit())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn running(area: f64) -> PeriodStats {
+        PeriodStats {
+            frames: 60,
+            measured: 60,
+            area_mm2: area,
+            belt_speed_m_s: 2.0,
+            line_coverage: Some(0.95),
+            ..PeriodStats::default()
+        }
+    }
+
+    fn board(limits: Limits) -> AlarmBoard {
+        AlarmBoard::new(
+            Limits {
+                empty_area_mm2: 1000.0,
+                stopped_speed_m_s: 0.05,
+                line_coverage_low: 0.6,
+                ..limits
+            },
+            AlarmSettings::default(),
+        )
+    }
+
+    #[test]
+    fn a_limit_needs_its_minimum_duration_and_clears_below_its_band() {
+        let mut b = board(Limits {
+            volume_flow_high_m3_h: Some(900.0),
+            ..Limits::default()
+        });
+        let s = running(50_000.0);
+        // Above the limit for 1 s: nothing; for 2 s: raised.
+        assert!(b.update(0.0, &s, Some(0.0), 950.0).is_empty());
+        assert!(b.update(1.0, &s, Some(0.0), 950.0).is_empty());
+        let e = b.update(2.0, &s, Some(0.0), 950.0);
+        assert_eq!(e.len(), 1);
+        assert_eq!((e[0].alarm, e[0].raised), (Alarm::FlowHigh, true));
+        assert!(e[0].detail.contains("950.0"), "{}", e[0].detail);
+        assert_eq!(state_of(&b.raised()), "warning");
+        // Inside the band (900 · 0.95 = 855 … 900): held, however long.
+        for t in 3..10 {
+            assert!(b.update(t as f64, &s, Some(0.0), 880.0).is_empty());
+        }
+        // A blip below the band shorter than the minimum duration does not clear it.
+        assert!(b.update(10.0, &s, Some(0.0), 800.0).is_empty());
+        assert!(b.update(11.0, &s, Some(0.0), 880.0).is_empty());
+        assert!(b.update(12.0, &s, Some(0.0), 800.0).is_empty());
+        assert!(b.update(13.0, &s, Some(0.0), 800.0).is_empty());
+        let e = b.update(14.0, &s, Some(0.0), 800.0);
+        assert_eq!((e[0].alarm, e[0].raised), (Alarm::FlowHigh, false));
+        assert_eq!(b.raised(), Vec::<Alarm>::new());
+    }
+
+    #[test]
+    fn a_lost_camera_is_a_fault_and_freezes_the_frame_alarms() {
+        let mut b = board(Limits::default());
+        let empty = running(10.0);
+        for t in 0..3 {
+            b.update(t as f64, &empty, Some(0.0), 0.0);
+        }
+        assert_eq!(b.raised(), vec![Alarm::BeltEmpty]);
+        assert_eq!(state_of(&b.raised()), "ok");
+        let none = PeriodStats::default();
+        // The last frame at t = 2: lost from t = 4 on (2 s without one), raised 2 s later.
+        for t in 3..6 {
+            b.update(t as f64, &none, Some(t as f64 - 2.0), 0.0);
+        }
+        assert_eq!(b.raised(), vec![Alarm::BeltEmpty]);
+        b.update(7.0, &none, Some(5.0), 0.0);
+        assert_eq!(b.raised(), vec![Alarm::CameraLost, Alarm::BeltEmpty]);
+        assert_eq!(state_of(&b.raised()), "fault");
+        assert_eq!(
+            b.status_word(),
+            Alarm::CameraLost.bit() | Alarm::BeltEmpty.bit()
+        );
+    }
+
+    #[test]
+    fn line_troubles_and_a_stopped_belt() {
+        let mut b = board(Limits::default());
+        let dark = PeriodStats {
+            frames: 60,
+            no_line: 50,
+            belt_speed_m_s: 0.0,
+            ..PeriodStats::default()
+        };
+        for t in 0..3 {
+            b.update(t as f64, &dark, Some(0.0), 0.0);
+        }
+        assert_eq!(b.raised(), vec![Alarm::NoLaserLine, Alarm::BeltStopped]);
+        let dusty = PeriodStats {
+            line_coverage: Some(0.4),
+            ..running(50_000.0)
+        };
+        let mut events = Vec::new();
+        for t in 3..6 {
+            events.extend(b.update(t as f64, &dusty, Some(0.0), 100.0));
+        }
+        assert_eq!(b.raised(), vec![Alarm::DustyOptics]);
+        assert_eq!(events.iter().filter(|e| !e.raised).count(), 2);
+    }
+}

@@ -1,0 +1,633 @@
+//! `flowtwin serve` against real brokers: the embedded one and Mosquitto (Debian's `mosquitto`, started
+//! here on a free port; `.ci/run` installs it). A subscriber (rumqttc) records every message; the
+//! tests stop the broker mid-run, `kill -9` the service, and hand it bad site files.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use rumqttc::{Client, Event, MqttOptions, Packet, QoS};
+
+fn flowtwin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_flowtwin"))
+}
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port())
+        .expect("a free port")
+}
+
+fn wait_for_port(port: u16, timeout: Duration) -> bool {
+    let until = Instant::now() + timeout;
+    while Instant::now() < until {
+        if std::net::TcpStream::connect(("127.0.0.1", port)).is_ok() {
+            return true;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    false
+}
+
+/// A Mosquitto broker on a free port, its sessions persisted in `dir` (so a restart keeps the
+/// subscriber's session and the messages queued for it).
+struct Mosquitto {
+    child: Option<Child>,
+    port: u16,
+    conf: PathBuf,
+}
+
+impl Mosquitto {
+    fn start(dir: &Path) -> Mosquitto {
+        Mosquitto::start_with(dir, None)
+    }
+
+    /// With `user`: only that user (and password) may connect.
+    fn start_with(dir: &Path, user: Option<(&str, &str)>) -> Mosquitto {
+        let port = free_port();
+        let conf = dir.join("mosquitto.conf");
+        let mut f = std::fs::File::create(&conf).expect("conf");
+        let auth = match user {
+            Some((u, p)) => {
+                let file = dir.join("passwd");
+                let ok = Command::new("mosquitto_passwd")
+                    .arg("-b")
+                    .arg("-c")
+                    .arg(&file)
+                    .args([u, p])
+                    .status()
+                    .expect("mosquitto_passwd (Debian package `mosquitto`)");
+                assert!(ok.success());
+                format!("allow_anonymous false\npassword_file {}", file.display())
+            }
+            None => "allow_anonymous true".into(),
+        };
+        writeln!(
+            f,
+            "listener {port} 127.0.0.1\n{auth}\npersistence true\npersistence_location {}/\n\
+             max_queued_messages 100000\nautosave_interval 1",
+            dir.display()
+        )
+        .expect("write conf");
+        let mut m = Mosquitto {
+            child: None,
+            port,
+            conf,
+        };
+        m.restart();
+        m
+    }
+
+    fn restart(&mut self) {
+        let child = Command::new(mosquitto_program())
+            .arg("-c")
+            .arg(&self.conf)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("mosquitto runs (Debian package `mosquitto`; .ci/run installs it)");
+        self.child = Some(child);
+        assert!(
+            wait_for_port(self.port, Duration::from_secs(5)),
+            "mosquitto did not listen on {}",
+            self.port
+        );
+    }
+
+    /// SIGTERM (it saves its sessions) and wait.
+    fn stop(&mut self) {
+        if let Some(mut c) = self.child.take() {
+            signal(&c, "TERM");
+            let _ = c.wait();
+        }
+    }
+}
+
+impl Drop for Mosquitto {
+    fn drop(&mut self) {
+        if let Some(mut c) = self.child.take() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+fn mosquitto_program() -> PathBuf {
+    for p in ["/usr/sbin/mosquitto", "/usr/bin/mosquitto"] {
+        if Path::new(p).exists() {
+            return PathBuf::from(p);
+        }
+    }
+    PathBuf::from("mosquitto")
+}
+
+fn signal(child: &Child, sig: &str) {
+    let _ = Command::new("kill")
+        .arg(format!("-{sig}"))
+        .arg(child.id().to_string())
+        .status();
+}
+
+/// One message as the subscriber saw it.
+#[derive(Debug, Clone)]
+struct Seen {
+    topic: String,
+    json: serde_json::Value,
+}
+
+/// A subscriber to `flowtwin/#` with a persistent session, reconnecting on its own.
+struct Subscriber {
+    seen: Arc<Mutex<Vec<Seen>>>,
+    client: Client,
+}
+
+impl Subscriber {
+    fn start(port: u16, id: &str) -> Subscriber {
+        Subscriber::start_as(port, id, None)
+    }
+
+    fn start_as(port: u16, id: &str, user: Option<(&str, &str)>) -> Subscriber {
+        let mut o = MqttOptions::new(id, "127.0.0.1", port);
+        if let Some((u, p)) = user {
+            o.set_credentials(u, p);
+        }
+        o.set_clean_session(false);
+        o.set_keep_alive(Duration::from_secs(5));
+        let (client, mut conn) = Client::new(o, 100);
+        let seen = Arc::new(Mutex::new(Vec::new()));
+        let s = seen.clone();
+        let c = client.clone();
+        std::thread::spawn(move || {
+            loop {
+                match conn.recv() {
+                    Ok(Ok(Event::Incoming(Packet::ConnAck(_)))) => {
+                        let _ = c.subscribe("flowtwin/#", QoS::AtLeastOnce);
+                    }
+                    Ok(Ok(Event::Incoming(Packet::Publish(p)))) => {
+                        let json =
+                            serde_json::from_slice(&p.payload).unwrap_or(serde_json::Value::Null);
+                        s.lock().expect("seen").push(Seen {
+                            topic: p.topic.clone(),
+                            json,
+                        });
+                    }
+                    Ok(Ok(_)) => {}
+                    Ok(Err(_)) => std::thread::sleep(Duration::from_millis(100)),
+                    Err(_) => return,
+                }
+            }
+        });
+        Subscriber { seen, client }
+    }
+
+    fn seen(&self) -> Vec<Seen> {
+        self.seen.lock().expect("seen").clone()
+    }
+
+    fn of(&self, topic_end: &str) -> Vec<serde_json::Value> {
+        self.seen()
+            .into_iter()
+            .filter(|s| s.topic.ends_with(topic_end))
+            .map(|s| s.json)
+            .collect()
+    }
+
+    fn wait_until(&self, timeout: Duration, done: impl Fn(&[Seen]) -> bool) -> bool {
+        let until = Instant::now() + timeout;
+        while Instant::now() < until {
+            if done(&self.seen()) {
+                return true;
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        false
+    }
+}
+
+impl Drop for Subscriber {
+    fn drop(&mut self) {
+        let _ = self.client.disconnect();
+    }
+}
+
+fn site_file(dir: &Path, mqtt: &str, conveyor: &str) -> PathBuf {
+    let p = dir.join("site.toml");
+    std::fs::write(
+        &p,
+        format!(
+            "[site]\nname = \"test\"\nstate_dir = \"state\"\n\n[mqtt]\n{mqtt}\npublish_every_s = 0.5\n\n\
+             [[conveyor]]\nname = \"c1\"\n{conveyor}\n"
+        ),
+    )
+    .expect("site file");
+    p
+}
+
+fn spawn_serve(site: &Path, duration: Option<f64>) -> Child {
+    let mut cmd = flowtwin();
+    cmd.arg("serve").arg("--config").arg(site);
+    if let Some(d) = duration {
+        cmd.arg("--duration").arg(d.to_string());
+    }
+    cmd.stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("flowtwin serve")
+}
+
+fn finish(child: Child) -> (bool, String, String) {
+    let out = child.wait_with_output().expect("serve ends");
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+/// The times of the whole periods (not the first and last, shorter ones).
+fn times(ms: &[serde_json::Value]) -> Vec<String> {
+    ms.iter()
+        .filter(|m| m["period_s"].as_f64() == Some(0.5))
+        .filter_map(|m| m["time"].as_str().map(str::to_owned))
+        .collect()
+}
+
+/// The period times from the first to the last one seen, with none missing (0.5 s apart).
+fn assert_every_period(ms: &[serde_json::Value]) {
+    let mut t: Vec<chrono::DateTime<chrono::Utc>> = times(ms)
+        .iter()
+        .map(|s| {
+            chrono::DateTime::parse_from_rfc3339(s)
+                .expect("RFC 3339")
+                .with_timezone(&chrono::Utc)
+        })
+        .collect();
+    t.sort();
+    t.dedup();
+    assert!(t.len() >= 4, "periods: {t:?}");
+    for w in t.windows(2) {
+        let gap = (w[1] - w[0]).num_milliseconds();
+        assert_eq!(
+            gap, 500,
+            "a period is missing between {} and {}",
+            w[0], w[1]
+        );
+    }
+}
+
+#[test]
+fn the_embedded_broker_gets_every_period_with_totals_that_add_up() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let port = free_port();
+    let site = site_file(
+        dir.path(),
+        &format!("listen = \"127.0.0.1:{port}\""),
+        "source = \"sim:high-speed@11\"\ndensity_t_m3 = 1.6",
+    );
+    let serve = spawn_serve(&site, Some(9.0));
+    assert!(wait_for_port(port, Duration::from_secs(10)), "no broker");
+    let sub = Subscriber::start(port, "t-embedded");
+    let (ok, stdout, stderr) = finish(serve);
+    assert!(ok, "{stderr}");
+    let ms = sub.of("/c1/measurements");
+    assert!(ms.len() >= 10, "{} measurements\n{stderr}", ms.len());
+    assert_every_period(&ms);
+    // Flow and totals agree: each period adds its flow × 0.5 s; mass is volume × 1.6 t/m³.
+    let mut prev: Option<&serde_json::Value> = None;
+    let mut moved = 0.0;
+    for m in &ms {
+        let f = m["volume_flow_m3_h"].as_f64().expect("flow");
+        let mass = m["mass_flow_t_h"].as_f64().expect("mass flow");
+        assert!((mass - 1.6 * f).abs() < 1e-6 * f.max(1.0), "{m}");
+        if let Some(p) = prev {
+            let added =
+                m["total_m3"].as_f64().expect("total") - p["total_m3"].as_f64().expect("total");
+            let len = m["period_s"].as_f64().expect("period");
+            assert!((added - f * len / 3600.0).abs() < 1e-9, "{p} → {m}");
+            moved += added;
+        }
+        assert_eq!(
+            m["shift_total_m3"], m["total_m3"],
+            "no shifts: the same count"
+        );
+        prev = Some(m);
+    }
+    assert!(moved > 0.05, "material passed: {moved} m³");
+    // A whole period at 60 fps holds 30 frames.
+    let whole = ms
+        .iter()
+        .rev()
+        .find(|m| m["period_s"].as_f64() == Some(0.5))
+        .expect("a whole period");
+    assert_eq!(whole["belt_speed_m_s"].as_f64(), Some(6.0));
+    assert!(
+        whole["frames"]
+            .as_u64()
+            .is_some_and(|n| (27..=33).contains(&n)),
+        "{whole}"
+    );
+    let last = ms.last().expect("a measurement");
+    // The totals file holds what was published last (and maybe the final partial period).
+    let file: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(dir.path().join("state/c1.totals.json")).expect("totals file"),
+    )
+    .expect("json");
+    let saved = file["total_m3"].as_f64().expect("saved");
+    let published = last["total_m3"].as_f64().expect("published");
+    assert!(
+        saved >= published - 1e-12,
+        "saved {saved} < published {published}"
+    );
+    // The status: retained, ok while running, offline at the clean stop.
+    let status = sub.of("/c1/status");
+    assert_eq!(
+        status.last().map(|s| s["state"].clone()),
+        Some("offline".into()),
+        "{status:?}"
+    );
+    assert!(status.iter().any(|s| s["state"] == "ok"), "{status:?}");
+    assert!(stdout.contains("c1:") && stdout.contains("m³"), "{stdout}");
+}
+
+#[test]
+fn a_broker_restart_loses_no_period_and_no_event() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let mut broker = Mosquitto::start(dir.path());
+    // A low flow limit flips with the heaps passing by: events during the outage too.
+    let site = site_file(
+        dir.path(),
+        &format!("url = \"mqtt://127.0.0.1:{}\"", broker.port),
+        "source = \"sim:high-speed@5\"\ndensity_t_m3 = 1.6\n[conveyor.limits]\nvolume_flow_high_m3_h = 300.0",
+    );
+    std::fs::write(
+        &site,
+        std::fs::read_to_string(&site).expect("site") + "\n[alarms]\nmin_duration_s = 0.5\n",
+    )
+    .expect("alarms");
+    let sub = Subscriber::start(broker.port, "t-restart");
+    assert!(sub.wait_until(Duration::from_secs(5), |_| true));
+    std::thread::sleep(Duration::from_millis(500));
+    let serve = spawn_serve(&site, Some(16.0));
+    std::thread::sleep(Duration::from_secs(5));
+    broker.stop();
+    std::thread::sleep(Duration::from_secs(5));
+    broker.restart();
+    let (ok, _, stderr) = finish(serve);
+    assert!(ok, "{stderr}");
+    // Every period arrived, late or not.
+    let ms = sub.of("/c1/measurements");
+    assert_every_period(&ms);
+    assert!(ms.len() >= 25, "{} periods\n{stderr}", ms.len());
+    // Every event the service logged arrived.
+    let logged: Vec<String> = stderr
+        .lines()
+        .filter(|l| l.contains(": alarm "))
+        .map(|l| {
+            let rest = l.split(": alarm ").nth(1).expect("alarm line");
+            let mut w = rest.split_whitespace();
+            format!(
+                "{} {}",
+                w.next().expect("name"),
+                w.next().expect("raised").trim_end_matches(':')
+            )
+        })
+        .collect();
+    let got: Vec<String> = sub
+        .of("/c1/events")
+        .iter()
+        .map(|e| {
+            format!(
+                "{} {}",
+                e["alarm"].as_str().expect("alarm"),
+                if e["raised"] == true {
+                    "raised"
+                } else {
+                    "cleared"
+                }
+            )
+        })
+        .collect();
+    assert!(
+        logged.iter().any(|l| l.starts_with("flow_high")),
+        "no flow event to test with:\n{stderr}"
+    );
+    for l in &logged {
+        let n_logged = logged.iter().filter(|x| *x == l).count();
+        let n_got = got.iter().filter(|x| *x == l).count();
+        assert!(
+            n_got >= n_logged,
+            "event `{l}`: {n_logged} logged, {n_got} received\n{stderr}"
+        );
+    }
+    assert!(stderr.contains("connected again"), "{stderr}");
+}
+
+#[test]
+fn kill_9_leaves_offline_and_the_totals_resume() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let broker = Mosquitto::start(dir.path());
+    let site = site_file(
+        dir.path(),
+        &format!("url = \"mqtt://127.0.0.1:{}\"", broker.port),
+        "source = \"sim:high-speed@21\"\ndensity_t_m3 = 1.6",
+    );
+    let sub = Subscriber::start(broker.port, "t-kill");
+    let mut serve = spawn_serve(&site, None);
+    // 8 s of material, then SIGKILL.
+    assert!(
+        sub.wait_until(Duration::from_secs(30), |s| s
+            .iter()
+            .filter(|m| m.topic.ends_with("measurements") && m.json["frames"].as_u64() > Some(0))
+            .count()
+            >= 16),
+        "no measurements"
+    );
+    serve.kill().expect("kill -9");
+    let _ = serve.wait();
+    let before = sub.of("/c1/measurements");
+    let last_total = before
+        .iter()
+        .filter_map(|m| m["total_m3"].as_f64())
+        .fold(0.0, f64::max);
+    let max_flow = before
+        .iter()
+        .filter_map(|m| m["volume_flow_m3_h"].as_f64())
+        .fold(0.0, f64::max);
+    // The broker tells the last will.
+    assert!(
+        sub.wait_until(Duration::from_secs(15), |s| s
+            .iter()
+            .rev()
+            .find(|m| m.topic.ends_with("/c1/status"))
+            .is_some_and(|m| m.json["state"] == "offline")),
+        "no offline status after kill -9"
+    );
+    let n_before = sub.of("/c1/measurements").len();
+    let serve = spawn_serve(&site, Some(4.0));
+    let (ok, _, stderr) = finish(serve);
+    assert!(ok, "{stderr}");
+    assert!(stderr.contains("totals resumed"), "{stderr}");
+    let after = sub.of("/c1/measurements");
+    let first_after = after[n_before..]
+        .first()
+        .and_then(|m| m["total_m3"].as_f64())
+        .expect("a measurement after the restart");
+    // At most 10 s of material lost (the totals are written every 5 s).
+    assert!(
+        first_after >= last_total - max_flow * 10.0 / 3600.0 - 1e-9,
+        "resumed at {first_after} m³, {last_total} m³ before the kill (max flow {max_flow} m³/h)"
+    );
+    assert!(first_after > 0.0 && first_after <= last_total + 1e-9 + max_flow * 2.0 / 3600.0);
+}
+
+#[test]
+fn a_source_that_cannot_be_opened_is_retried_and_raises_camera_lost() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let port = free_port();
+    std::fs::write(
+        dir.path().join("calibration.toml"),
+        "image_to_plane = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]\n[roi]\nx = 0\ny = 0\nwidth = 64\nheight = 64\n",
+    )
+    .expect("calibration");
+    let site = site_file(
+        dir.path(),
+        &format!("listen = \"127.0.0.1:{port}\""),
+        "source = \"rtsp://127.0.0.1:1/nothing\"\ncalibration = \"calibration.toml\"\nspeed_m_s = 2.0",
+    );
+    let serve = spawn_serve(&site, Some(7.0));
+    assert!(wait_for_port(port, Duration::from_secs(10)), "no broker");
+    let sub = Subscriber::start(port, "t-lost");
+    let (ok, _, stderr) = finish(serve);
+    assert!(ok, "not fatal:\n{stderr}");
+    assert!(stderr.contains("cannot open the source"), "{stderr}");
+    let events = sub.of("/c1/events");
+    let lost = events
+        .iter()
+        .find(|e| e["alarm"] == "camera_lost" && e["raised"] == true)
+        .unwrap_or_else(|| panic!("no camera_lost event: {events:?}\n{stderr}"));
+    assert!(
+        lost["detail"].as_str().is_some_and(|d| !d.is_empty()),
+        "{lost}"
+    );
+    let ms = sub.of("/c1/measurements");
+    assert!(ms.iter().all(|m| m["frames"] == 0), "{ms:?}");
+    assert!(ms.iter().any(|m| m["state"] == "fault"), "{ms:?}");
+}
+
+#[test]
+fn a_replayed_directory_takes_its_speed_from_a_topic_through_a_broker_with_a_password() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let user = ("scanner", "s3cret pass");
+    let broker = Mosquitto::start_with(dir.path(), Some(user));
+    let seq = dir.path().join("seq");
+    let made = flowtwin()
+        .args([
+            "simulate",
+            "--preset",
+            "high-speed",
+            "--frames",
+            "90",
+            "--out",
+        ])
+        .arg(&seq)
+        .output()
+        .expect("simulate");
+    assert!(
+        made.status.success(),
+        "{}",
+        String::from_utf8_lossy(&made.stderr)
+    );
+    let site = site_file(
+        dir.path(),
+        &format!(
+            "url = \"mqtt://127.0.0.1:{}\"\nusername = \"{}\"\npassword = \"{}\"",
+            broker.port, user.0, user.1
+        ),
+        "source = \"seq\"\ncalibration = \"seq/calibration.toml\"\nspeed_topic = \"plc/c1/speed\"",
+    );
+    // The PLC's speed, retained: the service finds it when it subscribes.
+    let plc = Subscriber::start_as(broker.port, "t-plc", Some(user));
+    assert!(plc.wait_until(Duration::from_secs(5), |_| true));
+    plc.client
+        .publish("plc/c1/speed", QoS::AtLeastOnce, true, "3.5")
+        .expect("publish the speed");
+    let sub = Subscriber::start_as(broker.port, "t-speed", Some(user));
+    let serve = spawn_serve(&site, Some(8.0));
+    assert!(
+        sub.wait_until(Duration::from_secs(20), |s| s
+            .iter()
+            .any(|m| m.topic.ends_with("measurements")
+                && m.json["belt_speed_m_s"].as_f64() == Some(3.5))),
+        "the topic's speed never showed"
+    );
+    plc.client
+        .publish(
+            "plc/c1/speed",
+            QoS::AtLeastOnce,
+            true,
+            r#"{"speed_m_s": 2.0}"#,
+        )
+        .expect("publish the speed");
+    let (ok, _, stderr) = finish(serve);
+    assert!(ok, "{stderr}");
+    let speeds: Vec<f64> = sub
+        .of("/c1/measurements")
+        .iter()
+        .filter(|m| m["frames"].as_u64() > Some(0))
+        .filter_map(|m| m["belt_speed_m_s"].as_f64())
+        .collect();
+    assert!(
+        speeds.iter().any(|v| (v - 2.0).abs() < 1e-9),
+        "{speeds:?}\n{stderr}"
+    );
+    // 90 frames are 1.5 s at 60 fps: replayed again and again.
+    assert!(stderr.contains("again from the start"), "{stderr}");
+    // A wrong password is refused by the broker: the service says so and keeps trying.
+    let bad = dir.path().join("bad-pass.toml");
+    std::fs::write(
+        &bad,
+        std::fs::read_to_string(&site)
+            .expect("site")
+            .replace(user.1, "wrong"),
+    )
+    .expect("bad site");
+    let (ok, _, stderr) = finish(spawn_serve(&bad, Some(3.0)));
+    assert!(ok, "{stderr}");
+    assert!(stderr.contains("refused"), "{stderr}");
+}
+
+#[test]
+fn bad_site_files_are_refused_with_file_line_and_key() {
+    let dir = tempfile::tempdir().expect("tmp");
+    for (text, want) in [
+        (
+            "[site]\nname = \"a\"\n[[conveyor]]\nname = \"c1\"\nsorce = \"sim:high-speed\"\n",
+            ":5: sorce: unknown field",
+        ),
+        (
+            "[site]\nname = \"a\"\n[[conveyor]]\nname = \"c1\"\nsource = \"sim:high-speed\"\n[[conveyor]]\nname = \"c1\"\nsource = \"sim:high-speed\"\n",
+            ":7: conveyor.name: `c1` names two conveyors",
+        ),
+        (
+            "[site]\nname = \"a\"\n[mqtt]\npublish_every_s = 0\n[[conveyor]]\nname = \"c1\"\nsource = \"sim:high-speed\"\n",
+            "mqtt.publish_every_s",
+        ),
+    ] {
+        let p = dir.path().join("bad.toml");
+        std::fs::write(&p, text).expect("write");
+        let out = flowtwin()
+            .args(["serve", "--config"])
+            .arg(&p)
+            .output()
+            .expect("serve");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{text}");
+        assert!(
+            stderr.contains(&format!("{}", p.display())) && stderr.contains(want),
+            "want `{want}` in: {stderr}"
+        );
+    }
+}
