@@ -12,3 +12,15 @@ pub fn limit_malloc_arenas() {
         libc::mallopt(libc::M_ARENA_MAX, 2);
     }
 }
+
+/// Gives the heap's free pages back to the system (glibc's `malloc_trim`; a no-op elsewhere). For the
+/// moment a large structure was dropped: glibc keeps freed memory inside its arenas, so a long-running
+/// process that swaps one large structure for another (a simulated conveyor's next stretch of scene)
+/// would otherwise keep the old one's pages.
+pub fn release_free_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: malloc_trim only returns free pages to the system; it is thread-safe.
+    unsafe {
+        libc::malloc_trim(0);
+    }
+}

@@ -1,6 +1,6 @@
 //! The library's layering, checked on its sources: each module uses only the modules below it in the
-//! data flow (frame, csv → image → geometry → io → pipeline → tare, viz), and no product module uses the
-//! harness (the simulator, the evaluation). Tests inside a module may use anything.
+//! data flow (frame, csv → image → geometry → io → pipeline → tare, viz → service), and no product module
+//! uses the harness (the simulator, the evaluation). Tests inside a module may use anything.
 
 use std::collections::BTreeSet;
 use std::path::Path;
@@ -19,8 +19,10 @@ const ALLOWED: &[(&str, &[&str])] = &[
     ("pipeline", &["image", "geometry", "io"]),
     ("tare", &["geometry", "io", "pipeline"]),
     ("viz", &["geometry", "io", "pipeline"]),
+    // The plant service runs pipelines and records their twins.
+    ("service", &["geometry", "io", "pipeline", "viz"]),
     // The harness stands on the product, never the other way round.
-    ("sim", &["geometry", "io", "pipeline", "tare"]),
+    ("sim", &["geometry", "io", "pipeline", "tare", "runtime"]),
     (
         "eval",
         &["image", "geometry", "io", "pipeline", "tare", "sim", "viz"],

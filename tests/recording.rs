@@ -30,7 +30,7 @@ struct Decoded {
     frames: BTreeSet<i64>,
     capture_times_ns: BTreeSet<i64>,
     timelines: BTreeSet<String>,
-    /// Triangles per `world/belt/mesh/*` entity.
+    /// Triangles per `world/belt/mesh/*` entity (under a prefix or not).
     mesh_triangles: BTreeMap<String, u64>,
     /// Rows logged per entity.
     rows: BTreeMap<String, usize>,
@@ -75,7 +75,7 @@ fn decode(path: &Path) -> Decoded {
                         d.capture_times_ns.extend(col.times_raw().iter().copied());
                     }
                 }
-                if entity.starts_with("world/belt/mesh/")
+                if entity.contains("world/belt/mesh/")
                     && let Some(list) = chunk.components().get_array(tri)
                 {
                     let o = list.value_offsets();
@@ -208,6 +208,45 @@ fn synthetic_frames_decode_with_every_layer() {
     assert_eq!(tris, summary.triangles);
     assert_eq!(d.mesh_triangles.len(), 3);
     assert!(d.blueprint_msgs > 0, "no blueprint");
+}
+
+#[test]
+fn an_entity_prefix_puts_every_entity_under_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut opts = options(dir.path(), "prefixed", Layers::all());
+    opts.entity_prefix = "quarry-a/c1".into();
+    opts.file_mesh_chunk_frames = 3;
+    opts.conveyor_length_mm = 50.0;
+    let mut rec = Recorder::new(&opts, &SceneInfo::default()).unwrap();
+    for k in 0..8 {
+        rec.log_frame(&synthetic(k)).unwrap();
+    }
+    rec.log_warning(7, "alarm flow_high raised").unwrap();
+    rec.finish().unwrap();
+    let d = decode(&opts.save.clone().unwrap());
+    assert!(
+        d.entities.iter().all(|e| e.starts_with("quarry-a/c1/")),
+        "{:?}",
+        d.entities
+    );
+    for e in [
+        "quarry-a/c1/camera/features",
+        "quarry-a/c1/world/belt/profiles",
+        "quarry-a/c1/metrics/volume_flow_m3_h",
+        "quarry-a/c1/log",
+    ] {
+        assert!(d.entities.contains(e), "{e} missing: {:?}", d.entities);
+    }
+    assert!(
+        d.static_entities
+            .contains("quarry-a/c1/world/conveyor/scanner")
+    );
+    assert!(!d.mesh_triangles.is_empty());
+    assert!(
+        d.mesh_triangles
+            .keys()
+            .all(|k| k.starts_with("quarry-a/c1/world/belt/mesh/"))
+    );
 }
 
 #[test]

@@ -187,8 +187,14 @@ pub fn run(args: ServeArgs) -> anyhow::Result<std::process::ExitCode> {
         eprintln!("flowtwin serve: warning: Ctrl-C will not stop the service cleanly: {e}");
         Interrupt::never()
     });
+    let presets = |s: &SourceSpec| match s {
+        SourceSpec::Sim { preset, .. } => flowtwin::sim::SceneConfig::preset(preset)
+            .map(|_| ())
+            .map_err(|e| e.to_string()),
+        _ => Ok(()),
+    };
     let mut site = match &args.config {
-        Some(p) => SiteConfig::load(p)?,
+        Some(p) => SiteConfig::load(p, &presets)?,
         None => SiteConfig::demo(),
     };
     if let Some(d) = &args.state_dir {
@@ -271,6 +277,7 @@ pub fn run(args: ServeArgs) -> anyhow::Result<std::process::ExitCode> {
             let mut o = RecorderOptions::new(format!("{site_name}/{name}"));
             o.connect = Some(r.connect.clone());
             o.part_minutes = None;
+            o.entity_prefix = format!("{site_name}/{name}");
             o.conveyor_length_mm = c.conveyor_m * 1000.0;
             o
         });

@@ -247,6 +247,9 @@ fn default_coverage() -> f64 {
     0.6
 }
 
+/// Judges a conveyor's source beyond its form (the caller knows the simulator's presets).
+pub type SourceCheck = dyn Fn(&SourceSpec) -> Result<(), String>;
+
 /// What a conveyor's source string names.
 #[derive(Debug, Clone, PartialEq)]
 pub enum SourceSpec {
@@ -309,20 +312,25 @@ impl SiteConfig {
         toml::from_str(text).unwrap_or_else(|e| panic!("the demo site: {e}"))
     }
 
-    /// Reads and checks `path`.
-    pub fn load(path: &Path) -> Result<SiteConfig, ConfigError> {
+    /// Reads and checks `path`; `check_source` judges each conveyor's source (e.g. that a `sim:`
+    /// preset exists), its error becomes the file's.
+    pub fn load(path: &Path, check_source: &SourceCheck) -> Result<SiteConfig, ConfigError> {
         let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
             path: path.to_owned(),
             line: None,
             key: "file".into(),
             reason: format!("cannot read: {e}"),
         })?;
-        SiteConfig::parse(&text, path)
+        SiteConfig::parse(&text, path, check_source)
     }
 
     /// Parses and checks a site file's text (`path` for messages; relative paths in it are taken
     /// from its directory).
-    pub fn parse(text: &str, path: &Path) -> Result<SiteConfig, ConfigError> {
+    pub fn parse(
+        text: &str,
+        path: &Path,
+        check_source: &SourceCheck,
+    ) -> Result<SiteConfig, ConfigError> {
         let err = |line: Option<usize>, key: &str, reason: String| ConfigError {
             path: path.to_owned(),
             line,
@@ -434,10 +442,8 @@ impl SiteConfig {
             let key = |k: &str| format!("conveyor `{name}`: {k}");
             let spec = SourceSpec::parse(c.source.get_ref())
                 .map_err(|r| err(line(&c.source.span()), &key("source"), r))?;
-            if let SourceSpec::Sim { preset, .. } = &spec {
-                crate::sim::SceneConfig::preset(preset)
-                    .map_err(|e| err(line(&c.source.span()), &key("source"), e.to_string()))?;
-            } else if c.calibration.is_none() {
+            check_source(&spec).map_err(|r| err(line(&c.source.span()), &key("source"), r))?;
+            if !matches!(spec, SourceSpec::Sim { .. }) && c.calibration.is_none() {
                 return Err(err(
                     at,
                     &key("calibration"),
@@ -582,7 +588,13 @@ mod tests {
     use super::*;
 
     fn parse(text: &str) -> Result<SiteConfig, ConfigError> {
-        SiteConfig::parse(text, Path::new("/plant/site.toml"))
+        let presets = |s: &SourceSpec| match s {
+            SourceSpec::Sim { preset, .. } => crate::sim::SceneConfig::preset(preset)
+                .map(|_| ())
+                .map_err(|e| e.to_string()),
+            _ => Ok(()),
+        };
+        SiteConfig::parse(text, Path::new("/plant/site.toml"), &presets)
     }
 
     const GOOD: &str = r#"[site]

@@ -218,7 +218,11 @@ pub fn run(
                 .spawn_scoped(scope, move || {
                     conveyor_thread(c, &shared, &frames, halt, log)
                 })
-                .map_err(|e| format!("{}: cannot start its thread: {e}", c.name))?;
+                .map_err(|e| {
+                    // The threads already started end before the scope does.
+                    halt.store(true, Ordering::Relaxed);
+                    format!("{}: cannot start its thread: {e}", c.name)
+                })?;
         }
         for (c, st) in plan.conveyors.iter().zip(states.iter_mut()) {
             if st.set_aside {

@@ -93,8 +93,11 @@ impl EndlessSim {
     /// Chunk `c`, asked for its frame `i`.
     fn chunk(&self, c: usize, i: usize) -> Result<Arc<Simulator>, SimError> {
         let mut chunks = self.chunks.lock().unwrap_or_else(|p| p.into_inner());
-        if i >= EVICT_AFTER.min(self.chunk_frames / 2) {
+        if i >= EVICT_AFTER.min(self.chunk_frames / 2) && chunks.iter().any(|(j, _)| *j < c) {
             chunks.retain(|(j, _)| *j >= c);
+            // The old chunk's tiles (tens of MB) go back to the system, not to the allocator's free
+            // lists: the next chunk's are allocated while it still lives.
+            crate::runtime::release_free_memory();
         }
         if let Some((_, s)) = chunks.iter().find(|(j, _)| *j == c) {
             return Ok(s.clone());

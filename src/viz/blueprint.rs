@@ -21,6 +21,16 @@ use super::paths;
 
 /// The layout of a recording with the given layers: the views of layers that are not logged are left out.
 pub fn default_blueprint(layers: Layers) -> Blueprint {
+    blueprint_under(layers, "")
+}
+
+/// The same layout for a recording whose entities are all under `prefix` (empty: none).
+pub fn blueprint_under(layers: Layers, prefix: &str) -> Blueprint {
+    let at = |path: &str| match prefix {
+        "" => path.to_owned(),
+        p => format!("{p}/{path}"),
+    };
+    let metric = |path: &str| format!("/{}", at(path));
     let camera_layers = [
         Layer::Roi,
         Layer::Binary,
@@ -34,14 +44,14 @@ pub fn default_blueprint(layers: Layers) -> Blueprint {
     if has_camera {
         top.push(
             Spatial2DView::new("Camera (ROI pixels)")
-                .with_origin("camera")
+                .with_origin(at("camera"))
                 .with_contents(["$origin/**"])
                 .into(),
         );
     }
     top.push(
         Spatial3DView::new("Digital twin")
-            .with_origin("world")
+            .with_origin(at("world"))
             .with_contents(["$origin/**"])
             .into(),
     );
@@ -55,44 +65,44 @@ pub fn default_blueprint(layers: Layers) -> Blueprint {
     if layers.contains(Layer::Metrics) {
         bottom.push(
             TimeSeriesView::new("Flow")
-                .with_origin("metrics")
+                .with_origin(at("metrics"))
                 .with_contents([
-                    format!("/{}", paths::METRIC_VOLUME_FLOW),
-                    format!("/{}", paths::METRIC_MASS_FLOW),
+                    metric(paths::METRIC_VOLUME_FLOW),
+                    metric(paths::METRIC_MASS_FLOW),
                 ])
                 .into(),
         );
         bottom.push(
             TimeSeriesView::new("Cross-section")
-                .with_origin("metrics")
+                .with_origin(at("metrics"))
                 .with_contents([
-                    format!("/{}", paths::METRIC_AREA),
-                    format!("/{}", paths::METRIC_PEAK_HEIGHT),
-                    format!("/{}", paths::METRIC_LOAD_OFFSET),
+                    metric(paths::METRIC_AREA),
+                    metric(paths::METRIC_PEAK_HEIGHT),
+                    metric(paths::METRIC_LOAD_OFFSET),
                 ])
                 .into(),
         );
         bottom.push(
             Tabs::new([
                 TimeSeriesView::new("Stage timings (µs)")
-                    .with_origin("metrics")
+                    .with_origin(at("metrics"))
                     .with_contents([
-                        format!("/{}", paths::METRIC_IMAGE_US),
-                        format!("/{}", paths::METRIC_GEOMETRY_US),
+                        metric(paths::METRIC_IMAGE_US),
+                        metric(paths::METRIC_GEOMETRY_US),
                     ])
                     .into(),
                 TimeSeriesView::new("Counts")
-                    .with_origin("metrics")
+                    .with_origin(at("metrics"))
                     .with_contents([
-                        format!("/{}", paths::METRIC_SKELETON),
-                        format!("/{}", paths::METRIC_FEATURES),
-                        format!("/{}", paths::METRIC_INTERPOLATED),
-                        format!("/{}", paths::METRIC_TRIANGLES),
+                        metric(paths::METRIC_SKELETON),
+                        metric(paths::METRIC_FEATURES),
+                        metric(paths::METRIC_INTERPOLATED),
+                        metric(paths::METRIC_TRIANGLES),
                     ])
                     .into(),
                 TimeSeriesView::new("Volume")
-                    .with_origin("metrics")
-                    .with_contents([format!("/{}", paths::METRIC_CUMULATIVE)])
+                    .with_origin(at("metrics"))
+                    .with_contents([metric(paths::METRIC_CUMULATIVE)])
                     .into(),
             ])
             .into(),
@@ -101,7 +111,7 @@ pub fn default_blueprint(layers: Layers) -> Blueprint {
     if layers.contains(Layer::Log) {
         bottom.push(
             TextLogView::new("Warnings")
-                .with_origin(paths::LOG)
+                .with_origin(at(paths::LOG))
                 .with_contents(["$origin/**"])
                 .into(),
         );

@@ -13,7 +13,7 @@ use std::time::Duration;
 use rerun::RecordingStream;
 
 use super::items::{For, FrameItems, Item, log_items, log_static};
-use super::{Layers, VizError, quiet, stream_builder};
+use super::{Layout, VizError, quiet, stream_builder};
 use crate::io::output::{OutputError, OutputFile};
 
 /// Bytes logged between two waits for the file writer: a run faster than the disk is held back to
@@ -61,7 +61,7 @@ pub(crate) struct RrdFile {
     base: PathBuf,
     name: String,
     recording_id: String,
-    layers: Layers,
+    layout: Layout,
     part_s: Option<f64>,
     statics: Vec<Item>,
     part: Option<Part>,
@@ -78,7 +78,7 @@ impl RrdFile {
         base: &Path,
         name: &str,
         recording_id: &str,
-        layers: Layers,
+        layout: Layout,
         part_s: Option<f64>,
         statics: Vec<Item>,
     ) -> Result<RrdFile, VizError> {
@@ -97,7 +97,7 @@ impl RrdFile {
             base: base.to_owned(),
             name: name.to_owned(),
             recording_id: recording_id.to_owned(),
-            layers,
+            layout,
             part_s: part_s.filter(|s| s.is_finite() && *s > 0.0),
             statics,
             part: None,
@@ -117,7 +117,7 @@ impl RrdFile {
     fn open_part(&mut self, started_s: f64) -> Result<(), VizError> {
         let path = self.current_path();
         let out = OutputFile::create(&path).map_err(VizError::Output)?;
-        let rec = stream_builder(&self.name, &self.recording_id, self.layers)
+        let rec = stream_builder(&self.name, &self.recording_id, &self.layout)
             .batcher_config(FILE_BATCHING)
             .save(out.temp())
             .map(quiet)

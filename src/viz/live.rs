@@ -11,7 +11,7 @@ use crossbeam_channel::{Receiver, Sender, TrySendError};
 use super::grpc::{Link, LinkState, LiveTargets, live_sinks};
 use super::items::{For, FrameItems, Item, log_items, log_static};
 use super::paths::entity;
-use super::{Layers, VizError, quiet, stream_builder};
+use super::{Layout, VizError, quiet, stream_builder};
 
 /// A live viewer not connected after this long gets a warning (rerun keeps trying).
 const CONNECT_PATIENCE: Duration = Duration::from_secs(5);
@@ -62,12 +62,12 @@ impl Live {
         targets: &LiveTargets,
         name: &str,
         recording_id: &str,
-        layers: Layers,
+        layout: &Layout,
         capacity: usize,
     ) -> Result<Live, VizError> {
         let (sinks, urls, links) = live_sinks(targets)?;
         // A set of sinks batches like the slowest of them (200 ms); a live view wants every frame now.
-        let rec = stream_builder(name, recording_id, layers)
+        let rec = stream_builder(name, recording_id, layout)
             .batcher_config(rerun::log::ChunkBatcherConfig::LOW_LATENCY)
             .set_sinks(sinks)
             .map(quiet)

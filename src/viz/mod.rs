@@ -97,11 +97,18 @@ pub enum VizError {
 
 /// A recording stream of ours: the application id, one recording id for the file and the live view
 /// (a viewer that opens both sees one recording), its name and the default blueprint.
-fn stream_builder(name: &str, recording_id: &str, layers: Layers) -> RecordingStreamBuilder {
+fn stream_builder(name: &str, recording_id: &str, layout: &Layout) -> RecordingStreamBuilder {
     RecordingStreamBuilder::new(paths::APPLICATION_ID)
         .recording_id(recording_id)
         .recording_name(name)
-        .with_blueprint(blueprint::default_blueprint(layers))
+        .with_blueprint(blueprint::blueprint_under(layout.layers, &layout.prefix))
+}
+
+/// What a recording's blueprint is made from: the layers logged and the entity prefix (empty: none).
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Layout {
+    pub layers: Layers,
+    pub prefix: String,
 }
 
 /// The stream without rerun's own `log_tick` and `log_time` timelines (ours are `frame` and

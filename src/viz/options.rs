@@ -48,6 +48,9 @@ pub struct RecorderOptions {
     pub live_queue_frames: usize,
     /// Cut the saved recording into parts of this many minutes of capture time (`None`: one file).
     pub part_minutes: Option<f64>,
+    /// Log every entity under this path (e.g. `quarry-a/c1`; empty: at the root), so that several
+    /// conveyors' recordings opened together stay apart in one view.
+    pub entity_prefix: String,
 }
 
 impl RecorderOptions {
@@ -71,6 +74,7 @@ impl RecorderOptions {
             file_mesh_chunk_frames: 30,
             live_queue_frames: 64,
             part_minutes: Some(DEFAULT_PART_MINUTES),
+            entity_prefix: String::new(),
         }
     }
 

@@ -52,7 +52,14 @@ impl Recorder {
             .duration_since(std::time::UNIX_EPOCH)
             .map_or(0, |d| d.as_nanos());
         let recording_id = format!("{}-{nanos:x}-{:x}", opts.name, std::process::id());
-        let statics = conveyor::drawing(scene, opts.conveyor_length_mm);
+        let layout = super::Layout {
+            layers: opts.layers,
+            prefix: opts.entity_prefix.trim_matches('/').to_owned(),
+        };
+        let mut statics = conveyor::drawing(scene, opts.conveyor_length_mm);
+        for item in &mut statics {
+            prefix_path(&layout.prefix, &mut item.path);
+        }
         let part_s = opts.part_minutes.map(|m| m * 60.0);
         let file = opts
             .save
@@ -62,7 +69,7 @@ impl Recorder {
                     path,
                     &opts.name,
                     &recording_id,
-                    opts.layers,
+                    layout.clone(),
                     part_s,
                     statics.clone(),
                 )
@@ -76,7 +83,7 @@ impl Recorder {
                     &targets,
                     &opts.name,
                     &recording_id,
-                    opts.layers,
+                    &layout,
                     opts.live_queue_frames,
                 )
             })
@@ -246,7 +253,13 @@ impl Recorder {
     }
 
     /// Sends a frame's items to the file (all) and the live queue (decimated when it is behind).
-    fn dispatch(&mut self, items: FrameItems) -> Result<(), VizError> {
+    fn dispatch(&mut self, mut items: FrameItems) -> Result<(), VizError> {
+        let prefix = self.opts.entity_prefix.trim_matches('/');
+        if !prefix.is_empty() {
+            for item in &mut items.items {
+                prefix_path(prefix, &mut item.path);
+            }
+        }
         if let Some(live) = &mut self.live {
             let queued = live.queue(&items);
             self.summary.live_frames_decimated += u64::from(queued.decimated);
@@ -302,6 +315,13 @@ impl Recorder {
             }
         }
         first_err.map_or(Ok(()), Err)
+    }
+}
+
+/// `path` under `prefix` (none when empty).
+fn prefix_path(prefix: &str, path: &mut rerun::EntityPath) {
+    if !prefix.is_empty() {
+        *path = rerun::EntityPath::from(prefix).join(path);
     }
 }
 
