@@ -599,6 +599,264 @@ fn a_replayed_directory_takes_its_speed_from_a_topic_through_a_broker_with_a_pas
     assert!(stderr.contains("refused"), "{stderr}");
 }
 
+/// A certificate authority and a server certificate for 127.0.0.1 (openssl), in `dir`.
+fn make_certificates(dir: &Path) {
+    let run = |args: &[&str]| {
+        let out = Command::new("openssl")
+            .args(args)
+            .current_dir(dir)
+            .output()
+            .expect("openssl (Debian package `openssl`)");
+        assert!(
+            out.status.success(),
+            "openssl {args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    };
+    run(&[
+        "req",
+        "-x509",
+        "-newkey",
+        "rsa:2048",
+        "-nodes",
+        "-keyout",
+        "ca.key",
+        "-out",
+        "ca.pem",
+        "-days",
+        "2",
+        "-subj",
+        "/CN=flowtwin test CA",
+    ]);
+    run(&[
+        "req",
+        "-newkey",
+        "rsa:2048",
+        "-nodes",
+        "-keyout",
+        "server.key",
+        "-out",
+        "server.csr",
+        "-subj",
+        "/CN=127.0.0.1",
+    ]);
+    std::fs::write(
+        dir.join("ext.cnf"),
+        "subjectAltName=IP:127.0.0.1\nbasicConstraints=CA:FALSE\nextendedKeyUsage=serverAuth\n",
+    )
+    .expect("ext");
+    run(&[
+        "x509",
+        "-req",
+        "-in",
+        "server.csr",
+        "-CA",
+        "ca.pem",
+        "-CAkey",
+        "ca.key",
+        "-CAcreateserial",
+        "-out",
+        "server.pem",
+        "-days",
+        "2",
+        "-extfile",
+        "ext.cnf",
+    ]);
+    // Mosquitto started as root reads them as its own user: a throwaway key may be readable.
+    use std::os::unix::fs::PermissionsExt;
+    for (p, mode) in [
+        (dir.to_owned(), 0o755),
+        (dir.join("server.key"), 0o644),
+        (dir.join("server.pem"), 0o644),
+        (dir.join("ca.pem"), 0o644),
+    ] {
+        std::fs::set_permissions(&p, std::fs::Permissions::from_mode(mode)).expect("chmod");
+    }
+}
+
+#[test]
+fn measurements_go_over_tls_to_a_broker_whose_certificate_authority_is_configured() {
+    let dir = tempfile::tempdir().expect("tmp");
+    make_certificates(dir.path());
+    let port = free_port();
+    let conf = dir.path().join("tls.conf");
+    std::fs::write(
+        &conf,
+        format!(
+            "listener {port} 127.0.0.1\nallow_anonymous true\ncafile {d}/ca.pem\ncertfile {d}/server.pem\nkeyfile {d}/server.key\n",
+            d = dir.path().display()
+        ),
+    )
+    .expect("conf");
+    let mut broker = Command::new(mosquitto_program())
+        .arg("-c")
+        .arg(&conf)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("mosquitto");
+    assert!(wait_for_port(port, Duration::from_secs(5)), "no TLS broker");
+    let sub = Command::new("mosquitto_sub")
+        .args(["-h", "127.0.0.1", "-p", &port.to_string(), "--cafile"])
+        .arg(dir.path().join("ca.pem"))
+        .args(["-t", "flowtwin/test/c1/measurements", "-C", "4", "-W", "20"])
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("mosquitto_sub (Debian package `mosquitto-clients`)");
+    std::thread::sleep(Duration::from_millis(300));
+    let site = site_file(
+        dir.path(),
+        &format!("url = \"mqtts://127.0.0.1:{port}\"\nca_file = \"ca.pem\""),
+        "source = \"sim:high-speed\"",
+    );
+    let (ok, _, stderr) = finish(spawn_serve(&site, Some(5.0)));
+    let got = sub.wait_with_output().expect("mosquitto_sub ends");
+    let _ = broker.kill();
+    let _ = broker.wait();
+    assert!(ok, "{stderr}");
+    let lines: Vec<serde_json::Value> = String::from_utf8_lossy(&got.stdout)
+        .lines()
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .collect();
+    assert_eq!(lines.len(), 4, "{lines:?}\n{stderr}");
+    assert!(
+        lines
+            .iter()
+            .all(|m| m["time"].is_string() && m["total_m3"].is_number())
+    );
+    // Without the site's certificate authority the broker is not trusted.
+    let port2 = free_port();
+    std::fs::write(
+        &conf,
+        std::fs::read_to_string(&conf)
+            .expect("conf")
+            .replace(&format!("listener {port} "), &format!("listener {port2} ")),
+    )
+    .expect("conf");
+    let untrusted = dir.path().join("untrusted.toml");
+    std::fs::write(
+        &untrusted,
+        std::fs::read_to_string(&site)
+            .expect("site")
+            .replace("ca_file = \"ca.pem\"\n", "")
+            .replace(&format!(":{port}"), &format!(":{port2}")),
+    )
+    .expect("site");
+    let mut broker = Command::new(mosquitto_program())
+        .arg("-c")
+        .arg(&conf)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("mosquitto");
+    assert!(
+        wait_for_port(port2, Duration::from_secs(5)),
+        "no TLS broker"
+    );
+    let (ok, _, stderr) = finish(spawn_serve(&untrusted, Some(3.0)));
+    let _ = broker.kill();
+    let _ = broker.wait();
+    assert!(ok, "{stderr}");
+    assert!(!stderr.contains("connected"), "{stderr}");
+    assert!(
+        stderr.to_lowercase().contains("certificate")
+            || stderr.contains("tls")
+            || stderr.contains("TLS"),
+        "{stderr}"
+    );
+}
+
+#[test]
+fn a_live_stream_that_ends_is_reconnected_with_back_off_and_raises_camera_lost() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let port = free_port();
+    // One second of 60 fps video, read as a URL: a live source, whose end is a lost camera.
+    let seq = dir.path().join("seq");
+    let made = flowtwin()
+        .args([
+            "simulate",
+            "--preset",
+            "high-speed",
+            "--frames",
+            "60",
+            "--format",
+            "pgm",
+            "--out",
+        ])
+        .arg(&seq)
+        .output()
+        .expect("simulate");
+    assert!(
+        made.status.success(),
+        "{}",
+        String::from_utf8_lossy(&made.stderr)
+    );
+    let video = dir.path().join("belt.mkv");
+    let out = Command::new("ffmpeg")
+        .args([
+            "-hide_banner",
+            "-loglevel",
+            "error",
+            "-y",
+            "-framerate",
+            "60",
+            "-i",
+        ])
+        .arg(seq.join("frame_%05d.pgm"))
+        .args(["-c:v", "ffv1", "-pix_fmt", "gray"])
+        .arg(&video)
+        .output()
+        .expect("ffmpeg (Debian package `ffmpeg`)");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let site = site_file(
+        dir.path(),
+        &format!("listen = \"127.0.0.1:{port}\""),
+        &format!(
+            "source = \"file://{}\"\ncalibration = \"seq/calibration.toml\"\nspeed_m_s = 6.0\nfps = 60.0",
+            video.display()
+        ),
+    );
+    let serve = spawn_serve(&site, Some(13.0));
+    assert!(wait_for_port(port, Duration::from_secs(10)), "no broker");
+    let sub = Subscriber::start(port, "t-drop");
+    let (ok, _, stderr) = finish(serve);
+    assert!(ok, "{stderr}");
+    // Ends after its 60 frames, reconnected after 1 s, 2 s, 4 s.
+    let ends: Vec<&str> = stderr
+        .lines()
+        .filter(|l| l.contains("the stream ended after 60 frames"))
+        .collect();
+    assert!(ends.len() >= 3, "{stderr}");
+    for wait in [
+        "reconnecting in 1 s",
+        "reconnecting in 2 s",
+        "reconnecting in 4 s",
+    ] {
+        assert!(
+            ends.iter().any(|l| l.contains(wait)),
+            "`{wait}` missing:\n{stderr}"
+        );
+    }
+    // The 4 s gap outlasts the camera timeout and the minimum duration: camera_lost, then cleared.
+    let events = sub.of("/c1/events");
+    assert!(
+        events
+            .iter()
+            .any(|e| e["alarm"] == "camera_lost" && e["raised"] == true),
+        "{events:?}\n{stderr}"
+    );
+    let busy: usize = sub
+        .of("/c1/measurements")
+        .iter()
+        .filter(|m| m["frames"].as_u64() > Some(0))
+        .count();
+    assert!(busy >= 6, "{busy} periods with frames\n{stderr}");
+}
+
 #[test]
 fn bad_site_files_are_refused_with_file_line_and_key() {
     let dir = tempfile::tempdir().expect("tmp");
