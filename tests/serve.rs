@@ -820,6 +820,13 @@ fn a_live_stream_that_ends_is_reconnected_with_back_off_and_raises_camera_lost()
             video.display()
         ),
     );
+    // A camera silent for 1 s, for 1 s on end, is lost: the 4 s gap raises it whatever the open time.
+    std::fs::write(
+        &site,
+        std::fs::read_to_string(&site).expect("site")
+            + "\n[alarms]\ncamera_timeout_s = 1.0\nmin_duration_s = 1.0\n",
+    )
+    .expect("alarms");
     let serve = spawn_serve(&site, Some(13.0));
     assert!(wait_for_port(port, Duration::from_secs(10)), "no broker");
     let sub = Subscriber::start(port, "t-drop");
@@ -841,7 +848,7 @@ fn a_live_stream_that_ends_is_reconnected_with_back_off_and_raises_camera_lost()
             "`{wait}` missing:\n{stderr}"
         );
     }
-    // The 4 s gap outlasts the camera timeout and the minimum duration: camera_lost, then cleared.
+    // The 4 s gap outlasts the camera timeout and the minimum duration: camera_lost.
     let events = sub.of("/c1/events");
     assert!(
         events
