@@ -52,8 +52,10 @@ pub fn start_embedded(listen: &str) -> Result<SocketAddr, BrokerError> {
         router: RouterConfig {
             max_connections: 1000,
             max_outgoing_packet_count: 200,
-            max_segment_size: 16 << 20,
-            max_segment_count: 4,
+            // Every topic's messages are kept in a log of segments, the oldest dropped beyond the
+            // count: 2 × 1 MiB per topic bounds the broker's memory (hours of measurements).
+            max_segment_size: 1 << 20,
+            max_segment_count: 2,
             custom_segment: None,
             initialized_filters: None,
             shared_subscriptions_strategy: Default::default(),
