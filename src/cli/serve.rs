@@ -209,6 +209,7 @@ pub fn run(args: ServeArgs) -> anyhow::Result<std::process::ExitCode> {
     }
     let site_name = site.site.name.get_ref().clone();
     // Without a broker named, the embedded one.
+    let embedded = site.mqtt.enabled && site.mqtt.url.is_none();
     let url = match (&site.mqtt.url, site.mqtt.enabled) {
         (_, false) => None,
         (Some(u), true) => Some(u.get_ref().clone()),
@@ -319,6 +320,11 @@ pub fn run(args: ServeArgs) -> anyhow::Result<std::process::ExitCode> {
         duration: args.duration.map(Duration::from_secs_f64),
     };
     let summary = service::run(plan, interrupt.flag(), &log).map_err(anyhow::Error::msg)?;
+    if embedded {
+        // The embedded broker ends with the process: give it a moment to hand the last messages
+        // (each conveyor's `offline`) to its subscribers.
+        std::thread::sleep(Duration::from_millis(500));
+    }
     if args.json {
         out!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
