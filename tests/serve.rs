@@ -81,6 +81,17 @@ impl Mosquitto {
         m
     }
 
+    /// A broker of a configuration written by the caller, listening on `port`.
+    fn with_conf(conf: PathBuf, port: u16) -> Mosquitto {
+        let mut m = Mosquitto {
+            child: None,
+            port,
+            conf,
+        };
+        m.restart();
+        m
+    }
+
     fn restart(&mut self) {
         let child = Command::new(mosquitto_program())
             .arg("-c")
@@ -688,14 +699,7 @@ fn measurements_go_over_tls_to_a_broker_whose_certificate_authority_is_configure
         ),
     )
     .expect("conf");
-    let mut broker = Command::new(mosquitto_program())
-        .arg("-c")
-        .arg(&conf)
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("mosquitto");
-    assert!(wait_for_port(port, Duration::from_secs(5)), "no TLS broker");
+    let broker = Mosquitto::with_conf(conf.clone(), port);
     let sub = Command::new("mosquitto_sub")
         .args(["-h", "127.0.0.1", "-p", &port.to_string(), "--cafile"])
         .arg(dir.path().join("ca.pem"))
@@ -711,8 +715,7 @@ fn measurements_go_over_tls_to_a_broker_whose_certificate_authority_is_configure
     );
     let (ok, _, stderr) = finish(spawn_serve(&site, Some(5.0)));
     let got = sub.wait_with_output().expect("mosquitto_sub ends");
-    let _ = broker.kill();
-    let _ = broker.wait();
+    drop(broker);
     assert!(ok, "{stderr}");
     let lines: Vec<serde_json::Value> = String::from_utf8_lossy(&got.stdout)
         .lines()
@@ -742,20 +745,9 @@ fn measurements_go_over_tls_to_a_broker_whose_certificate_authority_is_configure
             .replace(&format!(":{port}"), &format!(":{port2}")),
     )
     .expect("site");
-    let mut broker = Command::new(mosquitto_program())
-        .arg("-c")
-        .arg(&conf)
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("mosquitto");
-    assert!(
-        wait_for_port(port2, Duration::from_secs(5)),
-        "no TLS broker"
-    );
+    let broker = Mosquitto::with_conf(conf.clone(), port2);
     let (ok, _, stderr) = finish(spawn_serve(&untrusted, Some(3.0)));
-    let _ = broker.kill();
-    let _ = broker.wait();
+    drop(broker);
     assert!(ok, "{stderr}");
     assert!(!stderr.contains("connected"), "{stderr}");
     assert!(
