@@ -34,13 +34,18 @@ struct Decoded {
     mesh_triangles: BTreeMap<String, u64>,
     /// Rows logged per entity.
     rows: BTreeMap<String, usize>,
+    /// Mesh chunks that carry vertex normals.
+    mesh_with_normals: usize,
     blueprint_msgs: usize,
+    /// Blueprint entities (view properties among them).
+    blueprint_entities: BTreeSet<String>,
 }
 
 fn decode(path: &Path) -> Decoded {
     let file = std::fs::File::open(path).expect("open rrd");
     let decoder = DecoderApp::decode_eager(BufReader::new(file)).expect("an rrd");
     let tri = Mesh3D::descriptor_triangle_indices().component;
+    let normals = Mesh3D::descriptor_vertex_normals().component;
     let mut d = Decoded::default();
     for msg in decoder {
         let msg = msg.expect("decodable message");
@@ -52,11 +57,12 @@ fn decode(path: &Path) -> Decoded {
                 }
             }
             LogMsg::ArrowMsg(store, arrow) => {
+                let chunk = Chunk::from_arrow_msg(arrow).expect("a chunk");
                 if store.kind() != StoreKind::Recording {
                     d.blueprint_msgs += 1;
+                    d.blueprint_entities.insert(chunk.entity_path().to_string());
                     continue;
                 }
-                let chunk = Chunk::from_arrow_msg(arrow).expect("a chunk");
                 let entity = chunk.entity_path().to_string();
                 let entity = entity.trim_start_matches('/').to_owned();
                 if entity.starts_with("__") {
@@ -81,6 +87,9 @@ fn decode(path: &Path) -> Decoded {
                     let o = list.value_offsets();
                     let n = (o[o.len() - 1] - o[0]) as u64;
                     *d.mesh_triangles.entry(entity.clone()).or_default() += n;
+                    if chunk.components().get_array(normals).is_some() {
+                        d.mesh_with_normals += 1;
+                    }
                 }
                 d.entities.insert(entity);
             }
@@ -151,6 +160,7 @@ fn synthetic_frames_decode_with_every_layer() {
     let dir = tempfile::tempdir().unwrap();
     let mut opts = options(dir.path(), "synthetic", Layers::all());
     opts.image_every = 2;
+    opts.debug_every = 1;
     opts.file_mesh_chunk_frames = 3;
     opts.conveyor_length_mm = 50.0;
     let mut rec = Recorder::new(&opts, &SceneInfo::default()).unwrap();
@@ -249,18 +259,51 @@ fn an_entity_prefix_puts_every_entity_under_it() {
     );
 }
 
+/// Heights of the vertices of `full` against the surface of `coarse` at the same plan position
+/// (x, z): the largest and the RMS difference (mm), over the vertices that lie on `coarse`.
+fn deviation(full: &MeshChunk, coarse: &MeshChunk) -> (f64, f64, usize) {
+    let (mut worst, mut sq, mut n) = (0.0f64, 0.0f64, 0usize);
+    for v in &full.positions {
+        let (x, z) = (f64::from(v[0]), f64::from(v[2]));
+        let on = coarse.indices.iter().find_map(|t| {
+            let [a, b, c] = t.map(|i| coarse.positions[i as usize].map(f64::from));
+            let d = (b[0] - a[0]) * (c[2] - a[2]) - (c[0] - a[0]) * (b[2] - a[2]);
+            if d.abs() < 1e-12 {
+                return None;
+            }
+            let l1 = ((x - a[0]) * (c[2] - a[2]) - (c[0] - a[0]) * (z - a[2])) / d;
+            let l2 = ((b[0] - a[0]) * (z - a[2]) - (x - a[0]) * (b[2] - a[2])) / d;
+            let l0 = 1.0 - l1 - l2;
+            let eps = 1e-9;
+            (l0 >= -eps && l1 >= -eps && l2 >= -eps).then(|| l0 * a[1] + l1 * b[1] + l2 * c[1])
+        });
+        if let Some(y) = on {
+            let e = (y - f64::from(v[1])).abs();
+            worst = worst.max(e);
+            sq += e * e;
+            n += 1;
+        }
+    }
+    (worst, (sq / n.max(1) as f64).sqrt(), n)
+}
+
 #[test]
 fn simulated_run_matches_the_reconstruction() {
     let dir = tempfile::tempdir().unwrap();
     let opts = options(dir.path(), "sim", Layers::default());
     let mut drv = SimDriver::new("high-speed", 1);
+    drv.image_every = opts.image_every as u64;
     let n = 60.min(drv.frame_count());
     let mut rec =
         Recorder::new(&opts, &SceneInfo::from_calibration(drv.sim.calibration())).unwrap();
-    let mut triangles = 0u64;
+    let (mut triangles, mut full_triangles) = (0u64, 0u64);
+    let (mut worst, mut sq, mut on) = (0.0f64, 0.0f64, 0usize);
     for k in 0..n {
         let f = drv.frame(k);
-        triangles += f.mesh.as_ref().map_or(0, |m| m.indices.len() as u64);
+        full_triangles += f.mesh.as_ref().map_or(0, |m| m.indices.len() as u64);
+        // What the recording shows: the strip between the measured rows.
+        let shown = f.coarse_mesh.as_ref().or(f.mesh.as_ref());
+        triangles += shown.map_or(0, |m| m.indices.len() as u64);
         // Heights are heights: the strips' shared boundary rows once came out with y = z.
         if let Some(m) = &f.mesh {
             assert!(
@@ -268,19 +311,52 @@ fn simulated_run_matches_the_reconstruction() {
                 "frame {k}: a mesh vertex far off the belt"
             );
         }
+        if let (Some(full), Some(coarse)) = (&f.mesh, &f.coarse_mesh) {
+            let (w, rms, m) = deviation(full, coarse);
+            worst = worst.max(w);
+            sq += rms * rms * m as f64;
+            on += m;
+        }
         rec.log_frame(&f).unwrap();
     }
     let summary = rec.finish().unwrap();
     assert!(triangles > 0);
     assert_eq!(summary.triangles, triangles);
+    // At 6 m/s and 60 fps the measured rows are 100 mm apart and 4 interpolated rows lie between:
+    // the recording shows about a fifth of the triangles, on the same surface.
+    assert!(
+        triangles * 4 < full_triangles,
+        "{triangles} of {full_triangles} triangles"
+    );
+    let rms = (sq / on.max(1) as f64).sqrt();
+    eprintln!(
+        "the full surface against the recorded one: {on} vertices, RMS {rms:.3} mm, worst {worst:.3} mm"
+    );
+    assert!(on > 1000, "{on} vertices compared");
+    assert!(rms < 0.5 && worst < 5.0, "RMS {rms} mm, worst {worst} mm");
     let d = decode(opts.save.as_ref().unwrap());
     assert_eq!(d.frames.len(), n);
     assert_eq!(d.mesh_triangles.values().sum::<u64>(), triangles);
+    assert_eq!(d.mesh_with_normals, 0, "the file's mesh has no normals");
     assert!(
         !d.entities.contains("camera/binary"),
         "binary is not a default layer"
     );
-    assert_eq!(d.rows["camera/roi"], n.div_ceil(10));
+    // Images and the debug layers every 15th frame; measurements on every frame.
+    assert_eq!(d.rows["camera/roi"], n.div_ceil(15));
+    assert_eq!(d.rows["camera/skeleton"], n.div_ceil(15));
+    assert_eq!(d.rows["world/belt/interpolated"], n.div_ceil(15));
+    assert_eq!(d.rows["metrics/image_stage_us"], n.div_ceil(15));
+    assert_eq!(d.rows["metrics/cumulative_volume_m3"], n);
+    assert_eq!(d.rows["world/belt"], n);
+    // The blueprint places the 3-D view's eye.
+    assert!(
+        d.blueprint_entities
+            .iter()
+            .any(|e| e.starts_with("/view/") && e.ends_with("/EyeControls3D")),
+        "{:?}",
+        d.blueprint_entities
+    );
 }
 
 #[test]

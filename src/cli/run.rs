@@ -15,8 +15,8 @@ use flowtwin::io::output::{OutputFile, OutputKind, PlannedOutput, check_outputs}
 use flowtwin::pipeline::{self, Flow, FrameOutput, PipelineConfig, RunSummary};
 use flowtwin::sim::Simulator;
 use flowtwin::viz::{
-    DEFAULT_PART_MINUTES, Interrupt, Layer, Layers, Recorder, RecorderOptions, SceneInfo,
-    free_default_path,
+    DEFAULT_PART_MINUTES, ImageCodec, Interrupt, Layer, Layers, MeshDetail, Recorder,
+    RecorderOptions, SceneInfo, free_default_path,
 };
 
 use super::input::{Input, InputArgs};
@@ -28,7 +28,7 @@ Examples:
   flowtwin run                                    the simulated low-speed conveyor, saved to recordings/low-speed.rrd
   flowtwin run --preset high-speed --spawn        6 m/s, streamed live to a Rerun viewer
   flowtwin run --frames DIR --belt belt.toml --metrics m.csv
-  flowtwin run --video rtsp://cam/stream --calib calibration.toml --speed 2.0 --serve";
+  flowtwin run --video rtsp://cam/stream --calib calibration.toml --speed 2.0 --serve-web";
 
 #[derive(Debug, clap::Args)]
 #[command(after_long_help = EXAMPLES)]
@@ -83,13 +83,19 @@ pub struct RunArgs {
     /// Spawn a Rerun viewer (the `rerun` program on PATH) and stream to it live.
     #[arg(long, help_heading = "Viewer")]
     pub spawn: bool,
-    /// Stream live to a Rerun viewer at this URL (e.g. rerun+http://127.0.0.1:9876/proxy).
-    #[arg(long, value_name = "URL", help_heading = "Viewer")]
+    /// Stream live to a Rerun viewer at this URL [default: rerun+http://127.0.0.1:9876/proxy, the
+    /// local viewer].
+    #[arg(long, value_name = "URL", num_args = 0..=1, default_missing_value = "rerun+http://127.0.0.1:9876/proxy", help_heading = "Viewer")]
     pub connect: Option<String>,
-    /// Serve the recording over gRPC; viewers connect with `rerun --connect`.
+    /// Host a gRPC server with the recording; viewers connect with `rerun --connect URL` (printed).
+    #[arg(long, alias = "serve", help_heading = "Viewer")]
+    pub serve_grpc: bool,
+    /// Serve the Rerun web viewer at http://127.0.0.1:WEB_PORT, showing the live twin (starts the
+    /// gRPC server too): any browser, nothing to install.
     #[arg(long, help_heading = "Viewer")]
-    pub serve: bool,
-    /// The address --serve listens on (default: this machine only; 0.0.0.0 for every interface).
+    pub serve_web: bool,
+    /// The address --serve-grpc and --serve-web listen on (default: this machine only; 0.0.0.0 for
+    /// every interface).
     #[arg(
         long,
         value_name = "ADDR",
@@ -97,15 +103,25 @@ pub struct RunArgs {
         help_heading = "Viewer"
     )]
     pub bind: std::net::IpAddr,
-    /// The port --serve listens on.
+    /// The port of the gRPC server (--serve-grpc, --serve-web).
     #[arg(
         long,
+        alias = "serve-port",
         value_name = "PORT",
         default_value_t = 9876,
         help_heading = "Viewer",
         hide_short_help = true
     )]
-    pub serve_port: u16,
+    pub grpc_port: u16,
+    /// The port the web viewer is served on (--serve-web).
+    #[arg(
+        long,
+        value_name = "PORT",
+        default_value_t = 9090,
+        help_heading = "Viewer",
+        hide_short_help = true
+    )]
+    pub web_port: u16,
     /// Layers to record (default: all but binary; e.g. all,-roi).
     ///
     /// roi, binary, skeleton, features, polyline, profiles, interpolated, mesh, metrics, log, or all /
@@ -118,8 +134,25 @@ pub struct RunArgs {
     )]
     pub layers: Layers,
     /// Log the ROI image (and the binary one) on every N-th frame.
-    #[arg(long, default_value_t = 10, value_parser = values::at_least_one, help_heading = "Viewer", hide_short_help = true)]
+    #[arg(long, default_value_t = 15, value_parser = values::at_least_one, help_heading = "Viewer", hide_short_help = true)]
     pub image_every: usize,
+    /// Save the skeleton, feature points, polyline, profile, interpolated rows and pipeline timings
+    /// of every N-th frame [default: --image-every; 1 with --layers all].
+    ///
+    /// The live view always gets every frame's; the file's sample keeps a recording small (a minute
+    /// at 60 fps under 8 MB with the default layers).
+    #[arg(long, value_name = "N", value_parser = values::at_least_one, help_heading = "Viewer", hide_short_help = true)]
+    pub debug_every: Option<usize>,
+    /// How the ROI image is stored: jpeg, png (lossless) or raw.
+    #[arg(long, value_enum, value_name = "CODEC", default_value_t = ImageCodec::Jpeg, help_heading = "Viewer", hide_short_help = true)]
+    pub image_codec: ImageCodec,
+    /// JPEG quality of the ROI image, 1–100.
+    #[arg(long, value_name = "Q", default_value_t = 75, value_parser = clap::value_parser!(u8).range(1..=100), help_heading = "Viewer", hide_short_help = true)]
+    pub image_quality: u8,
+    /// The mesh recorded: `rows` joins the measured rows (the interpolated ones blend them: the same
+    /// surface, a fifth of the triangles at 6 m/s), `full` every meshed row.
+    #[arg(long, value_enum, value_name = "DETAIL", default_value_t = MeshDetail::Rows, help_heading = "Viewer", hide_short_help = true)]
+    pub mesh_detail: MeshDetail,
     /// Length of the conveyor from the scanner to the discharge (m): mesh chunks past it are cleared.
     #[arg(long, default_value_t = 10.0, value_parser = values::metres, help_heading = "Viewer", hide_short_help = true)]
     pub conveyor_m: f64,
@@ -137,11 +170,20 @@ impl RunArgs {
         o.part_minutes = (self.save_every > 0.0).then_some(self.save_every);
         o.spawn = self.spawn;
         o.connect = self.connect.clone();
-        o.serve = self.serve;
+        o.serve = self.serve_grpc || self.serve_web;
         o.bind = self.bind;
-        o.serve_port = self.serve_port;
+        o.serve_port = self.grpc_port;
+        o.web_port = self.serve_web.then_some(self.web_port);
         o.layers = self.layers;
         o.image_every = self.image_every;
+        o.debug_every = self.debug_every.unwrap_or(if self.layers == Layers::all() {
+            1
+        } else {
+            self.image_every
+        });
+        o.image_codec = self.image_codec;
+        o.image_quality = self.image_quality;
+        o.mesh_detail = self.mesh_detail;
         o.conveyor_length_mm = self.conveyor_m * 1000.0;
         o
     }
@@ -449,7 +491,10 @@ pub fn run(args: RunArgs) -> anyhow::Result<std::process::ExitCode> {
         return Ok(exit_status(&interrupt));
     }
     let mut recorder = if recording {
-        let rec = Recorder::new(&rec_opts, &SceneInfo::from_calibration(&config.calibration))?;
+        let rec = Recorder::new(
+            &rec_opts,
+            &SceneInfo::from_calibration(&config.calibration).with_colors(&config.geometry.surface),
+        )?;
         for url in rec.live_urls() {
             eprintln!("flowtwin run: live at {url}");
         }
@@ -522,6 +567,26 @@ pub fn run(args: RunArgs) -> anyhow::Result<std::process::ExitCode> {
     }
     // Whatever happened above, what was recorded is finished and kept.
     let finished = files.finish(&recon);
+    let mut served_on = false;
+    if let Some(rec) = recorder.as_mut()
+        && rec_opts.serve
+        && io_error.is_none()
+        && interrupt.signal().is_none()
+    {
+        // A served recording outlives its input: viewers that open it now still get all of it.
+        let file = rec.finish_file();
+        eprintln!(
+            "flowtwin run: input finished; still serving {} (Ctrl-C to stop)",
+            rec.live_urls().join(" and ")
+        );
+        while interrupt.signal().is_none() {
+            std::thread::sleep(std::time::Duration::from_millis(100));
+        }
+        served_on = true;
+        if let Err(e) = file {
+            io_error = Some(anyhow::anyhow!("{e}"));
+        }
+    }
     let recorded = recorder.map(|r| r.finish()).transpose();
     if let Some(e) = io_error {
         return Err(e);
@@ -543,6 +608,10 @@ pub fn run(args: RunArgs) -> anyhow::Result<std::process::ExitCode> {
         out!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
         print_summary(&input, &summary, &config, recorded.as_ref())?;
+    }
+    if served_on {
+        // Ctrl-C is how a served run that has finished its input is stopped.
+        return Ok(std::process::ExitCode::SUCCESS);
     }
     Ok(exit_status(&interrupt))
 }

@@ -265,6 +265,11 @@ pub struct StripMesh {
     /// Rows newly stored (the strip's rows except the shared boundary row).
     pub rows: usize,
     pub triangles: usize,
+    /// The same strip between its first and last rows only (the measured rows, its interpolated rows
+    /// left out), when it has rows in between: what a recording shows by default. The interpolated
+    /// rows blend the measured ones, so this is the same surface with a fifth of the triangles at
+    /// 6 m/s; the volume is always measured on the full strip.
+    pub coarse: Option<MeshChunk>,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -410,6 +415,13 @@ impl Surface {
         }
         chunk.indices.extend_from_slice(&tris);
         let triangles = tris.len();
+        let first_row = boundary_row.as_ref().or(new_rows.first().copied());
+        let coarse = match first_row {
+            Some(first) if boundary_len + n_new > first.len() + last.len() => {
+                Some(self.coarse_strip(first, last))
+            }
+            _ => None,
+        };
         self.scratch = tris;
         if let Some(b) = boundary_row {
             self.scratch_row = b;
@@ -431,7 +443,25 @@ impl Surface {
             chunk,
             rows: new_rows.len(),
             triangles,
+            coarse,
         })
+    }
+
+    /// Two rows zipped into a strip of their own (the Delaunay triangulation of two rows, whichever
+    /// triangulator the surface uses), coloured like the surface.
+    fn coarse_strip(&self, first: &Row, last: &Row) -> MeshChunk {
+        let mut m = MeshChunk::default();
+        // Both rows are checked finite above, so the zipper cannot fail.
+        if zip_rows([first, last], &mut m.indices).is_err() {
+            m.indices.clear();
+        }
+        for r in [first, last] {
+            for p in &r.points {
+                m.positions.push([p.x as f32, p.y as f32, r.z_mm as f32]);
+                m.colors.push(self.params.color(p.y));
+            }
+        }
+        m
     }
 
     /// Ends the surface's current piece: the next row appended is not joined to the last one (a hole in

@@ -228,6 +228,7 @@ impl GeometryStage {
             dense_profile,
             interpolated,
             mesh: (!strip.chunk.is_empty()).then_some(strip.chunk),
+            coarse_mesh: strip.coarse.filter(|m| !m.is_empty()),
             surface_piece: self.recon.take_evicted(),
             cross_section: section,
             mass_flow_t_h: mass_flow(config, &sample),

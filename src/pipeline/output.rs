@@ -40,6 +40,9 @@ pub struct FrameOutput {
     pub interpolated: Vec<(f64, Vec<PlanePoint>)>,
     /// The height-coloured mesh strip this frame appended (logged once), if any.
     pub mesh: Option<MeshChunk>,
+    /// The same strip between the measured rows only, when interpolated rows lie between them
+    /// ([`crate::geometry::mesh::StripMesh::coarse`]); the recording shows it unless `--mesh-detail full`.
+    pub coarse_mesh: Option<MeshChunk>,
     /// What the surface dropped from its kept window with this frame, when it keeps it for an export
     /// ([`crate::geometry::mesh::SurfaceParams::keep_evicted`]).
     pub surface_piece: Option<SurfacePiece>,

@@ -517,7 +517,8 @@ fn conveyor_thread(
         {
             match Recorder::new(
                 opts,
-                &SceneInfo::from_calibration(&opened.config.calibration),
+                &SceneInfo::from_calibration(&opened.config.calibration)
+                    .with_colors(&opened.config.geometry.surface),
             ) {
                 Ok(r) => {
                     for url in r.live_urls() {

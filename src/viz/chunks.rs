@@ -18,6 +18,9 @@ pub(crate) struct MeshChunks {
     /// file, `world/belt/mesh/live` for the live view, whose chunks are smaller).
     to: For,
     parent: &'static str,
+    /// Log vertex normals (smooth shading). The file leaves them out: they are a fifth of its size and
+    /// the viewer draws a mesh without them, its relief shown by the height colours.
+    normals: bool,
     pending: PendingChunk,
     /// Chunks still on the conveyor: (entity, largest belt z).
     on_belt: VecDeque<(EntityPath, f32)>,
@@ -29,10 +32,11 @@ pub(crate) struct MeshChunks {
 }
 
 impl MeshChunks {
-    pub fn new(to: For, parent: &'static str) -> MeshChunks {
+    pub fn new(to: For, parent: &'static str, normals: bool) -> MeshChunks {
         MeshChunks {
             to,
             parent,
+            normals,
             ..Default::default()
         }
     }
@@ -72,7 +76,6 @@ impl MeshChunks {
         }
         let path = EntityPath::from(format!("{}/{:06}", self.parent, self.next_id));
         self.next_id += 1;
-        let normals = vertex_normals(&pending.mesh.positions, &pending.mesh.indices);
         self.logged += 1;
         self.triangles += pending.mesh.indices.len() as u64;
         let MeshChunk {
@@ -80,15 +83,14 @@ impl MeshChunks {
             indices,
             colors,
         } = pending.mesh;
-        items.push_for(
-            &path,
-            &Mesh3D::new(positions)
-                .with_triangle_indices(indices)
-                .with_vertex_colors(colors)
-                .with_vertex_normals(normals),
-            false,
-            self.to,
-        );
+        let normals = self.normals.then(|| vertex_normals(&positions, &indices));
+        let mut mesh = Mesh3D::new(positions)
+            .with_triangle_indices(indices)
+            .with_vertex_colors(colors);
+        if let Some(n) = normals {
+            mesh = mesh.with_vertex_normals(n);
+        }
+        items.push_for(&path, &mesh, false, self.to);
         self.on_belt.push_back((path, pending.z_max));
     }
 }
@@ -102,25 +104,55 @@ struct PendingChunk {
 }
 
 impl PendingChunk {
+    /// Appends a strip. A strip starts with its boundary row, the last row of the strip before it:
+    /// when that is the chunk's last row, its vertices are stored once.
     fn add(&mut self, m: &MeshChunk) {
+        let shared = self.shared_row(m);
         let base = self.mesh.positions.len() as u32;
-        self.mesh.positions.extend_from_slice(&m.positions);
-        self.mesh.indices.extend(
-            m.indices
-                .iter()
-                .map(|t| [t[0] + base, t[1] + base, t[2] + base]),
-        );
+        // Strip vertex k is chunk vertex base - shared + k (k ≥ shared), or the chunk's own copy.
+        let at = |k: u32| {
+            if (k as usize) < shared {
+                base - shared as u32 + k
+            } else {
+                base + k - shared as u32
+            }
+        };
+        self.mesh
+            .positions
+            .extend_from_slice(&m.positions[shared..]);
+        self.mesh
+            .indices
+            .extend(m.indices.iter().map(|t| t.map(at)));
         if m.colors.len() == m.positions.len() {
-            self.mesh.colors.extend_from_slice(&m.colors);
+            self.mesh.colors.extend_from_slice(&m.colors[shared..]);
         } else {
-            self.mesh
-                .colors
-                .extend(std::iter::repeat_n([200, 200, 200], m.positions.len()));
+            self.mesh.colors.extend(std::iter::repeat_n(
+                [200, 200, 200],
+                m.positions.len() - shared,
+            ));
         }
         for p in &m.positions {
             if p[2] > self.z_max {
                 self.z_max = p[2];
             }
+        }
+    }
+}
+
+impl PendingChunk {
+    /// How many of `m`'s first vertices are the chunk's last row: the vertices at `m`'s smallest z
+    /// equal, in order, to those at the chunk's largest z (0 when they are not).
+    fn shared_row(&self, m: &MeshChunk) -> usize {
+        let (tail, head) = (&self.mesh.positions, &m.positions);
+        let (Some(last), Some(first)) = (tail.last(), head.first()) else {
+            return 0;
+        };
+        let n_tail = tail.iter().rev().take_while(|p| p[2] == last[2]).count();
+        let n_head = head.iter().take_while(|p| p[2] == first[2]).count();
+        if n_tail == n_head && tail[tail.len() - n_tail..] == head[..n_head] {
+            n_head
+        } else {
+            0
         }
     }
 }
@@ -184,9 +216,46 @@ mod tests {
         }
     }
 
+    /// A strip of two rows of `n` points at z and z + 10 (the first its boundary row).
+    fn two_rows(z: f32, n: u32) -> MeshChunk {
+        let mut m = MeshChunk::default();
+        for dz in [0.0, 10.0] {
+            for i in 0..n {
+                m.positions.push([i as f32, 1.0, z + dz]);
+                m.colors.push([1, 2, 3]);
+            }
+        }
+        for i in 0..n - 1 {
+            m.indices.push([i, n + i, i + 1]);
+            m.indices.push([i + 1, n + i, n + i + 1]);
+        }
+        m
+    }
+
+    #[test]
+    fn a_chunk_stores_the_row_two_strips_share_once() {
+        let mut p = PendingChunk::default();
+        p.add(&two_rows(0.0, 4));
+        p.add(&two_rows(10.0, 4));
+        // Rows at z = 0, 10, 20: 12 vertices, not 16; the second strip's triangles on the shared row.
+        assert_eq!(p.mesh.positions.len(), 12);
+        assert_eq!(p.mesh.colors.len(), 12);
+        assert_eq!(p.mesh.indices.len(), 12);
+        assert_eq!(p.mesh.indices[6], [4, 8, 5]);
+        for t in &p.mesh.indices {
+            assert!(t.iter().all(|&i| (i as usize) < p.mesh.positions.len()));
+        }
+        // A strip that does not start on the last row (a hole in the surface) keeps its own copy.
+        p.add(&two_rows(100.0, 4));
+        assert_eq!(p.mesh.positions.len(), 20);
+        // Nor does one whose first row differs (another count of points).
+        p.add(&two_rows(110.0, 3));
+        assert_eq!(p.mesh.positions.len(), 26);
+    }
+
     #[test]
     fn strips_make_chunks_that_are_cleared_past_the_conveyor() {
-        let mut chunks = MeshChunks::new(For::File, paths::BELT_MESH);
+        let mut chunks = MeshChunks::new(For::File, paths::BELT_MESH, false);
         let mut logged = Vec::new();
         for k in 0..7 {
             let z = 10.0 * k as f32;

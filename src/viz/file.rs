@@ -117,10 +117,11 @@ impl RrdFile {
     fn open_part(&mut self, started_s: f64) -> Result<(), VizError> {
         let path = self.current_path();
         let out = OutputFile::create(&path).map_err(VizError::Output)?;
-        let rec = stream_builder(&self.name, &self.recording_id, &self.layout)
+        let rec = stream_builder(&self.name, &self.recording_id)
             .batcher_config(FILE_BATCHING)
             .save(out.temp())
             .map(quiet)
+            .and_then(|rec| self.layout.send(&rec).map(|()| rec))
             .map_err(|source| VizError::Save {
                 path: path.clone(),
                 source,

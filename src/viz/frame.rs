@@ -3,18 +3,28 @@
 //! to sit on their pixels. The 3-D layers are in belt coordinates under `world/belt`.
 
 use ::image::GrayImage;
+use ::image::ImageEncoder as _;
 use rerun::EntityPath;
-use rerun::archetypes::{Image, LineStrips2D, Points2D, Points3D, Scalars, TextLog, Transform3D};
-use rerun::components::{DrawOrder, Radius, TextLogLevel};
+use rerun::archetypes::{
+    EncodedImage, Image, LineStrips2D, Points2D, Points3D, Scalars, TextLog, Transform3D,
+};
+use rerun::components::{DrawOrder, MediaType, Radius, TextLogLevel};
 
 use super::items::FrameItems;
+use super::options::ImageCodec;
 use super::paths::entity;
 use crate::pipeline::FrameOutput;
 
-/// `camera/roi`: the grayscale ROI. Pixels darker than `floor` are logged as 0: the dark background
-/// is sensor noise below the threshold, and flattening it lets the recording's compression shrink the
-/// image several-fold.
-pub(crate) fn roi_image(items: &mut FrameItems, img: &GrayImage, floor: u8) {
+/// `camera/roi`: the grayscale ROI, compressed by `codec` ([`ImageCodec`]). Pixels darker than
+/// `floor` are logged as 0: the dark background is sensor noise below the threshold, and flattening it
+/// lets any compression shrink the image several-fold.
+pub(crate) fn roi_image(
+    items: &mut FrameItems,
+    img: &GrayImage,
+    floor: u8,
+    codec: ImageCodec,
+    quality: u8,
+) {
     let (w, h) = img.dimensions();
     let bytes: Vec<u8> = if floor == 0 {
         img.as_raw().clone()
@@ -24,11 +34,43 @@ pub(crate) fn roi_image(items: &mut FrameItems, img: &GrayImage, floor: u8) {
             .map(|&v| if v < floor { 0 } else { v })
             .collect()
     };
-    items.push(
-        &entity::CAMERA_ROI,
-        &Image::from_l8(bytes, [w, h]).with_draw_order(DrawOrder(0.0.into())),
-        true,
-    );
+    let order = DrawOrder(0.0.into());
+    let mut encoded = Vec::with_capacity(bytes.len() / 8);
+    let (ok, media) = match codec {
+        ImageCodec::Png => {
+            let enc = ::image::codecs::png::PngEncoder::new_with_quality(
+                &mut encoded,
+                ::image::codecs::png::CompressionType::Best,
+                ::image::codecs::png::FilterType::Adaptive,
+            );
+            let ok = enc.write_image(&bytes, w, h, ::image::ExtendedColorType::L8);
+            (ok.is_ok(), MediaType::png())
+        }
+        ImageCodec::Jpeg => {
+            let enc = ::image::codecs::jpeg::JpegEncoder::new_with_quality(
+                &mut encoded,
+                quality.clamp(1, 100),
+            );
+            let ok = enc.write_image(&bytes, w, h, ::image::ExtendedColorType::L8);
+            (ok.is_ok(), MediaType::jpeg())
+        }
+        ImageCodec::Raw => (false, MediaType::png()),
+    };
+    if ok {
+        items.push(
+            &entity::CAMERA_ROI,
+            &EncodedImage::from_file_contents(encoded)
+                .with_media_type(media)
+                .with_draw_order(order),
+            true,
+        );
+    } else {
+        items.push(
+            &entity::CAMERA_ROI,
+            &Image::from_l8(bytes, [w, h]).with_draw_order(order),
+            true,
+        );
+    }
 }
 
 /// `camera/binary`: the binarised ROI, half transparent over the gray one.
@@ -142,37 +184,61 @@ pub(crate) fn interpolated(items: &mut FrameItems, f: &FrameOutput) {
 /// in time (speed, running total) and the pipeline's lag are logged for it.
 pub(crate) fn metrics(items: &mut FrameItems, f: &FrameOutput) {
     let m = &f.metrics;
+    // The pipeline's own diagnostics (counts, timings, latency) are debug items: sampled in the file
+    // like the other debug layers; the measurements are logged on every frame.
     if !m.status.is_skipped() {
-        scalar(items, &entity::METRIC_SKELETON, m.skeleton_px as f64);
-        scalar(items, &entity::METRIC_FEATURES, m.features as f64);
-        scalar(items, &entity::METRIC_INTERPOLATED, m.interpolated as f64);
-        scalar(items, &entity::METRIC_TRIANGLES, m.triangles as f64);
-        scalar(items, &entity::METRIC_AREA, m.area_mm2);
-        scalar(items, &entity::METRIC_VOLUME_FLOW, m.volume_flow_m3_h);
-        scalar(items, &entity::METRIC_IMAGE_US, m.image_stage_us);
-        scalar(items, &entity::METRIC_GEOMETRY_US, m.geometry_stage_us);
-    }
-    scalar(items, &entity::METRIC_CUMULATIVE, m.cumulative_volume_m3);
-    scalar(items, &entity::METRIC_BELT_SPEED, f.belt_speed_m_s);
-    if let Some(c) = f.captured {
+        scalar(items, &entity::METRIC_SKELETON, m.skeleton_px as f64, true);
+        scalar(items, &entity::METRIC_FEATURES, m.features as f64, true);
         scalar(
             items,
-            &entity::METRIC_PIPELINE_LATENCY,
-            c.elapsed().as_secs_f64() * 1e3,
+            &entity::METRIC_INTERPOLATED,
+            m.interpolated as f64,
+            true,
+        );
+        scalar(items, &entity::METRIC_TRIANGLES, m.triangles as f64, true);
+        scalar(items, &entity::METRIC_AREA, m.area_mm2, false);
+        scalar(
+            items,
+            &entity::METRIC_VOLUME_FLOW,
+            m.volume_flow_m3_h,
+            false,
+        );
+        scalar(items, &entity::METRIC_IMAGE_US, m.image_stage_us, true);
+        scalar(
+            items,
+            &entity::METRIC_GEOMETRY_US,
+            m.geometry_stage_us,
+            true,
         );
     }
+    scalar(
+        items,
+        &entity::METRIC_CUMULATIVE,
+        m.cumulative_volume_m3,
+        false,
+    );
+    scalar(items, &entity::METRIC_BELT_SPEED, f.belt_speed_m_s, false);
+    if let Some(c) = f.captured {
+        let ms = c.elapsed().as_secs_f64() * 1e3;
+        scalar(items, &entity::METRIC_PIPELINE_LATENCY, ms, true);
+    }
     if let Some(cs) = &f.cross_section {
-        scalar(items, &entity::METRIC_LOAD_OFFSET, cs.centre_offset_mm);
-        scalar(items, &entity::METRIC_PEAK_HEIGHT, cs.peak_height_mm);
+        scalar(
+            items,
+            &entity::METRIC_LOAD_OFFSET,
+            cs.centre_offset_mm,
+            false,
+        );
+        scalar(items, &entity::METRIC_PEAK_HEIGHT, cs.peak_height_mm, false);
     }
     if let Some(mf) = f.mass_flow_t_h {
-        scalar(items, &entity::METRIC_MASS_FLOW, mf);
+        scalar(items, &entity::METRIC_MASS_FLOW, mf, false);
     }
 }
 
-fn scalar(items: &mut FrameItems, path: &EntityPath, v: f64) {
+fn scalar(items: &mut FrameItems, path: &EntityPath, v: f64, debug: bool) {
     if v.is_finite() {
-        items.push(path, &Scalars::single(v), false);
+        items.push(path, &Scalars::single(v), debug);
     }
 }
 

@@ -18,11 +18,13 @@ pub(crate) struct LiveTargets {
     pub serve: bool,
     pub bind: std::net::IpAddr,
     pub serve_port: u16,
+    /// Serve the web viewer on this port (with the gRPC server).
+    pub web_port: Option<u16>,
 }
 
 impl LiveTargets {
     pub fn any(&self) -> bool {
-        self.spawn || self.connect.is_some() || self.serve
+        self.spawn || self.connect.is_some() || self.serve || self.web_port.is_some()
     }
 }
 
@@ -106,18 +108,32 @@ fn watched(url: &str, links: &mut Vec<Link>) -> Result<Box<dyn LogSink>, VizErro
     }))
 }
 
-/// The live sinks, their URLs and the watched viewer links.
-pub(crate) type Sinks = (Vec<Box<dyn LogSink>>, Vec<String>, Vec<Link>);
+/// The live sinks, their URLs, the watched viewer links and the web viewer's server.
+pub(crate) struct Sinks {
+    pub sinks: Vec<Box<dyn LogSink>>,
+    pub urls: Vec<String>,
+    pub links: Vec<Link>,
+    pub web: Option<super::web::WebViewer>,
+}
 
 pub(crate) fn live_sinks(t: &LiveTargets) -> Result<Sinks, VizError> {
     let mut sinks: Vec<Box<dyn LogSink>> = Vec::new();
     let mut urls = Vec::new();
     let mut links = Vec::new();
-    if t.serve {
+    let mut web = None;
+    if let Some(port) = t.web_port
+        && port == t.serve_port
+    {
+        return Err(VizError::Options(format!(
+            "--web-port and --grpc-port are both {port}: the web viewer and its gRPC stream need a \
+             port each"
+        )));
+    }
+    if t.serve || t.web_port.is_some() {
         if t.spawn && t.spawn_port == t.serve_port {
             return Err(VizError::Options(format!(
-                "--spawn and --serve both want port {}: the spawned viewer listens there itself; \
-                 use one of them or another --serve port",
+                "--spawn and --serve-grpc both want port {}: the spawned viewer listens there itself; \
+                 use one of them or another --grpc-port",
                 t.serve_port
             )));
         }
@@ -148,6 +164,11 @@ pub(crate) fn live_sinks(t: &LiveTargets) -> Result<Sinks, VizError> {
         };
         urls.push(format!("rerun+http://{host}:{}/proxy", t.serve_port));
         sinks.push(Box::new(server));
+        if let Some(port) = t.web_port {
+            let viewer = super::web::serve(t.bind, port, t.serve_port)?;
+            urls.push(viewer.url.clone());
+            web = Some(viewer);
+        }
     }
     if t.spawn {
         let opts = rerun::SpawnOptions {
@@ -164,7 +185,12 @@ pub(crate) fn live_sinks(t: &LiveTargets) -> Result<Sinks, VizError> {
         sinks.push(watched(&url, &mut links)?);
         urls.push(url);
     }
-    Ok((sinks, urls, links))
+    Ok(Sinks {
+        sinks,
+        urls,
+        links,
+        web,
+    })
 }
 
 fn grpc_sink(url: &str) -> Result<GrpcSink, VizError> {

@@ -37,6 +37,8 @@ pub(crate) struct Live {
     worker: Option<JoinHandle<()>>,
     done: Receiver<()>,
     pub urls: Vec<String>,
+    /// The web viewer's HTTP server (`--serve-web`), up while the stream is.
+    _web: Option<super::web::WebViewer>,
     /// The viewers streamed to, watched for going away, with what the operator was last told.
     links: Vec<(Link, LinkTold)>,
     started: Instant,
@@ -65,12 +67,18 @@ impl Live {
         layout: &Layout,
         capacity: usize,
     ) -> Result<Live, VizError> {
-        let (sinks, urls, links) = live_sinks(targets)?;
+        let super::grpc::Sinks {
+            sinks,
+            urls,
+            links,
+            web,
+        } = live_sinks(targets)?;
         // A set of sinks batches like the slowest of them (200 ms); a live view wants every frame now.
-        let rec = stream_builder(name, recording_id, layout)
+        let rec = stream_builder(name, recording_id)
             .batcher_config(rerun::log::ChunkBatcherConfig::LOW_LATENCY)
             .set_sinks(sinks)
             .map(quiet)
+            .and_then(|rec| layout.send(&rec).map(|()| rec))
             .map_err(|source| VizError::Live {
                 urls: urls.join(", "),
                 source,
@@ -104,6 +112,7 @@ impl Live {
             worker: Some(worker),
             done,
             urls,
+            _web: web,
             links: links.into_iter().map(|l| (l, LinkTold::Nothing)).collect(),
             started: Instant::now(),
             deferred: Vec::new(),

@@ -43,6 +43,7 @@ mod live;
 mod options;
 pub mod paths;
 mod recorder;
+mod web;
 
 use std::path::PathBuf;
 
@@ -52,7 +53,9 @@ pub use file::{free_default_path, part_path};
 pub use grpc::{LinkState, normalize_url};
 pub use interrupt::Interrupt;
 pub use layers::{Layer, Layers, UnknownLayer};
-pub use options::{DEFAULT_PART_MINUTES, RecorderOptions, RecordingSummary, SceneInfo};
+pub use options::{
+    DEFAULT_PART_MINUTES, ImageCodec, MeshDetail, RecorderOptions, RecordingSummary, SceneInfo,
+};
 pub use recorder::Recorder;
 
 /// What can go wrong while recording.
@@ -75,6 +78,8 @@ pub enum VizError {
         addr: String,
         source: std::io::Error,
     },
+    #[error("cannot serve the web viewer on {addr}: {reason}")]
+    Web { addr: String, reason: String },
     #[error("cannot stream to {urls}: {source}")]
     Live {
         urls: String,
@@ -96,19 +101,28 @@ pub enum VizError {
 }
 
 /// A recording stream of ours: the application id, one recording id for the file and the live view
-/// (a viewer that opens both sees one recording), its name and the default blueprint.
-fn stream_builder(name: &str, recording_id: &str, layout: &Layout) -> RecordingStreamBuilder {
+/// (a viewer that opens both sees one recording) and its name. Send it its blueprint with
+/// [`Layout::send`] once it is built.
+fn stream_builder(name: &str, recording_id: &str) -> RecordingStreamBuilder {
     RecordingStreamBuilder::new(paths::APPLICATION_ID)
         .recording_id(recording_id)
         .recording_name(name)
-        .with_blueprint(blueprint::blueprint_under(layout.layers, &layout.prefix))
 }
 
-/// What a recording's blueprint is made from: the layers logged and the entity prefix (empty: none).
+/// What a recording's blueprint is made from: the layers logged, the entity prefix (empty: none) and
+/// where the 3-D view's eye starts.
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) struct Layout {
     pub layers: Layers,
     pub prefix: String,
+    pub eye: Option<blueprint::Eye>,
+}
+
+impl Layout {
+    /// Sends the blueprint to `rec` (active and default).
+    fn send(&self, rec: &RecordingStream) -> Result<(), rerun::RecordingStreamError> {
+        blueprint::send(rec, self.layers, &self.prefix, self.eye)
+    }
 }
 
 /// The stream without rerun's own `log_tick` and `log_time` timelines (ours are `frame` and

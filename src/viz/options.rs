@@ -6,9 +6,34 @@ use super::Layers;
 use super::grpc::LiveTargets;
 use crate::frame::Roi;
 use crate::geometry::calibration::Calibration;
+use crate::geometry::mesh::{Colormap, SurfaceParams};
 
 /// Minutes of capture time in one part of a long recording (see [`RecorderOptions::part_minutes`]).
 pub const DEFAULT_PART_MINUTES: f64 = 5.0;
+
+/// Which mesh a recording shows (`--mesh-detail`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum MeshDetail {
+    /// The measured rows only: the interpolated rows between two frames blend them, so leaving them
+    /// out keeps the surface and cuts the triangles fivefold at 6 m/s (the recording's bulk).
+    #[default]
+    Rows,
+    /// Every row the surface was meshed from, the interpolated ones included.
+    Full,
+}
+
+/// How the ROI image is stored (`--image-codec`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum ImageCodec {
+    /// JPEG at `--image-quality`: a simulated high-speed ROI is 5.7 KB at 80 (PNG 6.1 KB, raw with
+    /// LZ4 8.2 KB).
+    #[default]
+    Jpeg,
+    /// Lossless PNG.
+    Png,
+    /// Uncompressed 8-bit pixels (the recording's own LZ4 compression only).
+    Raw,
+}
 
 /// How to record.
 #[derive(Debug, Clone, PartialEq)]
@@ -28,9 +53,21 @@ pub struct RecorderOptions {
     /// The address the server listens on (this machine only by default).
     pub bind: std::net::IpAddr,
     pub serve_port: u16,
+    /// Serve the Rerun web viewer on this port, fed by the gRPC server (which it starts).
+    pub web_port: Option<u16>,
     pub layers: Layers,
     /// Log the ROI (and binary) image on every `image_every`-th frame (≥ 1).
     pub image_every: usize,
+    /// The saved file gets the skeleton, feature points, polyline, profile and interpolated rows of
+    /// every `debug_every`-th frame only (≥ 1; the live view gets them all): they are a third of a
+    /// full recording and an engineer scrubbing a replay needs a sample, not every frame.
+    pub debug_every: usize,
+    /// How the ROI image is compressed.
+    pub image_codec: ImageCodec,
+    /// JPEG quality (1–100) of the ROI image when it is stored as JPEG.
+    pub image_quality: u8,
+    /// The mesh shown: the measured rows (default) or every meshed row.
+    pub mesh_detail: MeshDetail,
     /// ROI pixels darker than this are logged as 0 (0: the exact image). The dark background is sensor
     /// noise below the binarisation threshold; flattening it lets the recording's LZ4 compression shrink
     /// an image several-fold at the cost of one pass over it.
@@ -55,7 +92,8 @@ pub struct RecorderOptions {
 
 impl RecorderOptions {
     /// Defaults for a recording called `name`: no sink (set `save` and/or a live one), default layers,
-    /// the ROI image every 10th frame, a 10 m conveyor.
+    /// the ROI image and the file's debug layers every 15th frame (4 a second at 60 fps), a 10 m
+    /// conveyor.
     pub fn new(name: impl Into<String>) -> RecorderOptions {
         RecorderOptions {
             name: name.into(),
@@ -66,8 +104,13 @@ impl RecorderOptions {
             serve: false,
             bind: std::net::IpAddr::V4(std::net::Ipv4Addr::LOCALHOST),
             serve_port: rerun::DEFAULT_SERVER_PORT,
+            web_port: None,
             layers: Layers::default(),
-            image_every: 10,
+            image_every: 15,
+            debug_every: 15,
+            image_codec: ImageCodec::Jpeg,
+            image_quality: 75,
+            mesh_detail: MeshDetail::Rows,
             image_floor: 40,
             conveyor_length_mm: 10_000.0,
             mesh_chunk_frames: 3,
@@ -91,6 +134,7 @@ impl RecorderOptions {
             serve: self.serve,
             bind: self.bind,
             serve_port: self.serve_port,
+            web_port: self.web_port,
         }
     }
 }
@@ -104,6 +148,9 @@ pub struct SceneInfo {
     pub belt_half_width_mm: f64,
     /// Height (the calibration's y, mm) at which the belt outline is drawn.
     pub belt_y_mm: f64,
+    /// The mesh's height colours (for the legend): the colormap and the heights at its two ends.
+    pub colormap: Colormap,
+    pub height_range_mm: (f64, f64),
 }
 
 impl SceneInfo {
@@ -130,6 +177,16 @@ impl SceneInfo {
             roi: r,
             belt_half_width_mm: half,
             belt_y_mm: y_min,
+            ..SceneInfo::default()
+        }
+    }
+
+    /// With the surface's height colours (the legend shows them).
+    pub fn with_colors(self, surface: &SurfaceParams) -> SceneInfo {
+        SceneInfo {
+            colormap: surface.colormap,
+            height_range_mm: surface.height_range_mm,
+            ..self
         }
     }
 }
@@ -140,6 +197,8 @@ impl Default for SceneInfo {
             roi: Roi::default(),
             belt_half_width_mm: 600.0,
             belt_y_mm: 0.0,
+            colormap: SurfaceParams::default().colormap,
+            height_range_mm: SurfaceParams::default().height_range_mm,
         }
     }
 }

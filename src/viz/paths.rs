@@ -40,6 +40,10 @@ entities! {
     CONVEYOR_METRES = "world/conveyor/metres";
     CONVEYOR_SCANNER = "world/conveyor/scanner";
     CONVEYOR_DISCHARGE = "world/conveyor/discharge";
+    /// The height colour map's legend beside the belt at the scanner (a bar at the heights it maps,
+    /// labelled in mm).
+    CONVEYOR_LEGEND = "world/conveyor/legend";
+    CONVEYOR_LEGEND_LABELS = "world/conveyor/legend/labels";
     /// The moving belt: everything below is in belt coordinates (x, y, z of docs/formats.md).
     BELT = "world/belt";
     BELT_PROFILES = "world/belt/profiles";

@@ -8,7 +8,8 @@ use super::file::RrdFile;
 use super::items::{For, FrameItems};
 use super::live::Live;
 use super::{
-    Layer, RecorderOptions, RecordingSummary, SceneInfo, VizError, conveyor, frame, paths,
+    Layer, MeshDetail, RecorderOptions, RecordingSummary, SceneInfo, VizError, conveyor, frame,
+    paths,
 };
 use crate::pipeline::FrameOutput;
 
@@ -25,6 +26,8 @@ pub struct Recorder {
     last_time_s: f64,
     summary: RecordingSummary,
     finished: bool,
+    /// The last mesh chunks were logged (at the end).
+    chunks_flushed: bool,
 }
 
 impl std::fmt::Debug for Recorder {
@@ -55,6 +58,11 @@ impl Recorder {
         let layout = super::Layout {
             layers: opts.layers,
             prefix: opts.entity_prefix.trim_matches('/').to_owned(),
+            eye: Some(super::blueprint::Eye::behind_scanner(
+                scene.belt_half_width_mm,
+                scene.belt_y_mm,
+                opts.conveyor_length_mm,
+            )),
         };
         let mut statics = conveyor::drawing(scene, opts.conveyor_length_mm);
         for item in &mut statics {
@@ -100,11 +108,12 @@ impl Recorder {
             opts: opts.clone(),
             file,
             live,
-            file_chunks: MeshChunks::new(For::File, paths::BELT_MESH),
-            live_chunks: MeshChunks::new(For::Live, paths::BELT_MESH_LIVE),
+            file_chunks: MeshChunks::new(For::File, paths::BELT_MESH, false),
+            live_chunks: MeshChunks::new(For::Live, paths::BELT_MESH_LIVE, true),
             last_frame: 0,
             last_time_s: 0.0,
             finished: false,
+            chunks_flushed: false,
         })
     }
 
@@ -179,12 +188,20 @@ impl Recorder {
             && layers.contains(Layer::Roi)
             && let Some(img) = &f.roi_gray
         {
-            frame::roi_image(&mut items, img, self.opts.image_floor);
+            frame::roi_image(
+                &mut items,
+                img,
+                self.opts.image_floor,
+                self.opts.image_codec,
+                self.opts.image_quality,
+            );
             self.summary.images += 1;
         }
         if image_frame && layers.contains(Layer::Binary) {
             frame::binary_image(&mut items, f);
         }
+        // The debug layers from here on go to the file on every `debug_every`-th frame only.
+        let sampled_from = items.items.len();
         if layers.contains(Layer::Skeleton) {
             frame::skeleton(&mut items, f);
         }
@@ -207,20 +224,31 @@ impl Recorder {
         }
         if layers.contains(Layer::Mesh) {
             let length = self.opts.conveyor_length_mm as f32;
+            let strip = match self.opts.mesh_detail {
+                MeshDetail::Rows => f.coarse_mesh.as_ref().or(f.mesh.as_ref()),
+                MeshDetail::Full => f.mesh.as_ref(),
+            };
             if self.file.is_some() {
                 let per_chunk = self.opts.file_mesh_chunk_frames;
                 self.file_chunks
-                    .frame(f.mesh.as_ref(), per_chunk, z, length, &mut items);
+                    .frame(strip, per_chunk, z, length, &mut items);
             }
             if self.live.is_some() {
                 let per_chunk = self.opts.mesh_chunk_frames;
                 self.live_chunks
-                    .frame(f.mesh.as_ref(), per_chunk, z, length, &mut items);
+                    .frame(strip, per_chunk, z, length, &mut items);
             }
             self.count_chunks();
         }
         if layers.contains(Layer::Metrics) {
             frame::metrics(&mut items, f);
+        }
+        if !f.index.is_multiple_of(self.opts.debug_every.max(1) as u64) {
+            for item in &mut items.items[sampled_from..] {
+                if item.debug {
+                    item.to = For::Live;
+                }
+            }
         }
         for w in &f.warnings {
             self.warning(&mut items, w);
@@ -281,38 +309,63 @@ impl Recorder {
         Ok(self.summary.clone())
     }
 
-    fn finish_inner(&mut self) -> Result<(), VizError> {
-        if self.finished {
+    /// Logs the last mesh chunk and finishes the `.rrd` (footer included), keeping the live view
+    /// going: a served recording stays served after its input ends, its file already complete.
+    pub fn finish_file(&mut self) -> Result<(), VizError> {
+        let flushed = self.flush_chunks();
+        let closed = self.close_file();
+        flushed.and(closed)
+    }
+
+    /// The mesh chunks still pending, logged (once).
+    fn flush_chunks(&mut self) -> Result<(), VizError> {
+        if self.chunks_flushed {
             return Ok(());
         }
-        self.finished = true;
+        self.chunks_flushed = true;
         let mut items = FrameItems::at(self.last_frame, self.last_time_s);
         if self.opts.layers.contains(Layer::Mesh) {
             self.file_chunks.flush(&mut items);
             self.live_chunks.flush(&mut items);
             self.count_chunks();
         }
-        let mut first_err = None;
-        if !items.items.is_empty() {
-            first_err = self.dispatch(items).err();
+        if items.items.is_empty() {
+            return Ok(());
         }
+        self.dispatch(items)
+    }
+
+    fn close_file(&mut self) -> Result<(), VizError> {
+        let Some(mut file) = self.file.take() else {
+            return Ok(());
+        };
+        match file.finish() {
+            Ok(parts) => {
+                self.summary.file_bytes = Some(parts.iter().map(|(_, b)| b).sum());
+                self.summary.parts = parts.iter().map(|(p, _)| p.clone()).collect();
+                Ok(())
+            }
+            Err(e) => {
+                self.summary.parts = file.done.iter().map(|(p, _)| p.clone()).collect();
+                Err(e)
+            }
+        }
+    }
+
+    fn finish_inner(&mut self) -> Result<(), VizError> {
+        if self.finished {
+            return Ok(());
+        }
+        self.finished = true;
+        let mut first_err = self.flush_chunks().err();
         // Live first: its worker may still be sending; a gone viewer gets a bounded wait.
         if let Some(mut live) = self.live.take()
             && !live.close(Duration::from_secs(10))
         {
             eprintln!("flowtwin: the live viewer did not take the end of the recording in time");
         }
-        if let Some(mut file) = self.file.take() {
-            match file.finish() {
-                Ok(parts) => {
-                    self.summary.file_bytes = Some(parts.iter().map(|(_, b)| b).sum());
-                    self.summary.parts = parts.iter().map(|(p, _)| p.clone()).collect();
-                }
-                Err(e) => {
-                    self.summary.parts = file.done.iter().map(|(p, _)| p.clone()).collect();
-                    first_err.get_or_insert(e);
-                }
-            }
+        if let Err(e) = self.close_file() {
+            first_err.get_or_insert(e);
         }
         first_err.map_or(Ok(()), Err)
     }
