@@ -439,6 +439,8 @@ fn ctrl_c_leaves_complete_outputs() {
             metrics.to_str().unwrap(),
         ])
         .args(["--export-mesh", mesh.to_str().unwrap()])
+        // The recording's mesh as meshed (every row), to compare with the exported surface.
+        .args(["--mesh-detail", "full"])
         .stderr(Stdio::piped())
         .stdout(Stdio::piped())
         .spawn()

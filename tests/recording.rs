@@ -32,10 +32,12 @@ struct Decoded {
     timelines: BTreeSet<String>,
     /// Triangles per `world/belt/mesh/*` entity (under a prefix or not).
     mesh_triangles: BTreeMap<String, u64>,
-    /// Rows logged per entity.
+    /// Rows logged per entity on the timelines (static rows, e.g. a series' name, not counted).
     rows: BTreeMap<String, usize>,
     /// Mesh chunks that carry vertex normals.
     mesh_with_normals: usize,
+    /// The recording's properties (`__properties/…` entities).
+    properties: BTreeSet<String>,
     blueprint_msgs: usize,
     /// Blueprint entities (view properties among them).
     blueprint_entities: BTreeSet<String>,
@@ -66,12 +68,14 @@ fn decode(path: &Path) -> Decoded {
                 let entity = chunk.entity_path().to_string();
                 let entity = entity.trim_start_matches('/').to_owned();
                 if entity.starts_with("__") {
+                    d.properties.insert(entity);
                     continue; // recording properties
                 }
                 if chunk.is_static() {
                     d.static_entities.insert(entity.clone());
+                } else {
+                    *d.rows.entry(entity.clone()).or_default() += chunk.num_rows();
                 }
-                *d.rows.entry(entity.clone()).or_default() += chunk.num_rows();
                 for (name, col) in chunk.timelines() {
                     d.timelines.insert(name.to_string());
                     if name.as_str() == "frame" {
@@ -213,11 +217,64 @@ fn synthetic_frames_decode_with_every_layer() {
     assert_eq!(d.frames, (0..n as i64).collect::<BTreeSet<_>>());
     assert_eq!(d.capture_times_ns.len(), n as usize);
     assert!(d.timelines.contains("capture_time"));
+    assert!(d.timelines.contains("wall_time"));
     assert!(!d.timelines.contains("log_tick"));
+    assert!(
+        d.properties.contains("__properties/flowtwin"),
+        "{:?}",
+        d.properties
+    );
     let tris: u64 = d.mesh_triangles.values().sum();
     assert_eq!(tris, summary.triangles);
     assert_eq!(d.mesh_triangles.len(), 3);
     assert!(d.blueprint_msgs > 0, "no blueprint");
+}
+
+#[test]
+fn the_plant_layout_places_an_eye_in_every_conveyors_view() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut opts = options(dir.path(), "plant", Layers::default());
+    opts.entity_prefix = "quarry-a/c1".into();
+    opts.plant = vec!["quarry-a/c1".into(), "quarry-a/c2".into()];
+    opts.recording_id = Some("quarry-a-1".into());
+    let mut rec = Recorder::new(&opts, &SceneInfo::default()).unwrap();
+    for k in 0..4 {
+        rec.log_frame(&synthetic(k)).unwrap();
+    }
+    rec.finish().unwrap();
+    let d = decode(&opts.save.clone().unwrap());
+    let eyes = d
+        .blueprint_entities
+        .iter()
+        .filter(|e| e.ends_with("/EyeControls3D"))
+        .count();
+    assert_eq!(eyes, 2, "{:?}", d.blueprint_entities);
+}
+
+#[test]
+fn stdout_carries_a_whole_recording() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_flowtwin"))
+        .args([
+            "run",
+            "--preset",
+            "high-speed",
+            "--frames",
+            "30",
+            "--no-save",
+        ])
+        .args(["--stdout", "-q"])
+        .output()
+        .expect("flowtwin runs");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    // The summary went to stderr, the stream to stdout.
+    assert!(err.contains("30 frames in"), "{err}");
+    let path = dir.path().join("stdout.rrd");
+    std::fs::write(&path, &out.stdout).unwrap();
+    let d = decode(&path);
+    assert_eq!(d.frames, (0..30).collect::<BTreeSet<i64>>());
+    assert!(d.blueprint_msgs > 0);
 }
 
 #[test]

@@ -1,7 +1,7 @@
 //! The web viewer in a real browser: `flowtwin run --serve-web` serves the Rerun web viewer, and Debian's
 //! chromium (headless, driven by Playwright from PyPI; `.ci/run` installs both) opens the plain address
 //! and must show the live twin. `tests/browser/view_twin.py` takes the screenshot and checks it; with
-//! `FLOWTWIN_README_SCREENSHOT=1` the screenshot also replaces `assets/web-viewer.png` (the README's).
+//! `FLOWTWIN_README_SCREENSHOT=1` the screenshot also replaces `assets/readme/web_viewer.png` (the README's).
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -46,6 +46,10 @@ fn interrupt_and_wait(mut child: Child) -> String {
     err
 }
 
+/// One browser at a time: a software-rendered viewer takes a core, and two at once on 2 cores miss
+/// their screenshots' deadline.
+static BROWSER: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 /// Runs the browser check on `url`; returns what it saw (its JSON line) and the screenshot's path.
 fn view(url: &str, name: &str, seconds: u32) -> (serde_json::Value, PathBuf) {
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/browser/view_twin.py");
@@ -69,9 +73,10 @@ fn view(url: &str, name: &str, seconds: u32) -> (serde_json::Value, PathBuf) {
 
 #[test]
 fn a_browser_at_the_plain_address_shows_the_live_twin() {
+    let _one = BROWSER.lock().unwrap_or_else(|p| p.into_inner());
     let (web, grpc) = (free_port(), free_port());
     let mut child = Command::new(env!("CARGO_BIN_EXE_flowtwin"))
-        .args(["run", "--preset", "high-speed", "--frames", "100000"])
+        .args(["run", "--preset", "low-speed", "--frames", "100000"])
         .args(["--realtime", "--no-save", "-q", "--serve-web"])
         .args(["--web-port", &web.to_string()])
         .args(["--grpc-port", &grpc.to_string()])
@@ -99,7 +104,7 @@ fn a_browser_at_the_plain_address_shows_the_live_twin() {
         "the address is printed: {err}"
     );
     if std::env::var_os("FLOWTWIN_README_SCREENSHOT").is_some() {
-        let readme = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/web-viewer.png");
+        let readme = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/readme/web_viewer.png");
         std::fs::copy(&shot, &readme).expect("the README's screenshot is written");
     }
 }
@@ -128,4 +133,51 @@ fn a_busy_web_port_is_one_clear_error_before_any_frame() {
         "{err}"
     );
     assert!(!err.contains("frame 1/"), "{err}");
+}
+
+#[test]
+fn the_plant_services_conveyors_are_side_by_side_in_one_browser() {
+    let dir = tempfile::tempdir().expect("a temporary directory");
+    let site = dir.path().join("site.toml");
+    std::fs::write(
+        &site,
+        format!(
+            "[site]\nname = \"quarry-a\"\nstate_dir = \"{}\"\n\n[mqtt]\nenabled = false\n\n\
+             [[conveyor]]\nname = \"c1\"\nsource = \"sim:high-speed@3\"\n\n\
+             [[conveyor]]\nname = \"c2\"\nsource = \"sim:low-speed@4\"\n",
+            dir.path().join("state").display()
+        ),
+    )
+    .expect("the site file is written");
+    let _one = BROWSER.lock().unwrap_or_else(|p| p.into_inner());
+    let (web, grpc) = (free_port(), free_port());
+    let mut child = Command::new(env!("CARGO_BIN_EXE_flowtwin"))
+        .args(["serve", "--config", site.to_str().expect("a UTF-8 path")])
+        .args(["--serve-web", "--web-port", &web.to_string()])
+        .args(["--grpc-port", &grpc.to_string()])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("flowtwin serve starts");
+    wait_for_port(web, &mut child, Duration::from_secs(60));
+    let (seen, _) = view(&format!("http://127.0.0.1:{web}"), "plant.png", 20);
+    let err = interrupt_and_wait(child);
+    assert_eq!(seen["crashed"], false, "{seen}");
+    let share = seen["mesh_share"].as_f64().unwrap_or(0.0);
+    assert!(
+        share >= 0.02,
+        "the twins' meshes cover {share} of the page: {seen}"
+    );
+    for c in ["c1", "c2"] {
+        assert!(
+            err.contains(&format!(
+                "{c}: twin live at rerun+http://127.0.0.1:{grpc}/proxy"
+            )),
+            "{c} streams into the service's gRPC server: {err}"
+        );
+    }
+    assert!(
+        err.contains(&format!("web viewer at http://127.0.0.1:{web}")),
+        "{err}"
+    );
 }

@@ -100,6 +100,21 @@ pub struct Input {
 }
 
 impl InputArgs {
+    /// What the input is, for the recording's properties (`sim:high-speed seed 1`, a directory, a URL).
+    pub fn describe(&self) -> String {
+        if let Some(v) = &self.video {
+            return v.clone();
+        }
+        match &self.frames {
+            Some(f) if f.parse::<usize>().is_err() => f.clone(),
+            _ => format!(
+                "sim:{} seed {}",
+                self.preset.as_deref().unwrap_or("low-speed"),
+                self.seed
+            ),
+        }
+    }
+
     /// The belt speed given on the command line, if any.
     fn speed_model(&self) -> anyhow::Result<Option<(SpeedModel, Vec<String>)>> {
         if let Some(path) = &self.speed_csv {

@@ -75,9 +75,22 @@ pub fn run(cli: Cli) -> anyhow::Result<std::process::ExitCode> {
     }
 }
 
+/// Standard output carries the recording (`run --stdout`): the lines meant for it go to stderr.
+static STDOUT_IS_THE_RECORDING: std::sync::atomic::AtomicBool =
+    std::sync::atomic::AtomicBool::new(false);
+
+/// From now on [`stdout_line`] writes to stderr: stdout carries the `.rrd` stream.
+pub fn stdout_is_the_recording() {
+    STDOUT_IS_THE_RECORDING.store(true, std::sync::atomic::Ordering::Relaxed);
+}
+
 /// One line on stdout; a reader that went away is said plainly.
 pub fn stdout_line(args: std::fmt::Arguments) -> anyhow::Result<()> {
     use std::io::Write;
+    if STDOUT_IS_THE_RECORDING.load(std::sync::atomic::Ordering::Relaxed) {
+        eprintln!("{args}");
+        return Ok(());
+    }
     let mut o = std::io::stdout().lock();
     o.write_fmt(args)
         .and_then(|()| o.write_all(b"\n"))

@@ -15,8 +15,8 @@ use flowtwin::io::output::{OutputFile, OutputKind, PlannedOutput, check_outputs}
 use flowtwin::pipeline::{self, Flow, FrameOutput, PipelineConfig, RunSummary};
 use flowtwin::sim::Simulator;
 use flowtwin::viz::{
-    DEFAULT_PART_MINUTES, ImageCodec, Interrupt, Layer, Layers, MeshDetail, Recorder,
-    RecorderOptions, SceneInfo, free_default_path,
+    DEFAULT_GRPC_HISTORY, DEFAULT_PART_MINUTES, ImageCodec, Interrupt, Layer, Layers, MeshDetail,
+    Recorder, RecorderOptions, SceneInfo, free_default_path,
 };
 
 use super::input::{Input, InputArgs};
@@ -113,6 +113,31 @@ pub struct RunArgs {
         hide_short_help = true
     )]
     pub grpc_port: u16,
+    /// Write the recording to standard output, to pipe into a viewer: `flowtwin run --stdout | rerun -`
+    /// (the summary goes to stderr).
+    #[arg(long, conflicts_with = "json", help_heading = "Viewer")]
+    pub stdout: bool,
+    /// The recording id [default: the name, the start time and the process id]. Runs given one id
+    /// are one recording in a viewer (e.g. several machines' conveyors under --entity-prefix).
+    #[arg(
+        long,
+        value_name = "ID",
+        help_heading = "Viewer",
+        hide_short_help = true
+    )]
+    pub recording_id: Option<String>,
+    /// Put every entity under this path (e.g. site/c1), so that recordings opened together stay apart.
+    #[arg(
+        long,
+        value_name = "PATH",
+        help_heading = "Viewer",
+        hide_short_help = true
+    )]
+    pub entity_prefix: Option<String>,
+    /// How much history the gRPC server keeps for viewers that connect later (512MiB, 2GB, 10%);
+    /// beyond it the oldest goes, so a served run's memory stays bounded.
+    #[arg(long, value_name = "SIZE", default_value = DEFAULT_GRPC_HISTORY, help_heading = "Viewer", hide_short_help = true)]
+    pub grpc_history: String,
     /// The port the web viewer is served on (--serve-web).
     #[arg(
         long,
@@ -158,6 +183,12 @@ pub struct RunArgs {
     pub conveyor_m: f64,
 }
 
+/// A value's name as its flag takes it (`subpixel`, `resampled`, …).
+fn value_name<T: clap::ValueEnum>(v: &T) -> String {
+    v.to_possible_value()
+        .map_or_else(String::new, |p| p.get_name().to_owned())
+}
+
 impl RunArgs {
     fn recorder_options(&self, name: &str) -> RecorderOptions {
         let mut o = RecorderOptions::new(name);
@@ -174,6 +205,29 @@ impl RunArgs {
         o.bind = self.bind;
         o.serve_port = self.grpc_port;
         o.web_port = self.serve_web.then_some(self.web_port);
+        o.stdout = self.stdout;
+        o.grpc_history = self.grpc_history.clone();
+        o.recording_id = self.recording_id.clone();
+        o.entity_prefix = self.entity_prefix.clone().unwrap_or_default();
+        o.properties.extend([
+            ("input".into(), self.input.describe()),
+            (
+                "calibration".into(),
+                self.input
+                    .calib
+                    .as_ref()
+                    .map_or_else(|| "the input's own".into(), |p| p.display().to_string()),
+            ),
+            ("method".into(), value_name(&self.detector.method)),
+            (
+                "interpolation".into(),
+                value_name(&self.geometry.interpolation),
+            ),
+            (
+                "triangulation".into(),
+                value_name(&self.geometry.triangulation),
+            ),
+        ]);
         o.layers = self.layers;
         o.image_every = self.image_every;
         o.debug_every = self.debug_every.unwrap_or(if self.layers == Layers::all() {
@@ -467,6 +521,9 @@ pub fn run(args: RunArgs) -> anyhow::Result<std::process::ExitCode> {
     });
     let input = args.input.resolve()?;
     let rec_opts = args.recorder_options(&input.name);
+    if rec_opts.stdout {
+        super::stdout_is_the_recording();
+    }
     let mut read: Vec<&std::path::Path> = input.files.iter().map(PathBuf::as_path).collect();
     read.extend(args.belt.as_deref());
     check_outputs(
@@ -474,8 +531,11 @@ pub fn run(args: RunArgs) -> anyhow::Result<std::process::ExitCode> {
         &read,
         input.dir.as_deref(),
     )?;
-    let recording =
-        rec_opts.save.is_some() || rec_opts.spawn || rec_opts.connect.is_some() || rec_opts.serve;
+    let recording = rec_opts.save.is_some()
+        || rec_opts.spawn
+        || rec_opts.connect.is_some()
+        || rec_opts.serve
+        || rec_opts.stdout;
     let mut config = args.pipeline_config(&input, recording)?;
     if config.belt.is_none()
         && let Some(sim) = &input.simulator

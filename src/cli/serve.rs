@@ -16,7 +16,7 @@ use flowtwin::service::mqtt::{MqttLink, MqttSettings};
 use flowtwin::service::speed::{SpeedCell, SpeedFromTopic};
 use flowtwin::service::{self, ConveyorPlan, OpenedSource, ServicePlan, SourceOpener};
 use flowtwin::sim::endless::EndlessSim;
-use flowtwin::viz::{Interrupt, RecorderOptions};
+use flowtwin::viz::{DEFAULT_GRPC_HISTORY, Interrupt, RecorderOptions};
 
 use super::input::InputArgs;
 use super::options::{DetectorArgs, GeometryArgs};
@@ -51,6 +51,43 @@ pub struct ServeArgs {
     /// Print the summary at the stop as JSON on stdout.
     #[arg(long)]
     pub json: bool,
+    /// Serve the Rerun web viewer at http://127.0.0.1:WEB_PORT with every conveyor's live twin side by
+    /// side (a gRPC server on --grpc-port that the conveyors stream into, and viewers connect to).
+    #[arg(long, help_heading = "Viewer")]
+    pub serve_web: bool,
+    /// Host the gRPC server the conveyors' twins stream into; `rerun --connect URL` opens them.
+    #[arg(long, help_heading = "Viewer")]
+    pub serve_grpc: bool,
+    /// The address --serve-web and --serve-grpc listen on (default: this machine only).
+    #[arg(
+        long,
+        value_name = "ADDR",
+        default_value = "127.0.0.1",
+        help_heading = "Viewer"
+    )]
+    pub bind: std::net::IpAddr,
+    /// The gRPC server's port.
+    #[arg(
+        long,
+        value_name = "PORT",
+        default_value_t = 9876,
+        help_heading = "Viewer",
+        hide_short_help = true
+    )]
+    pub grpc_port: u16,
+    /// How much history the gRPC server keeps for viewers that connect later (512MiB, 2GB, 10%);
+    /// beyond it the oldest goes, so a served run's memory stays bounded.
+    #[arg(long, value_name = "SIZE", default_value = DEFAULT_GRPC_HISTORY, help_heading = "Viewer", hide_short_help = true)]
+    pub grpc_history: String,
+    /// The web viewer's port.
+    #[arg(
+        long,
+        value_name = "PORT",
+        default_value_t = 9090,
+        help_heading = "Viewer",
+        hide_short_help = true
+    )]
+    pub web_port: u16,
 }
 
 /// The run command's detector and geometry defaults, as `flowtwin run` has them.
@@ -208,6 +245,47 @@ pub fn run(args: ServeArgs) -> anyhow::Result<std::process::ExitCode> {
         log("warning: [opcua]: this build serves no OPC UA; the section is ignored");
     }
     let site_name = site.site.name.get_ref().clone();
+    // The twins: streamed to the site file's viewer, or into a gRPC server of our own (with the web
+    // viewer) when asked; one recording for the site, each conveyor under its prefix.
+    let hub = if args.serve_web || args.serve_grpc {
+        if site.rerun.is_some() {
+            anyhow::bail!(
+                "{}: [rerun] connect and --serve-web/--serve-grpc: the twins go to one viewer; \
+                 drop one (a viewer of the served gRPC stream opens it with `rerun --connect`)",
+                args.config
+                    .as_ref()
+                    .map_or_else(|| "the site".into(), |p| p.display().to_string())
+            );
+        }
+        let hub = flowtwin::viz::ViewerHub::host(
+            args.bind,
+            args.grpc_port,
+            args.serve_web.then_some(args.web_port),
+            &args.grpc_history,
+        )?;
+        log(&format!("twins served at {}", hub.grpc_url));
+        if let Some(u) = &hub.web_url {
+            log(&format!("web viewer at {u}"));
+        }
+        Some(hub)
+    } else {
+        None
+    };
+    let twins_to = hub
+        .as_ref()
+        .map(|h| h.grpc_url.clone())
+        .or_else(|| site.rerun.as_ref().map(|r| r.connect.clone()));
+    let recording_id = format!(
+        "{site_name}-{:x}",
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_secs())
+    );
+    let prefixes: Vec<String> = site
+        .conveyor
+        .iter()
+        .map(|c| format!("{site_name}/{}", c.name.get_ref()))
+        .collect();
     // Without a broker named, the embedded one.
     let embedded = site.mqtt.enabled && site.mqtt.url.is_none();
     let url = match (&site.mqtt.url, site.mqtt.enabled) {
@@ -274,12 +352,21 @@ pub fn run(args: ServeArgs) -> anyhow::Result<std::process::ExitCode> {
             }
             None => None,
         };
-        let recorder = site.rerun.as_ref().map(|r| {
-            let mut o = RecorderOptions::new(format!("{site_name}/{name}"));
-            o.connect = Some(r.connect.clone());
+        let recorder = twins_to.as_ref().map(|url| {
+            let mut o = RecorderOptions::new(site_name.clone());
+            o.connect = Some(url.clone());
             o.part_minutes = None;
             o.entity_prefix = format!("{site_name}/{name}");
             o.conveyor_length_mm = c.conveyor_m * 1000.0;
+            // One recording for the site: its conveyors side by side in one viewer.
+            o.recording_id = Some(recording_id.clone());
+            if prefixes.len() > 1 {
+                o.plant = prefixes.clone();
+            }
+            o.properties.extend([
+                ("site".into(), site_name.clone()),
+                ("conveyors".into(), prefixes.join(", ")),
+            ]);
             o
         });
         conveyors.push(ConveyorPlan {
@@ -320,6 +407,7 @@ pub fn run(args: ServeArgs) -> anyhow::Result<std::process::ExitCode> {
         duration: args.duration.map(Duration::from_secs_f64),
     };
     let summary = service::run(plan, interrupt.flag(), &log).map_err(anyhow::Error::msg)?;
+    drop(hub);
     if embedded {
         // The embedded broker ends with the process: give it a moment to hand the last messages
         // (each conveyor's `offline`) to its subscribers.

@@ -72,10 +72,11 @@ fn legend(scene: &SceneInfo, out: &mut FrameItems) {
     if !(lo.is_finite() && hi.is_finite() && hi > lo) {
         return;
     }
-    // Beside the belt a little downstream of the scanner, where the eye behind the scanner sees it.
+    // Left of the belt a little downstream of the scanner, where the eye behind the scanner sees it
+    // (and the viewer's notices, top right, do not cover it).
     let hw = scene.belt_half_width_mm.max(1.0) as f32;
-    let (x0, z0) = (hw * 1.08, -1.2 * hw);
-    let (x1, z1) = (x0 + 0.3 * (hi - lo).max(50.0) as f32, z0 - 60.0);
+    let (x1, z0) = (-hw * 1.08, -1.5 * hw);
+    let (x0, z1) = (x1 - 0.3 * (hi - lo).max(50.0) as f32, z0 - 60.0);
     const SEGMENTS: usize = 20;
     let mut positions = Vec::with_capacity(4 * (SEGMENTS + 1));
     let mut colors = Vec::with_capacity(4 * (SEGMENTS + 1));
@@ -108,7 +109,7 @@ fn legend(scene: &SceneInfo, out: &mut FrameItems) {
     let ticks: Vec<f64> = (first..=last).map(|k| k as f64 * step).collect();
     out.push(
         &entity::CONVEYOR_LEGEND_LABELS,
-        &Points3D::new(ticks.iter().map(|&y| [x1 + 10.0, y as f32, z0]))
+        &Points3D::new(ticks.iter().map(|&y| [x0 - 60.0, y as f32, z0]))
             .with_labels(ticks.iter().map(|&y| format!("{y:.0} mm")))
             .with_colors(ticks.iter().map(|&y| {
                 let c = scene.colormap.color((y - lo) / (hi - lo));

@@ -6,11 +6,12 @@ use ::image::GrayImage;
 use ::image::ImageEncoder as _;
 use rerun::EntityPath;
 use rerun::archetypes::{
-    EncodedImage, Image, LineStrips2D, Points2D, Points3D, Scalars, TextLog, Transform3D,
+    EncodedImage, Image, LineStrips2D, Points2D, Points3D, Scalars, SeriesLines, TextLog,
+    Transform3D,
 };
 use rerun::components::{DrawOrder, MediaType, Radius, TextLogLevel};
 
-use super::items::FrameItems;
+use super::items::{FrameItems, Item};
 use super::options::ImageCodec;
 use super::paths::entity;
 use crate::pipeline::FrameOutput;
@@ -182,7 +183,20 @@ pub(crate) fn interpolated(items: &mut FrameItems, f: &FrameOutput) {
 
 /// `metrics/...`: one scalar per series. A skipped frame measured nothing: only the belt's position
 /// in time (speed, running total) and the pipeline's lag are logged for it.
-pub(crate) fn metrics(items: &mut FrameItems, f: &FrameOutput) {
+/// Whether the belt speed is logged on this frame: when it changed by more than 0.1 % since it was
+/// last logged, or a second of capture time later (a steady belt's speed is a sample a second, not 60).
+pub(crate) fn speed_due(f: &FrameOutput, last: Option<(f64, f64)>) -> bool {
+    match last {
+        None => true,
+        Some((t, v)) => {
+            f.capture_time_s - t >= 1.0
+                || f.capture_time_s < t
+                || (f.belt_speed_m_s - v).abs() > 1e-3 * v.abs().max(1e-6)
+        }
+    }
+}
+
+pub(crate) fn metrics(items: &mut FrameItems, f: &FrameOutput, speed: bool) {
     let m = &f.metrics;
     // The pipeline's own diagnostics (counts, timings, latency) are debug items: sampled in the file
     // like the other debug layers; the measurements are logged on every frame.
@@ -217,7 +231,9 @@ pub(crate) fn metrics(items: &mut FrameItems, f: &FrameOutput) {
         m.cumulative_volume_m3,
         false,
     );
-    scalar(items, &entity::METRIC_BELT_SPEED, f.belt_speed_m_s, false);
+    if speed {
+        scalar(items, &entity::METRIC_BELT_SPEED, f.belt_speed_m_s, false);
+    }
     if let Some(c) = f.captured {
         let ms = c.elapsed().as_secs_f64() * 1e3;
         scalar(items, &entity::METRIC_PIPELINE_LATENCY, ms, true);
@@ -240,6 +256,58 @@ fn scalar(items: &mut FrameItems, path: &EntityPath, v: f64, debug: bool) {
     if v.is_finite() {
         items.push(path, &Scalars::single(v), debug);
     }
+}
+
+/// Each metric's series named with its unit (static `SeriesLines` on its entity), as the viewer's
+/// legends and tooltips show them.
+/// `who` (e.g. the conveyor) leads each name when several recordings share a chart.
+pub(crate) fn metric_series(who: &str) -> Vec<Item> {
+    let mut out = FrameItems::default();
+    for (path, name) in [
+        (&entity::METRIC_SKELETON, "skeleton (px)"),
+        (&entity::METRIC_FEATURES, "feature points"),
+        (&entity::METRIC_INTERPOLATED, "interpolated points"),
+        (&entity::METRIC_TRIANGLES, "triangles"),
+        (&entity::METRIC_AREA, "cross-section (mm²)"),
+        (&entity::METRIC_VOLUME_FLOW, "volume flow (m³/h)"),
+        (&entity::METRIC_CUMULATIVE, "volume (m³)"),
+        (&entity::METRIC_IMAGE_US, "image stage (µs)"),
+        (&entity::METRIC_GEOMETRY_US, "geometry stage (µs)"),
+        (&entity::METRIC_LOAD_OFFSET, "load offset (mm)"),
+        (&entity::METRIC_PEAK_HEIGHT, "peak height (mm)"),
+        (&entity::METRIC_MASS_FLOW, "mass flow (t/h)"),
+        (&entity::METRIC_BELT_SPEED, "belt speed (m/s)"),
+        (&entity::METRIC_PIPELINE_LATENCY, "capture to log (ms)"),
+    ] {
+        let name = if who.is_empty() {
+            name.to_owned()
+        } else {
+            format!("{who} {name}")
+        };
+        out.push(path, &SeriesLines::new().with_names([name]), false);
+    }
+    out.items
+}
+
+/// The recording's properties (`__properties/flowtwin`): text values, one component each.
+pub(crate) fn properties(values: &[(String, String)]) -> Vec<Item> {
+    if values.is_empty() {
+        return Vec::new();
+    }
+    let mut any = rerun::AnyValues::default();
+    for (key, value) in values {
+        let Ok(field) = rerun::ComponentIdentifier::try_new(key) else {
+            continue; // an empty key names nothing
+        };
+        any = any.with_component::<rerun::components::Text>(field, [value.clone()]);
+    }
+    let mut out = FrameItems::default();
+    out.push(
+        &EntityPath::properties().join(&EntityPath::from("flowtwin")),
+        &any,
+        false,
+    );
+    out.items
 }
 
 /// `log`: a warning.

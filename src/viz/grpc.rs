@@ -1,5 +1,6 @@
 //! The live sinks: a viewer spawned from PATH (`--spawn`), a viewer or proxy at a URL (`--connect`), and
-//! a gRPC server of our own viewers connect to (`--serve`). Viewer links are watched so the operator is
+//! a gRPC server of our own viewers connect to (`--serve-grpc`, with the web viewer for `--serve-web`), and
+//! standard output (`--stdout`). Viewer links are watched so the operator is
 //! told when a viewer goes away.
 
 use std::sync::{Arc, Mutex};
@@ -20,11 +21,16 @@ pub(crate) struct LiveTargets {
     pub serve_port: u16,
     /// Serve the web viewer on this port (with the gRPC server).
     pub web_port: Option<u16>,
+    /// Write the stream to standard output (to pipe into `rerun -`).
+    pub stdout: bool,
+    /// How much history the gRPC server keeps for viewers that connect later (rerun's syntax:
+    /// `512MiB`, `2GB`, `10%`); beyond it the oldest goes.
+    pub history: String,
 }
 
 impl LiveTargets {
     pub fn any(&self) -> bool {
-        self.spawn || self.connect.is_some() || self.serve || self.web_port.is_some()
+        self.spawn || self.connect.is_some() || self.serve || self.web_port.is_some() || self.stdout
     }
 }
 
@@ -137,32 +143,8 @@ pub(crate) fn live_sinks(t: &LiveTargets) -> Result<Sinks, VizError> {
                 t.serve_port
             )));
         }
-        // The server binds in a background thread and only logs a failure: check the port first.
-        let addr = std::net::SocketAddr::new(t.bind, t.serve_port);
-        std::net::TcpListener::bind(addr).map_err(|source| VizError::Serve {
-            addr: addr.to_string(),
-            source,
-        })?;
-        let bind = match t.bind {
-            std::net::IpAddr::V6(a) => format!("[{a}]"),
-            a => a.to_string(),
-        };
-        let server = rerun::grpc_server::GrpcServerSink::new(
-            &bind,
-            t.serve_port,
-            rerun::ServerOptions {
-                memory_limit: rerun::MemoryLimit::from_fraction_of_total(0.25),
-                ..Default::default()
-            },
-        )
-        .map_err(|e| VizError::Options(format!("cannot serve on {addr}: {e}")))?;
-        // What viewers connect to: the address itself, or this machine for "every interface".
-        let host = if t.bind.is_unspecified() {
-            "127.0.0.1".to_owned()
-        } else {
-            bind
-        };
-        urls.push(format!("rerun+http://{host}:{}/proxy", t.serve_port));
+        let (server, url) = grpc_server(t.bind, t.serve_port, t.web_port, &t.history)?;
+        urls.push(url);
         sinks.push(Box::new(server));
         if let Some(port) = t.web_port {
             let viewer = super::web::serve(t.bind, port, t.serve_port)?;
@@ -185,12 +167,111 @@ pub(crate) fn live_sinks(t: &LiveTargets) -> Result<Sinks, VizError> {
         sinks.push(watched(&url, &mut links)?);
         urls.push(url);
     }
+    if t.stdout {
+        use std::io::IsTerminal as _;
+        if std::io::stdout().is_terminal() {
+            return Err(VizError::Options(
+                "--stdout: standard output is a terminal; pipe it into a viewer: \
+                 flowtwin run --stdout | rerun -"
+                    .into(),
+            ));
+        }
+        let sink = rerun::sink::FileSink::stdout()
+            .map_err(|e| VizError::Options(format!("--stdout: {e}")))?;
+        sinks.push(Box::new(sink));
+        urls.push("standard output".into());
+    }
     Ok(Sinks {
         sinks,
         urls,
         links,
         web,
     })
+}
+
+/// A gRPC server on `bind:port` (viewers connect to it, and SDKs stream into it), and the URL to give
+/// `rerun --connect`.
+fn grpc_server(
+    bind: std::net::IpAddr,
+    port: u16,
+    web_port: Option<u16>,
+    history: &str,
+) -> Result<(rerun::grpc_server::GrpcServerSink, String), VizError> {
+    let memory_limit = rerun::MemoryLimit::parse(history).map_err(|e| {
+        VizError::Options(format!(
+            "--grpc-history {history:?}: {e} (e.g. 512MiB, 2GB or 10%)"
+        ))
+    })?;
+    // The server binds in a background thread and only logs a failure: check the port first.
+    let addr = std::net::SocketAddr::new(bind, port);
+    std::net::TcpListener::bind(addr).map_err(|source| VizError::Serve {
+        addr: addr.to_string(),
+        source,
+    })?;
+    let host = match bind {
+        std::net::IpAddr::V6(a) => format!("[{a}]"),
+        a => a.to_string(),
+    };
+    let server = rerun::grpc_server::GrpcServerSink::new(
+        &host,
+        port,
+        rerun::ServerOptions {
+            // A viewer that connects to a live twin wants the belt as it is now, then the history.
+            playback_behavior: rerun::PlaybackBehavior::NewestFirst,
+            memory_limit,
+            // The web viewer's page comes from our own port: its origin on any host name must be
+            // let in (rerun's default lets in localhost and 127.0.0.1 only).
+            cors_allowed_origins: web_port
+                .map(|p| vec![format!("http://*:{p}"), format!("https://*:{p}")])
+                .unwrap_or_default(),
+        },
+    )
+    .map_err(|e| VizError::Options(format!("cannot serve on {addr}: {e}")))?;
+    // What viewers connect to: the address itself, or this machine for "every interface".
+    let host = if bind.is_unspecified() {
+        "127.0.0.1".to_owned()
+    } else {
+        host
+    };
+    Ok((server, format!("rerun+http://{host}:{port}/proxy")))
+}
+
+/// A gRPC server with the web viewer beside it, that several recordings stream into (the plant
+/// service's conveyors, each a client of it like any SDK) and viewers and browsers connect to.
+pub struct ViewerHub {
+    _server: rerun::grpc_server::GrpcServerSink,
+    _web: Option<super::web::WebViewer>,
+    /// What the recordings stream to and `rerun --connect` opens.
+    pub grpc_url: String,
+    /// The web viewer's address, when served.
+    pub web_url: Option<String>,
+}
+
+impl ViewerHub {
+    /// Hosts the gRPC server on `bind:grpc_port` and, with `web_port`, the web viewer.
+    pub fn host(
+        bind: std::net::IpAddr,
+        grpc_port: u16,
+        web_port: Option<u16>,
+        history: &str,
+    ) -> Result<ViewerHub, VizError> {
+        if web_port == Some(grpc_port) {
+            return Err(VizError::Options(format!(
+                "--web-port and --grpc-port are both {grpc_port}: the web viewer and its gRPC \
+                 stream need a port each"
+            )));
+        }
+        let (server, grpc_url) = grpc_server(bind, grpc_port, web_port, history)?;
+        let web = web_port
+            .map(|port| super::web::serve(bind, port, grpc_port))
+            .transpose()?;
+        Ok(ViewerHub {
+            _server: server,
+            web_url: web.as_ref().map(|w| w.url.clone()),
+            _web: web,
+            grpc_url,
+        })
+    }
 }
 
 fn grpc_sink(url: &str) -> Result<GrpcSink, VizError> {

@@ -41,14 +41,26 @@ impl Item {
 pub(crate) struct FrameItems {
     pub frame: i64,
     pub capture_time_s: f64,
+    /// The `wall_time` timeline: when the frame was captured (a live source) or measured, ns since
+    /// the Unix epoch.
+    pub wall_time_ns: i64,
     pub items: Vec<Item>,
 }
 
+/// Now, in ns since the Unix epoch.
+pub(crate) fn now_ns() -> i64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as i64)
+}
+
 impl FrameItems {
+    /// A frame's items, at wall time now.
     pub fn at(frame: i64, capture_time_s: f64) -> FrameItems {
         FrameItems {
             frame,
             capture_time_s,
+            wall_time_ns: now_ns(),
             items: Vec::new(),
         }
     }
@@ -77,6 +89,7 @@ impl FrameItems {
         FrameItems {
             frame: self.frame,
             capture_time_s: self.capture_time_s,
+            wall_time_ns: self.wall_time_ns,
             items: self.items.iter().filter(|i| !i.debug).cloned().collect(),
         }
     }
@@ -90,6 +103,7 @@ impl FrameItems {
 pub(crate) fn log_items(rec: &RecordingStream, f: &FrameItems, sink: For) -> Result<u64, VizError> {
     rec.set_time_sequence(paths::TIMELINE_FRAME, f.frame);
     rec.set_duration_secs(paths::TIMELINE_CAPTURE, f.capture_time_s);
+    rec.set_timestamp_nanos_since_epoch(paths::TIMELINE_WALL, f.wall_time_ns);
     let mut bytes = 0;
     for item in f.items.iter().filter(|i| i.to == For::Both || i.to == sink) {
         rec.log_serialized_batches(item.path.clone(), false, item.batches.iter().cloned())

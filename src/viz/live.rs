@@ -13,6 +13,14 @@ use super::items::{For, FrameItems, Item, log_items, log_static};
 use super::paths::entity;
 use super::{Layout, VizError, quiet, stream_builder};
 
+/// The live stream's batching: a chunk per entity every 50 ms (3 frames at 60 fps). Rerun's
+/// low-latency setting (8 ms, a chunk per entity per frame) sends 2.5 MB/s for the 6 m/s conveyor,
+/// mostly the chunks' own schemas, more than a browser's software-rendered viewer takes in.
+const LIVE_BATCHING: rerun::log::ChunkBatcherConfig = rerun::log::ChunkBatcherConfig {
+    flush_tick: Duration::from_millis(50),
+    ..rerun::log::ChunkBatcherConfig::LOW_LATENCY
+};
+
 /// A live viewer not connected after this long gets a warning (rerun keeps trying).
 const CONNECT_PATIENCE: Duration = Duration::from_secs(5);
 
@@ -75,7 +83,7 @@ impl Live {
         } = live_sinks(targets)?;
         // A set of sinks batches like the slowest of them (200 ms); a live view wants every frame now.
         let rec = stream_builder(name, recording_id)
-            .batcher_config(rerun::log::ChunkBatcherConfig::LOW_LATENCY)
+            .batcher_config(LIVE_BATCHING)
             .set_sinks(sinks)
             .map(quiet)
             .and_then(|rec| layout.send(&rec).map(|()| rec))

@@ -8,6 +8,10 @@ use crate::frame::Roi;
 use crate::geometry::calibration::Calibration;
 use crate::geometry::mesh::{Colormap, SurfaceParams};
 
+/// The gRPC server's history by default: about 8 minutes of the 6 m/s live view at 60 fps (1.1 MB/s:
+/// every layer of every frame); a served run's memory levels off below 1 GB.
+pub const DEFAULT_GRPC_HISTORY: &str = "512MiB";
+
 /// Minutes of capture time in one part of a long recording (see [`RecorderOptions::part_minutes`]).
 pub const DEFAULT_PART_MINUTES: f64 = 5.0;
 
@@ -55,6 +59,20 @@ pub struct RecorderOptions {
     pub serve_port: u16,
     /// Serve the Rerun web viewer on this port, fed by the gRPC server (which it starts).
     pub web_port: Option<u16>,
+    /// Stream the recording to standard output (`flowtwin run --stdout | rerun -`).
+    pub stdout: bool,
+    /// The gRPC server's history for viewers that connect later (`512MiB`, `10%`, …): what bounds
+    /// a served run's memory.
+    pub grpc_history: String,
+    /// The recording id (default: the name, the start time and the process id). Streams with one id
+    /// are one recording in the viewer: the plant service gives its conveyors the same.
+    pub recording_id: Option<String>,
+    /// Recording properties, shown by the viewer with the recording (site, conveyor, calibration,
+    /// method, flowtwin's version, …).
+    pub properties: Vec<(String, String)>,
+    /// The plant layout: the entity prefixes of every conveyor of the recording, one 3-D view each and
+    /// their flows on one chart (empty: the one-conveyor layout).
+    pub plant: Vec<String>,
     pub layers: Layers,
     /// Log the ROI (and binary) image on every `image_every`-th frame (≥ 1).
     pub image_every: usize,
@@ -105,6 +123,11 @@ impl RecorderOptions {
             bind: std::net::IpAddr::V4(std::net::Ipv4Addr::LOCALHOST),
             serve_port: rerun::DEFAULT_SERVER_PORT,
             web_port: None,
+            stdout: false,
+            grpc_history: DEFAULT_GRPC_HISTORY.into(),
+            recording_id: None,
+            properties: vec![("flowtwin".into(), env!("CARGO_PKG_VERSION").into())],
+            plant: Vec::new(),
             layers: Layers::default(),
             image_every: 15,
             debug_every: 15,
@@ -135,6 +158,8 @@ impl RecorderOptions {
             bind: self.bind,
             serve_port: self.serve_port,
             web_port: self.web_port,
+            stdout: self.stdout,
+            history: self.grpc_history.clone(),
         }
     }
 }

@@ -12,6 +12,8 @@ pub const APPLICATION_ID: &str = "flowtwin";
 pub const TIMELINE_FRAME: &str = "frame";
 /// Duration timeline: seconds since the first frame.
 pub const TIMELINE_CAPTURE: &str = "capture_time";
+/// Time of day: when each frame was captured (a live source) or measured (a file replayed).
+pub const TIMELINE_WALL: &str = "wall_time";
 
 macro_rules! entities {
     ($($(#[$doc:meta])* $name:ident = $path:literal;)*) => {

@@ -28,6 +28,10 @@ pub struct Recorder {
     finished: bool,
     /// The last mesh chunks were logged (at the end).
     chunks_flushed: bool,
+    /// The last frame's `wall_time` (ns since the epoch).
+    last_wall_ns: i64,
+    /// When the belt speed was last logged, and its value (capture time s, m/s).
+    speed_logged: Option<(f64, f64)>,
 }
 
 impl std::fmt::Debug for Recorder {
@@ -54,20 +58,30 @@ impl Recorder {
         let nanos = std::time::SystemTime::now()
             .duration_since(std::time::UNIX_EPOCH)
             .map_or(0, |d| d.as_nanos());
-        let recording_id = format!("{}-{nanos:x}-{:x}", opts.name, std::process::id());
-        let layout = super::Layout {
-            layers: opts.layers,
-            prefix: opts.entity_prefix.trim_matches('/').to_owned(),
-            eye: Some(super::blueprint::Eye::behind_scanner(
+        let recording_id = opts
+            .recording_id
+            .clone()
+            .unwrap_or_else(|| format!("{}-{nanos:x}-{:x}", opts.name, std::process::id()));
+        let layout = super::Layout::new(
+            opts.layers,
+            opts.entity_prefix.trim_matches('/').to_owned(),
+            opts.plant.clone(),
+            Some(super::blueprint::Eye::behind_scanner(
                 scene.belt_half_width_mm,
                 scene.belt_y_mm,
                 opts.conveyor_length_mm,
             )),
-        };
+        );
         let mut statics = conveyor::drawing(scene, opts.conveyor_length_mm);
+        if opts.layers.contains(Layer::Metrics) {
+            // Under a prefix (the plant's conveyors in one chart) its last part names the series.
+            let who = layout.prefix.rsplit('/').next().unwrap_or("");
+            statics.extend(frame::metric_series(who));
+        }
         for item in &mut statics {
             prefix_path(&layout.prefix, &mut item.path);
         }
+        statics.extend(frame::properties(&opts.properties));
         let part_s = opts.part_minutes.map(|m| m * 60.0);
         let file = opts
             .save
@@ -114,10 +128,12 @@ impl Recorder {
             last_time_s: 0.0,
             finished: false,
             chunks_flushed: false,
+            last_wall_ns: 0,
+            speed_logged: None,
         })
     }
 
-    /// The live viewers' URLs (for `--serve`: the one to give `rerun --connect`).
+    /// The live viewers' URLs (for `--serve-grpc`: the one to give `rerun --connect`; for `--serve-web`: the page).
     pub fn live_urls(&self) -> &[String] {
         &self.summary.live_urls
     }
@@ -149,6 +165,9 @@ impl Recorder {
     /// logged).
     pub fn log_warning(&mut self, frame: u64, text: &str) -> Result<(), VizError> {
         let mut items = FrameItems::at(frame as i64, self.last_time_s.max(0.0));
+        if self.last_wall_ns > 0 {
+            items.wall_time_ns = self.last_wall_ns;
+        }
         self.warning(&mut items, text);
         if items.items.is_empty() {
             return Ok(());
@@ -179,6 +198,13 @@ impl Recorder {
     fn frame_items(&mut self, f: &FrameOutput) -> FrameItems {
         let layers = self.opts.layers;
         let mut items = FrameItems::at(f.index as i64, f.capture_time_s);
+        if let Some(c) = f.captured {
+            items.wall_time_ns -= c.elapsed().as_nanos() as i64;
+        }
+        // The timeline runs forward like the frames (a capture instant read a little late must not
+        // put a frame before the one logged before it).
+        items.wall_time_ns = items.wall_time_ns.max(self.last_wall_ns);
+        self.last_wall_ns = items.wall_time_ns;
         // A frame logs up to ~20 items: one allocation.
         items.items.reserve(24);
         self.last_frame = items.frame;
@@ -241,7 +267,11 @@ impl Recorder {
             self.count_chunks();
         }
         if layers.contains(Layer::Metrics) {
-            frame::metrics(&mut items, f);
+            let speed = frame::speed_due(f, self.speed_logged);
+            if speed {
+                self.speed_logged = Some((f.capture_time_s, f.belt_speed_m_s));
+            }
+            frame::metrics(&mut items, f, speed);
         }
         if !f.index.is_multiple_of(self.opts.debug_every.max(1) as u64) {
             for item in &mut items.items[sampled_from..] {
@@ -324,6 +354,9 @@ impl Recorder {
         }
         self.chunks_flushed = true;
         let mut items = FrameItems::at(self.last_frame, self.last_time_s);
+        if self.last_wall_ns > 0 {
+            items.wall_time_ns = self.last_wall_ns;
+        }
         if self.opts.layers.contains(Layer::Mesh) {
             self.file_chunks.flush(&mut items);
             self.live_chunks.flush(&mut items);

@@ -80,7 +80,7 @@ def main():
         time.sleep(seconds)
         text = page.evaluate("document.body.innerText")
         seen["final_url"] = page.url
-        page.screenshot(path=shot)
+        page.screenshot(path=shot, timeout=120_000)
         browser.close()
     seen["crashed"] = "crashed" in text.lower()
     seen["mesh_share"] = round(mesh_share(shot), 4)
