@@ -93,8 +93,8 @@ pub struct RecorderOptions {
     /// Scanner to discharge (mm): mesh chunks further than this past the scanner are cleared.
     pub conveyor_length_mm: f64,
     /// Per-frame mesh strips merged into one chunk entity (≥ 1). A strip waits for its chunk: at 60 fps
-    /// 3 frames keep the oldest strip within ~45 ms of its capture at the viewer (6 frames: ~92 ms median,
-    /// 106 ms worst, `benches/live_latency.rs`).
+    /// 3 frames keep the oldest strip within ~63 ms (median; 95 ms worst) of its capture at the viewer,
+    /// with the live stream's 50 ms batches (`benches/live_latency.rs`).
     pub mesh_chunk_frames: usize,
     /// The same for the saved file, whose chunks need no hurry: fewer, larger chunks keep the file's
     /// footer (a few KB per chunk, held in memory until the part is finished) small.
