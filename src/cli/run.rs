@@ -161,11 +161,11 @@ pub struct RunArgs {
     /// Log the ROI image (and the binary one) on every N-th frame.
     #[arg(long, default_value_t = 15, value_parser = values::at_least_one, help_heading = "Viewer", hide_short_help = true)]
     pub image_every: usize,
-    /// Save the skeleton, feature points, polyline, profile, interpolated rows and pipeline timings
+    /// Log the skeleton, feature points, polyline, profile, interpolated rows and pipeline timings
     /// of every N-th frame [default: --image-every; 1 with --layers all].
     ///
-    /// The live view always gets every frame's; the file's sample keeps a recording small (a minute
-    /// at 60 fps under 8 MB with the default layers).
+    /// The sample keeps a recording small (a minute at 60 fps about 8 MB with the default layers)
+    /// and the live stream light; at the image cadence the camera overlays match their image.
     #[arg(long, value_name = "N", value_parser = values::at_least_one, help_heading = "Viewer", hide_short_help = true)]
     pub debug_every: Option<usize>,
     /// How the ROI image is stored: jpeg, png (lossless) or raw.

@@ -14,8 +14,8 @@ use super::paths::entity;
 use super::{Layout, VizError, quiet, stream_builder};
 
 /// The live stream's batching: a chunk per entity every 50 ms (3 frames at 60 fps). Rerun's
-/// low-latency setting (8 ms, a chunk per entity per frame) sends 2.5 MB/s for the 6 m/s conveyor,
-/// mostly the chunks' own schemas, more than a browser's software-rendered viewer takes in.
+/// low-latency setting (8 ms, a chunk per entity per frame) sent 2.3× the bytes for the 6 m/s
+/// conveyor, mostly the chunks' own schemas, more than a software-rendered browser viewer takes in.
 const LIVE_BATCHING: rerun::log::ChunkBatcherConfig = rerun::log::ChunkBatcherConfig {
     flush_tick: Duration::from_millis(50),
     ..rerun::log::ChunkBatcherConfig::LOW_LATENCY

@@ -20,9 +20,9 @@
 //! - `log` (TextLog): the frames' warnings; `__properties/flowtwin`: the recording's properties.
 //!
 //! # The file and the live view
-//! The saved file is kept small (a minute at 60 fps and 6 m/s ≈ 8 MB): the mesh of the measured rows
-//! without normals, the camera and debug layers of every `debug_every`-th frame; the live view gets
-//! every layer of every frame, its mesh shaded.
+//! A recording is kept small (a minute at 60 fps and 6 m/s ≈ 8 MB) and the live stream light: the mesh
+//! of the measured rows, the camera and debug layers of every `debug_every`-th frame; the file's mesh
+//! without normals, the live view's shaded.
 //!
 //! # The moving twin
 //! The world's z axis runs along the conveyor with the scanner at z = 0 and the discharge at

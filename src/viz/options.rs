@@ -8,8 +8,8 @@ use crate::frame::Roi;
 use crate::geometry::calibration::Calibration;
 use crate::geometry::mesh::{Colormap, SurfaceParams};
 
-/// The gRPC server's history by default: about 8 minutes of the 6 m/s live view at 60 fps (1.1 MB/s:
-/// every layer of every frame); a served run's memory levels off below 1 GB.
+/// The gRPC server's history by default: about 15 minutes of the 6 m/s live view at 60 fps
+/// (0.59 MB/s).
 pub const DEFAULT_GRPC_HISTORY: &str = "512MiB";
 
 /// Minutes of capture time in one part of a long recording (see [`RecorderOptions::part_minutes`]).
@@ -76,9 +76,10 @@ pub struct RecorderOptions {
     pub layers: Layers,
     /// Log the ROI (and binary) image on every `image_every`-th frame (≥ 1).
     pub image_every: usize,
-    /// The saved file gets the skeleton, feature points, polyline, profile and interpolated rows of
-    /// every `debug_every`-th frame only (≥ 1; the live view gets them all): they are a third of a
-    /// full recording and an engineer scrubbing a replay needs a sample, not every frame.
+    /// The skeleton, feature points, polyline, profile and interpolated rows and the pipeline's own
+    /// metrics are logged on every `debug_every`-th frame only (≥ 1), to the file and the live view:
+    /// at every frame they are half a recording and most of a live stream, an engineer scrubbing a
+    /// replay needs a sample, and at the image cadence the camera overlays match their image.
     pub debug_every: usize,
     /// How the ROI image is compressed.
     pub image_codec: ImageCodec,

@@ -226,7 +226,7 @@ impl Recorder {
         if image_frame && layers.contains(Layer::Binary) {
             frame::binary_image(&mut items, f);
         }
-        // The debug layers from here on go to the file on every `debug_every`-th frame only.
+        // The debug layers from here on are logged on every `debug_every`-th frame only.
         let sampled_from = items.items.len();
         if layers.contains(Layer::Skeleton) {
             frame::skeleton(&mut items, f);
@@ -274,11 +274,8 @@ impl Recorder {
             frame::metrics(&mut items, f, speed);
         }
         if !f.index.is_multiple_of(self.opts.debug_every.max(1) as u64) {
-            for item in &mut items.items[sampled_from..] {
-                if item.debug {
-                    item.to = For::Live;
-                }
-            }
+            let tail = items.items.split_off(sampled_from);
+            items.items.extend(tail.into_iter().filter(|i| !i.debug));
         }
         for w in &f.warnings {
             self.warning(&mut items, w);
