@@ -77,11 +77,20 @@ fn two_recorded_minutes_keep_memory_flat() {
     };
     let report = soak::run(&opts, |s| eprintln!("{s:?}")).expect("runs");
     assert_eq!(report.frames, 7200);
-    let growth = report.rss_growth();
+    // Two minutes are a guard, not the hour's ±10 % (`cargo bench --bench soak -- --save`): a leak of
+    // the kinds this caught (the writer's queue, a surface without a window) grows by hundreds of MB in
+    // two minutes, while the first part's footer and buffers add a few MB to a base of ~80 MB, which
+    // is 10 % on a slow, busy machine.
+    let (first, last) = (
+        report.samples.first().map_or(0.0, |s| s.peak_mb),
+        report.samples.last().map_or(0.0, |s| s.peak_mb),
+    );
+    eprintln!("peak RSS {first:.1} MB in minute 1, {last:.1} MB in minute 2");
     assert!(
-        growth <= 0.10,
-        "peak resident memory grew {:.1} % with the recording",
-        100.0 * growth
+        last - first <= 12.0,
+        "peak resident memory grew {:.1} MB ({:+.1} %) with the recording",
+        last - first,
+        100.0 * report.rss_growth()
     );
     let (parts, bytes) = report.recorded.expect("recorded");
     assert_eq!(
