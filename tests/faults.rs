@@ -600,6 +600,8 @@ fn a_max_span_below_the_frame_spacing_is_reported_once_not_every_frame() {
         "50",
         "--metrics",
         tmp.path().join("m.csv").to_str().unwrap(),
+        // No recording: it would land in the checkout's recordings/.
+        "--no-save",
         "-q",
     ]);
     let err = stderr(&out);

@@ -7,6 +7,8 @@ use flowtwin::geometry::mesh::Triangulator;
 use flowtwin::geometry::reconstruct::GeometryParams;
 use flowtwin::image::stage::{CentreLine, ImageParams, LineChoice, Method};
 
+use flowtwin::viz::DEFAULT_GRPC_HISTORY;
+
 use super::values;
 
 /// The image-stage options (`--threshold`, the paper's `--c2`, `--c31`, `--c32`, the project's knobs).
@@ -154,4 +156,55 @@ pub fn workers(given: Option<usize>) -> usize {
     given
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()))
         .max(1)
+}
+
+/// The servers viewers connect to, shared by `run` and `serve`: a gRPC server of flowtwin's own and the
+/// Rerun web viewer beside it.
+#[derive(Debug, Clone, clap::Args)]
+#[command(next_help_heading = "Viewer")]
+pub struct ServerArgs {
+    /// Host a gRPC server with the twin; viewers connect with `rerun --connect URL` (printed).
+    #[arg(long, alias = "serve")]
+    pub serve_grpc: bool,
+    /// Serve the Rerun web viewer at http://127.0.0.1:WEB_PORT, showing the live twin (starts the
+    /// gRPC server too): any browser, nothing to install.
+    #[arg(long)]
+    pub serve_web: bool,
+    /// The address --serve-grpc and --serve-web listen on (default: this machine only; 0.0.0.0 for
+    /// every interface).
+    #[arg(long, value_name = "ADDR", default_value = "127.0.0.1")]
+    pub bind: std::net::IpAddr,
+    /// The port of the gRPC server (--serve-grpc, --serve-web).
+    #[arg(
+        long,
+        alias = "serve-port",
+        value_name = "PORT",
+        default_value_t = 9876,
+        hide_short_help = true
+    )]
+    pub grpc_port: u16,
+    /// How much history the gRPC server keeps for viewers that connect later (512MiB, 2GB, 10%);
+    /// beyond it the oldest goes, so a served run's memory stays bounded.
+    #[arg(long, value_name = "SIZE", default_value = DEFAULT_GRPC_HISTORY, hide_short_help = true)]
+    pub grpc_history: String,
+    /// The port the web viewer is served on (--serve-web).
+    #[arg(
+        long,
+        value_name = "PORT",
+        default_value_t = 9090,
+        hide_short_help = true
+    )]
+    pub web_port: u16,
+}
+
+impl ServerArgs {
+    /// Whether any server is asked for.
+    pub fn any(&self) -> bool {
+        self.serve_grpc || self.serve_web
+    }
+
+    /// The web viewer's port, when it is served.
+    pub fn web(&self) -> Option<u16> {
+        self.serve_web.then_some(self.web_port)
+    }
 }

@@ -15,12 +15,12 @@ use flowtwin::io::output::{OutputFile, OutputKind, PlannedOutput, check_outputs}
 use flowtwin::pipeline::{self, Flow, FrameOutput, PipelineConfig, RunSummary};
 use flowtwin::sim::Simulator;
 use flowtwin::viz::{
-    DEFAULT_GRPC_HISTORY, DEFAULT_PART_MINUTES, ImageCodec, Interrupt, Layer, Layers, MeshDetail,
-    Recorder, RecorderOptions, SceneInfo, free_default_path,
+    DEFAULT_PART_MINUTES, ImageCodec, Interrupt, Layer, Layers, MeshDetail, Recorder,
+    RecorderOptions, SceneInfo, free_default_path,
 };
 
 use super::input::{Input, InputArgs};
-use super::options::{self, DetectorArgs, GeometryArgs};
+use super::options::{self, DetectorArgs, GeometryArgs, ServerArgs};
 use super::values;
 
 const EXAMPLES: &str = "\
@@ -87,32 +87,8 @@ pub struct RunArgs {
     /// local viewer].
     #[arg(long, value_name = "URL", num_args = 0..=1, default_missing_value = "rerun+http://127.0.0.1:9876/proxy", help_heading = "Viewer")]
     pub connect: Option<String>,
-    /// Host a gRPC server with the recording; viewers connect with `rerun --connect URL` (printed).
-    #[arg(long, alias = "serve", help_heading = "Viewer")]
-    pub serve_grpc: bool,
-    /// Serve the Rerun web viewer at http://127.0.0.1:WEB_PORT, showing the live twin (starts the
-    /// gRPC server too): any browser, nothing to install.
-    #[arg(long, help_heading = "Viewer")]
-    pub serve_web: bool,
-    /// The address --serve-grpc and --serve-web listen on (default: this machine only; 0.0.0.0 for
-    /// every interface).
-    #[arg(
-        long,
-        value_name = "ADDR",
-        default_value = "127.0.0.1",
-        help_heading = "Viewer"
-    )]
-    pub bind: std::net::IpAddr,
-    /// The port of the gRPC server (--serve-grpc, --serve-web).
-    #[arg(
-        long,
-        alias = "serve-port",
-        value_name = "PORT",
-        default_value_t = 9876,
-        help_heading = "Viewer",
-        hide_short_help = true
-    )]
-    pub grpc_port: u16,
+    #[command(flatten)]
+    pub server: ServerArgs,
     /// Write the recording to standard output, to pipe into a viewer: `flowtwin run --stdout | rerun -`
     /// (the summary goes to stderr).
     #[arg(long, conflicts_with = "json", help_heading = "Viewer")]
@@ -134,19 +110,6 @@ pub struct RunArgs {
         hide_short_help = true
     )]
     pub entity_prefix: Option<String>,
-    /// How much history the gRPC server keeps for viewers that connect later (512MiB, 2GB, 10%);
-    /// beyond it the oldest goes, so a served run's memory stays bounded.
-    #[arg(long, value_name = "SIZE", default_value = DEFAULT_GRPC_HISTORY, help_heading = "Viewer", hide_short_help = true)]
-    pub grpc_history: String,
-    /// The port the web viewer is served on (--serve-web).
-    #[arg(
-        long,
-        value_name = "PORT",
-        default_value_t = 9090,
-        help_heading = "Viewer",
-        hide_short_help = true
-    )]
-    pub web_port: u16,
     /// Layers to record (default: all but binary; e.g. all,-roi).
     ///
     /// roi, binary, skeleton, features, polyline, profiles, interpolated, mesh, metrics, log, or all /
@@ -201,12 +164,12 @@ impl RunArgs {
         o.part_minutes = (self.save_every > 0.0).then_some(self.save_every);
         o.spawn = self.spawn;
         o.connect = self.connect.clone();
-        o.serve = self.serve_grpc || self.serve_web;
-        o.bind = self.bind;
-        o.serve_port = self.grpc_port;
-        o.web_port = self.serve_web.then_some(self.web_port);
+        o.serve = self.server.any();
+        o.bind = self.server.bind;
+        o.serve_port = self.server.grpc_port;
+        o.web_port = self.server.web();
         o.stdout = self.stdout;
-        o.grpc_history = self.grpc_history.clone();
+        o.grpc_history = self.server.grpc_history.clone();
         o.recording_id = self.recording_id.clone();
         o.entity_prefix = self.entity_prefix.clone().unwrap_or_default();
         o.properties.extend([

@@ -16,10 +16,10 @@ use flowtwin::service::mqtt::{MqttLink, MqttSettings};
 use flowtwin::service::speed::{SpeedCell, SpeedFromTopic};
 use flowtwin::service::{self, ConveyorPlan, OpenedSource, ServicePlan, SourceOpener};
 use flowtwin::sim::endless::EndlessSim;
-use flowtwin::viz::{DEFAULT_GRPC_HISTORY, Interrupt, RecorderOptions};
+use flowtwin::viz::{Interrupt, RecorderOptions};
 
 use super::input::InputArgs;
-use super::options::{DetectorArgs, GeometryArgs};
+use super::options::{DetectorArgs, GeometryArgs, ServerArgs};
 use super::values;
 
 const EXAMPLES: &str = "\
@@ -51,43 +51,9 @@ pub struct ServeArgs {
     /// Print the summary at the stop as JSON on stdout.
     #[arg(long)]
     pub json: bool,
-    /// Serve the Rerun web viewer at http://127.0.0.1:WEB_PORT with every conveyor's live twin side by
-    /// side (a gRPC server on --grpc-port that the conveyors stream into, and viewers connect to).
-    #[arg(long, help_heading = "Viewer")]
-    pub serve_web: bool,
-    /// Host the gRPC server the conveyors' twins stream into; `rerun --connect URL` opens them.
-    #[arg(long, help_heading = "Viewer")]
-    pub serve_grpc: bool,
-    /// The address --serve-web and --serve-grpc listen on (default: this machine only).
-    #[arg(
-        long,
-        value_name = "ADDR",
-        default_value = "127.0.0.1",
-        help_heading = "Viewer"
-    )]
-    pub bind: std::net::IpAddr,
-    /// The gRPC server's port.
-    #[arg(
-        long,
-        value_name = "PORT",
-        default_value_t = 9876,
-        help_heading = "Viewer",
-        hide_short_help = true
-    )]
-    pub grpc_port: u16,
-    /// How much history the gRPC server keeps for viewers that connect later (512MiB, 2GB, 10%);
-    /// beyond it the oldest goes, so a served run's memory stays bounded.
-    #[arg(long, value_name = "SIZE", default_value = DEFAULT_GRPC_HISTORY, help_heading = "Viewer", hide_short_help = true)]
-    pub grpc_history: String,
-    /// The web viewer's port.
-    #[arg(
-        long,
-        value_name = "PORT",
-        default_value_t = 9090,
-        help_heading = "Viewer",
-        hide_short_help = true
-    )]
-    pub web_port: u16,
+    /// The gRPC server the conveyors' twins stream into and the web viewer showing them side by side.
+    #[command(flatten)]
+    pub server: ServerArgs,
 }
 
 /// The run command's detector and geometry defaults, as `flowtwin run` has them.
@@ -247,7 +213,7 @@ pub fn run(args: ServeArgs) -> anyhow::Result<std::process::ExitCode> {
     let site_name = site.site.name.get_ref().clone();
     // The twins: streamed to the site file's viewer, or into a gRPC server of our own (with the web
     // viewer) when asked; one recording for the site, each conveyor under its prefix.
-    let hub = if args.serve_web || args.serve_grpc {
+    let hub = if args.server.any() {
         if site.rerun.is_some() {
             anyhow::bail!(
                 "{}: [rerun] connect and --serve-web/--serve-grpc: the twins go to one viewer; \
@@ -258,10 +224,10 @@ pub fn run(args: ServeArgs) -> anyhow::Result<std::process::ExitCode> {
             );
         }
         let hub = flowtwin::viz::ViewerHub::host(
-            args.bind,
-            args.grpc_port,
-            args.serve_web.then_some(args.web_port),
-            &args.grpc_history,
+            args.server.bind,
+            args.server.grpc_port,
+            args.server.web(),
+            &args.server.grpc_history,
         )?;
         log(&format!("twins served at {}", hub.grpc_url));
         if let Some(u) = &hub.web_url {

@@ -196,20 +196,29 @@ pub(crate) fn speed_due(f: &FrameOutput, last: Option<(f64, f64)>) -> bool {
     }
 }
 
-pub(crate) fn metrics(items: &mut FrameItems, f: &FrameOutput, speed: bool) {
+/// `diagnostics`: this frame logs the pipeline's own metrics (the debug layers' sample).
+pub(crate) fn metrics(items: &mut FrameItems, f: &FrameOutput, speed: bool, diagnostics: bool) {
     let m = &f.metrics;
     // The pipeline's own diagnostics (counts, timings, latency) are debug items: sampled in the file
     // like the other debug layers; the measurements are logged on every frame.
     if !m.status.is_skipped() {
-        scalar(items, &entity::METRIC_SKELETON, m.skeleton_px as f64, true);
-        scalar(items, &entity::METRIC_FEATURES, m.features as f64, true);
-        scalar(
-            items,
-            &entity::METRIC_INTERPOLATED,
-            m.interpolated as f64,
-            true,
-        );
-        scalar(items, &entity::METRIC_TRIANGLES, m.triangles as f64, true);
+        if diagnostics {
+            scalar(items, &entity::METRIC_SKELETON, m.skeleton_px as f64, true);
+        }
+        if diagnostics {
+            scalar(items, &entity::METRIC_FEATURES, m.features as f64, true);
+        }
+        if diagnostics {
+            scalar(
+                items,
+                &entity::METRIC_INTERPOLATED,
+                m.interpolated as f64,
+                true,
+            );
+        }
+        if diagnostics {
+            scalar(items, &entity::METRIC_TRIANGLES, m.triangles as f64, true);
+        }
         scalar(items, &entity::METRIC_AREA, m.area_mm2, false);
         scalar(
             items,
@@ -217,13 +226,17 @@ pub(crate) fn metrics(items: &mut FrameItems, f: &FrameOutput, speed: bool) {
             m.volume_flow_m3_h,
             false,
         );
-        scalar(items, &entity::METRIC_IMAGE_US, m.image_stage_us, true);
-        scalar(
-            items,
-            &entity::METRIC_GEOMETRY_US,
-            m.geometry_stage_us,
-            true,
-        );
+        if diagnostics {
+            scalar(items, &entity::METRIC_IMAGE_US, m.image_stage_us, true);
+        }
+        if diagnostics {
+            scalar(
+                items,
+                &entity::METRIC_GEOMETRY_US,
+                m.geometry_stage_us,
+                true,
+            );
+        }
     }
     scalar(
         items,
@@ -236,7 +249,9 @@ pub(crate) fn metrics(items: &mut FrameItems, f: &FrameOutput, speed: bool) {
     }
     if let Some(c) = f.captured {
         let ms = c.elapsed().as_secs_f64() * 1e3;
-        scalar(items, &entity::METRIC_PIPELINE_LATENCY, ms, true);
+        if diagnostics {
+            scalar(items, &entity::METRIC_PIPELINE_LATENCY, ms, true);
+        }
     }
     if let Some(cs) = &f.cross_section {
         scalar(

@@ -226,12 +226,12 @@ impl Recorder {
         if image_frame && layers.contains(Layer::Binary) {
             frame::binary_image(&mut items, f);
         }
-        // The debug layers from here on are logged on every `debug_every`-th frame only.
-        let sampled_from = items.items.len();
-        if layers.contains(Layer::Skeleton) {
+        // The debug layers are built on every `debug_every`-th frame only.
+        let sample = f.index.is_multiple_of(self.opts.debug_every.max(1) as u64);
+        if sample && layers.contains(Layer::Skeleton) {
             frame::skeleton(&mut items, f);
         }
-        if layers.contains(Layer::Features) || layers.contains(Layer::Polyline) {
+        if sample && (layers.contains(Layer::Features) || layers.contains(Layer::Polyline)) {
             let pixels = frame::feature_pixels(f);
             if layers.contains(Layer::Polyline) {
                 frame::polyline(&mut items, &pixels);
@@ -242,10 +242,10 @@ impl Recorder {
         }
         let z = f.z_mm as f32;
         frame::belt_transform(&mut items, z);
-        if layers.contains(Layer::Profiles) {
+        if sample && layers.contains(Layer::Profiles) {
             frame::profiles(&mut items, f);
         }
-        if layers.contains(Layer::Interpolated) {
+        if sample && layers.contains(Layer::Interpolated) {
             frame::interpolated(&mut items, f);
         }
         if layers.contains(Layer::Mesh) {
@@ -271,11 +271,7 @@ impl Recorder {
             if speed {
                 self.speed_logged = Some((f.capture_time_s, f.belt_speed_m_s));
             }
-            frame::metrics(&mut items, f, speed);
-        }
-        if !f.index.is_multiple_of(self.opts.debug_every.max(1) as u64) {
-            let tail = items.items.split_off(sampled_from);
-            items.items.extend(tail.into_iter().filter(|i| !i.debug));
+            frame::metrics(&mut items, f, speed, sample);
         }
         for w in &f.warnings {
             self.warning(&mut items, w);
