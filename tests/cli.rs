@@ -255,3 +255,33 @@ fn short_help_leaves_the_tuning_knobs_to_long_help() {
         assert!(short.contains(everyday), "{everyday}");
     }
 }
+
+/// `run --scene FILE` simulates the file's scene (its frame count, its material), and a scene file
+/// that does not parse is one error naming the file.
+#[test]
+fn run_takes_a_scene_file() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let scene = dir.path().join("heap.toml");
+    std::fs::write(&scene, HEAP_SCENE).expect("scene");
+    let out = flowtwin(&[
+        "run",
+        "--scene",
+        scene.to_str().unwrap(),
+        "--no-save",
+        "--json",
+    ]);
+    assert!(out.status.success(), "{}", support::runs::stderr(&out));
+    let json: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    assert_eq!(json["frames"], 12);
+    assert!(
+        json["cumulative_volume_m3"].as_f64().unwrap_or(0.0) > 0.001,
+        "{json}"
+    );
+
+    let bad = dir.path().join("bad.toml");
+    std::fs::write(&bad, "frames = \"twelve\"\n").expect("scene");
+    let out = flowtwin(&["run", "--scene", bad.to_str().unwrap(), "--no-save"]);
+    assert!(!out.status.success());
+    let err = support::runs::stderr(&out);
+    assert!(err.contains("bad.toml") && err.contains("frames"), "{err}");
+}

@@ -26,6 +26,10 @@ pub struct InputArgs {
     /// Used when no recorded input (--frames DIR, --video) is given; assets/presets/NAME.toml.
     #[arg(long, value_name = "NAME")]
     pub preset: Option<String>,
+    /// A simulated scene from a file in the presets' format instead of a preset (e.g. a preset
+    /// with `material.repeat_mm` set, so that a long run never runs out of material).
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["preset", "video"])]
+    pub scene: Option<PathBuf>,
     /// A frame-sequence directory (images + frames.csv), or a number of frames.
     ///
     /// With a preset or a video, N limits the frames processed.
@@ -107,11 +111,14 @@ impl InputArgs {
         }
         match &self.frames {
             Some(f) if f.parse::<usize>().is_err() => f.clone(),
-            _ => format!(
-                "sim:{} seed {}",
-                self.preset.as_deref().unwrap_or("low-speed"),
-                self.seed
-            ),
+            _ => match &self.scene {
+                Some(scene) => format!("sim:{} seed {}", scene.display(), self.seed),
+                None => format!(
+                    "sim:{} seed {}",
+                    self.preset.as_deref().unwrap_or("low-speed"),
+                    self.seed
+                ),
+            },
         }
     }
 
@@ -290,10 +297,9 @@ impl InputArgs {
         if let Some(url) = &self.video {
             return self.resolve_video(url);
         }
-        let dir = self
-            .frames
-            .as_deref()
-            .filter(|f| self.preset.is_none() || f.parse::<usize>().is_err());
+        let dir = self.frames.as_deref().filter(|f| {
+            (self.preset.is_none() && self.scene.is_none()) || f.parse::<usize>().is_err()
+        });
         if let Some(dir) = dir.filter(|d| d.parse::<usize>().is_err() || Path::new(d).is_dir()) {
             return self.resolve_dir(Path::new(dir));
         }
@@ -309,11 +315,26 @@ impl InputArgs {
                 "{flag} is for recorded input (--frames DIR or --video), not for a simulated scene"
             );
         }
-        let preset = self
-            .preset
-            .clone()
-            .unwrap_or_else(|| sim::DEFAULT_PRESET.to_string());
-        let mut config = sim::SceneConfig::preset(&preset)?;
+        let (preset, mut config) = match &self.scene {
+            Some(path) => {
+                let text = std::fs::read_to_string(path)
+                    .with_context(|| format!("cannot read the scene file {}", path.display()))?;
+                let config = sim::SceneConfig::from_toml(&text)
+                    .with_context(|| format!("{}", path.display()))?;
+                let name = path
+                    .file_stem()
+                    .map_or_else(|| "scene".into(), |s| s.to_string_lossy().into_owned());
+                (name, config)
+            }
+            None => {
+                let preset = self
+                    .preset
+                    .clone()
+                    .unwrap_or_else(|| sim::DEFAULT_PRESET.to_string());
+                let config = sim::SceneConfig::preset(&preset)?;
+                (preset, config)
+            }
+        };
         if let Some(n) = &self.frames {
             let n: usize = n
                 .parse()

@@ -702,5 +702,16 @@ fn print_summary(
             path.display()
         );
     }
+    if let Some(r) = recorded
+        && (r.live_frames_decimated > 0 || r.live_frames_lost > 0 || r.live_chunks_dropped > 0)
+    {
+        out!(
+            "  live view: fell behind its viewers: debug layers left out of {} frames, {} frames \
+             let go, {} chunks left out by the gRPC server (a recording has everything)",
+            r.live_frames_decimated,
+            r.live_frames_lost,
+            r.live_chunks_dropped
+        );
+    }
     Ok(())
 }

@@ -155,6 +155,7 @@ impl Opener {
         let c = &self.conveyor;
         let mut args = InputArgs {
             preset: None,
+            scene: None,
             frames: None,
             seed: 1,
             calib: c.calibration.clone(),

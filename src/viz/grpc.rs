@@ -120,6 +120,8 @@ pub(crate) struct Sinks {
     pub urls: Vec<String>,
     pub links: Vec<Link>,
     pub web: Option<super::web::WebViewer>,
+    /// What the gRPC server left out for slow viewers (`--serve-grpc`, `--serve-web`).
+    pub server: Option<Arc<ServerStats>>,
 }
 
 pub(crate) fn live_sinks(t: &LiveTargets) -> Result<Sinks, VizError> {
@@ -127,6 +129,7 @@ pub(crate) fn live_sinks(t: &LiveTargets) -> Result<Sinks, VizError> {
     let mut urls = Vec::new();
     let mut links = Vec::new();
     let mut web = None;
+    let mut stats = None;
     if let Some(port) = t.web_port
         && port == t.serve_port
     {
@@ -145,6 +148,7 @@ pub(crate) fn live_sinks(t: &LiveTargets) -> Result<Sinks, VizError> {
         }
         let (server, url) = grpc_server(t.bind, t.serve_port, t.web_port, &t.history)?;
         urls.push(url);
+        stats = Some(server.stats.clone());
         sinks.push(Box::new(server));
         if let Some(port) = t.web_port {
             let viewer = super::web::serve(t.bind, port, t.serve_port)?;
@@ -186,6 +190,7 @@ pub(crate) fn live_sinks(t: &LiveTargets) -> Result<Sinks, VizError> {
         urls,
         links,
         web,
+        server: stats,
     })
 }
 
@@ -196,7 +201,7 @@ fn grpc_server(
     port: u16,
     web_port: Option<u16>,
     history: &str,
-) -> Result<(rerun::grpc_server::GrpcServerSink, String), VizError> {
+) -> Result<(ServerSink, String), VizError> {
     let memory_limit = rerun::MemoryLimit::parse(history).map_err(|e| {
         VizError::Options(format!(
             "--grpc-history {history:?}: {e} (e.g. 512MiB, 2GB or 10%)"
@@ -208,13 +213,8 @@ fn grpc_server(
         addr: addr.to_string(),
         source,
     })?;
-    let host = match bind {
-        std::net::IpAddr::V6(a) => format!("[{a}]"),
-        a => a.to_string(),
-    };
-    let server = rerun::grpc_server::GrpcServerSink::new(
-        &host,
-        port,
+    let server = ServerSink::new(
+        addr,
         rerun::ServerOptions {
             // A viewer that connects to a live twin wants the belt as it is now, then the history.
             playback_behavior: rerun::PlaybackBehavior::NewestFirst,
@@ -225,21 +225,147 @@ fn grpc_server(
                 .map(|p| vec![format!("http://*:{p}"), format!("https://*:{p}")])
                 .unwrap_or_default(),
         },
-    )
-    .map_err(|e| VizError::Options(format!("cannot serve on {addr}: {e}")))?;
+    )?;
     // What viewers connect to: the address itself, or this machine for "every interface".
-    let host = if bind.is_unspecified() {
-        "127.0.0.1".to_owned()
-    } else {
-        host
+    let host = match bind {
+        b if b.is_unspecified() => "127.0.0.1".to_owned(),
+        std::net::IpAddr::V6(a) => format!("[{a}]"),
+        a => a.to_string(),
     };
     Ok((server, format!("rerun+http://{host}:{port}/proxy")))
+}
+
+/// Messages waiting for the gRPC server before the live stream waits for it. Rerun's server hands
+/// each message to all its viewers together and waits for the slowest; its own sink would then let
+/// 128 MiB of decoded chunks pile up in front of it (and the stream's batcher 100 MiB more) before the
+/// live view noticed. With this short queue the live view's own queue fills within a second of a
+/// stall, and it decimates and holds back as it does for any slow viewer.
+const SERVER_QUEUE: usize = 64;
+
+/// How long the stream waits for a stalled server before it leaves messages out instead: a viewer
+/// that takes nothing for this long must not hold up the live stream (nor its end) for good.
+pub(crate) const STALL_PATIENCE: Duration = Duration::from_secs(2);
+
+/// How long the end of the stream waits for the server to take the tail.
+const CLOSE_PATIENCE: Duration = Duration::from_secs(3);
+
+/// What the gRPC server left out because its viewers took the stream in slower than it came.
+#[derive(Debug, Default)]
+pub(crate) struct ServerStats {
+    /// Messages (chunks) left out of the live stream, for every viewer and for the history.
+    pub dropped: std::sync::atomic::AtomicU64,
+}
+
+/// Rerun's gRPC server (the one `rerun::grpc_server::GrpcServerSink` hosts), fed through a short
+/// queue ([`SERVER_QUEUE`]) that holds the stream back when a viewer is slow, and that lets go of a
+/// stalled server at the end (rerun's sink waits for it without a limit).
+pub(crate) struct ServerSink {
+    sender: re_log_channel::LogSender,
+    shutdown: rerun::external::re_grpc_server::shutdown::Signal,
+    _thread: std::thread::JoinHandle<()>,
+    stalled: std::sync::atomic::AtomicBool,
+    pub stats: Arc<ServerStats>,
+}
+
+impl ServerSink {
+    fn new(
+        addr: std::net::SocketAddr,
+        options: rerun::ServerOptions,
+    ) -> Result<ServerSink, VizError> {
+        use rerun::external::re_grpc_server;
+        let (shutdown, on_shutdown) = re_grpc_server::shutdown::shutdown();
+        let (sender, receiver) = re_log_channel::log_channel(re_log_channel::LogSource::Sdk);
+        let thread = std::thread::Builder::new()
+            .name("flowtwin-grpc-server".into())
+            .spawn(move || {
+                let rt = match tokio::runtime::Builder::new_current_thread()
+                    .enable_all()
+                    .build()
+                {
+                    Ok(rt) => rt,
+                    Err(e) => {
+                        eprintln!("flowtwin: gRPC server on {addr}: cannot start its runtime: {e}");
+                        return;
+                    }
+                };
+                rt.block_on(re_grpc_server::serve_from_channel(
+                    addr,
+                    options,
+                    on_shutdown,
+                    receiver,
+                ));
+            })
+            .map_err(VizError::Thread)?;
+        Ok(ServerSink {
+            sender,
+            shutdown,
+            _thread: thread,
+            stalled: std::sync::atomic::AtomicBool::new(false),
+            stats: Arc::default(),
+        })
+    }
+
+    /// Waits (up to [`STALL_PATIENCE`]) for room in the queue; `false` when the server stalled.
+    fn room(&self) -> bool {
+        use std::sync::atomic::Ordering::Relaxed;
+        if self.sender.len() < SERVER_QUEUE {
+            self.stalled.store(false, Relaxed);
+            return true;
+        }
+        if self.stalled.load(Relaxed) {
+            return false;
+        }
+        let deadline = std::time::Instant::now() + STALL_PATIENCE;
+        while self.sender.len() >= SERVER_QUEUE {
+            if std::time::Instant::now() > deadline {
+                self.stalled.store(true, Relaxed);
+                return false;
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        true
+    }
+}
+
+impl LogSink for ServerSink {
+    fn send(&self, msg: rerun::log::LogMsg) {
+        if !self.room() {
+            self.stats
+                .dropped
+                .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            return;
+        }
+        if let Err(e) = self.sender.send(msg.into()) {
+            eprintln!("flowtwin: live view: the gRPC server is gone: {e}");
+        }
+    }
+
+    fn flush_blocking(&self, timeout: Duration) -> Result<(), rerun::sink::SinkFlushError> {
+        self.sender.flush_blocking(timeout).map_err(|e| match e {
+            re_log_channel::FlushError::Closed => {
+                rerun::sink::SinkFlushError::failed("the gRPC server thread is gone")
+            }
+            re_log_channel::FlushError::Timeout => rerun::sink::SinkFlushError::Timeout,
+        })
+    }
+
+    fn default_batcher_config(&self) -> rerun::log::ChunkBatcherConfig {
+        rerun::log::ChunkBatcherConfig::LOW_LATENCY
+    }
+}
+
+impl Drop for ServerSink {
+    fn drop(&mut self) {
+        // A viewer that stalled must not keep the process from ending.
+        self.sender.flush_blocking(CLOSE_PATIENCE).ok();
+        self.shutdown.stop();
+    }
 }
 
 /// A gRPC server with the web viewer beside it, that several recordings stream into (the plant
 /// service's conveyors, each a client of it like any SDK) and viewers and browsers connect to.
 pub struct ViewerHub {
-    _server: rerun::grpc_server::GrpcServerSink,
+    _server: ServerSink,
     _web: Option<super::web::WebViewer>,
     /// What the recordings stream to and `rerun --connect` opens.
     pub grpc_url: String,
@@ -296,5 +422,93 @@ mod tests {
             normalize_url("rerun+http://h:1/proxy"),
             "rerun+http://h:1/proxy"
         );
+    }
+
+    /// A viewer that stops reading (a client that holds its stream and never polls it) stalls
+    /// rerun's server for every viewer. The stream must not pile up behind it: the queue in front of
+    /// the server stays short, what comes while it is stalled is left out and counted, and once the
+    /// viewer is gone the stream flows again with nothing more left out.
+    #[test]
+    fn a_stalled_viewer_holds_a_short_queue_and_the_stream_goes_on() {
+        use re_protos::sdk_comms::v1alpha1::ReadMessagesRequest;
+        use re_protos::sdk_comms::v1alpha1::message_proxy_service_client::MessageProxyServiceClient;
+        use std::sync::atomic::Ordering::Relaxed;
+
+        let port = std::net::TcpListener::bind("127.0.0.1:0")
+            .and_then(|l| l.local_addr())
+            .map(|a| a.port())
+            .expect("a free port");
+        let addr: std::net::SocketAddr = ([127, 0, 0, 1], port).into();
+        let sink = ServerSink::new(
+            addr,
+            rerun::ServerOptions {
+                memory_limit: rerun::MemoryLimit::ZERO,
+                ..Default::default()
+            },
+        )
+        .expect("server");
+
+        // The messages: one small chunk each (the test batcher flushes every row on its own).
+        let (rec, storage) = rerun::RecordingStreamBuilder::new("stall")
+            .batcher_config(rerun::log::ChunkBatcherConfig::ALWAYS_TEST_ONLY)
+            .memory()
+            .expect("memory stream");
+        for i in 0..3000 {
+            rec.set_time_sequence("frame", i);
+            rec.log("points", &rerun::Points3D::new([[i as f32, 0.0, 0.0]; 16]))
+                .expect("log");
+        }
+        rec.flush_blocking().expect("flush");
+        let msgs = storage.take();
+        assert!(msgs.len() > 3000, "{} messages", msgs.len());
+
+        // The viewer: connects with a small window, opens the stream and never reads it.
+        let rt = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(1)
+            .enable_all()
+            .build()
+            .expect("runtime");
+        let url = format!("http://127.0.0.1:{port}");
+        let stalled = rt.block_on(async {
+            for _ in 0..100 {
+                let endpoint = tonic::transport::Endpoint::from_shared(url.clone())
+                    .expect("endpoint")
+                    .initial_stream_window_size(65_535)
+                    .initial_connection_window_size(65_535);
+                if let Ok(channel) = endpoint.connect().await {
+                    let mut client = MessageProxyServiceClient::new(channel);
+                    if let Ok(stream) = client.read_messages(ReadMessagesRequest {}).await {
+                        return stream.into_inner();
+                    }
+                }
+                tokio::time::sleep(Duration::from_millis(50)).await;
+            }
+            panic!("the server at {url} did not answer");
+        });
+
+        let mut msgs = msgs.into_iter();
+        for msg in msgs.by_ref().take(2500) {
+            sink.send(msg);
+            assert!(sink.sender.len() <= SERVER_QUEUE, "{}", sink.sender.len());
+        }
+        let dropped = sink.stats.dropped.load(Relaxed);
+        // Rerun's broadcast holds 1024 messages for the stalled viewer, its event queue 32, ours 64:
+        // the rest had to be left out.
+        assert!((1000..2500).contains(&dropped), "{dropped} left out");
+
+        // The viewer goes: the server drains its queue and takes the stream again.
+        drop(stalled);
+        drop(rt);
+        let drained = (0..500).any(|_| {
+            std::thread::sleep(Duration::from_millis(20));
+            sink.sender.is_empty()
+        });
+        assert!(drained, "{} still queued", sink.sender.len());
+        for msg in msgs {
+            sink.send(msg);
+        }
+        assert_eq!(sink.stats.dropped.load(Relaxed), dropped);
+        sink.flush_blocking(Duration::from_secs(10))
+            .expect("flushed");
     }
 }

@@ -18,8 +18,14 @@ use super::{Layout, VizError, quiet, stream_builder};
 /// conveyor, mostly the chunks' own schemas, more than a software-rendered browser viewer takes in.
 const LIVE_BATCHING: rerun::log::ChunkBatcherConfig = rerun::log::ChunkBatcherConfig {
     flush_tick: Duration::from_millis(50),
+    max_bytes_in_flight: LIVE_BYTES_IN_FLIGHT,
     ..rerun::log::ChunkBatcherConfig::LOW_LATENCY
 };
+
+/// The live batcher's bytes in flight before logging waits: rerun's 100 MiB default is minutes of the
+/// live stream held in memory for a viewer that stalled; this is a few seconds, after which the live
+/// queue decimates and holds back (below).
+const LIVE_BYTES_IN_FLIGHT: u64 = 8 * 1024 * 1024;
 
 /// A live viewer not connected after this long gets a warning (rerun keeps trying).
 const CONNECT_PATIENCE: Duration = Duration::from_secs(5);
@@ -54,6 +60,12 @@ pub(crate) struct Live {
     deferred: Vec<FrameItems>,
     behind: bool,
     last_notice: Option<Instant>,
+    /// Frames whose essentials were let go because the view stalled for long.
+    pub lost_frames: u64,
+    /// What the gRPC server left out for slow viewers, and how much of it the operator was told.
+    server: Option<std::sync::Arc<super::grpc::ServerStats>>,
+    dropped_told: u64,
+    last_dropped_notice: Option<Instant>,
 }
 
 /// What queueing one frame did.
@@ -80,6 +92,7 @@ impl Live {
             urls,
             links,
             web,
+            server,
         } = live_sinks(targets)?;
         // A set of sinks batches like the slowest of them (200 ms); a live view wants every frame now.
         let rec = stream_builder(name, recording_id)
@@ -126,6 +139,10 @@ impl Live {
             deferred: Vec::new(),
             behind: false,
             last_notice: None,
+            lost_frames: 0,
+            server,
+            dropped_told: 0,
+            last_dropped_notice: None,
         })
     }
 
@@ -186,15 +203,28 @@ impl Live {
         queued
     }
 
-    /// Keeps a frame's essentials for later, bounding what is held for a viewer that has gone away:
-    /// the mesh stays, every other old frame's metrics go.
+    /// Keeps a frame's essentials for later, bounding what is held for a viewer that stalls: past
+    /// 4 queues' worth every other old frame keeps its mesh only; past 16 the oldest half goes (the
+    /// live twin gets a gap there; the saved recording has it).
     fn defer(&mut self, frame: FrameItems) {
         if self.deferred.len() >= 4 * self.capacity {
             for d in self.deferred.iter_mut().step_by(2) {
                 d.items.retain(|i| i.path.starts_with(&entity::BELT));
             }
         }
+        if self.deferred.len() >= 16 * self.capacity {
+            let half = self.deferred.len() / 2;
+            self.deferred.drain(..half);
+            self.lost_frames += half as u64;
+        }
         self.deferred.push(frame);
+    }
+
+    /// Chunks the gRPC server left out so far (its viewers stalled).
+    pub fn server_dropped(&self) -> u64 {
+        self.server
+            .as_ref()
+            .map_or(0, |s| s.dropped.load(std::sync::atomic::Ordering::Relaxed))
     }
 
     fn throttled(&mut self, text: String) -> Option<String> {
@@ -224,6 +254,19 @@ impl Live {
     pub fn link_notices(&mut self, keeps: &str) -> Vec<String> {
         let waited = self.started.elapsed() > CONNECT_PATIENCE;
         let mut out = Vec::new();
+        let dropped = self.server_dropped();
+        let recent = self
+            .last_dropped_notice
+            .is_some_and(|t| t.elapsed() < Duration::from_secs(30));
+        if dropped > self.dropped_told && !recent {
+            self.dropped_told = dropped;
+            self.last_dropped_notice = Some(Instant::now());
+            out.push(format!(
+                "live view: a viewer of the gRPC server took nothing for {} s: {dropped} chunks so far \
+                 were left out of the live stream, for every viewer; {keeps}",
+                super::grpc::STALL_PATIENCE.as_secs()
+            ));
+        }
         for (link, told) in &mut self.links {
             let state = link
                 .state

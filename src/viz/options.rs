@@ -250,6 +250,10 @@ pub struct RecordingSummary {
     pub live_frames_decimated: u64,
     /// Frames the live view missed altogether (queue full); their mesh and metrics came later.
     pub live_frames_deferred: u64,
+    /// Frames the live view let go of altogether (its viewer stalled for long).
+    pub live_frames_lost: u64,
+    /// Chunks the gRPC server left out of the live stream (a viewer took nothing for seconds).
+    pub live_chunks_dropped: u64,
     /// Wall time spent in `log_frame` (the caller's thread).
     pub log_time_s: f64,
 }

@@ -385,10 +385,14 @@ impl Recorder {
         self.finished = true;
         let mut first_err = self.flush_chunks().err();
         // Live first: its worker may still be sending; a gone viewer gets a bounded wait.
-        if let Some(mut live) = self.live.take()
-            && !live.close(Duration::from_secs(10))
-        {
-            eprintln!("flowtwin: the live viewer did not take the end of the recording in time");
+        if let Some(mut live) = self.live.take() {
+            if !live.close(Duration::from_secs(10)) {
+                eprintln!(
+                    "flowtwin: the live viewer did not take the end of the recording in time"
+                );
+            }
+            self.summary.live_frames_lost = live.lost_frames;
+            self.summary.live_chunks_dropped = live.server_dropped();
         }
         if let Err(e) = self.close_file() {
             first_err.get_or_insert(e);
