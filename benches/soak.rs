@@ -18,7 +18,7 @@ use std::process::ExitCode;
 
 fn usage() -> &'static str {
     "usage: cargo bench --bench soak -- [--minutes N] [--keep-m M] [--workers W] [--seed S] \
-     [--preset NAME] [--repeat-mm MM] [--tolerance F] [--save PATH.rrd]"
+     [--preset NAME] [--repeat-mm MM] [--tolerance F] [--save PATH.rrd] [--part-minutes M]"
 }
 
 fn parse() -> Result<soak::SoakOptions, String> {
@@ -52,6 +52,7 @@ fn parse() -> Result<soak::SoakOptions, String> {
             "--repeat-mm" => o.repeat_mm = num("--repeat-mm", value("--repeat-mm")?)?,
             "--tolerance" => o.tolerance = num("--tolerance", value("--tolerance")?)?,
             "--save" => o.save = Some(value("--save")?.into()),
+            "--part-minutes" => o.part_minutes = num("--part-minutes", value("--part-minutes")?)?,
             "-h" | "--help" => return Err(usage().into()),
             other => return Err(format!("unknown argument `{other}`; {}", usage())),
         }

@@ -226,7 +226,11 @@ fn synthetic_frames_decode_with_every_layer() {
     );
     let tris: u64 = d.mesh_triangles.values().sum();
     assert_eq!(tris, summary.triangles);
-    assert_eq!(d.mesh_triangles.len(), 3);
+    // 3 chunks (6 triangles each) on 2 slots: the third replaced the first, which had left the
+    // 50 mm conveyor by then.
+    let mut per_slot: Vec<u64> = d.mesh_triangles.values().copied().collect();
+    per_slot.sort_unstable();
+    assert_eq!(per_slot, [6, 12]);
     assert!(d.blueprint_msgs > 0, "no blueprint");
 }
 

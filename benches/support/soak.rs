@@ -37,6 +37,8 @@ pub struct SoakOptions {
     pub tolerance: f64,
     /// Record every frame (the default layers) to this `.rrd`, in parts of 5 minutes, as `run --save`.
     pub save: Option<std::path::PathBuf>,
+    /// The recording's part length with `save` (`run --part-minutes`).
+    pub part_minutes: f64,
 }
 
 impl Default for SoakOptions {
@@ -50,6 +52,7 @@ impl Default for SoakOptions {
             seed: 60,
             tolerance: 0.10,
             save: None,
+            part_minutes: flowtwin::viz::DEFAULT_PART_MINUTES,
         }
     }
 }
@@ -158,6 +161,7 @@ pub fn run(
         Some(path) => {
             let mut o = RecorderOptions::new("soak");
             o.save = Some(path.clone());
+            o.part_minutes = Some(opts.part_minutes);
             o.conveyor_length_mm = opts.keep_m * 1000.0;
             let scene = SceneInfo::from_calibration(sim.calibration());
             Some(Recorder::new(&o, &scene).map_err(|e| e.to_string())?)

@@ -1,7 +1,13 @@
 //! Mesh chunks: the per-frame mesh strips merged into chunks of a few frames (fewer, larger entities:
-//! cheaper to log and to render), each logged once on `world/belt/mesh/<id>` at the frame that
-//! completes it with vertex colours and normals, and cleared once the whole chunk has passed the
-//! conveyor's end, so the live view holds only what is on the belt.
+//! cheaper to log and to render), each logged once at the frame that completes it, with vertex colours
+//! (and normals for the live view), on one of a ring of slots `world/belt/mesh/<slot>`.
+//!
+//! A chunk whose last row has passed the conveyor's end frees its slot, and the next chunk is logged
+//! there, replacing it: the view holds only what is on the belt, the number of entities stays that of
+//! the chunks on the conveyor (a viewer's cost grows with its entities; a new entity per chunk made an
+//! hour of the live view 72 000 of them), and no `Clear` is logged for it (half the file's chunks, and
+//! of its footer, were those). A freed slot that no new chunk takes within a chunk's frames (the mesh
+//! stopped) is cleared.
 
 use std::collections::VecDeque;
 
@@ -22,13 +28,32 @@ pub(crate) struct MeshChunks {
     /// the viewer draws a mesh without them, its relief shown by the height colours.
     normals: bool,
     pending: PendingChunk,
-    /// Chunks still on the conveyor: (entity, largest belt z).
-    on_belt: VecDeque<(EntityPath, f32)>,
-    next_id: u64,
-    /// Chunks logged, their triangles, and chunks cleared.
+    /// Chunks still on the conveyor: (slot, largest belt z).
+    on_belt: VecDeque<(u64, f32)>,
+    /// Slots whose chunk has left the conveyor, oldest first, for the next chunks.
+    free: VecDeque<FreeSlot>,
+    /// Slots used so far (the next new one).
+    slots: u64,
+    /// Chunks logged, their triangles, and chunks that left the view (replaced in their slot by a
+    /// newer chunk, or cleared).
     pub logged: u64,
     pub triangles: u64,
     pub cleared: u64,
+}
+
+/// The entity of mesh slot `slot` under `parent`.
+fn slot_path(parent: &str, slot: u64) -> EntityPath {
+    EntityPath::from(format!("{parent}/{slot:06}"))
+}
+
+/// A slot whose chunk has passed the conveyor's end.
+#[derive(Debug)]
+struct FreeSlot {
+    slot: u64,
+    /// Frames since it was freed.
+    waited: usize,
+    /// A `Clear` was logged on it (no chunk came to replace its old one in time).
+    cleared: bool,
 }
 
 impl MeshChunks {
@@ -42,7 +67,8 @@ impl MeshChunks {
     }
 
     /// Adds a frame's strip (if any), logs the chunk when it holds `frames_per_chunk` frames, and
-    /// clears the chunks that lie more than `conveyor_mm` behind the scanner (at belt travel `z`).
+    /// frees the slots of the chunks that lie more than `conveyor_mm` behind the scanner (at belt
+    /// travel `z`), clearing those no new chunk took within `frames_per_chunk` frames.
     pub fn frame(
         &mut self,
         strip: Option<&MeshChunk>,
@@ -58,13 +84,29 @@ impl MeshChunks {
         if self.pending.frames >= frames_per_chunk.max(1) {
             self.flush(items);
         }
-        while let Some((path, z_max)) = self.on_belt.front() {
-            if z - *z_max <= conveyor_mm {
+        while let Some(&(slot, z_max)) = self.on_belt.front() {
+            if z - z_max <= conveyor_mm {
                 break;
             }
-            items.push_for(path, &Clear::flat(), false, self.to);
             self.on_belt.pop_front();
+            self.free.push_back(FreeSlot {
+                slot,
+                waited: 0,
+                cleared: false,
+            });
             self.cleared += 1;
+        }
+        for f in self.free.iter_mut().filter(|f| !f.cleared) {
+            f.waited += 1;
+            if f.waited > frames_per_chunk.max(1) {
+                items.push_for(
+                    &slot_path(self.parent, f.slot),
+                    &Clear::flat(),
+                    false,
+                    self.to,
+                );
+                f.cleared = true;
+            }
         }
     }
 
@@ -74,8 +116,15 @@ impl MeshChunks {
         if pending.mesh.indices.is_empty() {
             return;
         }
-        let path = EntityPath::from(format!("{}/{:06}", self.parent, self.next_id));
-        self.next_id += 1;
+        // The oldest freed slot, or a new one while the conveyor fills.
+        let slot = self.free.pop_front().map_or_else(
+            || {
+                self.slots += 1;
+                self.slots - 1
+            },
+            |f| f.slot,
+        );
+        let path = slot_path(self.parent, slot);
         self.logged += 1;
         self.triangles += pending.mesh.indices.len() as u64;
         let MeshChunk {
@@ -91,7 +140,7 @@ impl MeshChunks {
             mesh = mesh.with_vertex_normals(n);
         }
         items.push_for(&path, &mesh, false, self.to);
-        self.on_belt.push_back((path, pending.z_max));
+        self.on_belt.push_back((slot, pending.z_max));
     }
 }
 
@@ -254,25 +303,51 @@ mod tests {
     }
 
     #[test]
-    fn strips_make_chunks_that_are_cleared_past_the_conveyor() {
+    fn chunks_past_the_conveyor_give_their_slot_to_the_next_or_are_cleared() {
         let mut chunks = MeshChunks::new(For::File, paths::BELT_MESH, false);
         let mut logged = Vec::new();
         for k in 0..7 {
             let z = 10.0 * k as f32;
             let mut items = FrameItems::at(k, 0.0);
             chunks.frame(Some(&strip(z)), 3, z, 25.0, &mut items);
-            logged.push(items.items.len());
+            logged.extend(items.items.iter().map(|i| (k, i.path.to_string())));
         }
-        // Chunk 0 (frames 0-2, z ≤ 30) is logged at frame 2, chunk 1 at frame 5; chunk 0 is cleared
-        // when the belt has moved 25 mm past its last row (z = 60 at frame 6).
-        assert_eq!(logged, [0, 0, 1, 0, 0, 1, 1]);
+        // Chunk 0 (frames 0-2, z ≤ 30) is logged at frame 2 on slot 0, chunk 1 at frame 5 on slot 1;
+        // chunk 0 leaves the view when the belt has moved 25 mm past its last row (z = 60 at frame 6),
+        // freeing slot 0: nothing is logged for it.
+        assert_eq!(
+            logged,
+            [
+                (2, "/world/belt/mesh/000000".to_owned()),
+                (5, "/world/belt/mesh/000001".to_owned())
+            ]
+        );
         assert_eq!((chunks.logged, chunks.triangles, chunks.cleared), (2, 6, 1));
+        // The next chunk replaces chunk 0 in its slot.
         let mut end = FrameItems::at(7, 0.0);
         chunks.flush(&mut end);
         assert_eq!(end.items.len(), 1, "the last frame's strip");
         assert_eq!(
             end.items[0].path,
-            EntityPath::from("world/belt/mesh/000002")
+            EntityPath::from("world/belt/mesh/000000")
         );
+        // The mesh stops (no strips) while the belt moves on: slot 1's chunk (z ≤ 60) leaves at
+        // z = 90 (frame 9) and, no chunk coming to take its slot, is cleared when it has waited more
+        // than a chunk's 3 frames (frame 12); slot 0's (the frame-6 strip, z ≤ 70) a frame later.
+        let mut cleared = Vec::new();
+        for k in 8..16 {
+            let z = 10.0 * k as f32;
+            let mut items = FrameItems::at(k, 0.0);
+            chunks.frame(None, 3, z, 25.0, &mut items);
+            cleared.extend(items.items.iter().map(|i| (k, i.path.to_string())));
+        }
+        assert_eq!(
+            cleared,
+            [
+                (12, "/world/belt/mesh/000001".to_owned()),
+                (13, "/world/belt/mesh/000000".to_owned())
+            ]
+        );
+        assert_eq!(chunks.cleared, 3);
     }
 }

@@ -50,9 +50,9 @@ entities! {
     BELT = "world/belt";
     BELT_PROFILES = "world/belt/profiles";
     BELT_INTERPOLATED = "world/belt/interpolated";
-    /// Parent of the mesh chunks `world/belt/mesh/<chunk id>`.
+    /// Parent of the mesh chunks' slots `world/belt/mesh/<slot>`.
     BELT_MESH = "world/belt/mesh";
-    /// Parent of the live view's smaller mesh chunks (`world/belt/mesh/live/<chunk id>`).
+    /// Parent of the live view's smaller mesh chunks' slots (`world/belt/mesh/live/<slot>`).
     BELT_MESH_LIVE = "world/belt/mesh/live";
 
     METRIC_SKELETON = "metrics/skeleton_px";
@@ -75,9 +75,9 @@ entities! {
     LOG = "log";
 }
 
-/// The entity of mesh chunk `id`.
-pub fn mesh_chunk(id: u64) -> String {
-    format!("{BELT_MESH}/{id:06}")
+/// The entity of the file's mesh slot `slot` (each holds the chunk logged there last).
+pub fn mesh_chunk(slot: u64) -> String {
+    format!("{BELT_MESH}/{slot:06}")
 }
 
 #[cfg(test)]
