@@ -707,7 +707,7 @@ fn print_summary(
     {
         out!(
             "  live view: fell behind its viewers: debug layers left out of {} frames, {} frames \
-             let go, {} chunks left out by the gRPC server (a recording has everything)",
+             let go, {} chunks left out at the end for a stalled viewer (a recording has everything)",
             r.live_frames_decimated,
             r.live_frames_lost,
             r.live_chunks_dropped

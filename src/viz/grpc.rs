@@ -238,32 +238,31 @@ fn grpc_server(
 /// Messages waiting for the gRPC server before the live stream waits for it. Rerun's server hands
 /// each message to all its viewers together and waits for the slowest; its own sink would then let
 /// 128 MiB of decoded chunks pile up in front of it (and the stream's batcher 100 MiB more) before the
-/// live view noticed. With this short queue the live view's own queue fills within a second of a
-/// stall, and it decimates and holds back as it does for any slow viewer.
+/// live view noticed. Behind this short queue the stream waits, so the live view's own bounded queue
+/// fills within a second of a stall and does what it does for any slow viewer: leaves out the debug
+/// layers first, holds back the twin's essentials, and lets the oldest of those go past its bound.
 const SERVER_QUEUE: usize = 64;
-
-/// How long the stream waits for a stalled server before it leaves messages out instead: a viewer
-/// that takes nothing for this long must not hold up the live stream (nor its end) for good.
-pub(crate) const STALL_PATIENCE: Duration = Duration::from_secs(2);
 
 /// How long the end of the stream waits for the server to take the tail.
 const CLOSE_PATIENCE: Duration = Duration::from_secs(3);
 
-/// What the gRPC server left out because its viewers took the stream in slower than it came.
+/// The live stream's side of the gRPC server: what it left out, and the end of the stream.
 #[derive(Debug, Default)]
 pub(crate) struct ServerStats {
-    /// Messages (chunks) left out of the live stream, for every viewer and for the history.
+    /// Messages (chunks) left out of the live stream at its end, when a stalled viewer had not taken
+    /// the queue (the saved recording has everything).
     pub dropped: std::sync::atomic::AtomicU64,
+    /// The stream is ending: a full queue no longer makes it wait.
+    pub closing: std::sync::atomic::AtomicBool,
 }
 
 /// Rerun's gRPC server (the one `rerun::grpc_server::GrpcServerSink` hosts), fed through a short
-/// queue ([`SERVER_QUEUE`]) that holds the stream back when a viewer is slow, and that lets go of a
+/// queue ([`SERVER_QUEUE`]) that holds the stream back while a viewer is slow, and that lets go of a
 /// stalled server at the end (rerun's sink waits for it without a limit).
 pub(crate) struct ServerSink {
     sender: re_log_channel::LogSender,
     shutdown: rerun::external::re_grpc_server::shutdown::Signal,
     _thread: std::thread::JoinHandle<()>,
-    stalled: std::sync::atomic::AtomicBool,
     pub stats: Arc<ServerStats>,
 }
 
@@ -300,25 +299,16 @@ impl ServerSink {
             sender,
             shutdown,
             _thread: thread,
-            stalled: std::sync::atomic::AtomicBool::new(false),
             stats: Arc::default(),
         })
     }
 
-    /// Waits (up to [`STALL_PATIENCE`]) for room in the queue; `false` when the server stalled.
+    /// Waits for room in the queue for as long as its viewers take; `false` when the stream is
+    /// ending and the queue is still full.
     fn room(&self) -> bool {
         use std::sync::atomic::Ordering::Relaxed;
-        if self.sender.len() < SERVER_QUEUE {
-            self.stalled.store(false, Relaxed);
-            return true;
-        }
-        if self.stalled.load(Relaxed) {
-            return false;
-        }
-        let deadline = std::time::Instant::now() + STALL_PATIENCE;
         while self.sender.len() >= SERVER_QUEUE {
-            if std::time::Instant::now() > deadline {
-                self.stalled.store(true, Relaxed);
+            if self.stats.closing.load(Relaxed) {
                 return false;
             }
             std::thread::sleep(Duration::from_millis(2));
@@ -426,12 +416,13 @@ mod tests {
 
     /// A viewer that stops reading (a client that holds its stream and never polls it) stalls
     /// rerun's server for every viewer. The stream must not pile up behind it: the queue in front of
-    /// the server stays short, what comes while it is stalled is left out and counted, and once the
-    /// viewer is gone the stream flows again with nothing more left out.
+    /// the server stays short and the stream waits; once the viewer is gone it flows again with
+    /// nothing left out; and at the end a stalled viewer does not hold the stream up.
     #[test]
-    fn a_stalled_viewer_holds_a_short_queue_and_the_stream_goes_on() {
+    fn a_stalled_viewer_holds_the_stream_back_behind_a_short_queue() {
         use re_protos::sdk_comms::v1alpha1::ReadMessagesRequest;
         use re_protos::sdk_comms::v1alpha1::message_proxy_service_client::MessageProxyServiceClient;
+        use std::sync::atomic::AtomicUsize;
         use std::sync::atomic::Ordering::Relaxed;
 
         let port = std::net::TcpListener::bind("127.0.0.1:0")
@@ -439,76 +430,97 @@ mod tests {
             .map(|a| a.port())
             .expect("a free port");
         let addr: std::net::SocketAddr = ([127, 0, 0, 1], port).into();
-        let sink = ServerSink::new(
-            addr,
-            rerun::ServerOptions {
-                memory_limit: rerun::MemoryLimit::ZERO,
-                ..Default::default()
-            },
-        )
-        .expect("server");
+        let sink = Arc::new(
+            ServerSink::new(
+                addr,
+                rerun::ServerOptions {
+                    memory_limit: rerun::MemoryLimit::ZERO,
+                    ..Default::default()
+                },
+            )
+            .expect("server"),
+        );
 
         // The messages: one small chunk each (the test batcher flushes every row on its own).
         let (rec, storage) = rerun::RecordingStreamBuilder::new("stall")
             .batcher_config(rerun::log::ChunkBatcherConfig::ALWAYS_TEST_ONLY)
             .memory()
             .expect("memory stream");
-        for i in 0..3000 {
+        for i in 0..5000 {
             rec.set_time_sequence("frame", i);
             rec.log("points", &rerun::Points3D::new([[i as f32, 0.0, 0.0]; 16]))
                 .expect("log");
         }
         rec.flush_blocking().expect("flush");
-        let msgs = storage.take();
-        assert!(msgs.len() > 3000, "{} messages", msgs.len());
+        let mut msgs = storage.take();
+        assert!(msgs.len() > 5000, "{} messages", msgs.len());
+        let second = msgs.split_off(2500);
 
-        // The viewer: connects with a small window, opens the stream and never reads it.
+        // A viewer: connects with a small window, opens the stream and never reads it.
         let rt = tokio::runtime::Builder::new_multi_thread()
             .worker_threads(1)
             .enable_all()
             .build()
             .expect("runtime");
         let url = format!("http://127.0.0.1:{port}");
-        let stalled = rt.block_on(async {
-            for _ in 0..100 {
-                let endpoint = tonic::transport::Endpoint::from_shared(url.clone())
-                    .expect("endpoint")
-                    .initial_stream_window_size(65_535)
-                    .initial_connection_window_size(65_535);
-                if let Ok(channel) = endpoint.connect().await {
-                    let mut client = MessageProxyServiceClient::new(channel);
-                    if let Ok(stream) = client.read_messages(ReadMessagesRequest {}).await {
-                        return stream.into_inner();
+        let stall = || {
+            rt.block_on(async {
+                for _ in 0..100 {
+                    let endpoint = tonic::transport::Endpoint::from_shared(url.clone())
+                        .expect("endpoint")
+                        .initial_stream_window_size(65_535)
+                        .initial_connection_window_size(65_535);
+                    if let Ok(channel) = endpoint.connect().await {
+                        let mut client = MessageProxyServiceClient::new(channel);
+                        if let Ok(stream) = client.read_messages(ReadMessagesRequest {}).await {
+                            return stream.into_inner();
+                        }
                     }
+                    tokio::time::sleep(Duration::from_millis(50)).await;
                 }
-                tokio::time::sleep(Duration::from_millis(50)).await;
+                panic!("the server at {url} did not answer");
+            })
+        };
+        // Sends `msgs` on a thread of its own, counting them; waits until the count stands still.
+        let send_all = |msgs: Vec<rerun::log::LogMsg>| {
+            let sent = Arc::new(AtomicUsize::new(0));
+            let (sink, count) = (sink.clone(), sent.clone());
+            let thread = std::thread::spawn(move || {
+                for msg in msgs {
+                    sink.send(msg);
+                    count.fetch_add(1, Relaxed);
+                }
+            });
+            let mut last = usize::MAX;
+            while sent.load(Relaxed) != last && !thread.is_finished() {
+                last = sent.load(Relaxed);
+                std::thread::sleep(Duration::from_millis(500));
             }
-            panic!("the server at {url} did not answer");
-        });
+            (thread, sent)
+        };
 
-        let mut msgs = msgs.into_iter();
-        for msg in msgs.by_ref().take(2500) {
-            sink.send(msg);
-            assert!(sink.sender.len() <= SERVER_QUEUE, "{}", sink.sender.len());
-        }
-        let dropped = sink.stats.dropped.load(Relaxed);
+        let stalled = stall();
+        let (thread, sent) = send_all(msgs);
         // Rerun's broadcast holds 1024 messages for the stalled viewer, its event queue 32, ours 64:
-        // the rest had to be left out.
-        assert!((1000..2500).contains(&dropped), "{dropped} left out");
+        // the stream waits there.
+        let held = sent.load(Relaxed);
+        assert!((1000..2000).contains(&held), "{held} sent");
+        assert!(sink.sender.len() <= SERVER_QUEUE, "{}", sink.sender.len());
+        assert!(!thread.is_finished());
 
-        // The viewer goes: the server drains its queue and takes the stream again.
+        // The viewer goes: the rest goes through, nothing left out.
         drop(stalled);
-        drop(rt);
-        let drained = (0..500).any(|_| {
-            std::thread::sleep(Duration::from_millis(20));
-            sink.sender.is_empty()
-        });
-        assert!(drained, "{} still queued", sink.sender.len());
-        for msg in msgs {
-            sink.send(msg);
-        }
-        assert_eq!(sink.stats.dropped.load(Relaxed), dropped);
-        sink.flush_blocking(Duration::from_secs(10))
-            .expect("flushed");
+        thread.join().expect("sender");
+        assert_eq!(sent.load(Relaxed), 2500);
+        assert_eq!(sink.stats.dropped.load(Relaxed), 0);
+
+        // Another viewer stalls; the stream ends: what the queue cannot take is left out, at once.
+        let _stalled = stall();
+        let (thread, sent) = send_all(second);
+        assert!(sent.load(Relaxed) < 2500 && !thread.is_finished());
+        sink.stats.closing.store(true, Relaxed);
+        thread.join().expect("sender");
+        let dropped = sink.stats.dropped.load(Relaxed);
+        assert!(dropped > 0 && dropped < 2500, "{dropped} left out");
     }
 }

@@ -62,10 +62,9 @@ pub(crate) struct Live {
     last_notice: Option<Instant>,
     /// Frames whose essentials were let go because the view stalled for long.
     pub lost_frames: u64,
-    /// What the gRPC server left out for slow viewers, and how much of it the operator was told.
+    /// The gRPC server's side of the stream (`--serve-grpc`, `--serve-web`): what it left out at
+    /// the end, and the flag that ends its waiting.
     server: Option<std::sync::Arc<super::grpc::ServerStats>>,
-    dropped_told: u64,
-    last_dropped_notice: Option<Instant>,
 }
 
 /// What queueing one frame did.
@@ -141,8 +140,6 @@ impl Live {
             last_notice: None,
             lost_frames: 0,
             server,
-            dropped_told: 0,
-            last_dropped_notice: None,
         })
     }
 
@@ -220,7 +217,7 @@ impl Live {
         self.deferred.push(frame);
     }
 
-    /// Chunks the gRPC server left out so far (its viewers stalled).
+    /// Chunks the gRPC server left out at the end (a stalled viewer had not taken its queue).
     pub fn server_dropped(&self) -> u64 {
         self.server
             .as_ref()
@@ -254,19 +251,6 @@ impl Live {
     pub fn link_notices(&mut self, keeps: &str) -> Vec<String> {
         let waited = self.started.elapsed() > CONNECT_PATIENCE;
         let mut out = Vec::new();
-        let dropped = self.server_dropped();
-        let recent = self
-            .last_dropped_notice
-            .is_some_and(|t| t.elapsed() < Duration::from_secs(30));
-        if dropped > self.dropped_told && !recent {
-            self.dropped_told = dropped;
-            self.last_dropped_notice = Some(Instant::now());
-            out.push(format!(
-                "live view: a viewer of the gRPC server took nothing for {} s: {dropped} chunks so far \
-                 were left out of the live stream, for every viewer; {keeps}",
-                super::grpc::STALL_PATIENCE.as_secs()
-            ));
-        }
         for (link, told) in &mut self.links {
             let state = link
                 .state
@@ -313,6 +297,10 @@ impl Live {
             } else {
                 std::thread::sleep(Duration::from_millis(20));
             }
+        }
+        // From here a stalled server no longer holds the stream up: what it cannot take is left out.
+        if let Some(s) = &self.server {
+            s.closing.store(true, std::sync::atomic::Ordering::Relaxed);
         }
         self.tx = None;
         let ok = self.done.recv_timeout(wait).is_ok();

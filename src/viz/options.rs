@@ -252,7 +252,8 @@ pub struct RecordingSummary {
     pub live_frames_deferred: u64,
     /// Frames the live view let go of altogether (its viewer stalled for long).
     pub live_frames_lost: u64,
-    /// Chunks the gRPC server left out of the live stream (a viewer took nothing for seconds).
+    /// Chunks left out of the live stream at its end, when a stalled viewer had not taken the gRPC
+    /// server's queue.
     pub live_chunks_dropped: u64,
     /// Wall time spent in `log_frame` (the caller's thread).
     pub log_time_s: f64,
