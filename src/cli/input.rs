@@ -111,14 +111,13 @@ impl InputArgs {
         }
         match &self.frames {
             Some(f) if f.parse::<usize>().is_err() => f.clone(),
-            _ => match &self.scene {
-                Some(scene) => format!("sim:{} seed {}", scene.display(), self.seed),
-                None => format!(
-                    "sim:{} seed {}",
-                    self.preset.as_deref().unwrap_or("low-speed"),
-                    self.seed
-                ),
-            },
+            _ => {
+                let scene = match &self.scene {
+                    Some(file) => file.display().to_string(),
+                    None => self.preset.clone().unwrap_or_else(|| "low-speed".into()),
+                };
+                format!("sim:{scene} seed {}", self.seed)
+            }
         }
     }
 
@@ -317,10 +316,7 @@ impl InputArgs {
         }
         let (preset, mut config) = match &self.scene {
             Some(path) => {
-                let text = std::fs::read_to_string(path)
-                    .with_context(|| format!("cannot read the scene file {}", path.display()))?;
-                let config = sim::SceneConfig::from_toml(&text)
-                    .with_context(|| format!("{}", path.display()))?;
+                let config = super::simulate::read_scene(path)?;
                 let name = path
                     .file_stem()
                     .map_or_else(|| "scene".into(), |s| s.to_string_lossy().into_owned());

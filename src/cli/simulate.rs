@@ -39,13 +39,16 @@ pub struct SimulateArgs {
     pub quiet: bool,
 }
 
+/// A scene file in the presets' format (`simulate --scene`, `run --scene`).
+pub(super) fn read_scene(path: &std::path::Path) -> anyhow::Result<SceneConfig> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("cannot read the scene file {}", path.display()))?;
+    SceneConfig::from_toml(&text).with_context(|| format!("{}", path.display()))
+}
+
 pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
     let mut config = match &args.scene {
-        Some(path) => {
-            let text = std::fs::read_to_string(path)
-                .with_context(|| format!("cannot read the scene file {}", path.display()))?;
-            SceneConfig::from_toml(&text).with_context(|| format!("{}", path.display()))?
-        }
+        Some(path) => read_scene(path)?,
         None => SceneConfig::preset(&args.preset)?,
     };
     if let Some(n) = args.frames {
