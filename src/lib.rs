@@ -11,6 +11,7 @@
 //! - [`tare`]: the empty belt's profile from a recording of it (`flowtwin tare`),
 //! - [`eval`]: the reconstruction against the simulator's ground truth.
 //! - [`service`]: the plant service (`flowtwin serve`): measurements, totals and alarms over MQTT,
+//!   OPC UA and Modbus TCP.
 //! - [`viz`]: the Rerun recording (file and live viewers) and its default blueprint.
 
 pub mod csv;

@@ -1,5 +1,6 @@
 //! `flowtwin serve`: the plant service. One process for one or several conveyors (a pipeline thread
-//! each), their measurements, totals and alarms over MQTT, their twins streamed to Rerun.
+//! each), their measurements, totals and alarms over MQTT, OPC UA and Modbus TCP, their twins streamed
+//! to Rerun.
 
 use std::path::PathBuf;
 use std::sync::atomic::AtomicBool;
@@ -11,8 +12,12 @@ use clap::Parser;
 use flowtwin::geometry::calibration::Calibration;
 use flowtwin::geometry::measure::BeltProfile;
 use flowtwin::pipeline::PipelineConfig;
-use flowtwin::service::config::{ConveyorSection, SiteConfig, SourceSpec};
+use flowtwin::service::config::{
+    ConveyorSection, SiteConfig, SourceSpec, listen_addr, parse_opcua_endpoint,
+};
+use flowtwin::service::modbus::ModbusPlan;
 use flowtwin::service::mqtt::{MqttLink, MqttSettings};
+use flowtwin::service::opcua::OpcUaPlan;
 use flowtwin::service::speed::{SpeedCell, SpeedFromTopic};
 use flowtwin::service::{self, ConveyorPlan, OpenedSource, ServicePlan, SourceOpener};
 use flowtwin::sim::endless::EndlessSim;
@@ -27,12 +32,14 @@ Examples:
   flowtwin serve                                  a simulated conveyor, an embedded broker on 127.0.0.1:1883
   mosquitto_sub -t 'flowtwin/#' -v                watch what it publishes
   flowtwin serve --config site.toml               the conveyors and broker of a site file (docs/formats.md)
-  flowtwin serve --config site.toml --duration 60";
+  flowtwin serve --config site.toml --duration 60
+  (site.toml with [opcua] / [modbus]: OPC UA on opc.tcp://127.0.0.1:4840, Modbus TCP on 127.0.0.1:5020)";
 
 #[derive(Debug, clap::Args)]
 #[command(after_long_help = EXAMPLES)]
 pub struct ServeArgs {
-    /// The site file: site name, state directory, broker, shifts, conveyors (docs/formats.md).
+    /// The site file: site name, state directory, broker, OPC UA and Modbus servers, shifts,
+    /// conveyors (docs/formats.md).
     ///
     /// Without it: one simulated conveyor (sim:high-speed, real time) and an embedded MQTT broker on
     /// 127.0.0.1:1883.
@@ -208,10 +215,54 @@ pub fn run(args: ServeArgs) -> anyhow::Result<std::process::ExitCode> {
         site.mqtt.listen = l.clone();
     }
     let log = |line: &str| eprintln!("flowtwin serve: {line}");
-    if site.opcua.is_some() {
-        log("warning: [opcua]: this build serves no OPC UA; the section is ignored");
-    }
     let site_name = site.site.name.get_ref().clone();
+    let site_file = || {
+        args.config
+            .as_ref()
+            .map_or_else(|| "the site".into(), |p| p.display().to_string())
+    };
+    let opcua = match &site.opcua {
+        Some(o) => {
+            let (mut host, listen) = parse_opcua_endpoint(o.endpoint.get_ref())
+                .map_err(|e| anyhow::anyhow!("{}: opcua.endpoint: {e}", site_file()))?;
+            if listen.ip().is_unspecified() {
+                // Listening everywhere: the URLs name this machine.
+                host = opcua::crypto::X509Data::computer_hostnames()
+                    .into_iter()
+                    .next()
+                    .unwrap_or_else(|| "localhost".into());
+            }
+            Some(OpcUaPlan {
+                listen,
+                host,
+                users: o
+                    .user
+                    .iter()
+                    .map(|u| (u.name.get_ref().clone(), u.password.clone()))
+                    .collect(),
+                trust_client_certs: o.trust_client_certs,
+                pki_dir: o
+                    .pki_dir
+                    .clone()
+                    .unwrap_or_else(|| site.site.state_dir.join("opcua-pki")),
+                max_sessions: o.max_sessions,
+                site: site_name.clone(),
+            })
+        }
+        None => None,
+    };
+    let modbus = match &site.modbus {
+        Some(m) => Some(ModbusPlan {
+            listen: listen_addr(m.listen.get_ref()).map_err(|e| {
+                anyhow::anyhow!(
+                    "{}: modbus.listen: `{}`: {e}",
+                    site_file(),
+                    m.listen.get_ref()
+                )
+            })?,
+        }),
+        None => None,
+    };
     // The twins: streamed to the site file's viewer, or into a gRPC server of our own (with the web
     // viewer) when asked; one recording for the site, each conveyor under its prefix.
     let hub = if args.server.any() {
@@ -219,9 +270,7 @@ pub fn run(args: ServeArgs) -> anyhow::Result<std::process::ExitCode> {
             anyhow::bail!(
                 "{}: [rerun] connect and --serve-web/--serve-grpc: the twins go to one viewer; \
                  drop one (a viewer of the served gRPC stream opens it with `rerun --connect`)",
-                args.config
-                    .as_ref()
-                    .map_or_else(|| "the site".into(), |p| p.display().to_string())
+                site_file()
             );
         }
         let hub = flowtwin::viz::ViewerHub::host(
@@ -372,6 +421,8 @@ pub fn run(args: ServeArgs) -> anyhow::Result<std::process::ExitCode> {
         publish_every_s: site.mqtt.publish_every_s,
         alarms: site.alarms,
         duration: args.duration.map(Duration::from_secs_f64),
+        opcua,
+        modbus,
     };
     let summary = service::run(plan, interrupt.flag(), &log).map_err(anyhow::Error::msg)?;
     drop(hub);

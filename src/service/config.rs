@@ -25,6 +25,7 @@ pub struct SiteConfig {
     #[serde(default)]
     pub mqtt: MqttSection,
     pub opcua: Option<OpcUaSection>,
+    pub modbus: Option<ModbusSection>,
     pub rerun: Option<RerunSection>,
     #[serde(default)]
     pub alarms: AlarmSettings,
@@ -107,10 +108,78 @@ fn default_queue() -> usize {
     100_000
 }
 
+/// `[opcua]`: the OPC UA server (docs/formats.md, "OPC UA").
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct OpcUaSection {
-    pub endpoint: String,
+    /// `opc.tcp://HOST:PORT`: where the server listens and what its endpoint URLs say.
+    #[serde(default = "default_opcua_endpoint")]
+    pub endpoint: Spanned<String>,
+    /// `[[opcua.user]]`: who may call `ResetTotalizer` (over the Basic256Sha256 endpoint).
+    #[serde(default)]
+    pub user: Vec<OpcUaUser>,
+    /// Accept every client certificate on the secure endpoint; otherwise a new client's
+    /// certificate is put in `pki_dir/rejected` until it is moved to `pki_dir/trusted`.
+    #[serde(default)]
+    pub trust_client_certs: bool,
+    /// The server's certificate and key (made on first start) and the client certificates;
+    /// default `STATE_DIR/opcua-pki`.
+    pub pki_dir: Option<PathBuf>,
+    /// Sessions at a time.
+    #[serde(default = "default_sessions")]
+    pub max_sessions: usize,
+}
+
+/// `[[opcua.user]]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OpcUaUser {
+    pub name: Spanned<String>,
+    pub password: String,
+}
+
+fn default_opcua_endpoint() -> Spanned<String> {
+    Spanned::new(0..0, "opc.tcp://127.0.0.1:4840".into())
+}
+fn default_sessions() -> usize {
+    100
+}
+
+/// `[modbus]`: the Modbus TCP server (docs/formats.md, "Modbus TCP").
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModbusSection {
+    /// `HOST:PORT` it listens on (502 is Modbus's own port, which needs privileges).
+    #[serde(default = "default_modbus_listen")]
+    pub listen: Spanned<String>,
+}
+
+fn default_modbus_listen() -> Spanned<String> {
+    Spanned::new(0..0, "127.0.0.1:5020".into())
+}
+
+/// `opc.tcp://HOST:PORT[/]`: the host the URLs carry and the address to listen on.
+pub fn parse_opcua_endpoint(s: &str) -> Result<(String, std::net::SocketAddr), String> {
+    let rest = s
+        .strip_prefix("opc.tcp://")
+        .ok_or_else(|| format!("`{s}`: opc.tcp://HOST:PORT"))?;
+    let rest = rest.strip_suffix('/').unwrap_or(rest);
+    let (host, port) = rest
+        .rsplit_once(':')
+        .ok_or_else(|| format!("`{s}`: opc.tcp://HOST:PORT (the port is missing)"))?;
+    port.parse::<u16>()
+        .map_err(|_| format!("`{s}`: the port must be a number up to 65535"))?;
+    let addr = listen_addr(rest).map_err(|e| format!("`{s}`: {e}"))?;
+    Ok((host.trim_matches(['[', ']']).to_owned(), addr))
+}
+
+/// `HOST:PORT` resolved to the address a server binds.
+pub fn listen_addr(s: &str) -> Result<std::net::SocketAddr, String> {
+    use std::net::ToSocketAddrs;
+    s.to_socket_addrs()
+        .map_err(|e| format!("not an address to listen on ({e})"))?
+        .next()
+        .ok_or_else(|| "the host has no address".to_owned())
 }
 
 /// `[rerun]`: stream each conveyor's twin to a Rerun viewer or gRPC server.
@@ -393,6 +462,57 @@ impl SiteConfig {
         if m.queue_messages == 0 {
             return Err(err(None, "mqtt.queue_messages", "at least 1".into()));
         }
+        if let Some(o) = &cfg.opcua {
+            let at = line(&o.endpoint.span()).filter(|_| !o.endpoint.span().is_empty());
+            parse_opcua_endpoint(o.endpoint.get_ref()).map_err(|r| err(at, "opcua.endpoint", r))?;
+            let mut names: Vec<&str> = Vec::new();
+            for u in &o.user {
+                let n = u.name.get_ref().as_str();
+                let at = line(&u.name.span());
+                if n.is_empty() || n.chars().any(char::is_control) {
+                    return Err(err(at, "opcua.user.name", format!("`{n}`: a name")));
+                }
+                if names.contains(&n) {
+                    return Err(err(at, "opcua.user.name", format!("`{n}` is named twice")));
+                }
+                names.push(n);
+                if u.password.chars().count() < 8 {
+                    return Err(err(
+                        at,
+                        "opcua.user.password",
+                        format!("`{n}`'s password: at least 8 characters"),
+                    ));
+                }
+            }
+            if !(1..=10_000).contains(&o.max_sessions) {
+                return Err(err(
+                    None,
+                    "opcua.max_sessions",
+                    format!("{}: 1 to 10000", o.max_sessions),
+                ));
+            }
+        }
+        if let Some(m) = &cfg.modbus {
+            let at = line(&m.listen.span()).filter(|_| !m.listen.span().is_empty());
+            listen_addr(m.listen.get_ref()).map_err(|r| {
+                err(
+                    at,
+                    "modbus.listen",
+                    format!("`{}`: {r}", m.listen.get_ref()),
+                )
+            })?;
+            if cfg.conveyor.len() > crate::service::modbus::MAX_CONVEYORS {
+                return Err(err(
+                    None,
+                    "modbus",
+                    format!(
+                        "{} conveyors: the register map holds {} at most",
+                        cfg.conveyor.len(),
+                        crate::service::modbus::MAX_CONVEYORS
+                    ),
+                ));
+            }
+        }
         let a = &cfg.alarms;
         for (key, v, lo, hi) in [
             ("alarms.min_duration_s", a.min_duration_s, 0.0, 3600.0),
@@ -525,6 +645,9 @@ impl SiteConfig {
         if let Some(ca) = cfg.mqtt.ca_file.as_mut() {
             resolve(ca);
         }
+        if let Some(pki) = cfg.opcua.as_mut().and_then(|o| o.pki_dir.as_mut()) {
+            resolve(pki);
+        }
         for c in &mut cfg.conveyor {
             for p in [&mut c.calibration, &mut c.belt, &mut c.speed_csv]
                 .into_iter()
@@ -650,7 +773,23 @@ source = "sim:low-speed"
 
     #[test]
     fn bad_site_files_name_the_line_and_the_key() {
-        let cases: [(&str, &str, Option<usize>, &str); 7] = [
+        let conveyor = "[[conveyor]]\nname = \"c1\"\nsource = \"sim:high-speed\"\n";
+        let opcua_port = format!(
+            "[site]\nname = \"a\"\n[opcua]\nendpoint = \"opc.tcp://127.0.0.1\"\n{conveyor}"
+        );
+        let opcua_user = format!(
+            "[site]\nname = \"a\"\n[opcua]\n[[opcua.user]]\nname = \"op\"\npassword = \"short\"\n{conveyor}"
+        );
+        let modbus = format!("[site]\nname = \"a\"\n[modbus]\nlisten = \"127.0.0.1\"\n{conveyor}");
+        let cases: [(&str, &str, Option<usize>, &str); 10] = [
+            (
+                &opcua_port,
+                "opcua.endpoint",
+                Some(4),
+                "the port is missing",
+            ),
+            (&opcua_user, "opcua.user.password", Some(5), "at least 8"),
+            (&modbus, "modbus.listen", Some(4), "not an address"),
             (
                 "[site]\nname = \"a\"\nstat_dir = \"x\"\n",
                 "stat_dir",
@@ -701,6 +840,36 @@ source = "sim:low-speed"
             assert!(e.reason.contains(reason), "{e}");
             assert!(e.to_string().starts_with("/plant/site.toml"), "{e}");
         }
+    }
+
+    #[test]
+    fn opc_ua_endpoints_give_the_url_host_and_the_address_to_bind() {
+        let (host, addr) = parse_opcua_endpoint("opc.tcp://127.0.0.1:4841/").expect("endpoint");
+        assert_eq!(
+            (host.as_str(), addr.to_string().as_str()),
+            ("127.0.0.1", "127.0.0.1:4841")
+        );
+        let (host, addr) = parse_opcua_endpoint("opc.tcp://0.0.0.0:4840").expect("endpoint");
+        assert_eq!(host, "0.0.0.0");
+        assert!(addr.ip().is_unspecified());
+        for bad in [
+            "tcp://127.0.0.1:4840",
+            "opc.tcp://127.0.0.1",
+            "opc.tcp://127.0.0.1:99999",
+        ] {
+            assert!(parse_opcua_endpoint(bad).is_err(), "{bad}");
+        }
+        let c = parse(&format!("{GOOD}\n[opcua]\n[modbus]\n")).expect("defaults");
+        let o = c.opcua.expect("[opcua]");
+        assert_eq!(o.endpoint.get_ref(), "opc.tcp://127.0.0.1:4840");
+        assert_eq!(
+            (o.trust_client_certs, o.max_sessions, o.user.len()),
+            (false, 100, 0)
+        );
+        assert_eq!(
+            c.modbus.expect("[modbus]").listen.get_ref(),
+            "127.0.0.1:5020"
+        );
     }
 
     #[test]

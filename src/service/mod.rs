@@ -5,12 +5,17 @@
 //! replays when it ends) whose frames go into the open period ([`period`]). The service's clock closes
 //! a period every `publish_every_s`, aligned to UTC: the period's measurement, the totals
 //! ([`totals`], persisted every few seconds) and the alarms ([`alarms`]) go to the conveyor's MQTT
-//! link ([`mqtt`]), the log and its Rerun recording. Topics and payloads: docs/formats.md.
+//! link ([`mqtt`]), the log and its Rerun recording, and onto the [`board`] the OPC UA ([`opcua`]) and
+//! Modbus TCP ([`modbus`]) servers read: one measurement record, three transports. Topics, nodes,
+//! registers and payloads: docs/formats.md.
 
 pub mod alarms;
+pub mod board;
 pub mod broker;
 pub mod config;
+pub mod modbus;
 pub mod mqtt;
+pub mod opcua;
 pub mod period;
 pub mod speed;
 pub mod totals;
@@ -28,6 +33,7 @@ use crate::pipeline::{self, Flow, PipelineConfig};
 use crate::viz::{Recorder, RecorderOptions, SceneInfo};
 
 use alarms::{Alarm, AlarmBoard, state_of};
+use board::{Board, Reading};
 use config::{AlarmSettings, Limits};
 use mqtt::{Message, MqttLink};
 use period::{PeriodAccumulator, PeriodStats};
@@ -76,6 +82,10 @@ pub struct ServicePlan {
     pub alarms: AlarmSettings,
     /// Stop after this long (`--duration`).
     pub duration: Option<Duration>,
+    /// The OPC UA server (`[opcua]`).
+    pub opcua: Option<opcua::OpcUaPlan>,
+    /// The Modbus TCP server (`[modbus]`).
+    pub modbus: Option<modbus::ModbusPlan>,
 }
 
 /// The measurement of one period (`P/measurements`).
@@ -192,7 +202,8 @@ pub fn run(
         }
         states.push(ConveyorState {
             board: AlarmBoard::new(c.limits, plan.alarms),
-            totals: store,
+            totals: Arc::new(Mutex::new(store)),
+            periods: 0,
             last_saved: Instant::now(),
             last_status: None,
             frames: Arc::new(std::sync::atomic::AtomicU64::new(0)),
@@ -204,6 +215,15 @@ pub fn run(
             set_aside: matches!(resumed, Resumed::SetAside { .. }),
         });
     }
+    let board = Arc::new(Board::new(
+        plan.conveyors
+            .iter()
+            .zip(&states)
+            .map(|(c, st)| (c.name.clone(), st.totals.clone()))
+            .collect(),
+    ));
+    // OPC UA and Modbus listen before the first frame: a port in use stops the start.
+    let transports = Transports::start(plan.opcua.as_ref(), plan.modbus.as_ref(), &board, log)?;
     let mut periods = 0u64;
     // The pipelines' own stop: set when the user's is, or when the duration has passed (which is
     // not an interruption).
@@ -249,8 +269,10 @@ pub fn run(
                 let end = if done { now.min(next) } else { next };
                 let len = (end - opened).num_microseconds().unwrap_or(0) as f64 * 1e-6;
                 if len > 0.0 {
-                    for (c, st) in plan.conveyors.iter().zip(states.iter_mut()) {
-                        close_period(c, st, end, len, mono0.elapsed().as_secs_f64(), log);
+                    for (i, (c, st)) in plan.conveyors.iter().zip(states.iter_mut()).enumerate() {
+                        let reading =
+                            close_period(c, st, end, len, mono0.elapsed().as_secs_f64(), log);
+                        board.post(i, reading);
                     }
                     periods += 1;
                 }
@@ -258,10 +280,19 @@ pub fn run(
                 next = next_boundary(now, period);
             }
             // The totals follow the material within a period, and are written every SAVE_EVERY.
-            for (c, st) in plan.conveyors.iter().zip(states.iter_mut()) {
+            for line in board.take_notes() {
+                log(&line);
+            }
+            for (i, (c, st)) in plan.conveyors.iter().zip(states.iter_mut()).enumerate() {
+                for by in board.take_resets(i) {
+                    let detail = format!("the shift totaliser was reset by {by}");
+                    log(&format!("{}: {detail}", c.name));
+                    lock(&st.shared.to_record).push(format!("{}: {detail}", c.name));
+                    publish_event(c, "totalizer_reset", true, &detail);
+                }
                 bank(c, st);
                 if st.last_saved.elapsed() >= SAVE_EVERY {
-                    if let Err(e) = st.totals.save() {
+                    if let Err(e) = lock(&st.totals).save() {
                         log(&format!(
                             "{}: warning: the totals were not saved: {e}",
                             c.name
@@ -283,12 +314,15 @@ pub fn run(
         Ok::<(), String>(())
     });
     result?;
+    // The OPC UA and Modbus servers stop before the totals are written for the last time.
+    drop(transports);
     let mut summary = ServiceSummary {
         periods,
         conveyors: Vec::new(),
     };
-    for (c, mut st) in plan.conveyors.into_iter().zip(states) {
-        if let Err(e) = st.totals.save() {
+    for (c, st) in plan.conveyors.into_iter().zip(states) {
+        let mut totals = lock(&st.totals);
+        if let Err(e) = totals.save() {
             log(&format!(
                 "{}: error: the totals were not saved: {e}",
                 c.name
@@ -307,8 +341,8 @@ pub fn run(
         summary.conveyors.push(ConveyorSummary {
             name: c.name,
             frames: st.frames.load(Ordering::Relaxed),
-            total_m3: st.totals.totals.total_m3,
-            total_t: st.totals.totals.total_t,
+            total_m3: totals.totals.total_m3,
+            total_t: totals.totals.total_t,
             unsent,
         });
     }
@@ -317,7 +351,10 @@ pub fn run(
 
 struct ConveyorState {
     board: AlarmBoard,
-    totals: TotalsStore,
+    /// Shared with the board: a `ResetTotalizer` call resets and writes them from its own thread.
+    totals: Arc<Mutex<TotalsStore>>,
+    /// Periods closed.
+    periods: u64,
     last_saved: Instant,
     last_status: Option<(String, Vec<Alarm>)>,
     frames: Arc<std::sync::atomic::AtomicU64>,
@@ -368,7 +405,7 @@ fn close_period(
     period_s: f64,
     mono_s: f64,
     log: &(dyn Fn(&str) + Sync),
-) {
+) -> Reading {
     // The period and the totals from one look at the frames (none slips between them).
     let (stats, m3) = {
         let mut acc = lock(&st.shared.acc);
@@ -376,7 +413,7 @@ fn close_period(
     };
     add_to_totals(c, st, m3);
     let age = lock(&st.shared.last_frame).map(|t| t.elapsed().as_secs_f64());
-    if st.totals.roll_shift(now) {
+    if lock(&st.totals).roll_shift(now) {
         log(&format!(
             "{}: a new shift began: the shift totaliser starts from 0",
             c.name
@@ -398,7 +435,7 @@ fn close_period(
         &stats,
         period_s,
         c.density_t_m3,
-        &st.totals.totals,
+        &lock(&st.totals).totals,
         state,
     );
     if let Some(link) = &c.mqtt {
@@ -436,6 +473,64 @@ fn close_period(
         }
         st.last_status = Some(status);
     }
+    st.periods += 1;
+    Reading {
+        measurement: m,
+        end: now,
+        alarms: raised,
+        period: st.periods,
+    }
+}
+
+/// The OPC UA and Modbus servers, on a runtime of their own beside the pipelines; stopped when dropped.
+struct Transports {
+    runtime: Option<tokio::runtime::Runtime>,
+    cancel: tokio_util::sync::CancellationToken,
+}
+
+impl Transports {
+    fn start(
+        opcua_plan: Option<&opcua::OpcUaPlan>,
+        modbus_plan: Option<&modbus::ModbusPlan>,
+        board: &Arc<Board>,
+        log: &(dyn Fn(&str) + Sync),
+    ) -> Result<Transports, String> {
+        let cancel = tokio_util::sync::CancellationToken::new();
+        if opcua_plan.is_none() && modbus_plan.is_none() {
+            return Ok(Transports {
+                runtime: None,
+                cancel,
+            });
+        }
+        let runtime = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(1)
+            .thread_name("flowtwin-scada")
+            .enable_all()
+            .build()
+            .map_err(|e| format!("cannot start the OPC UA / Modbus runtime: {e}"))?;
+        if let Some(p) = opcua_plan {
+            let url = runtime.block_on(opcua::start(p, board.clone(), cancel.clone(), log))?;
+            log(&format!("OPC UA server at {url}"));
+        }
+        if let Some(p) = modbus_plan {
+            let addr = runtime.block_on(modbus::start(p, board.clone(), cancel.clone(), log))?;
+            log(&format!("Modbus TCP server on {addr}"));
+        }
+        Ok(Transports {
+            runtime: Some(runtime),
+            cancel,
+        })
+    }
+}
+
+impl Drop for Transports {
+    fn drop(&mut self) {
+        self.cancel.cancel();
+        if let Some(rt) = self.runtime.take() {
+            // Sessions get a moment to close; a client that does not answer is left behind.
+            rt.shutdown_timeout(Duration::from_secs(2));
+        }
+    }
 }
 
 /// Adds the material that passed since the last call to the totals.
@@ -445,7 +540,7 @@ fn bank(c: &ConveyorPlan, st: &mut ConveyorState) {
 }
 
 fn add_to_totals(c: &ConveyorPlan, st: &mut ConveyorState, m3: f64) {
-    st.totals.add(m3, c.density_t_m3.map_or(0.0, |d| m3 * d));
+    lock(&st.totals).add(m3, c.density_t_m3.map_or(0.0, |d| m3 * d));
 }
 
 fn publish_event(c: &ConveyorPlan, name: &str, raised: bool, detail: &str) {

@@ -1,0 +1,531 @@
+//! OPC UA (`[opcua]` in the site file): each conveyor's last period as variables a control room
+//! browses and subscribes to, and the `ResetTotalizer` method.
+//!
+//! Namespace `urn:flowtwin`; under Objects, `Conveyors/<name>/` holds the variables of
+//! [`VARIABLES`] (Double, with `EngineeringUnits` as UNECE codes and the period's end as source
+//! timestamp), `State`, the alarms as Booleans under `Alarms/`, and the method. Every value is set
+//! from the [`Board`] when a period closes, so it is the period the MQTT message carries.
+//!
+//! Access: the `None` endpoint lets anonymous clients read and subscribe; the `Basic256Sha256`
+//! (sign and encrypt) endpoint, with the certificate made on first start, also takes the configured
+//! users' passwords. Only a configured user may call a method ([`SiteAuth`]); no variable is
+//! writable. Node ids and the layout: docs/formats.md, "OPC UA".
+
+use std::collections::BTreeMap;
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use async_trait::async_trait;
+use opcua::crypto::SecurityPolicy;
+use opcua::server::address_space::{AccessLevel, MethodBuilder, ObjectBuilder, VariableBuilder};
+use opcua::server::authenticator::{
+    AuthManager, CoreServerPermissions, DefaultAuthenticator, Password, UserToken,
+};
+use opcua::server::diagnostics::NamespaceMetadata;
+use opcua::server::node_manager::memory::{SimpleNodeManager, simple_node_manager};
+use opcua::server::{ANONYMOUS_USER_TOKEN_ID, ServerBuilder, ServerEndpoint, ServerUserToken};
+use opcua::types::{
+    DataTypeId, DataValue, DateTime, EUInformation, Error, ExtensionObject, LocalizedText,
+    MessageSecurityMode, NodeId, ObjectId, ObjectTypeId, StatusCode, UAString, UserTokenPolicy,
+    VariableTypeId, Variant,
+};
+use tokio_util::sync::CancellationToken;
+
+use super::alarms::Alarm;
+use super::board::{Board, Reading};
+
+/// The namespace of every flowtwin node.
+pub const NAMESPACE: &str = "urn:flowtwin";
+
+/// `[opcua]`, checked.
+#[derive(Debug, Clone)]
+pub struct OpcUaPlan {
+    /// Where it listens (`endpoint`'s host and port).
+    pub listen: SocketAddr,
+    /// The host name the endpoint URLs carry (`endpoint`'s host).
+    pub host: String,
+    /// Users who may call methods: (name, password).
+    pub users: Vec<(String, String)>,
+    /// Accept every client certificate on the secure endpoint (else a new client's certificate
+    /// waits in `pki_dir/rejected` until moved to `pki_dir/trusted`).
+    pub trust_client_certs: bool,
+    /// The server's certificate, its key and the client certificates it knows.
+    pub pki_dir: PathBuf,
+    /// Sessions at a time.
+    pub max_sessions: usize,
+    /// The site's name (the application's name and URI).
+    pub site: String,
+}
+
+/// A numeric variable of a conveyor: its browse name, what it shows, its unit (UNECE common code,
+/// its symbol).
+pub struct Quantity {
+    pub name: &'static str,
+    pub unit: (&'static str, &'static str),
+    value: fn(&Reading) -> Option<f64>,
+}
+
+/// The numeric variables under `Conveyors/<name>/`.
+pub const VARIABLES: [Quantity; 10] = [
+    Quantity {
+        name: "VolumeFlow",
+        unit: ("MQH", "m³/h"),
+        value: |r| Some(r.measurement.volume_flow_m3_h),
+    },
+    Quantity {
+        name: "MassFlow",
+        unit: ("E18", "t/h"),
+        value: |r| r.measurement.mass_flow_t_h,
+    },
+    Quantity {
+        name: "CrossSection",
+        unit: ("MMK", "mm²"),
+        value: |r| Some(r.measurement.area_mm2),
+    },
+    Quantity {
+        name: "LoadOffset",
+        unit: ("MMT", "mm"),
+        value: |r| Some(r.measurement.load_offset_mm),
+    },
+    Quantity {
+        name: "PeakHeight",
+        unit: ("MMT", "mm"),
+        value: |r| Some(r.measurement.peak_height_mm),
+    },
+    Quantity {
+        name: "BeltSpeed",
+        unit: ("MTS", "m/s"),
+        value: |r| Some(r.measurement.belt_speed_m_s),
+    },
+    Quantity {
+        name: "Totalizer",
+        unit: ("TNE", "t"),
+        value: |r| Some(r.measurement.shift_total_t),
+    },
+    Quantity {
+        name: "MasterTotalizer",
+        unit: ("TNE", "t"),
+        value: |r| Some(r.measurement.total_t),
+    },
+    Quantity {
+        name: "VolumeTotalizer",
+        unit: ("MTQ", "m³"),
+        value: |r| Some(r.measurement.shift_total_m3),
+    },
+    Quantity {
+        name: "MasterVolumeTotalizer",
+        unit: ("MTQ", "m³"),
+        value: |r| Some(r.measurement.total_m3),
+    },
+];
+
+/// The unitId of a UNECE common code (OPC UA Part 8: its ASCII bytes, big-endian).
+pub fn unece_unit_id(code: &str) -> i32 {
+    code.bytes().fold(0i32, |id, b| (id << 8) | b as i32)
+}
+
+/// The string node id of a conveyor's node (`Conveyors/c1/VolumeFlow`).
+pub fn node_path(conveyor: &str, leaf: &str) -> String {
+    if leaf.is_empty() {
+        format!("Conveyors/{conveyor}")
+    } else {
+        format!("Conveyors/{conveyor}/{leaf}")
+    }
+}
+
+/// An alarm's Boolean under `Alarms/` (`Alarms/camera_lost`).
+fn alarm_leaf(a: Alarm) -> String {
+    format!("Alarms/{}", a.name())
+}
+
+/// The site's access rules: anonymous sessions read and subscribe; writes and method calls need a
+/// configured user.
+struct SiteAuth {
+    users: DefaultAuthenticator,
+}
+
+#[async_trait]
+impl AuthManager for SiteAuth {
+    async fn authenticate_anonymous_token(&self, endpoint: &ServerEndpoint) -> Result<(), Error> {
+        self.users.authenticate_anonymous_token(endpoint).await
+    }
+
+    async fn authenticate_username_identity_token(
+        &self,
+        endpoint: &ServerEndpoint,
+        username: &str,
+        password: &Password,
+    ) -> Result<UserToken, Error> {
+        self.users
+            .authenticate_username_identity_token(endpoint, username, password)
+            .await
+    }
+
+    fn effective_user_access_level(
+        &self,
+        token: &UserToken,
+        user_access_level: AccessLevel,
+        _node_id: &NodeId,
+    ) -> AccessLevel {
+        if token.is_anonymous() {
+            user_access_level
+                - (AccessLevel::CURRENT_WRITE
+                    | AccessLevel::HISTORY_WRITE
+                    | AccessLevel::SEMANTIC_CHANGE
+                    | AccessLevel::STATUS_WRITE
+                    | AccessLevel::TIMESTAMP_WRITE)
+        } else {
+            user_access_level
+        }
+    }
+
+    fn is_user_executable(&self, token: &UserToken, _method_id: &NodeId) -> bool {
+        !token.is_anonymous()
+    }
+
+    fn user_token_policies(&self, endpoint: &ServerEndpoint) -> Vec<UserTokenPolicy> {
+        self.users.user_token_policies(endpoint)
+    }
+
+    fn core_permissions(&self, token: &UserToken) -> CoreServerPermissions {
+        self.users.core_permissions(token)
+    }
+}
+
+/// Builds the server, binds `[opcua] endpoint` and serves until `cancel`; returns the endpoint URL.
+pub async fn start(
+    plan: &OpcUaPlan,
+    board: Arc<Board>,
+    cancel: CancellationToken,
+    _log: &(dyn Fn(&str) + Sync),
+) -> Result<String, String> {
+    let listener = tokio::net::TcpListener::bind(plan.listen)
+        .await
+        .map_err(|e| format!("[opcua] endpoint: cannot listen on {}: {e}", plan.listen))?;
+    let port = listener.local_addr().map_err(|e| e.to_string())?.port();
+    let url = format!("opc.tcp://{}:{port}/", plan.host);
+
+    let user_ids: Vec<String> = plan
+        .users
+        .iter()
+        .map(|(name, _)| format!("user-{name}"))
+        .collect();
+    let mut users = BTreeMap::new();
+    for ((name, password), id) in plan.users.iter().zip(&user_ids) {
+        users.insert(id.clone(), ServerUserToken::user_pass(name, password));
+    }
+    let anonymous: Vec<&str> = vec![ANONYMOUS_USER_TOKEN_ID];
+    let mut secure: Vec<&str> = vec![ANONYMOUS_USER_TOKEN_ID];
+    secure.extend(user_ids.iter().map(String::as_str));
+
+    let mut builder = ServerBuilder::new()
+        .application_name(format!("flowtwin {}", plan.site))
+        .application_uri(format!("urn:flowtwin:{}", plan.site))
+        .product_uri("urn:flowtwin")
+        .host(plan.host.clone())
+        .port(port)
+        .discovery_urls(vec![url.clone()])
+        .pki_dir(plan.pki_dir.clone())
+        .create_sample_keypair(true)
+        .trust_client_certs(plan.trust_client_certs)
+        .max_sessions(plan.max_sessions)
+        .diagnostics_enabled(false)
+        .add_endpoint(
+            "none",
+            (
+                "/",
+                SecurityPolicy::None,
+                MessageSecurityMode::None,
+                &anonymous as &[&str],
+            ),
+        )
+        .add_endpoint(
+            "basic256sha256",
+            (
+                "/",
+                SecurityPolicy::Basic256Sha256,
+                MessageSecurityMode::SignAndEncrypt,
+                &secure as &[&str],
+            ),
+        )
+        .default_endpoint("none")
+        .with_node_manager(simple_node_manager(
+            NamespaceMetadata {
+                namespace_uri: NAMESPACE.to_owned(),
+                ..Default::default()
+            },
+            "flowtwin",
+        ))
+        .with_authenticator(Arc::new(SiteAuth {
+            users: DefaultAuthenticator::new(users.clone()),
+        }));
+    for (id, token) in users {
+        builder = builder.add_user_token(id, token);
+    }
+    let (server, handle) = builder.build().map_err(|e| {
+        format!(
+            "[opcua]: the server cannot be built ({e}); its certificate is kept in {}",
+            plan.pki_dir.display()
+        )
+    })?;
+    let nm = handle
+        .node_managers()
+        .get_of_type::<SimpleNodeManager>()
+        .ok_or("[opcua]: the server has no node manager of flowtwin's")?;
+    let ns = handle
+        .get_namespace_index(NAMESPACE)
+        .ok_or("[opcua]: the namespace was not registered")?;
+
+    let names: Vec<String> = (0..board.len()).map(|i| board.name(i).to_owned()).collect();
+    build_address_space(&nm, ns, &names);
+    for (i, name) in names.iter().enumerate() {
+        let board = board.clone();
+        let who = name.clone();
+        nm.inner().add_method_callback(
+            NodeId::new(ns, node_path(name, "ResetTotalizer")),
+            move |_args| match board.reset_totalizer(i, "an OPC UA user") {
+                Ok(_) => Ok(Vec::new()),
+                Err(e) => {
+                    board.tell(format!(
+                        "{who}: warning: ResetTotalizer: the totals were not written: {e}"
+                    ));
+                    Err(StatusCode::BadInternalError)
+                }
+            },
+        );
+    }
+    // Until the first period every value waits for its data.
+    let subscriptions = handle.subscriptions().clone();
+    let waiting: Vec<(NodeId, DataValue)> = names
+        .iter()
+        .flat_map(|n| value_nodes(ns, n))
+        .map(|id| {
+            (
+                id,
+                DataValue {
+                    value: None,
+                    status: Some(StatusCode::BadWaitingForInitialData),
+                    source_timestamp: Some(DateTime::now()),
+                    server_timestamp: Some(DateTime::now()),
+                    ..Default::default()
+                },
+            )
+        })
+        .collect();
+    let _ = nm.set_values(
+        &subscriptions,
+        waiting.iter().map(|(id, v)| (id, None, v.clone())),
+    );
+
+    let stop = cancel.clone();
+    let told = board.clone();
+    tokio::spawn(async move {
+        let mut changed = board.subscribe();
+        let mut seen = vec![0u64; names.len()];
+        loop {
+            tokio::select! {
+                _ = stop.cancelled() => break,
+                r = changed.changed() => if r.is_err() { break },
+            }
+            let mut values = Vec::new();
+            for (i, name) in names.iter().enumerate() {
+                if let Some(r) = board.latest(i)
+                    && r.period != seen[i]
+                {
+                    seen[i] = r.period;
+                    values.extend(reading_values(ns, name, &r));
+                }
+            }
+            if let Err(e) = nm.set_values(
+                &subscriptions,
+                values.iter().map(|(id, v)| (id, None, v.clone())),
+            ) {
+                board.tell(format!("warning: OPC UA: the values were not set: {e}"));
+            }
+        }
+    });
+    tokio::spawn(async move {
+        let stopping = handle.clone();
+        let guard = tokio::spawn(async move {
+            cancel.cancelled().await;
+            stopping.cancel();
+        });
+        if let Err(e) = server.run_with(listener).await {
+            told.tell(format!("warning: OPC UA: the server stopped: {e}"));
+        }
+        guard.abort();
+    });
+    Ok(url)
+}
+
+/// Every node whose value a period sets, in the order [`reading_values`] gives them.
+fn value_nodes(ns: u16, conveyor: &str) -> Vec<NodeId> {
+    VARIABLES
+        .iter()
+        .map(|q| q.name.to_owned())
+        .chain(["State".to_owned()])
+        .chain(Alarm::ALL.iter().map(|a| alarm_leaf(*a)))
+        .map(|leaf| NodeId::new(ns, node_path(conveyor, &leaf)))
+        .collect()
+}
+
+/// The values of one period, stamped with its end.
+fn reading_values(ns: u16, conveyor: &str, r: &Reading) -> Vec<(NodeId, DataValue)> {
+    let source = DateTime::from(r.end);
+    let now = DateTime::now();
+    let stamped = |value: Option<Variant>, status| DataValue {
+        value,
+        status: Some(status),
+        source_timestamp: Some(source),
+        server_timestamp: Some(now),
+        ..Default::default()
+    };
+    let mut out = Vec::new();
+    let ids = value_nodes(ns, conveyor);
+    let mut ids = ids.into_iter();
+    for q in &VARIABLES {
+        let Some(id) = ids.next() else { break };
+        let v = match (q.value)(r) {
+            Some(v) => stamped(Some(Variant::Double(v)), StatusCode::Good),
+            // A mass without a density: the conveyor's configuration leaves it out.
+            None => stamped(None, StatusCode::BadConfigurationError),
+        };
+        out.push((id, v));
+    }
+    if let Some(id) = ids.next() {
+        out.push((
+            id,
+            stamped(
+                Some(Variant::String(UAString::from(r.measurement.state))),
+                StatusCode::Good,
+            ),
+        ));
+    }
+    for (a, id) in Alarm::ALL.iter().zip(ids) {
+        out.push((
+            id,
+            stamped(
+                Some(Variant::Boolean(r.alarms.contains(a))),
+                StatusCode::Good,
+            ),
+        ));
+    }
+    out
+}
+
+fn build_address_space(nm: &SimpleNodeManager, ns: u16, conveyors: &[String]) {
+    let space = nm.address_space();
+    let mut space = space.write();
+    let read_only = AccessLevel::CURRENT_READ;
+    let root = NodeId::new(ns, "Conveyors");
+    space.add_folder(
+        &root,
+        "Conveyors",
+        "Conveyors",
+        &NodeId::from(ObjectId::ObjectsFolder),
+    );
+    for name in conveyors {
+        let conveyor = NodeId::new(ns, node_path(name, ""));
+        ObjectBuilder::new(&conveyor, name.as_str(), name.as_str())
+            .organized_by(root.clone())
+            .has_type_definition(ObjectTypeId::BaseObjectType)
+            .insert(&mut *space);
+        for q in &VARIABLES {
+            let id = NodeId::new(ns, node_path(name, q.name));
+            VariableBuilder::new(&id, q.name, q.name)
+                .data_type(DataTypeId::Double)
+                .value(Variant::Double(0.0))
+                .access_level(read_only)
+                .user_access_level(read_only)
+                .component_of(conveyor.clone())
+                .has_type_definition(VariableTypeId::BaseDataVariableType)
+                .insert(&mut *space);
+            let eu = EUInformation {
+                namespace_uri: UAString::from("http://www.opcfoundation.org/UA/units/un/cefact"),
+                unit_id: unece_unit_id(q.unit.0),
+                display_name: LocalizedText::new("", q.unit.1),
+                description: LocalizedText::new("", q.unit.0),
+            };
+            VariableBuilder::new(
+                &NodeId::new(ns, format!("{}/EngineeringUnits", node_path(name, q.name))),
+                "EngineeringUnits",
+                "EngineeringUnits",
+            )
+            .data_type(DataTypeId::EUInformation)
+            .value(Variant::ExtensionObject(ExtensionObject::from_message(eu)))
+            .access_level(read_only)
+            .user_access_level(read_only)
+            .property_of(id.clone())
+            .has_type_definition(VariableTypeId::PropertyType)
+            .insert(&mut *space);
+        }
+        let state = NodeId::new(ns, node_path(name, "State"));
+        VariableBuilder::new(&state, "State", "State")
+            .data_type(DataTypeId::String)
+            .value(Variant::String(UAString::from("")))
+            .access_level(read_only)
+            .user_access_level(read_only)
+            .component_of(conveyor.clone())
+            .has_type_definition(VariableTypeId::BaseDataVariableType)
+            .insert(&mut *space);
+        let alarms = NodeId::new(ns, node_path(name, "Alarms"));
+        ObjectBuilder::new(&alarms, "Alarms", "Alarms")
+            .is_folder()
+            .component_of(conveyor.clone())
+            .insert(&mut *space);
+        for a in Alarm::ALL {
+            let id = NodeId::new(ns, node_path(name, &alarm_leaf(a)));
+            VariableBuilder::new(&id, a.name(), a.name())
+                .data_type(DataTypeId::Boolean)
+                .value(Variant::Boolean(false))
+                .access_level(read_only)
+                .user_access_level(read_only)
+                .component_of(alarms.clone())
+                .has_type_definition(VariableTypeId::BaseDataVariableType)
+                .insert(&mut *space);
+        }
+        MethodBuilder::new(
+            &NodeId::new(ns, node_path(name, "ResetTotalizer")),
+            "ResetTotalizer",
+            "ResetTotalizer",
+        )
+        .component_of(conveyor.clone())
+        .executable(true)
+        .user_executable(true)
+        .insert(&mut *space);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn unit_ids_are_the_unece_codes_in_ascii() {
+        // OPC UA Part 8's own example: "°C" is CEL, 4408652.
+        assert_eq!(unece_unit_id("CEL"), 4_408_652);
+        assert_eq!(unece_unit_id("MQH"), 0x4D5148);
+    }
+
+    #[test]
+    fn anonymous_sessions_lose_every_write_bit_and_may_call_nothing() {
+        let auth = SiteAuth {
+            users: DefaultAuthenticator::new(BTreeMap::new()),
+        };
+        let anon = UserToken(ANONYMOUS_USER_TOKEN_ID.to_owned());
+        let user = UserToken("user-operator".to_owned());
+        let all = AccessLevel::CURRENT_READ | AccessLevel::CURRENT_WRITE;
+        let id = NodeId::new(1, "x");
+        assert_eq!(
+            auth.effective_user_access_level(&anon, all, &id).bits(),
+            AccessLevel::CURRENT_READ.bits()
+        );
+        assert_eq!(
+            auth.effective_user_access_level(&user, all, &id).bits(),
+            all.bits()
+        );
+        assert!(!auth.is_user_executable(&anon, &id));
+        assert!(auth.is_user_executable(&user, &id));
+    }
+}

@@ -1,0 +1,787 @@
+//! `flowtwin serve` with its OPC UA and Modbus TCP servers beside MQTT, read by the crates' own
+//! clients (async-opcua's and tokio-modbus's) while a simulated conveyor runs, and checked against
+//! the MQTT messages of the same periods (the embedded broker, read by rumqttc). Bad clients (garbage
+//! bytes, unknown nodes, writes, oversized reads) get protocol errors while the others go on.
+
+use std::io::{Read, Write};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use opcua::client::{ClientBuilder, DataChangeCallback, IdentityToken, Session};
+use opcua::crypto::SecurityPolicy;
+use opcua::types::{
+    AttributeId, BrowseDescription, BrowseDirection, BrowseResultMask, CallMethodRequest,
+    DataValue, EUInformation, MessageSecurityMode, MonitoredItemCreateRequest, MonitoringMode,
+    MonitoringParameters, NodeClassMask, NodeId, ObjectId, ReadValueId, ReferenceTypeId,
+    StatusCode, TimestampsToReturn, Variant, WriteValue,
+};
+use rumqttc::{Client, Event, MqttOptions, Packet, QoS};
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port())
+        .expect("a free port")
+}
+
+fn wait_for_port(port: u16, timeout: Duration) -> bool {
+    let until = Instant::now() + timeout;
+    while Instant::now() < until {
+        if std::net::TcpStream::connect(("127.0.0.1", port)).is_ok() {
+            return true;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    false
+}
+
+struct Ports {
+    mqtt: u16,
+    opcua: u16,
+    modbus: u16,
+}
+
+/// A site with one simulated conveyor (density 1.6), the embedded broker, OPC UA with the user
+/// `operator`, and Modbus, all on free ports; periods of 0.5 s.
+fn site_file(dir: &Path) -> (PathBuf, Ports) {
+    let ports = Ports {
+        mqtt: free_port(),
+        opcua: free_port(),
+        modbus: free_port(),
+    };
+    let p = dir.join("site.toml");
+    std::fs::write(
+        &p,
+        format!(
+            "[site]\nname = \"test\"\nstate_dir = \"state\"\n\n\
+             [mqtt]\nlisten = \"127.0.0.1:{}\"\npublish_every_s = 0.5\n\n\
+             [opcua]\nendpoint = \"opc.tcp://127.0.0.1:{}\"\ntrust_client_certs = true\n\
+             [[opcua.user]]\nname = \"operator\"\npassword = \"belt-scale-7\"\n\n\
+             [modbus]\nlisten = \"127.0.0.1:{}\"\n\n\
+             [[conveyor]]\nname = \"c1\"\nsource = \"sim:high-speed@11\"\ndensity_t_m3 = 1.6\n",
+            ports.mqtt, ports.opcua, ports.modbus
+        ),
+    )
+    .expect("site file");
+    (p, ports)
+}
+
+/// The service, stopped with SIGTERM when dropped; its stderr is kept for the failure messages.
+struct Serve {
+    child: Option<Child>,
+    stderr: Arc<Mutex<String>>,
+}
+
+impl Serve {
+    fn start(site: &Path, ports: &Ports) -> Serve {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_flowtwin"))
+            .arg("serve")
+            .arg("--config")
+            .arg(site)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("flowtwin serve");
+        let stderr = Arc::new(Mutex::new(String::new()));
+        if let Some(mut e) = child.stderr.take() {
+            let s = stderr.clone();
+            std::thread::spawn(move || {
+                let mut buf = [0u8; 4096];
+                while let Ok(n) = e.read(&mut buf) {
+                    if n == 0 {
+                        break;
+                    }
+                    s.lock()
+                        .expect("stderr")
+                        .push_str(&String::from_utf8_lossy(&buf[..n]));
+                }
+            });
+        }
+        let serve = Serve {
+            child: Some(child),
+            stderr,
+        };
+        for port in [ports.mqtt, ports.opcua, ports.modbus] {
+            assert!(
+                wait_for_port(port, Duration::from_secs(60)),
+                "port {port} never opened; stderr:\n{}",
+                serve.stderr()
+            );
+        }
+        serve
+    }
+
+    fn stderr(&self) -> String {
+        self.stderr.lock().expect("stderr").clone()
+    }
+
+    /// SIGTERM, and the exit status 128 + 15 a clean stop gives.
+    fn stop(mut self) -> String {
+        let mut child = self.child.take().expect("running");
+        let _ = Command::new("kill")
+            .arg("-TERM")
+            .arg(child.id().to_string())
+            .status();
+        let status = child.wait().expect("serve ends");
+        std::thread::sleep(Duration::from_millis(200));
+        let err = self.stderr();
+        assert_eq!(status.code(), Some(143), "stderr:\n{err}");
+        err
+    }
+}
+
+impl Drop for Serve {
+    fn drop(&mut self) {
+        if let Some(mut c) = self.child.take() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+/// Every `measurements` message of the embedded broker.
+struct Subscriber {
+    seen: Arc<Mutex<Vec<serde_json::Value>>>,
+    client: Client,
+}
+
+impl Subscriber {
+    fn start(port: u16) -> Subscriber {
+        let mut o = MqttOptions::new("scada-test", "127.0.0.1", port);
+        o.set_keep_alive(Duration::from_secs(5));
+        let (client, mut conn) = Client::new(o, 100);
+        let seen = Arc::new(Mutex::new(Vec::new()));
+        let s = seen.clone();
+        let c = client.clone();
+        std::thread::spawn(move || {
+            loop {
+                match conn.recv() {
+                    Ok(Ok(Event::Incoming(Packet::ConnAck(_)))) => {
+                        let _ = c.subscribe("flowtwin/+/+/measurements", QoS::AtLeastOnce);
+                    }
+                    Ok(Ok(Event::Incoming(Packet::Publish(p)))) => {
+                        if let Ok(json) = serde_json::from_slice(&p.payload) {
+                            s.lock().expect("seen").push(json);
+                        }
+                    }
+                    Ok(Ok(_)) => {}
+                    Ok(Err(_)) => std::thread::sleep(Duration::from_millis(100)),
+                    Err(_) => return,
+                }
+            }
+        });
+        Subscriber { seen, client }
+    }
+
+    fn find(&self, time: &str) -> Option<serde_json::Value> {
+        self.seen
+            .lock()
+            .expect("seen")
+            .iter()
+            .find(|m| m["time"] == time)
+            .cloned()
+    }
+}
+
+impl Drop for Subscriber {
+    fn drop(&mut self) {
+        let _ = self.client.disconnect();
+    }
+}
+
+fn runtime() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .expect("runtime")
+}
+
+/// A session on the server's endpoint: the `None` one, or `Basic256Sha256` with a password.
+async fn session(
+    pki: &Path,
+    port: u16,
+    secure: bool,
+    user: IdentityToken,
+) -> Result<Arc<Session>, String> {
+    let mut client = ClientBuilder::new()
+        .application_name("flowtwin test client")
+        .application_uri("urn:flowtwin-test-client")
+        .pki_dir(pki)
+        .create_sample_keypair(true)
+        .trust_server_certs(true)
+        .session_retry_limit(3)
+        .client()
+        .map_err(|e| format!("client: {e:?}"))?;
+    let (policy, mode) = if secure {
+        (
+            SecurityPolicy::Basic256Sha256,
+            MessageSecurityMode::SignAndEncrypt,
+        )
+    } else {
+        (SecurityPolicy::None, MessageSecurityMode::None)
+    };
+    let url = format!("opc.tcp://127.0.0.1:{port}/");
+    let (session, event_loop) = client
+        .connect_to_matching_endpoint((url.as_str(), policy.to_str(), mode), user)
+        .await
+        .map_err(|e| format!("connect: {e}"))?;
+    event_loop.spawn();
+    tokio::time::timeout(Duration::from_secs(20), session.wait_for_connection())
+        .await
+        .map_err(|_| "the session never connected".to_string())?;
+    Ok(session)
+}
+
+fn ns_node(ns: u16, path: &str) -> NodeId {
+    NodeId::new(ns, path.to_owned())
+}
+
+async fn namespace_index(s: &Session) -> u16 {
+    let v = s
+        .read(
+            &[ReadValueId {
+                node_id: opcua::types::VariableId::Server_NamespaceArray.into(),
+                attribute_id: AttributeId::Value as u32,
+                ..Default::default()
+            }],
+            TimestampsToReturn::Neither,
+            0.0,
+        )
+        .await
+        .expect("namespace array");
+    let Some(Variant::Array(a)) = &v[0].value else {
+        panic!("no namespace array: {v:?}")
+    };
+    a.values
+        .iter()
+        .position(|v| matches!(v, Variant::String(s) if s.as_ref() == "urn:flowtwin"))
+        .expect("urn:flowtwin is registered") as u16
+}
+
+/// The browse names below a node (forward hierarchical references).
+async fn children(s: &Session, node: NodeId) -> Vec<String> {
+    let r = s
+        .browse(
+            &[BrowseDescription {
+                node_id: node,
+                browse_direction: BrowseDirection::Forward,
+                reference_type_id: ReferenceTypeId::HierarchicalReferences.into(),
+                include_subtypes: true,
+                node_class_mask: NodeClassMask::all().bits(),
+                result_mask: BrowseResultMask::All as u32,
+            }],
+            1000,
+            None,
+        )
+        .await
+        .expect("browse");
+    r[0].references
+        .iter()
+        .flatten()
+        .map(|r| r.browse_name.name.as_ref().to_owned())
+        .collect()
+}
+
+async fn read_values(s: &Session, ids: &[NodeId]) -> Vec<DataValue> {
+    s.read(
+        &ids.iter()
+            .map(|id| ReadValueId {
+                node_id: id.clone(),
+                attribute_id: AttributeId::Value as u32,
+                ..Default::default()
+            })
+            .collect::<Vec<_>>(),
+        TimestampsToReturn::Both,
+        0.0,
+    )
+    .await
+    .expect("read")
+}
+
+fn double(v: &DataValue) -> f64 {
+    match &v.value {
+        Some(Variant::Double(d)) => *d,
+        other => panic!("not a Double: {other:?} ({:?})", v.status),
+    }
+}
+
+const VARIABLES: [&str; 10] = [
+    "VolumeFlow",
+    "MassFlow",
+    "CrossSection",
+    "LoadOffset",
+    "PeakHeight",
+    "BeltSpeed",
+    "Totalizer",
+    "MasterTotalizer",
+    "VolumeTotalizer",
+    "MasterVolumeTotalizer",
+];
+
+/// Waits for the first period with frames (the simulated belt is tared first): `BeltSpeed` Good
+/// and above 0.
+async fn first_period(s: &Session, ns: u16) {
+    let until = Instant::now() + Duration::from_secs(60);
+    loop {
+        let v = read_values(s, &[ns_node(ns, "Conveyors/c1/BeltSpeed")]).await;
+        if v[0].status.is_some_and(|st| st.is_good())
+            && matches!(v[0].value, Some(Variant::Double(x)) if x > 0.0)
+        {
+            return;
+        }
+        assert!(
+            Instant::now() < until,
+            "no period with frames after 60 s: {v:?}"
+        );
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+}
+
+#[test]
+fn opc_ua_clients_browse_read_subscribe_and_only_a_user_resets_the_totalizer() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let (site, ports) = site_file(dir.path());
+    let pki = dir.path().join("client-pki");
+    let serve = Serve::start(&site, &ports);
+    let mqtt = Subscriber::start(ports.mqtt);
+    let rt = runtime();
+    let (before_reset, master_at_reset) = rt.block_on(async {
+        let anon = session(&pki, ports.opcua, false, IdentityToken::Anonymous)
+            .await
+            .unwrap_or_else(|e| panic!("anonymous session: {e}\n{}", serve.stderr()));
+        let ns = namespace_index(&anon).await;
+
+        // Browse Objects → Conveyors → c1.
+        let objects = children(&anon, ObjectId::ObjectsFolder.into()).await;
+        assert!(objects.contains(&"Conveyors".to_string()), "{objects:?}");
+        assert_eq!(children(&anon, ns_node(ns, "Conveyors")).await, vec!["c1"]);
+        let c1 = children(&anon, ns_node(ns, "Conveyors/c1")).await;
+        for name in VARIABLES
+            .iter()
+            .chain(&["State", "Alarms", "ResetTotalizer"])
+        {
+            assert!(c1.contains(&name.to_string()), "{name} missing in {c1:?}");
+        }
+        let alarms = children(&anon, ns_node(ns, "Conveyors/c1/Alarms")).await;
+        assert!(alarms.contains(&"camera_lost".to_string()), "{alarms:?}");
+        assert_eq!(alarms.len(), 11, "{alarms:?}");
+
+        // Engineering units: UNECE codes as unitId.
+        let eu = read_values(
+            &anon,
+            &[ns_node(ns, "Conveyors/c1/VolumeFlow/EngineeringUnits")],
+        )
+        .await;
+        let Some(Variant::ExtensionObject(o)) = &eu[0].value else {
+            panic!("EngineeringUnits: {eu:?}")
+        };
+        let eu = o.inner_as::<EUInformation>().expect("an EUInformation");
+        assert_eq!(eu.unit_id, 0x4D5148, "MQH (m³/h)");
+        assert_eq!(eu.display_name.text.as_ref(), "m³/h");
+
+        // Every variable, once the first period has closed.
+        first_period(&anon, ns).await;
+        let ids: Vec<NodeId> = VARIABLES
+            .iter()
+            .map(|v| ns_node(ns, &format!("Conveyors/c1/{v}")))
+            .chain([ns_node(ns, "Conveyors/c1/State")])
+            .collect();
+        let first = read_values(&anon, &ids).await;
+        for (name, v) in VARIABLES.iter().zip(&first) {
+            assert!(v.status.is_some_and(|s| s.is_good()), "{name}: {v:?}");
+            assert!(double(v).is_finite(), "{name}: {v:?}");
+            let ts = v.source_timestamp.expect("a source timestamp").as_chrono();
+            let age = (chrono::Utc::now() - ts).num_milliseconds();
+            assert!(
+                (-100..3000).contains(&age),
+                "{name}: source time {ts}, {age} ms old"
+            );
+        }
+        assert!(
+            (double(&first[5]) - 6.0).abs() < 0.1,
+            "high-speed: 6 m/s, got {:?}",
+            first[5]
+        );
+        let Some(Variant::String(state)) = &first[10].value else {
+            panic!("State: {:?}", first[10])
+        };
+        assert!(
+            ["ok", "warning", "fault"].contains(&state.as_ref()),
+            "{state}"
+        );
+        // The values are those of the MQTT message of the same period.
+        let time = opcua_time(&first[0]);
+        let m = wait_for_message(&mqtt, &time).await;
+        for (name, key, v) in [
+            ("VolumeFlow", "volume_flow_m3_h", &first[0]),
+            ("MassFlow", "mass_flow_t_h", &first[1]),
+            ("CrossSection", "area_mm2", &first[2]),
+            ("BeltSpeed", "belt_speed_m_s", &first[5]),
+            ("MasterTotalizer", "total_t", &first[7]),
+        ] {
+            if opcua_time(v) == time {
+                let want = m[key].as_f64().expect(key);
+                assert!(
+                    (double(v) - want).abs() <= 1e-9 * want.abs().max(1.0),
+                    "{name}: {v:?} vs {key} {want}"
+                );
+            }
+        }
+
+        // A subscription sees MasterTotalizer grow, period after period.
+        let got = Arc::new(Mutex::new(Vec::<f64>::new()));
+        let g = got.clone();
+        let sub = anon
+            .create_subscription(
+                Duration::from_millis(100),
+                100,
+                20,
+                1000,
+                0,
+                true,
+                DataChangeCallback::new(move |v, _| {
+                    if let Some(Variant::Double(d)) = v.value {
+                        g.lock().expect("got").push(d);
+                    }
+                }),
+            )
+            .await
+            .expect("subscription");
+        let made = anon
+            .create_monitored_items(
+                sub,
+                TimestampsToReturn::Both,
+                vec![MonitoredItemCreateRequest {
+                    item_to_monitor: ReadValueId {
+                        node_id: ns_node(ns, "Conveyors/c1/MasterTotalizer"),
+                        attribute_id: AttributeId::Value as u32,
+                        ..Default::default()
+                    },
+                    monitoring_mode: MonitoringMode::Reporting,
+                    requested_parameters: MonitoringParameters {
+                        sampling_interval: 0.0,
+                        queue_size: 10,
+                        discard_oldest: true,
+                        ..Default::default()
+                    },
+                }],
+            )
+            .await
+            .expect("monitored item");
+        assert!(made[0].result.status_code.is_good(), "{made:?}");
+
+        // A client that sends garbage to the OPC UA port loses only its own connection.
+        let mut junk = std::net::TcpStream::connect(("127.0.0.1", ports.opcua)).expect("connect");
+        let _ = junk.write_all(b"GET / HTTP/1.1\r\nHost: x\r\n\r\n\x00\xff\x13\x37");
+        junk.set_read_timeout(Some(Duration::from_secs(5))).ok();
+        let mut buf = [0u8; 256];
+        let _ = junk.read(&mut buf);
+
+        tokio::time::sleep(Duration::from_secs(4)).await;
+        let seen = got.lock().expect("got").clone();
+        assert!(
+            seen.len() >= 5,
+            "notifications in 4 s at 0.5 s periods: {seen:?}"
+        );
+        assert!(
+            seen.windows(2).all(|w| w[1] >= w[0]) && seen.last() > seen.first(),
+            "MasterTotalizer grows: {seen:?}"
+        );
+
+        // Bad requests: an unknown node, a write to a read-only one, an anonymous method call.
+        let unknown = read_values(&anon, &[ns_node(ns, "Conveyors/c9/VolumeFlow")]).await;
+        assert_eq!(
+            unknown[0].status,
+            Some(StatusCode::BadNodeIdUnknown),
+            "{unknown:?}"
+        );
+        let written = anon
+            .write(&[WriteValue {
+                node_id: ns_node(ns, "Conveyors/c1/VolumeFlow"),
+                attribute_id: AttributeId::Value as u32,
+                index_range: Default::default(),
+                value: DataValue::new_now(Variant::Double(0.0)),
+            }])
+            .await
+            .expect("write answered");
+        assert!(
+            [StatusCode::BadNotWritable, StatusCode::BadUserAccessDenied].contains(&written[0]),
+            "{written:?}"
+        );
+        let reset = CallMethodRequest {
+            object_id: ns_node(ns, "Conveyors/c1"),
+            method_id: ns_node(ns, "Conveyors/c1/ResetTotalizer"),
+            input_arguments: None,
+        };
+        let refused = anon.call_one(reset.clone()).await.expect("call answered");
+        assert_eq!(refused.status_code, StatusCode::BadUserAccessDenied);
+        let still = read_values(&anon, &ids).await;
+        assert!(
+            still[0].status.is_some_and(|s| s.is_good()),
+            "still served: {still:?}"
+        );
+
+        // A wrong password is refused; the configured user resets the totaliser.
+        let wrong = session(
+            &pki,
+            ports.opcua,
+            true,
+            IdentityToken::UserName("operator".into(), "not-the-password".into()),
+        )
+        .await;
+        assert!(wrong.is_err(), "a wrong password was let in");
+        let operator = session(
+            &pki,
+            ports.opcua,
+            true,
+            IdentityToken::UserName("operator".into(), "belt-scale-7".into()),
+        )
+        .await
+        .unwrap_or_else(|e| panic!("the operator's session: {e}\n{}", serve.stderr()));
+        let v = read_values(&operator, &ids).await;
+        let before = double(&v[6]);
+        assert!(before > 0.0, "a shift total before the reset: {v:?}");
+        let done = operator.call_one(reset).await.expect("call answered");
+        assert_eq!(done.status_code, StatusCode::Good, "{done:?}");
+        // The next period carries the reset.
+        tokio::time::sleep(Duration::from_millis(1200)).await;
+        let after = read_values(&anon, &ids).await;
+        assert!(
+            double(&after[6]) < before / 2.0,
+            "Totalizer {before} → {:?}",
+            after[6]
+        );
+        assert!(
+            double(&after[7]) >= double(&v[7]),
+            "MasterTotalizer is never reset"
+        );
+        let _ = operator.disconnect().await;
+        let _ = anon.disconnect().await;
+        (before, double(&after[7]))
+    });
+    let log = serve.stop();
+    assert!(
+        log.contains("c1: the shift totaliser was reset by an OPC UA user"),
+        "{log}"
+    );
+    let totals: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(dir.path().join("state/c1.totals.json")).expect("totals file"),
+    )
+    .expect("totals json");
+    let shift = totals["shift_total_t"].as_f64().expect("shift total");
+    let master = totals["total_t"].as_f64().expect("total");
+    assert!(
+        shift < before_reset / 2.0,
+        "persisted: shift {shift}, before the reset {before_reset}"
+    );
+    assert!(master >= master_at_reset, "{master} < {master_at_reset}");
+
+    // After a restart the reset holds: the shift total goes on from the reset, not from before it.
+    let serve = Serve::start(&site, &ports);
+    rt.block_on(async {
+        let anon = session(&pki, ports.opcua, false, IdentityToken::Anonymous)
+            .await
+            .expect("session after the restart");
+        let ns = namespace_index(&anon).await;
+        first_period(&anon, ns).await;
+        let v = read_values(
+            &anon,
+            &[
+                ns_node(ns, "Conveyors/c1/Totalizer"),
+                ns_node(ns, "Conveyors/c1/MasterTotalizer"),
+            ],
+        )
+        .await;
+        assert!(double(&v[0]) >= shift, "{v:?}");
+        assert!(
+            double(&v[1]) - double(&v[0]) >= before_reset * 0.99,
+            "the master total keeps what the reset took from the shift: {v:?}, before {before_reset}"
+        );
+        let _ = anon.disconnect().await;
+    });
+    serve.stop();
+}
+
+/// A value's source timestamp as the MQTT `time` writes it.
+fn opcua_time(v: &DataValue) -> String {
+    v.source_timestamp
+        .map(|t| {
+            t.as_chrono()
+                .to_rfc3339_opts(chrono::SecondsFormat::Millis, true)
+        })
+        .unwrap_or_default()
+}
+
+async fn wait_for_message(mqtt: &Subscriber, time: &str) -> serde_json::Value {
+    let until = Instant::now() + Duration::from_secs(5);
+    loop {
+        if let Some(m) = mqtt.find(time) {
+            return m;
+        }
+        assert!(
+            Instant::now() < until,
+            "no MQTT message of the period ending {time}"
+        );
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
+
+fn f32_at(regs: &[u16], at: usize) -> f32 {
+    f32::from_bits(((regs[at] as u32) << 16) | regs[at + 1] as u32)
+}
+
+/// A raw Modbus TCP request (MBAP header, unit 1) and its answer's PDU.
+fn raw_request(port: u16, pdu: &[u8]) -> Vec<u8> {
+    let mut s = std::net::TcpStream::connect(("127.0.0.1", port)).expect("connect");
+    s.set_read_timeout(Some(Duration::from_secs(5))).ok();
+    let mut frame = vec![0x12, 0x34, 0, 0];
+    frame.extend_from_slice(&((pdu.len() + 1) as u16).to_be_bytes());
+    frame.push(1);
+    frame.extend_from_slice(pdu);
+    s.write_all(&frame).expect("send");
+    let mut head = [0u8; 7];
+    s.read_exact(&mut head).expect("an answer's header");
+    assert_eq!(&head[..2], &[0x12, 0x34], "the transaction id comes back");
+    let len = u16::from_be_bytes([head[4], head[5]]) as usize;
+    let mut body = vec![0u8; len.saturating_sub(1)];
+    s.read_exact(&mut body).expect("an answer");
+    body
+}
+
+#[test]
+fn modbus_registers_carry_the_values_of_the_mqtt_message_of_the_same_period() {
+    use tokio_modbus::prelude::*;
+    let dir = tempfile::tempdir().expect("tmp");
+    let (site, ports) = site_file(dir.path());
+    let serve = Serve::start(&site, &ports);
+    let mqtt = Subscriber::start(ports.mqtt);
+    let addr: std::net::SocketAddr = format!("127.0.0.1:{}", ports.modbus).parse().expect("addr");
+    let rt = runtime();
+    rt.block_on(async {
+        let mut ctx = tcp::connect(addr).await.expect("a Modbus client connects");
+        let head = ctx
+            .read_input_registers(0, 5)
+            .await
+            .expect("answered")
+            .expect("the header");
+        assert_eq!(head[0], 1, "map version");
+        assert_eq!(head[2], 1, "one conveyor");
+        assert_eq!(&head[3..5], &[100, 100], "blocks of 100 from register 100");
+
+        // A garbage client loses only its own connection.
+        let mut junk = std::net::TcpStream::connect(addr).expect("connect");
+        // A whole frame whose protocol id is not Modbus's (0).
+        junk.write_all(&[0xde, 0xad, 0xbe, 0xef, 0x00, 0x03, 0x01, 0x04, 0x00])
+            .expect("send");
+        junk.set_read_timeout(Some(Duration::from_secs(5))).ok();
+        let mut buf = [0u8; 64];
+        assert!(
+            matches!(junk.read(&mut buf), Ok(0) | Err(_)),
+            "the connection of a client sending garbage is closed"
+        );
+
+        let mut matched = 0;
+        let mut last_total = 0.0f32;
+        let until = Instant::now() + Duration::from_secs(60);
+        while matched < 4 {
+            assert!(
+                Instant::now() < until,
+                "only {matched} periods matched in 30 s"
+            );
+            tokio::time::sleep(Duration::from_millis(100)).await;
+            let r = ctx
+                .read_input_registers(100, 30)
+                .await
+                .expect("answered")
+                .expect("the conveyor's block");
+            if r[1] == 3 {
+                continue; // no period closed yet
+            }
+            let ms = r[4..8].iter().fold(0u64, |acc, w| (acc << 16) | *w as u64);
+            let time = chrono::DateTime::from_timestamp_millis(ms as i64)
+                .expect("a time")
+                .to_rfc3339_opts(chrono::SecondsFormat::Millis, true);
+            let Some(m) = mqtt.find(&time) else { continue };
+            for (at, key) in [
+                (8, "volume_flow_m3_h"),
+                (10, "mass_flow_t_h"),
+                (12, "area_mm2"),
+                (14, "load_offset_mm"),
+                (16, "peak_height_mm"),
+                (18, "belt_speed_m_s"),
+                (20, "shift_total_t"),
+                (22, "total_t"),
+                (24, "shift_total_m3"),
+                (26, "total_m3"),
+                (28, "period_s"),
+            ] {
+                let want = m[key].as_f64().expect(key) as f32;
+                assert_eq!(f32_at(&r, at), want, "{key} of the period ending {time}");
+            }
+            assert_eq!(r[3] as u64, m["frames"].as_u64().expect("frames"), "frames");
+            let state = ["ok", "warning", "fault"][r[1] as usize];
+            assert_eq!(m["state"], state);
+            // Holding registers read the same image.
+            let h = ctx
+                .read_holding_registers(100, 30)
+                .await
+                .expect("answered")
+                .expect("holding registers");
+            if h[4..8] == r[4..8] {
+                assert_eq!(h, r);
+            }
+            let total = f32_at(&r, 22);
+            assert!(total >= last_total, "the master total never falls");
+            last_total = total;
+            // Periods with frames count (the first ones pass while the simulated belt is tared).
+            if r[3] > 0 {
+                matched += 1;
+            }
+        }
+        assert!(last_total > 0.0, "material passed");
+
+        // Oversized reads, reads past the map and writes get exceptions; the client goes on.
+        assert_eq!(
+            ctx.read_input_registers(0, 126).await.expect("answered"),
+            Err(ExceptionCode::IllegalDataValue)
+        );
+        assert_eq!(
+            ctx.read_input_registers(190, 20).await.expect("answered"),
+            Err(ExceptionCode::IllegalDataAddress)
+        );
+        assert_eq!(
+            ctx.write_single_register(100, 7).await.expect("answered"),
+            Err(ExceptionCode::IllegalFunction)
+        );
+        assert!(
+            ctx.read_input_registers(0, 5)
+                .await
+                .expect("answered")
+                .is_ok()
+        );
+    });
+    // The same exceptions on the wire, byte by byte: 04 for 126 registers, 03 past the map.
+    assert_eq!(
+        raw_request(ports.modbus, &[0x04, 0, 0, 0, 126]),
+        vec![0x84, 0x03]
+    );
+    assert_eq!(
+        raw_request(ports.modbus, &[0x04, 0, 199, 0, 2]),
+        vec![0x84, 0x02]
+    );
+    assert_eq!(
+        raw_request(ports.modbus, &[0x05, 0, 1, 0xff, 0]),
+        vec![0x85, 0x01]
+    );
+    let ok = raw_request(ports.modbus, &[0x04, 0, 0, 0, 1]);
+    assert_eq!(ok, vec![0x04, 2, 0, 1], "register 0: the map version");
+    let log = serve.stop();
+    assert!(log.contains("Modbus TCP server on 127.0.0.1:"), "{log}");
+    assert!(
+        log.contains("not Modbus TCP"),
+        "the garbage was logged: {log}"
+    );
+}
