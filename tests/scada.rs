@@ -321,20 +321,29 @@ const VARIABLES: [&str; 10] = [
     "MasterVolumeTotalizer",
 ];
 
-/// Waits for the first period with frames (the simulated belt is tared first): `BeltSpeed` Good
-/// and above 0.
+/// Waits for a period with frames (the simulated belt is tared first) after material has passed:
+/// `BeltSpeed` and `MasterTotalizer` Good and above 0.
 async fn first_period(s: &Session, ns: u16) {
     let until = Instant::now() + Duration::from_secs(60);
     loop {
-        let v = read_values(s, &[ns_node(ns, "Conveyors/c1/BeltSpeed")]).await;
-        if v[0].status.is_some_and(|st| st.is_good())
-            && matches!(v[0].value, Some(Variant::Double(x)) if x > 0.0)
-        {
+        let v = read_values(
+            s,
+            &[
+                ns_node(ns, "Conveyors/c1/BeltSpeed"),
+                ns_node(ns, "Conveyors/c1/MasterTotalizer"),
+            ],
+        )
+        .await;
+        let above_0 = |d: &DataValue| {
+            d.status.is_some_and(|st| st.is_good())
+                && matches!(d.value, Some(Variant::Double(x)) if x > 0.0)
+        };
+        if v.iter().all(above_0) {
             return;
         }
         assert!(
             Instant::now() < until,
-            "no period with frames after 60 s: {v:?}"
+            "no period with frames and material after 60 s: {v:?}"
         );
         tokio::time::sleep(Duration::from_millis(100)).await;
     }
@@ -563,6 +572,16 @@ fn opc_ua_clients_browse_read_subscribe_and_only_a_user_resets_the_totalizer() {
         (before, double(&after[7]))
     });
     let log = serve.stop();
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        let key = dir.path().join("state/opcua-pki/private/private.pem");
+        let mode = std::fs::metadata(&key)
+            .expect("the server's key")
+            .permissions()
+            .mode();
+        assert_eq!(mode & 0o077, 0, "{}: mode {mode:o}", key.display());
+    }
     assert!(
         log.contains("c1: the shift totaliser was reset by an OPC UA user"),
         "{log}"
@@ -686,10 +705,11 @@ fn modbus_registers_carry_the_values_of_the_mqtt_message_of_the_same_period() {
         let mut matched = 0;
         let mut last_total = 0.0f32;
         let until = Instant::now() + Duration::from_secs(60);
-        while matched < 4 {
+        // Four periods with frames, and material on the belt by the last.
+        while matched < 4 || last_total <= 0.0 {
             assert!(
                 Instant::now() < until,
-                "only {matched} periods matched in 30 s"
+                "only {matched} periods with frames matched, master total {last_total} t, in 60 s"
             );
             tokio::time::sleep(Duration::from_millis(100)).await;
             let r = ctx
@@ -741,7 +761,6 @@ fn modbus_registers_carry_the_values_of_the_mqtt_message_of_the_same_period() {
                 matched += 1;
             }
         }
-        assert!(last_total > 0.0, "material passed");
 
         // Oversized reads, reads past the map and writes get exceptions; the client goes on.
         assert_eq!(

@@ -513,7 +513,7 @@ impl Transports {
             log(&format!("OPC UA server at {url}"));
         }
         if let Some(p) = modbus_plan {
-            let addr = runtime.block_on(modbus::start(p, board.clone(), cancel.clone(), log))?;
+            let addr = runtime.block_on(modbus::start(p, board.clone(), cancel.clone()))?;
             log(&format!("Modbus TCP server on {addr}"));
         }
         Ok(Transports {

@@ -198,7 +198,6 @@ pub async fn start(
     plan: &ModbusPlan,
     board: Arc<Board>,
     cancel: CancellationToken,
-    _log: &(dyn Fn(&str) + Sync),
 ) -> Result<SocketAddr, String> {
     let listener = tokio::net::TcpListener::bind(plan.listen)
         .await

@@ -198,7 +198,7 @@ pub async fn start(
     plan: &OpcUaPlan,
     board: Arc<Board>,
     cancel: CancellationToken,
-    _log: &(dyn Fn(&str) + Sync),
+    log: &(dyn Fn(&str) + Sync),
 ) -> Result<String, String> {
     let listener = tokio::net::TcpListener::bind(plan.listen)
         .await
@@ -269,6 +269,8 @@ pub async fn start(
             plan.pki_dir.display()
         )
     })?;
+    warn_of_certificate_end(&plan.pki_dir, log);
+    protect_private_key(&plan.pki_dir, log);
     let nm = handle
         .node_managers()
         .get_of_type::<SimpleNodeManager>()
@@ -357,6 +359,59 @@ pub async fn start(
         guard.abort();
     });
     Ok(url)
+}
+
+/// The server's certificate is made for a year: a service that runs longer is told at each start
+/// within 30 days of its end (and after it), with how to make a new one.
+fn warn_of_certificate_end(pki_dir: &std::path::Path, log: &(dyn Fn(&str) + Sync)) {
+    let cert = pki_dir.join("own/cert.der");
+    let Some(until) = std::fs::read(&cert)
+        .ok()
+        .and_then(|der| opcua::crypto::X509::from_der(&der).ok())
+        .and_then(|x| x.not_after().ok())
+    else {
+        log(&format!(
+            "warning: OPC UA: {}: no readable certificate; the Basic256Sha256 endpoint will refuse clients",
+            cert.display()
+        ));
+        return;
+    };
+    let left = until - chrono::Utc::now();
+    if left < chrono::Duration::days(30) {
+        log(&format!(
+            "warning: OPC UA: the server's certificate {} {} {}; remove it and {} and restart to make a \
+             new one (clients then trust the new one)",
+            cert.display(),
+            if left < chrono::Duration::zero() {
+                "expired"
+            } else {
+                "expires"
+            },
+            until.format("%Y-%m-%d"),
+            pki_dir.join("private/private.pem").display()
+        ));
+    }
+}
+
+/// The server's private key is for this user alone (async-opcua writes it with the default mode).
+fn protect_private_key(pki_dir: &std::path::Path, log: &(dyn Fn(&str) + Sync)) {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        for (path, mode) in [
+            (pki_dir.join("private"), 0o700),
+            (pki_dir.join("private/private.pem"), 0o600),
+        ] {
+            if let Err(e) = std::fs::set_permissions(&path, std::fs::Permissions::from_mode(mode)) {
+                log(&format!(
+                    "warning: OPC UA: {}: cannot make it private: {e}",
+                    path.display()
+                ));
+            }
+        }
+    }
+    #[cfg(not(unix))]
+    let _ = (pki_dir, log);
 }
 
 /// Every node whose value a period sets, in the order [`reading_values`] gives them.
@@ -506,6 +561,43 @@ mod tests {
         // OPC UA Part 8's own example: "°C" is CEL, 4408652.
         assert_eq!(unece_unit_id("CEL"), 4_408_652);
         assert_eq!(unece_unit_id("MQH"), 0x4D5148);
+    }
+
+    fn certificate(dir: &std::path::Path, days: u32) {
+        let data = opcua::crypto::X509Data {
+            key_size: 2048,
+            common_name: "flowtwin test".into(),
+            organization: "flowtwin".into(),
+            organizational_unit: "flowtwin".into(),
+            country: "IE".into(),
+            state: "Dublin".into(),
+            alt_host_names: vec!["urn:flowtwin:test".to_owned()].into(),
+            certificate_duration_days: days,
+        };
+        let (cert, _) = opcua::crypto::X509::cert_and_pkey(&data).expect("a certificate");
+        std::fs::create_dir_all(dir.join("own")).expect("own");
+        std::fs::write(dir.join("own/cert.der"), cert.to_der().expect("der")).expect("write");
+    }
+
+    #[test]
+    fn a_certificate_near_its_end_is_announced_at_the_start() {
+        let dir = tempfile::tempdir().expect("tmp");
+        let said = std::sync::Mutex::new(Vec::<String>::new());
+        let log = |l: &str| said.lock().expect("log").push(l.to_owned());
+        certificate(dir.path(), 365);
+        warn_of_certificate_end(dir.path(), &log);
+        assert!(said.lock().expect("log").is_empty(), "{:?}", said.lock());
+        certificate(dir.path(), 10);
+        warn_of_certificate_end(dir.path(), &log);
+        let lines = said.lock().expect("log").clone();
+        assert_eq!(lines.len(), 1, "{lines:?}");
+        assert!(
+            lines[0].contains("expires") && lines[0].contains("private.pem"),
+            "{lines:?}"
+        );
+        std::fs::remove_file(dir.path().join("own/cert.der")).expect("rm");
+        warn_of_certificate_end(dir.path(), &log);
+        assert!(said.lock().expect("log")[1].contains("no readable certificate"));
     }
 
     #[test]
