@@ -50,14 +50,16 @@ fn interrupt_and_wait(mut child: Child) -> String {
 /// their screenshots' deadline.
 static BROWSER: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
-/// Runs the browser check on `url`; returns what it saw (its JSON line) and the screenshot's path.
-fn view(url: &str, name: &str, seconds: u32) -> (serde_json::Value, PathBuf) {
+/// Runs the browser check on `url` in a page of `viewport` (`WxH`); returns what it saw (its JSON
+/// line) and the screenshot's path.
+fn view(url: &str, name: &str, seconds: u32, viewport: &str) -> (serde_json::Value, PathBuf) {
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/browser/view_twin.py");
     let shot = Path::new(env!("CARGO_TARGET_TMPDIR")).join(name);
     let out = Command::new("python3")
         .arg(&script)
         .args([url, shot.to_str().expect("a UTF-8 path")])
         .args(["--seconds", &seconds.to_string()])
+        .args(["--viewport", viewport])
         .output()
         .expect("python3 runs (Playwright from PyPI, chromium from Debian: .ci/run installs them)");
     let stdout = String::from_utf8_lossy(&out.stdout);
@@ -85,7 +87,12 @@ fn a_browser_at_the_plain_address_shows_the_live_twin() {
         .spawn()
         .expect("flowtwin starts");
     wait_for_port(web, &mut child, Duration::from_secs(60));
-    let (seen, shot) = view(&format!("http://127.0.0.1:{web}"), "web-viewer.png", 20);
+    let (seen, shot) = view(
+        &format!("http://127.0.0.1:{web}"),
+        "web-viewer.png",
+        20,
+        "1600x900",
+    );
     let err = interrupt_and_wait(child);
     assert_eq!(seen["crashed"], false, "{seen}");
     // The page opened this run's stream by itself: the script set it into the address.
@@ -160,7 +167,15 @@ fn the_plant_services_conveyors_are_side_by_side_in_one_browser() {
         .spawn()
         .expect("flowtwin serve starts");
     wait_for_port(web, &mut child, Duration::from_secs(60));
-    let (seen, _) = view(&format!("http://127.0.0.1:{web}"), "plant.png", 20);
+    // Two conveyors' streams: at 1600x900 SwiftShader's frames leave the viewer too little time to
+    // ingest them on two cores (it showed the static belt only, 40 s behind, one run in two); a
+    // control-room tile's size keeps it showing the twins.
+    let (seen, _) = view(
+        &format!("http://127.0.0.1:{web}"),
+        "plant.png",
+        20,
+        "1024x576",
+    );
     let err = interrupt_and_wait(child);
     assert_eq!(seen["crashed"], false, "{seen}");
     let share = seen["mesh_share"].as_f64().unwrap_or(0.0);

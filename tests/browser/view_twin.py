@@ -1,12 +1,16 @@
 """Opens a flowtwin web viewer in headless Chromium and checks that it shows the live twin.
 
-    python3 tests/browser/view_twin.py URL SCREENSHOT.png [--seconds S]
+    python3 tests/browser/view_twin.py URL SCREENSHOT.png [--seconds S] [--viewport WxH]
 
 Loads URL (flowtwin's `--serve-web` page) with Debian's chromium through Playwright, waits for the
 viewer's Wasm to start, gives it S seconds to receive the stream, takes a screenshot and checks it:
 the viewer did not crash, and the height-coloured mesh is on screen (viridis' dark end, the colour of
 the belt under a thin load, covers a good part of the picture). Prints one JSON line with what it saw;
 exits 1 when a check fails.
+
+The page is WxH CSS pixels (default 1600x900). SwiftShader draws every pixel on the CPU and the
+viewer ingests the stream between frames, so a smaller page keeps a heavier stream (several
+conveyors) within what two cores can show in the seconds given.
 
 The viewer draws with WebGL2 on SwiftShader here (WebGPU crashes it in headless Chromium), so the
 page is opened with `renderer=webgl`.
@@ -58,12 +62,17 @@ def main():
         i = args.index("--seconds")
         seconds = float(args[i + 1])
         del args[i : i + 2]
+    width, height = 1600, 900
+    if "--viewport" in args:
+        i = args.index("--viewport")
+        width, height = (int(v) for v in args[i + 1].lower().split("x"))
+        del args[i : i + 2]
     url, shot = args
     console = []
     seen = {"url": with_webgl(url)}
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=FLAGS)
-        page = browser.new_page(viewport={"width": 1600, "height": 900})
+        page = browser.new_page(viewport={"width": width, "height": height})
         page.on("console", lambda m: console.append(f"{m.type}: {m.text}"))
         page.goto(seen["url"], wait_until="load", timeout=60_000)
         started = time.time()
