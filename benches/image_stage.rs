@@ -61,6 +61,19 @@ fn simulated_frame() -> Frame {
     sim.frame(sim.frame_count() / 2).roi_image
 }
 
+/// The ROI of the most loaded of every 20th frame of `preset` (the most foreground pixels).
+fn loaded_frame(preset: &str, threshold: u8) -> Frame {
+    let sim = Simulator::from_preset(preset, 11).expect("preset");
+    (0..sim.frame_count())
+        .step_by(20)
+        .map(|k| sim.frame(k).roi_image)
+        .max_by_key(|f| {
+            let view = RoiView::full(f).expect("view");
+            preprocess::binarize(&view, threshold).count_ones()
+        })
+        .expect("frames")
+}
+
 /// The thinned ROI of a `harsh` frame with the most skeleton pixels off the topmost line among a few.
 fn harsh_thinned(threshold: u8) -> flowtwin::image::bitmap::Bitmap {
     let sim = Simulator::from_preset("harsh", 11).expect("preset");
@@ -155,6 +168,22 @@ fn bench(c: &mut Criterion) {
     g.bench_function("features/simplify", |b| {
         b.iter(|| features::simplify(black_box(&skeleton), &params.simplify))
     });
+    g.finish();
+
+    // `flowtwin run`'s default detector (subpixel) on the hardest frames: the most loaded frame of
+    // `harsh` and of `realistic`. Goal: ≤ 0.35 ms.
+    let mut g = c.benchmark_group("image_stage_loaded_850x500_rgb");
+    let subpixel = ImageParams {
+        method: Method::Subpixel,
+        ..params
+    };
+    for preset in ["harsh", "realistic"] {
+        let frame = loaded_frame(preset, t);
+        let view = RoiView::full(&frame).expect("view");
+        g.bench_function(format!("frame_to_features/subpixel/{preset}"), |b| {
+            b.iter(|| stage::detect(black_box(&view), &subpixel))
+        });
+    }
     g.finish();
 
     // The reference stages (OpenCV-equivalent, per pixel) for comparison.

@@ -4,13 +4,17 @@
 //! `cargo run --release --features experiments --example accuracy -- [PRESET] [METHOD] [SEED...]` (default: both presets, paper and
 //! subpixel, seed 101); `FRAMES=N` renders only the first N frames, `EPSILON=PX` sets the
 //! simplification tolerance of `simplify`/`subpixel`, `MIN_COMPONENT=PX` the smallest skeleton component kept,
-//! `LINE_CHOICE=topmost|path` how the line is chosen in each column (`PATH_*` set the path's costs).
+//! `LINE_CHOICE=topmost|path` how the line is chosen in each column (`PATH_*` set the path's costs),
+//! `ESTIMATOR=half-max|centroid` the centre across the stripe, `OUTLIER=F` the outlier factor of the
+//! centres (0: none), `NOISE_FACTOR=F` how far the simplification's bound follows the centre noise.
+//! PRESET may be a scene file (`*.toml`).
 
 mod support;
 
 use flowtwin::eval::{EvalOptions, evaluate_scene};
 use flowtwin::geometry::reconstruct::GeometryParams;
 use flowtwin::image::stage::{ImageParams, LineChoice, Method};
+use flowtwin::image::subpixel::CentreEstimator;
 use flowtwin::sim::config::SceneConfig;
 use support::env_f64;
 
@@ -68,12 +72,34 @@ fn main() {
                     }
                 }
                 support::path_params_from_env(&mut image.path);
+                match std::env::var("ESTIMATOR").as_deref() {
+                    Ok("half-max") => image.subpixel.estimator = CentreEstimator::HalfMax,
+                    Ok("centroid") => image.subpixel.estimator = CentreEstimator::Centroid,
+                    Err(_) => {}
+                    Ok(other) => {
+                        eprintln!("ESTIMATOR `{other}`: half-max or centroid");
+                        std::process::exit(2);
+                    }
+                }
+                if let Some(f) = env_f64("OUTLIER") {
+                    image.subpixel.outlier_factor = f;
+                }
+                if let Some(f) = env_f64("NOISE_FACTOR") {
+                    image.subpixel.noise_factor = f;
+                }
                 if let Some(eps) = std::env::var("EPSILON").ok().and_then(|e| e.parse().ok()) {
                     image.simplify.epsilon = eps;
                     image.subpixel.epsilon = eps;
                 }
                 let t = std::time::Instant::now();
-                let mut scene = match SceneConfig::preset(preset) {
+                let loaded = if preset.ends_with(".toml") {
+                    std::fs::read_to_string(preset)
+                        .map_err(|e| e.to_string())
+                        .and_then(|t| SceneConfig::from_toml(&t).map_err(|e| e.to_string()))
+                } else {
+                    SceneConfig::preset(preset).map_err(|e| e.to_string())
+                };
+                let mut scene = match loaded {
                     Ok(s) => s,
                     Err(e) => {
                         eprintln!("{preset}: {e}");

@@ -135,7 +135,8 @@ fn run_writes_the_documented_outputs() {
     );
     let f = std::fs::read_to_string(&features).expect("features");
     assert_eq!(f.lines().next(), Some("frame,u,v,x_mm,y_mm"));
-    assert!(f.lines().count() > 10 * 5);
+    // At least a row's two ends a frame (the empty belt before the bed is one straight segment).
+    assert!(f.lines().count() > 10 * 2);
     let ply = std::fs::read(&mesh).expect("mesh");
     assert!(ply.starts_with(b"ply\nformat binary_little_endian 1.0"));
     // The Rerun recording is written and finished (the recording tests decode its contents).

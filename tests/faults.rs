@@ -90,7 +90,12 @@ fn unreadable_truncated_zero_byte_and_missing_images() {
         assert_eq!(r.metrics.status_of(k), "skipped: unreadable", "frame {k}");
         let total = |k: usize| r.metrics.frame(k)["cumulative_volume_m3"];
         assert!(total(k) >= total(k - 1), "frame {k}: the total carries on");
-        assert!(features(&r, k + 1) > 5.0, "frame {} after the fault", k + 1);
+        // Measured again: at least its row's two ends.
+        assert!(
+            features(&r, k + 1) >= 2.0,
+            "frame {} after the fault",
+            k + 1
+        );
         assert_eq!(r.metrics.status_of(k + 1), "ok");
     }
     // The belt still moved under the skipped frames: z keeps its 100 mm steps.
@@ -373,10 +378,10 @@ fn no_laser_line_a_saturated_and_a_dusty_frame() {
     assert_eq!(r.metrics.status_of(15), "saturated");
     assert_eq!(r.metrics.status_of(22), "ok", "a dusty frame is measured");
     for k in [10, 16, 23, 39] {
-        assert!(features(&r, k) > 5.0, "frame {k}");
+        assert!(features(&r, k) >= 2.0, "frame {k}");
     }
     // The dusty frame is processed (its specks are in its line).
-    assert!(features(&r, 22) > 5.0);
+    assert!(features(&r, 22) >= 2.0);
 }
 
 /// An endless camera stand-in: ffmpeg's `lavfi` source drawing a flat laser line at 60 frames/s

@@ -133,7 +133,7 @@ fn a_video_gives_the_frame_sequence_run() {
     for (a, b) in s.metrics.col("z_mm").iter().zip(v.metrics.col("z_mm")) {
         assert!((a - b).abs() < 0.01, "{a} vs {b}");
     }
-    assert!(v.mesh.1 > 0 && v.metrics.col("features").iter().all(|f| *f > 5.0));
+    assert!(v.mesh.1 > 0 && v.metrics.col("features").iter().all(|f| *f >= 2.0));
 }
 
 /// A video that lost frames 10–12 (they are cut out, the others keep their timestamps): the gap shows

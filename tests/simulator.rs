@@ -851,3 +851,141 @@ fn a_repeat_shorter_than_the_pattern_allows_is_refused() {
     let err = Simulator::new(&cfg, 1).unwrap_err().to_string();
     assert!(err.contains("frames"), "{err}");
 }
+
+/// The green channel of every pixel of frame `k` of `cfg` (seed 3).
+fn green_of(cfg: &SceneConfig, k: usize) -> (Vec<u8>, u32, u32) {
+    let sim = Simulator::new(cfg, 3).expect("builds");
+    let img = rgb(&sim.frame(k).roi_image).clone();
+    let (w, h) = img.dimensions();
+    (img.pixels().map(|p| p.0[1]).collect(), w, h)
+}
+
+#[test]
+fn an_exposure_of_a_standing_belt_is_the_instant_image() {
+    // Standing still, the belt looks the same at every instant of the exposure and every row's
+    // readout: the integrated image is the instant one (to the rounding of one gray level).
+    let mut still = SceneConfig::preset("low-speed")
+        .expect("preset")
+        .noise_free();
+    still.frames = 3;
+    still.motion.speed_m_s = 0.0;
+    let (plain, _, _) = green_of(&still, 1);
+    let mut exposed = still.clone();
+    exposed.sensor.exposure_s = 0.004;
+    exposed.sensor.line_time_s = 0.00001;
+    let (integrated, _, _) = green_of(&exposed, 1);
+    let worst = plain
+        .iter()
+        .zip(&integrated)
+        .map(|(a, b)| a.abs_diff(*b))
+        .max()
+        .expect("pixels");
+    assert!(
+        worst <= 1,
+        "the integrated image differs by {worst} gray levels"
+    );
+}
+
+#[test]
+fn motion_blur_and_a_rolling_shutter_keep_the_stripe_on_the_truth_at_1_2_m_s() {
+    // 0.5 ms at 1.2 m/s is 0.6 mm of belt, and the readout across the stripe a little more: the
+    // stripe stays within half a pixel of the true profile at the frame's time.
+    let mut cfg = SceneConfig::preset("low-speed").expect("preset");
+    cfg.sensor.exposure_s = 0.0005;
+    cfg.sensor.line_time_s = 0.000002;
+    check_stripe_on_truth(cfg, &[0, 60, 205]);
+}
+
+#[test]
+fn blooming_widens_a_saturated_stripe_and_sunlight_brightens_its_patch() {
+    let mut cfg = bare(3).noise_free();
+    cfg.laser.peak = 2500.0;
+    let saturated = |cfg: &SceneConfig| green_of(cfg, 1).0.iter().filter(|&&g| g == 255).count();
+    let clipped = saturated(&cfg);
+    cfg.sensor.blooming = 0.6;
+    let bloomed = saturated(&cfg);
+    // About a row more of every column saturates (4753 → 5432 pixels here, over ≈ 850 columns).
+    assert!(
+        bloomed > clipped + clipped / 10,
+        "saturated pixels: {clipped} clipped, {bloomed} bloomed"
+    );
+
+    let dark = bare(3).noise_free();
+    let mut sunny = dark.clone();
+    sunny.image.sunlight = 80.0;
+    let (a, _, _) = green_of(&dark, 1);
+    let (b, _, _) = green_of(&sunny, 1);
+    let brightest_gain = a
+        .iter()
+        .zip(&b)
+        .map(|(x, y)| i32::from(*y) - i32::from(*x))
+        .max();
+    assert!(
+        brightest_gain.is_some_and(|g| (70..=85).contains(&g)),
+        "the sunlit patch adds {brightest_gain:?} at its centre (80 asked)"
+    );
+}
+
+#[test]
+fn glints_and_shot_noise_vary_the_stripe_along_the_line() {
+    // A flat, uniform, unsaturated stripe: every column's peak is the same...
+    let mut cfg = bare(3).noise_free();
+    cfg.laser.peak = 150.0;
+    let peaks = |cfg: &SceneConfig| -> Vec<u8> {
+        let (g, w, h) = green_of(cfg, 1);
+        (0..w as usize)
+            .map(|c| {
+                (0..h as usize)
+                    .map(|r| g[r * w as usize + c])
+                    .max()
+                    .unwrap_or(0)
+            })
+            .filter(|&p| p > 60)
+            .collect()
+    };
+    let spread = |p: &[u8]| {
+        let m = p.iter().map(|&v| f64::from(v)).sum::<f64>() / p.len() as f64;
+        (p.iter().map(|&v| (f64::from(v) - m).powi(2)).sum::<f64>() / p.len() as f64).sqrt()
+    };
+    let flat = peaks(&cfg);
+    assert!(
+        spread(&flat) < 1.0,
+        "a uniform stripe: peak spread {}",
+        spread(&flat)
+    );
+    // ...shot noise spreads them by about sqrt(shot × signal) gray levels...
+    let mut noisy = cfg.clone();
+    noisy.sensor.shot_noise = 2.0;
+    let s = spread(&peaks(&noisy));
+    assert!(
+        (8.0..30.0).contains(&s),
+        "shot noise: peak spread {s} (sqrt(2 × 160) ≈ 18)"
+    );
+    // ...and glints make a few pieces of the line several times brighter.
+    let mut glinting = cfg.clone();
+    glinting.laser.glints_per_frame = 20.0;
+    glinting.laser.glint_gain = 6.0;
+    let bright = peaks(&glinting).iter().filter(|&&p| p == 255).count();
+    assert!(bright >= 10, "{bright} columns of glints");
+    assert_eq!(flat.iter().filter(|&&p| p == 255).count(), 0);
+}
+
+#[test]
+fn the_realistic_presets_render_and_their_sensor_knobs_are_checked() {
+    for name in ["realistic", "realistic-slow"] {
+        let cfg = SceneConfig::preset(name).expect("preset");
+        assert!(cfg.sensor.any(), "{name} turns the sensor on");
+        let mut short = cfg.clone();
+        short.frames = 2;
+        let sim = Simulator::new(&short, 9).expect("builds");
+        assert_eq!(sim.frame(1).roi_image.width(), cfg.camera.roi.width);
+    }
+    let mut bad = bare(3);
+    bad.sensor.exposure_s = 0.05; // longer than a 60 fps frame
+    let err = Simulator::new(&bad, 1).expect_err("refused").to_string();
+    assert!(err.contains("sensor.exposure_s"), "{err}");
+    let mut bad = bare(3);
+    bad.sensor.line_time_s = 0.0001; // 720 rows take 72 ms
+    let err = Simulator::new(&bad, 1).expect_err("refused").to_string();
+    assert!(err.contains("sensor.line_time_s"), "{err}");
+}

@@ -21,7 +21,8 @@ use flowtwin::sim::{self, Simulator};
 #[derive(Debug, Clone, clap::Args)]
 #[command(next_help_heading = "Input")]
 pub struct InputArgs {
-    /// Simulated scene: low-speed (the default), high-speed, empty-belt, harsh.
+    /// Simulated scene: low-speed (the default), high-speed, empty-belt, harsh, realistic (6 m/s through
+    /// a real sensor), realistic-slow (1.2 m/s).
     ///
     /// Used when no recorded input (--frames DIR, --video) is given; assets/presets/NAME.toml.
     #[arg(long, value_name = "NAME")]

@@ -6,6 +6,7 @@ use flowtwin::geometry::interpolate::InterpolationMethod;
 use flowtwin::geometry::mesh::Triangulator;
 use flowtwin::geometry::reconstruct::GeometryParams;
 use flowtwin::image::stage::{CentreLine, ImageParams, LineChoice, Method};
+use flowtwin::image::subpixel::CentreEstimator;
 
 use flowtwin::viz::DEFAULT_GRPC_HISTORY;
 
@@ -33,6 +34,19 @@ pub struct ImageArgs {
     /// `subpixel` method: the largest vertical distance (px) of the polyline from the sub-pixel line.
     #[arg(long, default_value_t = 0.5, allow_negative_numbers = true, value_parser = values::non_negative, hide_short_help = true)]
     pub subpixel_epsilon: f64,
+    /// `subpixel` method: raise its bound to this many times the frame's measured centre noise, so a
+    /// noisy stripe keeps the points its shape needs (0: the fixed --subpixel-epsilon).
+    #[arg(long, default_value_t = 3.0, allow_negative_numbers = true, value_parser = values::non_negative, hide_short_help = true)]
+    pub subpixel_noise_factor: f64,
+    /// The stripe centre across the stripe (subpixel and --centre-line gray): centroid (of every pixel
+    /// of the stripe above --threshold) or half-max (of the stripe's core above half its height over
+    /// the local background).
+    #[arg(long, value_enum, default_value_t = CentreEstimator::Centroid, hide_short_help = true)]
+    pub centre_estimator: CentreEstimator,
+    /// Stripe centres further than this many times the frame's centre noise (and 1 px) from their
+    /// four neighbouring columns' median take that median (speckle grains, glints); 0 keeps them.
+    #[arg(long, default_value_t = 5.0, allow_negative_numbers = true, value_parser = values::non_negative, hide_short_help = true)]
+    pub outlier_factor: f64,
     /// The full-resolution line cross-sections and volume are measured on: skeleton (the paper's
     /// pixels), run (binary stripe midpoints) or gray (stripe centroids); `subpixel` uses its own.
     #[arg(long, value_enum, default_value_t = CentreLine::Gray, hide_short_help = true)]
@@ -81,6 +95,9 @@ impl ImageArgs {
         p.paper.c32 = self.c32;
         p.simplify.epsilon = self.epsilon;
         p.subpixel.epsilon = self.subpixel_epsilon;
+        p.subpixel.noise_factor = self.subpixel_noise_factor;
+        p.subpixel.estimator = self.centre_estimator;
+        p.subpixel.outlier_factor = self.outlier_factor;
         p
     }
 }
@@ -89,10 +106,11 @@ impl ImageArgs {
 #[derive(Debug, Clone, clap::Args)]
 #[command(next_help_heading = "Detector")]
 pub struct DetectorArgs {
-    /// Feature detector (subpixel is the most accurate; paper is Algorithm 1 as published).
+    /// Feature detector: subpixel (the default: the most accurate, see docs/accuracy.md), paper
+    /// (Algorithm 1 as published), paper-adjacent, harris, fast (the paper's baselines), simplify.
     ///
     /// Tare the empty belt with the same detector as the run.
-    #[arg(long, value_enum, default_value_t = Method::Paper)]
+    #[arg(long, value_enum, default_value_t = Method::Subpixel)]
     pub method: Method,
     #[command(flatten)]
     pub image: ImageArgs,

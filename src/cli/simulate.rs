@@ -19,7 +19,8 @@ pub struct SimulateArgs {
     /// Output directory: frame_00000.png..., frames.csv, calibration.toml, truth.json, scene.toml.
     #[arg(long)]
     pub out: PathBuf,
-    /// Scene preset: low-speed, high-speed, empty-belt or harsh (assets/presets/NAME.toml).
+    /// Scene preset: low-speed, high-speed, empty-belt, harsh, realistic or realistic-slow
+    /// (assets/presets/NAME.toml).
     #[arg(long, default_value = sim::DEFAULT_PRESET, conflicts_with = "scene")]
     pub preset: String,
     /// A scene file in the preset format instead of a preset.

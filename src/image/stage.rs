@@ -241,8 +241,13 @@ pub fn detect(view: &RoiView, params: &ImageParams) -> FrameFeatures {
             params.preprocess.threshold,
             &params.subpixel,
         );
+        // The bound follows the line's own noise, so a noisy stripe is not chased wiggle by wiggle.
+        let noise = subpixel::centre_noise(&dense);
         let simplify = SimplifyParams {
-            epsilon: params.subpixel.epsilon,
+            epsilon: params
+                .subpixel
+                .epsilon
+                .max(params.subpixel.noise_factor * noise),
             ..params.simplify
         };
         (features::simplify_points(&dense, &simplify), dense)

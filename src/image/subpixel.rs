@@ -2,14 +2,32 @@
 //!
 //! The skeleton says which column holds the line and roughly where; the gray values across the
 //! stripe say where its centre is. In each skeleton column the contiguous run of pixels above the
-//! threshold that contains the skeleton pixel is weighted by `gray − threshold`, and its centroid is
-//! the centre (the usual estimator for a saturating Gaussian stripe; a parabola fit to a clipped peak
-//! is biased). Only the top run is used, so a reflection below the line is ignored like pruning does.
+//! threshold that contains the skeleton pixel bounds the stripe (so a reflection below the line is
+//! ignored like pruning does), and the centroid of `gray − threshold` over it is the centre
+//! ([`CentreEstimator::Centroid`], the usual estimator for a saturating Gaussian stripe; a parabola fit
+//! to a clipped peak is biased; [`CentreEstimator::HalfMax`] takes the stripe's core only). A centre
+//! far from its neighbouring columns' median (a speckle grain, a glint) then takes that median.
 
 use super::bitmap::Bitmap;
 use super::features::PixelPoint;
 use super::preprocess::{RoiView, luma};
 use super::prune::Skeleton;
+
+/// How the centre is read from the gray values across the stripe (`--centre-estimator`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum CentreEstimator {
+    /// The centroid of `gray − threshold` over the run above the global threshold: every lit pixel
+    /// counts. The default: the most accurate measured, speckle and sunlight included (the more
+    /// pixels, the more speckle averages out), though a background ramp across the stripe pulls it.
+    #[default]
+    Centroid,
+    /// The centroid of `gray − half` over the pixels above half the stripe's own height above its
+    /// local background (the darker end of the run): the stripe's core only, whatever the global
+    /// threshold, the ambient or a flat, saturated or bloomed top. Unbiased on a sloping background,
+    /// but fewer pixels average less speckle: rows 0.47 against 0.46 mm on correlated speckle.
+    HalfMax,
+}
 
 /// Parameters of the refinement.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -17,8 +35,21 @@ pub struct SubpixelParams {
     /// How far (rows) above and below the skeleton pixel the run may extend.
     pub half_window: u16,
     /// The feature points' largest vertical distance (rows) from the sub-pixel line: smaller than
-    /// `simplify`'s, since this method is the one the accuracy goals are held to.
+    /// `simplify`'s, since this method is the one the accuracy goals are held to. The floor of
+    /// the bound: [`SubpixelParams::noise_factor`] raises it on a noisy line.
     pub epsilon: f64,
+    /// The estimator across the stripe.
+    pub estimator: CentreEstimator,
+    /// A centre further than this many times the frame's centre noise (and at least
+    /// [`SubpixelParams::outlier_min_px`]) from the median of its four neighbouring columns is an
+    /// outlier (a speckle grain, a glint's bloom) and takes that median (0: no rejection).
+    pub outlier_factor: f64,
+    /// The smallest distance (rows) that makes a centre an outlier.
+    pub outlier_min_px: f64,
+    /// The simplification's bound follows the line's measured noise: `epsilon` is raised to this many
+    /// times the frame's centre noise (0: the fixed `epsilon`), so a noisy stripe keeps the points its
+    /// shape needs rather than one per wiggle.
+    pub noise_factor: f64,
 }
 
 impl Default for SubpixelParams {
@@ -26,6 +57,10 @@ impl Default for SubpixelParams {
         SubpixelParams {
             half_window: 8,
             epsilon: 0.5,
+            estimator: CentreEstimator::default(),
+            outlier_factor: 5.0,
+            outlier_min_px: 1.0,
+            noise_factor: 3.0,
         }
     }
 }
@@ -43,7 +78,8 @@ fn gray_at(view: &RoiView, u: usize, v: usize) -> u8 {
 
 /// The stripe centre of every skeleton column, left to right (ROI pixels). A column whose skeleton
 /// pixel is not above the threshold in the gray image (it came from the median's smoothing) keeps
-/// the skeleton row.
+/// the skeleton row. With [`SubpixelParams::outlier_factor`], outliers then take their neighbours'
+/// median ([`reject_outliers`]).
 pub fn refine(
     view: &RoiView,
     skeleton: &Skeleton,
@@ -51,8 +87,8 @@ pub fn refine(
     params: &SubpixelParams,
 ) -> Vec<PixelPoint> {
     let h = view.height();
-    let t = threshold as f64;
-    skeleton
+    let t = f64::from(threshold);
+    let mut centres: Vec<PixelPoint> = skeleton
         .pixels()
         .map(|(u, v0)| {
             if u >= view.width() || v0 >= h {
@@ -60,24 +96,42 @@ pub fn refine(
             }
             let lo_limit = v0.saturating_sub(params.half_window as usize);
             let hi_limit = (v0 + params.half_window as usize).min(h - 1);
-            let (mut sum_w, mut sum_wv) = (0.0f64, 0.0f64);
-            let mut add = |v: usize| -> bool {
-                let g = gray_at(view, u, v) as f64;
-                if g <= t {
-                    return false;
+            if gray_at(view, u, v0) <= threshold {
+                return PixelPoint::new(u as f32, v0 as f32);
+            }
+            // The run above the threshold that holds the skeleton pixel: the stripe, not a
+            // reflection below it.
+            let (mut top, mut bottom) = (v0, v0);
+            while top > lo_limit && gray_at(view, u, top - 1) > threshold {
+                top -= 1;
+            }
+            while bottom < hi_limit && gray_at(view, u, bottom + 1) > threshold {
+                bottom += 1;
+            }
+            let floor = match params.estimator {
+                CentreEstimator::Centroid => t,
+                CentreEstimator::HalfMax => {
+                    // The local background: the darker of the pixels just outside the run.
+                    let outside = |v: usize| f64::from(gray_at(view, u, v));
+                    let above = if top > 0 { outside(top - 1) } else { t };
+                    let below = if bottom + 1 < h {
+                        outside(bottom + 1)
+                    } else {
+                        t
+                    };
+                    let bg = above.min(below).min(t);
+                    let peak = (top..=bottom)
+                        .map(|v| f64::from(gray_at(view, u, v)))
+                        .fold(0.0, f64::max);
+                    (bg + 0.5 * (peak - bg)).max(t)
                 }
-                sum_w += g - t;
-                sum_wv += (g - t) * v as f64;
-                true
             };
-            if add(v0) {
-                let mut v = v0;
-                while v > lo_limit && add(v - 1) {
-                    v -= 1;
-                }
-                let mut v = v0;
-                while v < hi_limit && add(v + 1) {
-                    v += 1;
+            let (mut sum_w, mut sum_wv) = (0.0f64, 0.0f64);
+            for v in top..=bottom {
+                let g = f64::from(gray_at(view, u, v));
+                if g > floor {
+                    sum_w += g - floor;
+                    sum_wv += (g - floor) * v as f64;
                 }
             }
             if sum_w > 0.0 {
@@ -86,7 +140,63 @@ pub fn refine(
                 PixelPoint::new(u as f32, v0 as f32)
             }
         })
-        .collect()
+        .collect();
+    if params.outlier_factor > 0.0 {
+        reject_outliers(&mut centres, params.outlier_factor, params.outlier_min_px);
+    }
+    centres
+}
+
+/// What a centre's neighbours say it should be: the median of the two columns either side (the
+/// four must be adjacent columns, or there is no say). On a straight line of any slope that is the
+/// line itself.
+fn neighbour_median(c: &[PixelPoint], i: usize) -> Option<f32> {
+    if i < 2 || i + 2 >= c.len() {
+        return None;
+    }
+    let u = c[i].u;
+    let near = [c[i - 2], c[i - 1], c[i + 1], c[i + 2]];
+    let adjacent = near
+        .iter()
+        .zip([-2.0f32, -1.0, 1.0, 2.0])
+        .all(|(p, d)| (p.u - u - d).abs() < 1e-3);
+    if !adjacent {
+        return None;
+    }
+    let mut v = near.map(|p| p.v);
+    v.sort_by(f32::total_cmp);
+    Some(0.5 * (v[1] + v[2]))
+}
+
+/// The line's noise across the stripe, rows: the robust spread (1.4826 × median absolute value) of
+/// each centre's distance from its neighbours' median ([`neighbour_median`]); 0 with fewer than 8
+/// such columns.
+pub fn centre_noise(centres: &[PixelPoint]) -> f64 {
+    let mut d: Vec<f32> = (0..centres.len())
+        .filter_map(|i| neighbour_median(centres, i).map(|m| (centres[i].v - m).abs()))
+        .collect();
+    if d.len() < 8 {
+        return 0.0;
+    }
+    let mid = d.len() / 2;
+    let (_, m, _) = d.select_nth_unstable_by(mid, f32::total_cmp);
+    1.4826 * f64::from(*m)
+}
+
+/// Replaces every centre further than `factor` × the line's noise ([`centre_noise`]), and at least
+/// `min_px`, from its neighbours' median by that median. Returns how many were replaced.
+pub fn reject_outliers(centres: &mut [PixelPoint], factor: f64, min_px: f64) -> usize {
+    let limit = (factor * centre_noise(centres)).max(min_px) as f32;
+    let fixes: Vec<(usize, f32)> = (0..centres.len())
+        .filter_map(|i| {
+            let m = neighbour_median(centres, i)?;
+            ((centres[i].v - m).abs() > limit).then_some((i, m))
+        })
+        .collect();
+    for &(i, m) in &fixes {
+        centres[i].v = m;
+    }
+    fixes.len()
 }
 
 /// The centre of the binary stripe in every skeleton column: the midpoint of the run of foreground
@@ -142,6 +252,86 @@ mod tests {
                 assert!((p.v as f64 - c).abs() < 0.08, "centre {c}: got {}", p.v);
             }
         }
+    }
+
+    /// One column: a Gaussian stripe (σ 1.8, `peak` above `bg`) at `c`, clipped at 255, on a
+    /// background `bg + ramp·(y − c)` (sunlight falling off across the stripe).
+    fn column(c: f64, peak: f64, bg: f64, ramp: f64, h: u32) -> Frame {
+        Frame::Gray(::image::GrayImage::from_fn(1, h, |_, y| {
+            let d = y as f64 - c;
+            let g = bg + ramp * d + peak * (-0.5 * (d / 1.8).powi(2)).exp();
+            ::image::Luma([g.clamp(0.0, 255.0) as u8])
+        }))
+    }
+
+    fn centre_of(f: &Frame, c: f64, estimator: CentreEstimator) -> f64 {
+        let view = RoiView::full(f).expect("view");
+        let skel = Skeleton::from_rows(f.height() as usize, &[Some(c.round() as u16)]);
+        let params = SubpixelParams {
+            estimator,
+            ..SubpixelParams::default()
+        };
+        f64::from(refine(&view, &skel, 60, &params)[0].v)
+    }
+
+    #[test]
+    fn half_max_holds_the_centre_on_a_sloping_bright_background() {
+        // Sunlight falling off across the stripe, 66 → 34 gray levels over ±8 rows around a
+        // threshold of 60: the run's centroid leans to the bright side, the core's does not.
+        for &c in &[20.0, 20.3, 20.7] {
+            let f = column(c, 200.0, 50.0, -2.0, 40);
+            let half = centre_of(&f, c, CentreEstimator::HalfMax);
+            let whole = centre_of(&f, c, CentreEstimator::Centroid);
+            assert!((half - c).abs() < 0.15, "half-max {half} for {c}");
+            assert!(
+                (whole - c).abs() > 2.0 * (half - c).abs(),
+                "centroid {whole}, half-max {half} for {c}"
+            );
+        }
+    }
+
+    #[test]
+    fn half_max_finds_the_middle_of_a_saturated_flat_top() {
+        // 600 above the background clips over about 5 rows: the flat top's middle is the centre.
+        for &c in &[30.0, 30.25, 30.5] {
+            let f = column(c, 600.0, 10.0, 0.0, 60);
+            let half = centre_of(&f, c, CentreEstimator::HalfMax);
+            assert!((half - c).abs() < 0.15, "flat top: {half} for {c}");
+        }
+    }
+
+    #[test]
+    fn an_outlier_takes_its_neighbours_median_and_the_line_stays() {
+        // A line of slope 0.3 with a little alternating noise, and one centre 3 rows off.
+        let mut pts: Vec<PixelPoint> = (0..40)
+            .map(|u| {
+                let wiggle = if u % 2 == 0 { 0.05 } else { -0.05 };
+                PixelPoint::new(u as f32, 10.0 + 0.3 * u as f32 + wiggle)
+            })
+            .collect();
+        let clean = pts.clone();
+        pts[17].v += 3.0;
+        let noise = centre_noise(&pts);
+        assert!((0.05..0.2).contains(&noise), "noise {noise}");
+        assert_eq!(reject_outliers(&mut pts, 5.0, 1.0), 1);
+        assert!(
+            (pts[17].v - clean[17].v).abs() < 0.15,
+            "{} vs {}",
+            pts[17].v,
+            clean[17].v
+        );
+        for (i, (a, b)) in pts.iter().zip(&clean).enumerate() {
+            if i != 17 {
+                assert_eq!(a.v, b.v, "column {i} kept");
+            }
+        }
+        // A straight line has no noise, and a gap between columns gives no neighbours' say.
+        let line: Vec<PixelPoint> = (0..20)
+            .map(|u| PixelPoint::new(u as f32, 0.5 * u as f32))
+            .collect();
+        assert_eq!(centre_noise(&line), 0.0);
+        let gapped = [0.0f32, 1.0, 5.0, 6.0, 7.0].map(|u| PixelPoint::new(u, 9.0));
+        assert_eq!(neighbour_median(&gapped, 2), None);
     }
 
     #[test]

@@ -23,6 +23,14 @@ pub const PRESETS: &[(&str, &str)] = &[
         include_str!("../../assets/presets/empty-belt.toml"),
     ),
     ("harsh", include_str!("../../assets/presets/harsh.toml")),
+    (
+        "realistic",
+        include_str!("../../assets/presets/realistic.toml"),
+    ),
+    (
+        "realistic-slow",
+        include_str!("../../assets/presets/realistic-slow.toml"),
+    ),
 ];
 
 /// The preset `flowtwin run` and `flowtwin simulate` use when none is named.
@@ -44,6 +52,7 @@ pub struct SceneConfig {
     pub camera: CameraConfig,
     pub laser: LaserConfig,
     pub image: ImageConfig,
+    pub sensor: SensorConfig,
 }
 
 impl Default for SceneConfig {
@@ -58,6 +67,7 @@ impl Default for SceneConfig {
             camera: CameraConfig::default(),
             laser: LaserConfig::default(),
             image: ImageConfig::default(),
+            sensor: SensorConfig::default(),
         }
     }
 }
@@ -332,6 +342,15 @@ pub struct LaserConfig {
     pub speckle: f64,
     /// Relative variation of the surface reflectance along the line (0 = uniform).
     pub reflectance_variation: f64,
+    /// Speckle grain: the correlation length of the speckle pattern in pixels (0 = every pixel
+    /// independent). Real speckle is a grain of a few pixels, set by the aperture: neighbouring rows
+    /// of the stripe brighten and darken together, which pulls a centroid off the centre.
+    pub speckle_grain_px: f64,
+    /// Mean number of specular glints per frame: short pieces of the line (wet material, a polished
+    /// stone) that mirror the laser into the camera, `glint_gain` times as bright.
+    pub glints_per_frame: f64,
+    /// A glint's brightness relative to the stripe.
+    pub glint_gain: f64,
 }
 
 impl Default for LaserConfig {
@@ -343,6 +362,9 @@ impl Default for LaserConfig {
             colour: [0.35, 1.0, 0.35],
             speckle: 0.2,
             reflectance_variation: 0.15,
+            speckle_grain_px: 0.0,
+            glints_per_frame: 0.0,
+            glint_gain: 6.0,
         }
     }
 }
@@ -369,6 +391,11 @@ pub struct ImageConfig {
     pub reflection_strength: f64,
     /// Number of precomputed noise fields cycled through (more = less repetition).
     pub noise_fields: usize,
+    /// Sunlight through a gap in the housing: a broad bright patch, its peak in gray levels added to
+    /// the ambient (0 = none). Where it falls, the global threshold cuts a wider stripe.
+    pub sunlight: f64,
+    /// The sunlit patch's radius (its Gaussian σ), pixels.
+    pub sunlight_radius_px: f64,
 }
 
 impl Default for ImageConfig {
@@ -383,7 +410,51 @@ impl Default for ImageConfig {
             reflection_offset_px: 25.0,
             reflection_strength: 0.4,
             noise_fields: 3,
+            sunlight: 0.0,
+            sunlight_radius_px: 120.0,
         }
+    }
+}
+
+/// The camera's sensor: exposure, readout and the noise of the light itself. All off by default
+/// (an ideal global-shutter sensor with an instant exposure); the `realistic` preset turns them on.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SensorConfig {
+    /// Exposure time, seconds: the belt moves on while the pixels integrate, so the stripe is the
+    /// mean of the profiles over `speed × exposure` of belt (motion blur; 0.5 ms at 6 m/s is 3 mm).
+    /// The exposure is centred on the frame's timestamp.
+    pub exposure_s: f64,
+    /// Rolling shutter: the delay between the exposures of consecutive rows, seconds (0 = global
+    /// shutter). Rows below the ROI's middle see the belt later, rows above earlier.
+    pub line_time_s: f64,
+    /// Shot noise: gray levels per photo-electron. The light's own Poisson noise has a standard
+    /// deviation of `sqrt(shot_noise × signal)` gray levels (0 = none); `image.noise_sigma` is the
+    /// read noise beside it.
+    pub shot_noise: f64,
+    /// Blooming: the fraction of the charge above a saturated pixel's full well that spills into the
+    /// next row, on either side (0 = clipping only). A bright stripe grows wider and flat-topped.
+    pub blooming: f64,
+}
+
+impl Default for SensorConfig {
+    fn default() -> Self {
+        SensorConfig {
+            exposure_s: 0.0,
+            line_time_s: 0.0,
+            shot_noise: 0.0,
+            blooming: 0.0,
+        }
+    }
+}
+
+impl SensorConfig {
+    /// Whether any sensor effect is on (otherwise frames render on the plain path).
+    pub fn any(&self) -> bool {
+        self.exposure_s > 0.0
+            || self.line_time_s > 0.0
+            || self.shot_noise > 0.0
+            || self.blooming > 0.0
     }
 }
 
@@ -396,6 +467,7 @@ impl SceneConfig {
         empty.camera = self.camera.clone();
         empty.laser = self.laser.clone();
         empty.image = self.image.clone();
+        empty.sensor = self.sensor.clone();
         Ok(empty)
     }
 
@@ -642,6 +714,13 @@ impl SceneConfig {
         }
         unit("laser.speckle", l.speckle)?;
         unit("laser.reflectance_variation", l.reflectance_variation)?;
+        if !(l.speckle_grain_px.is_finite() && (0.0..=16.0).contains(&l.speckle_grain_px)) {
+            return Err(bad("laser.speckle_grain_px", "must lie in [0, 16]"));
+        }
+        if !(l.glints_per_frame.is_finite() && (0.0..=100.0).contains(&l.glints_per_frame)) {
+            return Err(bad("laser.glints_per_frame", "must lie in [0, 100]"));
+        }
+        nonneg("laser.glint_gain", l.glint_gain)?;
         let im = &self.image;
         if !(0.0..=255.0).contains(&im.ambient) {
             return Err(bad("image.ambient", "must lie in [0, 255]"));
@@ -656,11 +735,40 @@ impl SceneConfig {
         if im.noise_fields == 0 || im.noise_fields > 16 {
             return Err(bad("image.noise_fields", "must lie in 1..=16"));
         }
+        if !(0.0..=255.0).contains(&im.sunlight) {
+            return Err(bad("image.sunlight", "must lie in [0, 255]"));
+        }
+        pos("image.sunlight_radius_px", im.sunlight_radius_px)?;
+        let s = &self.sensor;
+        // The frame interval bounds exposure and readout: a sensor cannot integrate longer than it.
+        let interval = 1.0 / self.motion.fps;
+        if !(s.exposure_s.is_finite() && (0.0..=interval).contains(&s.exposure_s)) {
+            return Err(bad(
+                "sensor.exposure_s",
+                format!("must lie in [0, {interval:.4}] (the frame interval)"),
+            ));
+        }
+        let readout = s.line_time_s * f64::from(self.camera.height);
+        if !(s.line_time_s.is_finite() && s.line_time_s >= 0.0 && readout <= interval) {
+            return Err(bad(
+                "sensor.line_time_s",
+                format!(
+                    "must be ≥ 0, and its readout of the {} rows within the frame interval \
+                     ({interval:.4} s)",
+                    self.camera.height
+                ),
+            ));
+        }
+        if !(s.shot_noise.is_finite() && (0.0..=10.0).contains(&s.shot_noise)) {
+            return Err(bad("sensor.shot_noise", "must lie in [0, 10]"));
+        }
+        unit("sensor.blooming", s.blooming)?;
         Ok(())
     }
 
-    /// The same scene without any noise or defect: no sensor noise, salt-and-pepper, speckle,
-    /// reflectance variation, dust, reflections, ambient gradient or timestamp jitter.
+    /// The same scene without any noise or defect: no sensor noise, shot noise, salt-and-pepper,
+    /// speckle, reflectance variation, glints, dust, reflections, ambient gradient, sunlight or
+    /// timestamp jitter (exposure, readout and blooming are the sensor's, not noise: they stay).
     pub fn noise_free(mut self) -> SceneConfig {
         self.image.noise_sigma = 0.0;
         self.image.salt_pepper = 0.0;
@@ -669,6 +777,9 @@ impl SceneConfig {
         self.image.ambient_gradient = 0.0;
         self.laser.speckle = 0.0;
         self.laser.reflectance_variation = 0.0;
+        self.laser.glints_per_frame = 0.0;
+        self.image.sunlight = 0.0;
+        self.sensor.shot_noise = 0.0;
         self.motion.timestamp_jitter_s = 0.0;
         self
     }

@@ -38,7 +38,8 @@ use nalgebra::Vector3;
 
 pub use config::{
     BedConfig, BeltConfig, CameraConfig, CameraSide, DEFAULT_PRESET, HeapConfig, ImageConfig,
-    LaserConfig, MaterialConfig, MotionConfig, ScatterConfig, SceneConfig, preset_names,
+    LaserConfig, MaterialConfig, MotionConfig, ScatterConfig, SceneConfig, SensorConfig,
+    preset_names,
 };
 pub use output::{ImageFormat, write_sequence};
 pub use scene::{Particle, PlacedHeap};
@@ -125,6 +126,26 @@ pub const PROFILE_STEP_MM: f64 = 1.0;
 /// Stream identifiers for [`Rng::stream`].
 const STREAM_TIME: u64 = 0x71AE;
 const STREAM_FRAME: u64 = 0xF4A3E;
+const STREAM_GLINT: u64 = 0x611A7;
+/// Most instants one exposure is rendered at (motion blur and rolling shutter).
+const MAX_EXPOSURE_STEPS: usize = 48;
+
+/// A frame's secondary reflection: samples `s0..s0 + len` of the line, `offset` pixels below it,
+/// tilting by `tilt` pixels a sample.
+struct Reflection {
+    s0: usize,
+    len: usize,
+    offset: f64,
+    tilt: f64,
+}
+
+/// How one frame's stripe looks beyond the true profile: the reflectance's shift, the glints and
+/// the reflection.
+struct LineLook<'a> {
+    rshift: usize,
+    glints: &'a [(usize, usize)],
+    reflection: Option<Reflection>,
+}
 
 /// A built scene: renders frames and answers ground-truth questions.
 #[derive(Debug, Clone)]
@@ -587,59 +608,30 @@ impl Simulator {
             buf,
         );
 
-        let profile = self.truth_profile(k);
         let laser = &self.config.laser;
-        let sigma = self.luts[0].sigma;
-        let mut spans: Vec<Span> = Vec::with_capacity(profile.len() + 64);
-        let mut run: Vec<(f64, f64, f32)> = Vec::with_capacity(profile.len());
-        let mut runs: Vec<(usize, usize)> = Vec::new(); // sample index ranges of visible runs
-        let mut start = None;
-        for i in 0..=profile.len() {
-            let vis = i < profile.len() && profile.visible[i];
-            match (vis, start) {
-                (true, None) => start = Some(i),
-                (false, Some(s)) => {
-                    runs.push((s, i));
-                    start = None;
-                }
-                _ => {}
-            }
-        }
-        let gain_of = |i: usize| -> f32 {
-            let r = self.reflectance[(i + rshift) % self.reflectance.len()];
-            (laser.peak * (1.0 + laser.reflectance_variation * f64::from(r))) as f32
-        };
-        let mut points: Vec<(f64, f64, f32)> = Vec::with_capacity(profile.len());
-        for i in 0..profile.len() {
-            let p = self
-                .camera
-                .project_plane(profile.x_mm(i), profile.y_mm[i])
-                .unwrap_or((f64::NAN, f64::NAN));
-            points.push((p.0, p.1, gain_of(i)));
-        }
-        for &(s, e) in &runs {
-            run.clear();
-            run.extend(points[s..e].iter().filter(|p| p.0.is_finite()));
-            render::spans_from_polyline(&run, sigma, &mut spans);
-        }
         let im = &self.config.image;
-        if im.reflection_probability > 0.0 && rng.f64() < im.reflection_probability {
-            // A secondary reflection: a fainter, wider copy of part of the line, below it.
-            let n = points.len();
-            let len = ((0.2 + 0.5 * rng.f64()) * n as f64) as usize;
-            let s0 = rng.below((n - len.min(n) + 1) as u64) as usize;
-            let offset = im.reflection_offset_px * rng.range(0.8, 1.2);
-            let tilt = rng.range(-0.02, 0.02);
-            run.clear();
-            for (j, p) in points[s0..(s0 + len).min(n)].iter().enumerate() {
-                if p.0.is_finite() && profile.visible[s0 + j] {
-                    let dv = offset + tilt * j as f64;
-                    run.push((p.0, p.1 + dv, p.2 * im.reflection_strength as f32));
+        let n = self.n_samples;
+        // The secondary reflection's draw (a fainter, wider copy of part of the line, below it),
+        // made once for every instant of the exposure.
+        let reflection = (im.reflection_probability > 0.0 && rng.f64() < im.reflection_probability)
+            .then(|| {
+                let len = ((0.2 + 0.5 * rng.f64()) * n as f64) as usize;
+                let s0 = rng.below((n - len.min(n) + 1) as u64) as usize;
+                let offset = im.reflection_offset_px * rng.range(0.8, 1.2);
+                let tilt = rng.range(-0.02, 0.02);
+                Reflection {
+                    s0,
+                    len,
+                    offset,
+                    tilt,
                 }
-            }
-            render::spans_from_polyline(&run, self.luts[1].sigma, &mut spans);
-        }
-        spans.sort_by_key(|s| s.col);
+            });
+        let glints = self.glints(k);
+        let line = LineLook {
+            rshift,
+            glints: &glints,
+            reflection,
+        };
         let colour = laser.colour.map(|c| c as f32);
         let mut target = Target {
             x0: x0 as i32,
@@ -649,15 +641,88 @@ impl Simulator {
             buf: buf.as_mut_slice(),
         };
         let mut scratch = Vec::with_capacity(64);
-        render::paint_spans(
-            &spans,
-            &self.luts,
-            colour,
-            &self.noise,
-            speckle_off,
-            &mut target,
-            &mut scratch,
-        );
+        let mut spans: Vec<Span> = Vec::with_capacity(n + 64);
+        let sensor = &self.config.sensor;
+        if !sensor.any() {
+            self.line_spans(&self.truth_profile(k), &line, &mut spans);
+            spans.sort_by_key(|s| s.col);
+            render::paint_spans(
+                &spans,
+                &self.luts,
+                colour,
+                &self.noise,
+                speckle_off,
+                &mut target,
+                &mut scratch,
+            );
+        } else {
+            // The exposure: instants across every window row's integration time (rolling shutter:
+            // each row's starts `line_time_s` after the one above), each the profile at the belt's
+            // place then, weighted by the share of each row's exposure it stands for.
+            let (t_exp, lt) = (sensor.exposure_s, sensor.line_time_s);
+            let roi = self.calibration.roi;
+            let r_mid = f64::from(roi.y) + 0.5 * f64::from(roi.height);
+            let tc = move |r: f64| (r - r_mid) * lt;
+            let t_lo = tc(f64::from(y0)) - 0.5 * t_exp;
+            let t_hi = tc(f64::from(y0 + h.max(1) - 1)) + 0.5 * t_exp;
+            let extent = t_hi - t_lo;
+            let wanted = if t_exp > 0.0 { t_exp / 4.0 } else { 4.0 * lt };
+            let count = if extent > 0.0 && wanted > 0.0 {
+                ((extent / wanted).ceil() as usize).clamp(1, MAX_EXPOSURE_STEPS)
+            } else {
+                1
+            };
+            let step = if extent > 0.0 {
+                extent / count as f64
+            } else {
+                0.0
+            };
+            let mut acc = vec![0f32; w as usize * h as usize];
+            let speed_mm_s = self.speeds[k] * 1000.0;
+            for j in 0..count {
+                let t = t_lo + (j as f64 + 0.5) * step;
+                spans.clear();
+                self.line_spans(
+                    &self.profile_at(k, self.z[k] + speed_mm_s * t),
+                    &line,
+                    &mut spans,
+                );
+                spans.sort_by_key(|s| s.col);
+                let weight = |r: i32| -> f32 {
+                    if count == 1 {
+                        return 1.0;
+                    }
+                    let c = tc(f64::from(r));
+                    if t_exp > 0.0 {
+                        let lo = (t - 0.5 * step).max(c - 0.5 * t_exp);
+                        let hi = (t + 0.5 * step).min(c + 0.5 * t_exp);
+                        ((hi - lo).max(0.0) / t_exp) as f32
+                    } else {
+                        // An instant per row: the step that holds its start.
+                        let i = (((c - t_lo) / step).floor().max(0.0) as usize).min(count - 1);
+                        if i == j { 1.0 } else { 0.0 }
+                    }
+                };
+                render::accumulate_spans(
+                    &spans,
+                    &self.luts,
+                    (x0 as i32, y0 as i32, w as i32, h as i32),
+                    &weight,
+                    &mut acc,
+                    &mut scratch,
+                );
+            }
+            render::expose(
+                &mut acc,
+                colour,
+                &self.noise,
+                speckle_off,
+                sensor.blooming as f32,
+                sensor.shot_noise as f32,
+                rng::mix64(self.seed ^ rng::mix64(k as u64 ^ 0x5407)),
+                &mut target,
+            );
+        }
         if im.dust_per_frame > 0.0 {
             // Poisson count by inversion.
             let (mut count, mut p, l) = (0usize, 1.0, (-im.dust_per_frame).exp());
@@ -676,6 +741,82 @@ impl Simulator {
                 let peak = rng.range(60.0, 320.0) as f32;
                 render::paint_blob(u as f32, v as f32, radius, peak, colour, &mut target);
             }
+        }
+    }
+
+    /// Frame `k`'s glints: `(first sample, samples)` pieces of the line `laser.glint_gain` times as
+    /// bright (a Poisson number of them, `laser.glints_per_frame` on average).
+    fn glints(&self, k: usize) -> Vec<(usize, usize)> {
+        let laser = &self.config.laser;
+        if laser.glints_per_frame <= 0.0 {
+            return Vec::new();
+        }
+        let mut rng = Rng::stream(self.seed, STREAM_GLINT, k as u64);
+        let (mut count, mut p, l) = (0usize, 1.0, (-laser.glints_per_frame).exp());
+        loop {
+            p *= rng.f64();
+            if p <= l || count > 1000 {
+                break;
+            }
+            count += 1;
+        }
+        (0..count)
+            .map(|_| {
+                let len = 2 + rng.below(7) as usize;
+                (rng.below(self.n_samples as u64) as usize, len)
+            })
+            .collect()
+    }
+
+    /// The stripe's spans for one true profile: the visible runs of the line (with the surface's
+    /// reflectance and the glints), and the reflection below it when the frame has one.
+    fn line_spans(&self, profile: &TrueProfile, look: &LineLook<'_>, spans: &mut Vec<Span>) {
+        let laser = &self.config.laser;
+        let n = profile.len();
+        let gain_of = |i: usize| -> f32 {
+            let r = self.reflectance[(i + look.rshift) % self.reflectance.len()];
+            (laser.peak * (1.0 + laser.reflectance_variation * f64::from(r))) as f32
+        };
+        let mut points: Vec<(f64, f64, f32)> = Vec::with_capacity(n);
+        for i in 0..n {
+            let p = self
+                .camera
+                .project_plane(profile.x_mm(i), profile.y_mm[i])
+                .unwrap_or((f64::NAN, f64::NAN));
+            points.push((p.0, p.1, gain_of(i)));
+        }
+        let glint = laser.glint_gain as f32;
+        for &(s0, len) in look.glints {
+            for p in points.iter_mut().skip(s0).take(len) {
+                p.2 *= glint;
+            }
+        }
+        let sigma = self.luts[0].sigma;
+        let mut run: Vec<(f64, f64, f32)> = Vec::with_capacity(n);
+        let mut start = None;
+        for i in 0..=n {
+            let vis = i < n && profile.visible[i];
+            match (vis, start) {
+                (true, None) => start = Some(i),
+                (false, Some(s)) => {
+                    run.clear();
+                    run.extend(points[s..i].iter().filter(|p| p.0.is_finite()));
+                    render::spans_from_polyline(&run, sigma, spans);
+                    start = None;
+                }
+                _ => {}
+            }
+        }
+        if let Some(r) = &look.reflection {
+            let strength = self.config.image.reflection_strength as f32;
+            run.clear();
+            for (j, p) in points[r.s0..(r.s0 + r.len).min(n)].iter().enumerate() {
+                if p.0.is_finite() && profile.visible[r.s0 + j] {
+                    let dv = r.offset + r.tilt * j as f64;
+                    run.push((p.0, p.1 + dv, p.2 * strength));
+                }
+            }
+            render::spans_from_polyline(&run, self.luts[1].sigma, spans);
         }
     }
 

@@ -42,6 +42,44 @@ fn quick_normal(rng: &mut Rng) -> f64 {
     (s as f64 / 65536.0 - 2.0) * 3f64.sqrt()
 }
 
+/// Gives the white noise tile `n` (`SPECKLE_W × SPECKLE_H`, wrapping) a grain of `grain` pixels:
+/// three passes of a box filter of that radius each way (close to a Gaussian), then unit variance
+/// again, so the speckle contrast stays what the scene says.
+fn correlate(n: &mut [f64], grain: f64) {
+    let r = grain.round().max(1.0) as usize;
+    let mut tmp = vec![0.0; n.len()];
+    let norm = 1.0 / (2 * r + 1) as f64;
+    for _ in 0..3 {
+        for y in 0..SPECKLE_H {
+            for x in 0..SPECKLE_W {
+                let mut acc = 0.0;
+                for d in 0..=2 * r {
+                    let xx = (x + SPECKLE_W + d - r) & (SPECKLE_W - 1);
+                    acc += n[y * SPECKLE_W + xx];
+                }
+                tmp[y * SPECKLE_W + x] = acc * norm;
+            }
+        }
+        for y in 0..SPECKLE_H {
+            for x in 0..SPECKLE_W {
+                let mut acc = 0.0;
+                for d in 0..=2 * r {
+                    let yy = (y + SPECKLE_H + d - r) & (SPECKLE_H - 1);
+                    acc += tmp[yy * SPECKLE_W + x];
+                }
+                n[y * SPECKLE_W + x] = acc * norm;
+            }
+        }
+    }
+    let mean = n.iter().sum::<f64>() / n.len() as f64;
+    let sd = (n.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n.len() as f64).sqrt();
+    if sd > 0.0 {
+        for v in n.iter_mut() {
+            *v = (*v - mean) / sd;
+        }
+    }
+}
+
 impl NoiseFields {
     /// Fields for a `frame_w × frame_h` window (the ROI).
     pub fn new(
@@ -59,13 +97,28 @@ impl NoiseFields {
         let count = if noisy { image.noise_fields } else { 1 };
         // The ambient light per row/column is separable enough to precompute per pixel once.
         let mut ambient = vec![0f32; width * height];
+        // The sunlit patch lies somewhere in the ROI's middle half, the same for every frame.
+        let sun = (image.sunlight > 0.0).then(|| {
+            let mut r = Rng::stream(seed, 0x50_1A2, 0);
+            let sx = width as f64 * r.range(0.25, 0.75);
+            let sy = height as f64 * r.range(0.25, 0.75);
+            (
+                sx,
+                sy,
+                0.5 / (image.sunlight_radius_px * image.sunlight_radius_px),
+            )
+        });
         for y in 0..height {
             let dy = y as f64 - cy;
             for x in 0..width {
                 let dx = x as f64 - cx;
                 let rho2 = (dx * dx + dy * dy) / rmax2;
-                ambient[y * width + x] =
-                    (image.ambient * (1.0 - image.ambient_gradient * rho2)) as f32;
+                let mut a = image.ambient * (1.0 - image.ambient_gradient * rho2);
+                if let Some((sx, sy, k)) = sun {
+                    let d2 = (x as f64 - sx).powi(2) + (y as f64 - sy).powi(2);
+                    a += image.sunlight * (-d2 * k).exp();
+                }
+                ambient[y * width + x] = a as f32;
             }
         }
         let fields = (0..count)
@@ -96,8 +149,14 @@ impl NoiseFields {
             .collect();
         let mut rng = Rng::stream(seed, 0x5BEC, 0);
         let speckle = if laser.speckle > 0.0 {
-            (0..SPECKLE_W * SPECKLE_H)
-                .map(|_| (1.0 + laser.speckle * quick_normal(&mut rng)).clamp(0.1, 3.0) as f32)
+            let mut n: Vec<f64> = (0..SPECKLE_W * SPECKLE_H)
+                .map(|_| quick_normal(&mut rng))
+                .collect();
+            if laser.speckle_grain_px > 0.0 {
+                correlate(&mut n, laser.speckle_grain_px);
+            }
+            n.iter()
+                .map(|&z| (1.0 + laser.speckle * z).clamp(0.1, 3.0) as f32)
                 .collect()
         } else {
             Vec::new()

@@ -201,6 +201,153 @@ pub fn paint_spans(
     }
 }
 
+/// The light of one instant of the exposure: like [`paint_spans`] per column (the max over the
+/// column's spans), but added to `acc` (the window's `w × h` intensities, before speckle and colour)
+/// times `weight(row)`, the share of that row's exposure this instant stands for.
+pub fn accumulate_spans(
+    spans: &[Span],
+    luts: &[GaussLut],
+    window: (i32, i32, i32, i32),
+    weight: &dyn Fn(i32) -> f32,
+    acc: &mut [f32],
+    scratch: &mut Vec<f32>,
+) {
+    let (x0, y0, w, h) = window;
+    let mut i = 0;
+    while i < spans.len() {
+        let col = spans[i].col;
+        let mut j = i;
+        while j < spans.len() && spans[j].col == col {
+            j += 1;
+        }
+        let group = &spans[i..j];
+        i = j;
+        let lc = col - x0;
+        if lc < 0 || lc >= w {
+            continue;
+        }
+        let reach = group.iter().map(|s| 4.0 * s.sigma).fold(0.0f32, f32::max);
+        let lo = group.iter().map(|s| s.v_lo).fold(f32::INFINITY, f32::min) - reach;
+        let hi = group
+            .iter()
+            .map(|s| s.v_hi)
+            .fold(f32::NEG_INFINITY, f32::max)
+            + reach;
+        let r0 = (lo.ceil() as i32).max(y0);
+        let r1 = (hi.floor() as i32).min(y0 + h - 1);
+        if r1 < r0 {
+            continue;
+        }
+        scratch.clear();
+        scratch.resize((r1 - r0 + 1) as usize, 0.0);
+        for s in group {
+            let lut = luts.iter().find(|l| l.sigma == s.sigma).unwrap_or(&luts[0]);
+            let a = ((s.v_lo - lut.reach()).ceil() as i32).max(r0);
+            let b = ((s.v_hi + lut.reach()).floor() as i32).min(r1);
+            for r in a..=b {
+                let v = r as f32;
+                let d = if v < s.v_lo {
+                    s.v_lo - v
+                } else if v > s.v_hi {
+                    v - s.v_hi
+                } else {
+                    0.0
+                };
+                let val = s.gain * lut.at(d);
+                let slot = &mut scratch[(r - r0) as usize];
+                if val > *slot {
+                    *slot = val;
+                }
+            }
+        }
+        for (k, &val) in scratch.iter().enumerate() {
+            if val > 0.0 {
+                let r = r0 + k as i32;
+                acc[(r - y0) as usize * w as usize + lc as usize] += val * weight(r);
+            }
+        }
+    }
+}
+
+/// What the sensor makes of the light it integrated ([`accumulate_spans`]): speckle, then the charge
+/// above a full well spilling along the column ([`blooming`](crate::sim::config::SensorConfig)),
+/// then shot noise of the charge (`sqrt(shot_noise × signal)` gray levels), coloured and added to the
+/// background (saturating at 255). `noise_key` seeds the per-pixel shot noise of this frame.
+#[allow(clippy::too_many_arguments)]
+pub fn expose(
+    acc: &mut [f32],
+    colour: [f32; 3],
+    noise: &NoiseFields,
+    speckle_offset: (usize, usize),
+    blooming: f32,
+    shot_noise: f32,
+    noise_key: u64,
+    target: &mut Target<'_>,
+) {
+    let (w, h) = (target.w as usize, target.h as usize);
+    let cmax = colour.iter().copied().fold(0.0f32, f32::max).max(1e-6);
+    for r in 0..h {
+        for c in 0..w {
+            let v = &mut acc[r * w + c];
+            if *v > 0.0 {
+                *v *= noise.speckle_at(
+                    c + target.x0 as usize,
+                    r + target.y0 as usize,
+                    speckle_offset.0,
+                    speckle_offset.1,
+                );
+            }
+        }
+    }
+    if blooming > 0.0 {
+        // The brightest channel saturates at 255: charge beyond it spills up and down the column,
+        // half of `blooming` of a row's excess into each neighbour, on until a row has room.
+        let full = 255.0 / cmax;
+        let half = 0.5 * blooming;
+        for c in 0..w {
+            let mut carry = 0f32;
+            for r in 0..h {
+                let a = &mut acc[r * w + c];
+                *a += carry;
+                carry = half * (*a - full).max(0.0);
+            }
+            let mut carry = 0f32;
+            for r in (0..h).rev() {
+                let a = &mut acc[r * w + c];
+                *a += carry;
+                carry = half * (*a - full).max(0.0);
+            }
+        }
+    }
+    let stride = w * 3;
+    for r in 0..h {
+        for c in 0..w {
+            let mut val = acc[r * w + c];
+            if val <= 0.0 {
+                continue;
+            }
+            if shot_noise > 0.0 {
+                let z =
+                    quick_normal_of(super::rng::mix64(noise_key ^ ((r as u64) << 32 | c as u64)));
+                // In units of the brightest channel's gray levels.
+                let sd = (shot_noise * val * cmax).sqrt() / cmax;
+                val = (val + sd * z).max(0.0);
+            }
+            let px = &mut target.buf[r * stride + c * 3..r * stride + c * 3 + 3];
+            for ch in 0..3 {
+                let out = f32::from(px[ch]) + val * colour[ch];
+                px[ch] = if out >= 255.0 { 255 } else { (out + 0.5) as u8 };
+            }
+        }
+    }
+}
+
+/// An approximately standard normal value from one 64-bit hash (sum of four 16-bit uniforms).
+fn quick_normal_of(r: u64) -> f32 {
+    let s = (r & 0xFFFF) + ((r >> 16) & 0xFFFF) + ((r >> 32) & 0xFFFF) + (r >> 48);
+    ((s as f64 / 65536.0 - 2.0) * 3f64.sqrt()) as f32
+}
+
 /// Adds a small round Gaussian blob (a lit dust mote) at `(u, v)`.
 pub fn paint_blob(
     u: f32,
