@@ -724,15 +724,7 @@ impl Simulator {
             );
         }
         if im.dust_per_frame > 0.0 {
-            // Poisson count by inversion.
-            let (mut count, mut p, l) = (0usize, 1.0, (-im.dust_per_frame).exp());
-            loop {
-                p *= rng.f64();
-                if p <= l || count > 10_000 {
-                    break;
-                }
-                count += 1;
-            }
+            let count = rng.poisson(im.dust_per_frame, 10_000);
             let roi = self.calibration.roi;
             for _ in 0..count {
                 let u = roi.x as f64 + rng.f64() * roi.width as f64;
@@ -752,14 +744,7 @@ impl Simulator {
             return Vec::new();
         }
         let mut rng = Rng::stream(self.seed, STREAM_GLINT, k as u64);
-        let (mut count, mut p, l) = (0usize, 1.0, (-laser.glints_per_frame).exp());
-        loop {
-            p *= rng.f64();
-            if p <= l || count > 1000 {
-                break;
-            }
-            count += 1;
-        }
+        let count = rng.poisson(laser.glints_per_frame, 1000);
         (0..count)
             .map(|_| {
                 let len = 2 + rng.below(7) as usize;

@@ -124,93 +124,15 @@ pub struct Target<'a> {
     pub buf: &'a mut [u8],
 }
 
-/// Paints the spans (sorted by column) onto the target: per pixel the max over the spans of the
-/// column, times speckle, times the colour, added to the background and saturated at 255.
-#[allow(clippy::too_many_arguments)]
-pub fn paint_spans(
-    spans: &[Span],
-    luts: &[GaussLut],
-    colour: [f32; 3],
-    noise: &NoiseFields,
-    speckle_offset: (usize, usize),
-    target: &mut Target<'_>,
-    scratch: &mut Vec<f32>,
-) {
-    let mut i = 0;
-    while i < spans.len() {
-        let col = spans[i].col;
-        let mut j = i;
-        while j < spans.len() && spans[j].col == col {
-            j += 1;
-        }
-        let group = &spans[i..j];
-        i = j;
-        let lc = col - target.x0;
-        if lc < 0 || lc >= target.w {
-            continue;
-        }
-        let reach = group.iter().map(|s| 4.0 * s.sigma).fold(0.0f32, f32::max);
-        let lo = group.iter().map(|s| s.v_lo).fold(f32::INFINITY, f32::min) - reach;
-        let hi = group
-            .iter()
-            .map(|s| s.v_hi)
-            .fold(f32::NEG_INFINITY, f32::max)
-            + reach;
-        let r0 = (lo.ceil() as i32).max(target.y0);
-        let r1 = (hi.floor() as i32).min(target.y0 + target.h - 1);
-        if r1 < r0 {
-            continue;
-        }
-        scratch.clear();
-        scratch.resize((r1 - r0 + 1) as usize, 0.0);
-        for s in group {
-            let lut = luts.iter().find(|l| l.sigma == s.sigma).unwrap_or(&luts[0]);
-            let a = ((s.v_lo - lut.reach()).ceil() as i32).max(r0);
-            let b = ((s.v_hi + lut.reach()).floor() as i32).min(r1);
-            for r in a..=b {
-                let v = r as f32;
-                let d = if v < s.v_lo {
-                    s.v_lo - v
-                } else if v > s.v_hi {
-                    v - s.v_hi
-                } else {
-                    0.0
-                };
-                let val = s.gain * lut.at(d);
-                let slot = &mut scratch[(r - r0) as usize];
-                if val > *slot {
-                    *slot = val;
-                }
-            }
-        }
-        let stride = target.w as usize * 3;
-        for (k, &val) in scratch.iter().enumerate() {
-            if val <= 0.0 {
-                continue;
-            }
-            let r = r0 + k as i32;
-            let sp = noise.speckle_at(col as usize, r as usize, speckle_offset.0, speckle_offset.1);
-            let val = val * sp;
-            let p = (r - target.y0) as usize * stride + lc as usize * 3;
-            let px = &mut target.buf[p..p + 3];
-            for ch in 0..3 {
-                let out = f32::from(px[ch]) + val * colour[ch];
-                px[ch] = if out >= 255.0 { 255 } else { (out + 0.5) as u8 };
-            }
-        }
-    }
-}
-
-/// The light of one instant of the exposure: like [`paint_spans`] per column (the max over the
-/// column's spans), but added to `acc` (the window's `w × h` intensities, before speckle and colour)
-/// times `weight(row)`, the share of that row's exposure this instant stands for.
-pub fn accumulate_spans(
+/// Walks the spans (sorted by column) column by column: for every column inside the window
+/// `(x0, y0, w, h)`, the light of its spans (per row, the max over them) from row `r0` on, given to
+/// `f(column, column in the window, r0, light)`.
+fn for_each_column(
     spans: &[Span],
     luts: &[GaussLut],
     window: (i32, i32, i32, i32),
-    weight: &dyn Fn(i32) -> f32,
-    acc: &mut [f32],
     scratch: &mut Vec<f32>,
+    mut f: impl FnMut(i32, i32, i32, &[f32]),
 ) {
     let (x0, y0, w, h) = window;
     let mut i = 0;
@@ -260,13 +182,62 @@ pub fn accumulate_spans(
                 }
             }
         }
-        for (k, &val) in scratch.iter().enumerate() {
+        f(col, lc, r0, scratch);
+    }
+}
+
+/// Paints the spans (sorted by column) onto the target: per pixel the max over the spans of the
+/// column, times speckle, times the colour, added to the background and saturated at 255.
+#[allow(clippy::too_many_arguments)]
+pub fn paint_spans(
+    spans: &[Span],
+    luts: &[GaussLut],
+    colour: [f32; 3],
+    noise: &NoiseFields,
+    speckle_offset: (usize, usize),
+    target: &mut Target<'_>,
+    scratch: &mut Vec<f32>,
+) {
+    let stride = target.w as usize * 3;
+    let window = (target.x0, target.y0, target.w, target.h);
+    for_each_column(spans, luts, window, scratch, |col, lc, r0, light| {
+        for (k, &val) in light.iter().enumerate() {
+            if val <= 0.0 {
+                continue;
+            }
+            let r = r0 + k as i32;
+            let sp = noise.speckle_at(col as usize, r as usize, speckle_offset.0, speckle_offset.1);
+            let val = val * sp;
+            let p = (r - target.y0) as usize * stride + lc as usize * 3;
+            let px = &mut target.buf[p..p + 3];
+            for ch in 0..3 {
+                let out = f32::from(px[ch]) + val * colour[ch];
+                px[ch] = if out >= 255.0 { 255 } else { (out + 0.5) as u8 };
+            }
+        }
+    });
+}
+
+/// The light of one instant of the exposure: like [`paint_spans`] per column (the max over the
+/// column's spans), but added to `acc` (the window's `w × h` intensities, before speckle and colour)
+/// times `weight(row)`, the share of that row's exposure this instant stands for.
+pub fn accumulate_spans(
+    spans: &[Span],
+    luts: &[GaussLut],
+    window: (i32, i32, i32, i32),
+    weight: &dyn Fn(i32) -> f32,
+    acc: &mut [f32],
+    scratch: &mut Vec<f32>,
+) {
+    let (_, y0, w, _) = window;
+    for_each_column(spans, luts, window, scratch, |_, lc, r0, light| {
+        for (k, &val) in light.iter().enumerate() {
             if val > 0.0 {
                 let r = r0 + k as i32;
                 acc[(r - y0) as usize * w as usize + lc as usize] += val * weight(r);
             }
         }
-    }
+    });
 }
 
 /// What the sensor makes of the light it integrated ([`accumulate_spans`]): speckle, then the charge

@@ -49,6 +49,19 @@ impl Rng {
         ((u128::from(self.next_u64()) * u128::from(n.max(1))) >> 64) as u64
     }
 
+    /// A Poisson count of mean `mean` (Knuth's inversion: one uniform per count), stopping past
+    /// `cap` + 1.
+    pub fn poisson(&mut self, mean: f64, cap: usize) -> usize {
+        let (mut count, mut p, l) = (0usize, 1.0, (-mean).exp());
+        loop {
+            p *= self.f64();
+            if p <= l || count > cap {
+                return count;
+            }
+            count += 1;
+        }
+    }
+
     /// Standard normal (Box–Muller; uses two uniforms per call, deterministic).
     pub fn normal(&mut self) -> f64 {
         let u1 = 1.0 - self.f64();
