@@ -7,14 +7,19 @@
 //! `LINE_CHOICE=topmost|path` how the line is chosen in each column (`PATH_*` set the path's costs),
 //! `ESTIMATOR=half-max|centroid` the centre across the stripe, `OUTLIER=F` the outlier factor of the
 //! centres (0: none), `NOISE_FACTOR=F` how far the simplification's bound follows the centre noise.
-//! PRESET may be a scene file (`*.toml`).
+//! `TRUE_BELT=1` measures above the simulator's own belt instead of a tared one. PRESET may be a scene file
+//! (`*.toml`).
 
 mod support;
 
-use flowtwin::eval::{EvalOptions, evaluate_scene};
+use flowtwin::eval::{EvalError, EvalOptions, evaluate, evaluate_scene};
+use flowtwin::geometry::cloud::PlanePoint;
+use flowtwin::geometry::measure::BeltProfile;
 use flowtwin::geometry::reconstruct::GeometryParams;
 use flowtwin::image::stage::{ImageParams, LineChoice, Method};
 use flowtwin::image::subpixel::CentreEstimator;
+use flowtwin::pipeline::PipelineConfig;
+use flowtwin::sim::Simulator;
 use flowtwin::sim::config::SceneConfig;
 use support::env_f64;
 
@@ -112,17 +117,43 @@ fn main() {
                 if let Some(s) = env_f64("SURFACE_PARTICLES") {
                     scene.material.surface_particles = s;
                 }
-                match evaluate_scene(
-                    &scene,
-                    seed,
-                    image,
-                    GeometryParams::default(),
-                    &EvalOptions::default(),
-                ) {
+                let result = if std::env::var("TRUE_BELT").is_ok() {
+                    true_belt(&scene, seed, image)
+                } else {
+                    evaluate_scene(
+                        &scene,
+                        seed,
+                        image,
+                        GeometryParams::default(),
+                        &EvalOptions::default(),
+                    )
+                };
+                match result {
                     Ok(r) => println!("{} [{:.1} s]", r.summary(), t.elapsed().as_secs_f64()),
                     Err(e) => eprintln!("{preset} {method} seed {seed}: {e}"),
                 }
             }
         }
     }
+}
+
+/// The scene measured above the simulator's own belt (1 mm samples) instead of a tared one: what the tare
+/// costs.
+fn true_belt(
+    scene: &SceneConfig,
+    seed: u64,
+    image: ImageParams,
+) -> Result<flowtwin::eval::AccuracyReport, flowtwin::eval::EvalError> {
+    let sim = std::sync::Arc::new(Simulator::new(scene, seed)?);
+    let he = sim.belt_half_extent_mm();
+    let points = (0..=(2.0 * he) as usize)
+        .map(|i| {
+            let x = -he + i as f64;
+            PlanePoint::new(x, sim.belt_y(x))
+        })
+        .collect();
+    let mut config =
+        PipelineConfig::new(image, GeometryParams::default(), sim.calibration().clone());
+    config.belt = Some(BeltProfile::new(points).map_err(|e| EvalError::Invalid(e.to_string()))?);
+    evaluate(&sim, &config, &EvalOptions::default())
 }

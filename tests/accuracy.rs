@@ -274,9 +274,8 @@ fn volume_does_not_drift_over_an_empty_belt() {
 /// The `harsh` scene (dust, glints, reflections below a faint line, noise, a troughed belt) on a seed nobody
 /// tuned on: the project's additions to pruning (the small-piece filter with its chain rule, the path line
 /// choice and the continuity test: the defaults) against the paper's topmost rule alone, on the same
-/// frames. No accuracy target is set for this scene; the limits are what the additions must at least keep
-/// (measured with the topmost rule and the other two: rows 7.4 → 2.6–3.0 mm, volume +8–9 % → +1.8–3.4 % on
-/// seeds 2026, 4242, 5151; with the path: rows 2.4–2.6 mm, volume −0.8 to −1.0 %).
+/// frames. The limits are what the additions must at least keep (measured on this seed: rows 18.0 →
+/// 0.85 mm, volume +9.2 → −0.12 %).
 #[test]
 fn harsh_pruning_additions_keep_the_line() {
     let run = |image: ImageParams| {
@@ -326,7 +325,7 @@ fn harsh_pruning_additions_keep_the_line() {
 
 /// `--line-choice path` (the default) against the topmost rule (both with the small-piece filter and the
 /// continuity test) on a `harsh` seed neither was tuned on (the path's costs were set on seeds 2026, 4242, 5151 and 6161).
-/// Measured: rows 2.05 → 1.47 mm, volume +4.5 → −0.3 %.
+/// Measured: rows 1.04 → 0.84 mm, volume +2.9 → −0.02 %.
 #[test]
 fn harsh_path_line_choice_beats_topmost() {
     let run = |line_choice: LineChoice| {
@@ -362,4 +361,58 @@ fn harsh_path_line_choice_beats_topmost() {
         path.volume_error_pct(),
         topmost.volume_error_pct()
     );
+}
+
+/// The goals on scenes as a real camera sees them, with the method `flowtwin run` uses, on seeds nobody
+/// tuned on: `realistic` (6 m/s) and `realistic-slow` (1.2 m/s) rows ≤ 0.5 mm, the mesh between rows
+/// ≤ 1.1× the floor, volume within 0.5 %; `harsh` rows ≤ 1.0 mm, volume within 1 %.
+fn goals(preset: &str, seed: u64, rows_mm: f64, ratio: f64, volume_pct: f64) {
+    let image = ImageParams {
+        method: Method::Subpixel,
+        ..Default::default()
+    };
+    let r = evaluate_preset(
+        preset,
+        seed,
+        None,
+        image,
+        GeometryParams::default(),
+        &EvalOptions::default(),
+    )
+    .unwrap_or_else(|e| panic!("{preset} seed {seed}: {e}"));
+    eprintln!("{}", r.summary());
+    assert!(r.rows.n > 10_000 && r.tare_frames > 0, "{}", r.summary());
+    assert!(
+        r.row_rmse_mm() <= rows_mm,
+        "rows {:.3} mm > {rows_mm}: {}",
+        r.row_rmse_mm(),
+        r.summary()
+    );
+    assert!(
+        r.between_ratio() <= ratio,
+        "between rows {:.3}× the floor > {ratio}: {}",
+        r.between_ratio(),
+        r.summary()
+    );
+    assert!(
+        r.volume_error_pct().abs() <= volume_pct,
+        "volume {:+.3} % beyond {volume_pct} %: {}",
+        r.volume_error_pct(),
+        r.summary()
+    );
+}
+
+#[test]
+fn realistic_meets_its_goals() {
+    goals("realistic", 4343, 0.5, 1.1, 0.5);
+}
+
+#[test]
+fn realistic_slow_meets_its_goals() {
+    goals("realistic-slow", 4344, 0.5, 1.1, 0.5);
+}
+
+#[test]
+fn harsh_meets_its_goals() {
+    goals("harsh", 4345, 1.0, f64::INFINITY, 1.0);
 }

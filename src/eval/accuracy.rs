@@ -27,7 +27,7 @@ use serde::Serialize;
 
 pub use super::compare::{
     BetweenRows, MeasuredRow, MeshHeight, QualityShares, SquaredError, VolumeError, between_rows,
-    point_error, row_error,
+    point_error, row_error, row_error_px,
 };
 
 use crate::geometry::cloud::Row;
@@ -98,6 +98,8 @@ pub struct AccuracyReport {
     pub at_points: SquaredError,
     /// The full-resolution lines, over the loaded belt.
     pub dense_rows: SquaredError,
+    /// The same in the image (px): where the camera sees the measured height against the true one.
+    pub dense_rows_px: SquaredError,
     /// Each frame's measured cross-section (above the tared belt) against the true one (occluded parts
     /// included), mm²; empty without a belt.
     pub area: SquaredError,
@@ -144,7 +146,7 @@ impl AccuracyReport {
             (v.error_pct(), v.mesh_error_pct())
         });
         format!(
-            "{} seed {} {}: {} frames, {:.1} features/frame | rows RMSE {:.3} mm (n {}; whole belt {:.3}; at the points {:.3}; dense line {:.3}) \
+            "{} seed {} {}: {} frames, {:.1} features/frame | rows RMSE {:.3} mm (n {}; whole belt {:.3}; at the points {:.3}; dense line {:.3} = {:.3} px) \
              | between rows {:.3} mm vs floor {:.3} mm = {:.3}x (n {}, missed {}) | volume {:+.3}% (mesh {:+.3}%) \
              | area RMSE {:.0} mm² | triangles {}: <2 {:.1}% >5 {:.1}% median {:.2} (plan <2 {:.1}% >5 {:.1}%)",
             self.scene,
@@ -157,6 +159,7 @@ impl AccuracyReport {
             self.rows_whole_belt.rmse().unwrap_or(f64::NAN),
             self.at_points.rmse().unwrap_or(f64::NAN),
             self.dense_row_rmse_mm(),
+            self.dense_rows_px.rmse().unwrap_or(f64::NAN),
             self.between_rmse_mm(),
             self.floor_rmse_mm(),
             self.between_ratio(),
@@ -187,6 +190,7 @@ pub struct Accumulator<'a> {
     whole: SquaredError,
     at_points: SquaredError,
     dense: SquaredError,
+    dense_px: SquaredError,
     area: SquaredError,
     rows: Vec<MeasuredRow>,
     z_mismatch: f64,
@@ -205,6 +209,7 @@ impl<'a> Accumulator<'a> {
             whole: SquaredError::default(),
             at_points: SquaredError::default(),
             dense: SquaredError::default(),
+            dense_px: SquaredError::default(),
             area: SquaredError::default(),
             rows: Vec::new(),
             z_mismatch: 0.0,
@@ -222,7 +227,8 @@ impl<'a> Accumulator<'a> {
         if k < sim.frame_count() {
             self.z_mismatch = self.z_mismatch.max((out.z_mm - sim.z_mm(k)).abs());
         }
-        let truth = sim.profile_at(k, out.z_mm);
+        // Where the sensor saw it (a rolling shutter's cut), which is where the twin places it.
+        let truth = sim.seen_profile(k, out.z_mm);
         self.rows_err
             .merge(row_error(&out.profile, &truth, options.loaded_mm));
         self.whole
@@ -231,6 +237,12 @@ impl<'a> Accumulator<'a> {
             .merge(point_error(&out.profile, &truth, options.loaded_mm));
         self.dense
             .merge(row_error(&out.dense_profile, &truth, options.loaded_mm));
+        self.dense_px.merge(row_error_px(
+            &out.dense_profile,
+            &truth,
+            options.loaded_mm,
+            sim.calibration(),
+        ));
         if let Some(s) = &out.cross_section {
             self.area.add(s.area_mm2 - truth.area_mm2());
         }
@@ -285,6 +297,7 @@ impl<'a> Accumulator<'a> {
             rows_whole_belt: self.whole,
             at_points: self.at_points,
             dense_rows: self.dense,
+            dense_rows_px: self.dense_px,
             area: self.area,
             between,
             volume,

@@ -1,11 +1,12 @@
 //! The comparisons of a reconstruction with the simulator's truth, each a plain function of measured
-//! and true data: rows ([`row_error`], [`point_error`]), the mesh between rows against the floor the row
+//! and true data: rows ([`row_error`], in pixels [`row_error_px`], [`point_error`]), the mesh between rows against the floor the row
 //! spacing sets ([`between_rows`]), the volume over a pass ([`VolumeError`]) and the mesh quality
 //! ([`QualityShares`]). [`super::accuracy`] gathers them over a run.
 
 use serde::Serialize;
 
 use super::accuracy::EvalOptions;
+use crate::geometry::calibration::Calibration;
 use crate::geometry::cloud::{PlanePoint, Row, polyline_y_at};
 use crate::geometry::mesh::Surface;
 use crate::geometry::quality::MeshQuality;
@@ -39,6 +40,30 @@ impl SquaredError {
 /// against the true profile: over the visible true samples inside the polyline's x-span whose height above
 /// the empty belt exceeds `loaded_mm`. Empty for fewer than 2 points.
 pub fn row_error(profile: &[PlanePoint], truth: &TrueProfile, loaded_mm: f64) -> SquaredError {
+    row_error_by(profile, truth, loaded_mm, |_, y, t| Some(y - t))
+}
+
+/// [`row_error`] in the image: at each true sample, the distance (px) between the pixels where the
+/// camera sees the measured and the true height, i.e. the centre line's error as the image stage made it.
+pub fn row_error_px(
+    profile: &[PlanePoint],
+    truth: &TrueProfile,
+    loaded_mm: f64,
+    cal: &Calibration,
+) -> SquaredError {
+    row_error_by(profile, truth, loaded_mm, |x, y, t| {
+        let (a, b) = (cal.plane_to_pixel(x, y)?, cal.plane_to_pixel(x, t)?);
+        Some((a.0 - b.0).hypot(a.1 - b.1))
+    })
+}
+
+/// The squared `error(x, measured y, true y)` over the samples [`row_error`] counts.
+fn row_error_by(
+    profile: &[PlanePoint],
+    truth: &TrueProfile,
+    loaded_mm: f64,
+    error: impl Fn(f64, f64, f64) -> Option<f64>,
+) -> SquaredError {
     let row = Row::new(truth.z_mm, profile.to_vec());
     let mut e = SquaredError::default();
     let (Some(first), Some(last)) = (row.points.first(), row.points.last()) else {
@@ -56,8 +81,8 @@ pub fn row_error(profile: &[PlanePoint], truth: &TrueProfile, loaded_mm: f64) ->
         {
             continue;
         }
-        if let Some(y) = polyline_y_at(&row.points, x) {
-            e.add(y - truth.y_mm[i]);
+        if let Some(d) = polyline_y_at(&row.points, x).and_then(|y| error(x, y, truth.y_mm[i])) {
+            e.add(d);
         }
     }
     e

@@ -91,6 +91,40 @@ impl CameraModel {
     }
 }
 
+/// A rolling-shutter sensor's readout: row `v` starts its exposure `(v − timestamp_row) · line_time_s`
+/// after the frame's timestamp, so at belt speed `s` it sees the belt `s · (v − timestamp_row) ·
+/// line_time_s` further along than the frame's row. A global shutter has none.
+///
+/// At 6 m/s and 2 µs a row, the line's points on a 110 mm heap and on the belt beside it are a few mm
+/// of belt apart. The surface is rough at that scale (along the belt its height changes by 0.29 mm RMS
+/// per mm on the simulated beds), so no height correction from the rows 100 mm before can move a point
+/// to the frame's row: the reconstruction places each point where it was seen instead
+/// ([`Calibration::belt_offset_mm`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Readout {
+    /// Seconds between the exposure starts of two successive sensor rows.
+    pub line_time_s: f64,
+    /// The full-frame row whose exposure the frame's timestamp marks; the ROI's middle when absent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub timestamp_row: Option<f64>,
+}
+
+impl Readout {
+    /// The time (s) after the frame's timestamp at which full-frame row `v` was exposed.
+    pub fn row_delay_s(&self, v: f64, roi: Roi) -> f64 {
+        let reference = self
+            .timestamp_row
+            .unwrap_or(f64::from(roi.y) + 0.5 * f64::from(roi.height));
+        (v - reference) * self.line_time_s
+    }
+
+    fn is_valid(&self) -> bool {
+        self.line_time_s.is_finite()
+            && self.line_time_s >= 0.0
+            && self.timestamp_row.is_none_or(f64::is_finite)
+    }
+}
+
 /// The file layout of `calibration.toml`.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 struct CalibrationFile {
@@ -98,6 +132,8 @@ struct CalibrationFile {
     roi: Roi,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     camera: Option<CameraModel>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    readout: Option<Readout>,
 }
 
 /// A validated calibration: the homography is finite and invertible.
@@ -109,6 +145,8 @@ pub struct Calibration {
     pub plane_to_image: Matrix3<f64>,
     pub roi: Roi,
     pub camera: Option<CameraModel>,
+    /// The rolling shutter's readout, when the sensor has one.
+    pub readout: Option<Readout>,
 }
 
 impl Calibration {
@@ -148,7 +186,22 @@ impl Calibration {
             plane_to_image,
             roi,
             camera,
+            readout: None,
         })
+    }
+
+    /// The same calibration with a rolling shutter's readout (`None`: a global shutter).
+    pub fn with_readout(mut self, readout: Option<Readout>) -> Result<Self, CalibrationError> {
+        if let Some(r) = &readout
+            && !r.is_valid()
+        {
+            return Err(CalibrationError::Invalid(format!(
+                "readout line_time_s {} must be finite and ≥ 0, timestamp_row finite",
+                r.line_time_s
+            )));
+        }
+        self.readout = readout.filter(|r| r.line_time_s > 0.0);
+        Ok(self)
     }
 
     pub fn load(path: &Path) -> Result<Self, CalibrationError> {
@@ -176,7 +229,8 @@ impl Calibration {
             Matrix3::from_fn(|r, c| file.image_to_plane[r][c]),
             file.roi,
             file.camera,
-        )
+        )?
+        .with_readout(file.readout)
     }
 
     pub fn to_toml(&self) -> String {
@@ -185,11 +239,25 @@ impl Calibration {
             image_to_plane: [0, 1, 2].map(|r| [0, 1, 2].map(|c| m[(r, c)])),
             roi: self.roi,
             camera: self.camera,
+            readout: self.readout,
         };
         let body = toml::to_string(&file).unwrap_or_default();
         format!(
             "# pixel (u, v, 1) of the full frame -> (x_mm, y_mm, w) on the laser plane, row-major\n{body}"
         )
+    }
+
+    /// How far along the belt (mm) past the frame's row the point `(x_mm, y_mm)` of the laser plane was
+    /// seen with the belt at `v_m_s`: the [`Readout`]'s delay of the sensor row that sees it. 0 for a
+    /// global shutter or a point the camera cannot see.
+    pub fn belt_offset_mm(&self, x_mm: f64, y_mm: f64, v_m_s: f64) -> f64 {
+        let Some(readout) = &self.readout else {
+            return 0.0;
+        };
+        match self.plane_to_pixel(x_mm, y_mm) {
+            Some((_, v)) if v_m_s.is_finite() => 1000.0 * v_m_s * readout.row_delay_s(v, self.roi),
+            _ => 0.0,
+        }
     }
 
     /// A full-frame pixel to `(x_mm, y_mm)` on the laser plane; `None` at the horizon (w ≈ 0).
@@ -489,6 +557,37 @@ mod tests {
     }
 
     type Pairs = (Vec<(f64, f64)>, Vec<(f64, f64)>);
+
+    #[test]
+    fn a_readout_round_trips_and_times_rows_from_its_reference() {
+        let readout = Readout {
+            line_time_s: 2e-6,
+            timestamp_row: None,
+        };
+        let cal = sample().with_readout(Some(readout)).expect("valid");
+        let back = Calibration::from_toml(&cal.to_toml()).expect("parses");
+        assert_eq!(back.readout, Some(readout));
+        // Roi::PAPER is rows 150..650: its middle, row 400, is the timestamp's row.
+        let r = back.readout.expect("kept");
+        assert_eq!(r.row_delay_s(400.0, back.roi), 0.0);
+        assert!((r.row_delay_s(650.0, back.roi) - 250.0 * 2e-6).abs() < 1e-15);
+        let early = Readout {
+            timestamp_row: Some(150.0),
+            ..readout
+        };
+        assert!((early.row_delay_s(400.0, back.roi) - 250.0 * 2e-6).abs() < 1e-15);
+        // A global shutter writes no section; a negative line time is refused by name.
+        assert!(!sample().to_toml().contains("readout"));
+        // A point the camera sees in row 650, 250 rows below the middle: 250 · 2 µs · 6 m/s = 3 mm on.
+        let (x, y) = back.pixel_to_plane(640.0, 650.0).expect("on the plane");
+        assert!((back.belt_offset_mm(x, y, 6.0) - 3.0).abs() < 1e-9);
+        assert_eq!(sample().belt_offset_mm(x, y, 6.0), 0.0);
+        let bad = format!("{}\n[readout]\nline_time_s = -1e-6\n", sample().to_toml());
+        let err = Calibration::from_toml(&bad)
+            .expect_err("negative")
+            .to_string();
+        assert!(err.contains("line_time_s"), "{err}");
+    }
 
     fn grid_points(h: &Matrix3<f64>) -> Pairs {
         let mut pix = Vec::new();

@@ -334,6 +334,18 @@ impl Surface {
         &mut self,
         rows: impl IntoIterator<Item = &'a Row>,
     ) -> Result<StripMesh, MeshError> {
+        self.append_placed(rows, &|_| 0.0)
+    }
+
+    /// [`Surface::append`] with each new vertex placed `offset(point)` mm along the belt from its row
+    /// (where a rolling shutter saw it). The strip is triangulated on the rows' own z, so offsets well
+    /// below the row spacing move vertices without changing the topology: both grow with the belt
+    /// speed, and a 500-row readout at 2 µs a row is 6 % of a frame's travel at 60 fps.
+    pub fn append_placed<'a>(
+        &mut self,
+        rows: impl IntoIterator<Item = &'a Row>,
+        offset: &dyn Fn(&crate::geometry::cloud::PlanePoint) -> f64,
+    ) -> Result<StripMesh, MeshError> {
         let rows: Vec<&Row> = rows.into_iter().collect();
         let mut prev_z = self.boundary.map(|b| b.0);
         for r in &rows {
@@ -388,22 +400,23 @@ impl Surface {
         let n_new: usize = new_rows.iter().map(|r| r.len()).sum();
         chunk.positions.reserve(boundary_len + n_new);
         chunk.colors.reserve(boundary_len + n_new);
-        if let Some(b) = &boundary_row {
-            for p in &b.points {
+        if let Some((_, first, len)) = self.boundary.filter(|_| boundary_row.is_some()) {
+            // The boundary's vertices as stored (their z is where they were placed).
+            let start = (first - self.base) as usize;
+            for p in self.positions.range(start..start + len) {
                 chunk
                     .positions
-                    .push([p.x as f32, p.y as f32, b.z_mm as f32]);
-                chunk.colors.push(self.params.color(p.y));
+                    .push([p[0] as f32, p[1] as f32, p[2] as f32]);
+                chunk.colors.push(self.params.color(p[1]));
             }
         }
         for r in new_rows {
             for p in &r.points {
                 let c = self.params.color(p.y);
-                self.positions.push_back([p.x, p.y, r.z_mm]);
+                let z = r.z_mm + Some(offset(p)).filter(|o| o.is_finite()).unwrap_or(0.0);
+                self.positions.push_back([p.x, p.y, z]);
                 self.colors.push_back(c);
-                chunk
-                    .positions
-                    .push([p.x as f32, p.y as f32, r.z_mm as f32]);
+                chunk.positions.push([p.x as f32, p.y as f32, z as f32]);
                 chunk.colors.push(c);
             }
         }
@@ -599,6 +612,34 @@ mod tests {
 
     fn row(z: f64, xs: &[f64], y: impl Fn(f64) -> f64) -> Row {
         Row::new(z, xs.iter().map(|&x| PlanePoint::new(x, y(x))).collect())
+    }
+
+    /// Placed vertices keep their offset: in the surface, in their own strip and as the next strip's
+    /// boundary; the triangles are those of the rows unplaced.
+    #[test]
+    fn placed_vertices_sit_at_their_offsets_in_every_strip() {
+        let xs = [0.0, 10.0, 20.0, 30.0];
+        let offset = |p: &PlanePoint| 0.01 * p.y - 0.5;
+        let (mut placed, mut plain) = (Surface::default(), Surface::default());
+        let mut strips = Vec::new();
+        for k in 0..3 {
+            let r = row(100.0 * f64::from(k), &xs, |x| 50.0 + x + f64::from(k));
+            strips.push(placed.append_placed([&r], &offset).expect("appends"));
+            let unplaced = plain.append([&r]).expect("appends");
+            assert_eq!(strips[k as usize].chunk.indices, unplaced.chunk.indices);
+        }
+        for (p, q) in placed.positions().zip(plain.positions()) {
+            let o = offset(&PlanePoint::new(p[0], p[1]));
+            assert!((p[2] - (q[2] + o)).abs() < 1e-12, "{p:?} against {q:?}");
+        }
+        // The last strip: the boundary row (k = 1) and the new row (k = 2), both as placed.
+        let last = &strips[2].chunk.positions;
+        assert_eq!(last.len(), 8);
+        for (i, p) in last.iter().enumerate() {
+            let z_row = if i < 4 { 100.0 } else { 200.0 };
+            let o = offset(&PlanePoint::new(f64::from(p[0]), f64::from(p[1])));
+            assert!((f64::from(p[2]) - (z_row + o)).abs() < 1e-4, "{i}: {p:?}");
+        }
     }
 
     /// Every edge in at most two triangles, each directed edge once (consistent winding), and the edges

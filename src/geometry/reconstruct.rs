@@ -71,6 +71,8 @@ pub struct Reconstructor {
     prev: Option<Row>,
     /// Rows in a row that each left a hole (0 after a joined row).
     holes_in_a_row: usize,
+    /// A calibration with a rolling shutter's readout: vertices are placed where the sensor saw them.
+    placement: Option<Calibration>,
 }
 
 impl Reconstructor {
@@ -82,7 +84,15 @@ impl Reconstructor {
             surface: Surface::new(params.surface),
             prev: None,
             holes_in_a_row: 0,
+            placement: None,
         }
+    }
+
+    /// Places each vertex where `cal`'s rolling shutter saw it ([`Calibration::belt_offset_mm`]) instead
+    /// of on its frame's row; a calibration without a readout changes nothing.
+    pub fn placed_by(mut self, cal: &Calibration) -> Self {
+        self.placement = cal.readout.is_some().then(|| cal.clone());
+        self
     }
 
     pub fn params(&self) -> &GeometryParams {
@@ -139,10 +149,13 @@ impl Reconstructor {
             out.skipped = true;
             return Ok(out);
         }
+        // Interpolated points are placed by the same rule: they lie between two placed rows.
+        let placement = self.placement.as_ref();
+        let offset = |p: &PlanePoint| placement.map_or(0.0, |c| c.belt_offset_mm(p.x, p.y, v_m_s));
         match &self.prev {
             None => {
                 let first = self.interp.first_row(&row);
-                self.surface.append([&first])?;
+                self.surface.append_placed([&first], &offset)?;
             }
             Some(prev) if z_mm - prev.z_mm < self.params.min_advance_mm => {
                 out.skipped = true;
@@ -154,12 +167,12 @@ impl Reconstructor {
                 self.surface.break_piece();
                 // Its vertices are logged with the next strip, whose boundary it becomes.
                 let first = self.interp.first_row(&row);
-                self.surface.append([&first])?;
+                self.surface.append_placed([&first], &offset)?;
             }
             Some(prev) => {
                 self.holes_in_a_row = 0;
                 let strip = self.interp.strip(prev, &row);
-                out.strip = self.surface.append(strip.rows())?;
+                out.strip = self.surface.append_placed(strip.rows(), &offset)?;
                 out.interpolated = strip.interpolated_points();
                 out.interpolated_rows = strip.interpolated;
             }

@@ -235,19 +235,19 @@ pub fn detect(view: &RoiView, params: &ImageParams) -> FrameFeatures {
     prune::reject_outlier_pieces(&mut skeleton, &thinned, &params.continuity);
     let t3 = Instant::now();
     let (features, dense) = if params.method == Method::Subpixel {
-        let dense = subpixel::refine(
+        let refined = subpixel::refine(
             view,
             &skeleton,
             params.preprocess.threshold,
             &params.subpixel,
         );
+        let dense = refined.centres;
         // The bound follows the line's own noise, so a noisy stripe is not chased wiggle by wiggle.
-        let noise = subpixel::centre_noise(&dense);
         let simplify = SimplifyParams {
             epsilon: params
                 .subpixel
                 .epsilon
-                .max(params.subpixel.noise_factor * noise),
+                .max(params.subpixel.noise_factor * refined.noise_px),
             ..params.simplify
         };
         (features::simplify_points(&dense, &simplify), dense)
@@ -260,12 +260,15 @@ pub fn detect(view: &RoiView, params: &ImageParams) -> FrameFeatures {
     };
     let centre_line = match (params.method, params.centre_line) {
         (Method::Subpixel, _) | (_, CentreLine::Skeleton) => dense.clone(),
-        (_, CentreLine::Gray) => subpixel::refine(
-            view,
-            &skeleton,
-            params.preprocess.threshold,
-            &params.subpixel,
-        ),
+        (_, CentreLine::Gray) => {
+            subpixel::refine(
+                view,
+                &skeleton,
+                params.preprocess.threshold,
+                &params.subpixel,
+            )
+            .centres
+        }
         (_, CentreLine::Run) => match unthinned.as_ref().or(kept.as_ref()) {
             Some(binary) => subpixel::run_centres(binary, &skeleton, params.subpixel.half_window),
             None => dense.clone(),

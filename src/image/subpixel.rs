@@ -76,6 +76,15 @@ fn gray_at(view: &RoiView, u: usize, v: usize) -> u8 {
     }
 }
 
+/// The stripe centres of a skeleton ([`refine`]) and the line's noise across the stripe.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Refined {
+    /// One centre per skeleton column, left to right (ROI pixels).
+    pub centres: Vec<PixelPoint>,
+    /// [`centre_noise`] of the centres before the outliers were replaced, rows.
+    pub noise_px: f64,
+}
+
 /// The stripe centre of every skeleton column, left to right (ROI pixels). A column whose skeleton
 /// pixel is not above the threshold in the gray image (it came from the median's smoothing) keeps
 /// the skeleton row. With [`SubpixelParams::outlier_factor`], outliers then take their neighbours'
@@ -85,66 +94,85 @@ pub fn refine(
     skeleton: &Skeleton,
     threshold: u8,
     params: &SubpixelParams,
-) -> Vec<PixelPoint> {
+) -> Refined {
     let h = view.height();
     let t = f64::from(threshold);
     let mut centres: Vec<PixelPoint> = skeleton
         .pixels()
         .map(|(u, v0)| {
+            let skeleton_row = PixelPoint::new(u as f32, v0 as f32);
             if u >= view.width() || v0 >= h {
-                return PixelPoint::new(u as f32, v0 as f32);
+                return skeleton_row;
+            }
+            let g0 = gray_at(view, u, v0);
+            if g0 <= threshold {
+                return skeleton_row;
             }
             let lo_limit = v0.saturating_sub(params.half_window as usize);
             let hi_limit = (v0 + params.half_window as usize).min(h - 1);
-            if gray_at(view, u, v0) <= threshold {
-                return PixelPoint::new(u as f32, v0 as f32);
-            }
-            // The run above the threshold that holds the skeleton pixel: the stripe, not a
-            // reflection below it.
+            // The run above the threshold that holds the skeleton pixel (the stripe, not a reflection
+            // below it), weighted by the gray above the threshold as it is walked: every pixel of the
+            // run is above it, so the centroid needs no second read.
+            let (mut sum_w, mut sum_wv) = (f64::from(g0) - t, (f64::from(g0) - t) * v0 as f64);
             let (mut top, mut bottom) = (v0, v0);
-            while top > lo_limit && gray_at(view, u, top - 1) > threshold {
-                top -= 1;
-            }
-            while bottom < hi_limit && gray_at(view, u, bottom + 1) > threshold {
-                bottom += 1;
-            }
-            let floor = match params.estimator {
-                CentreEstimator::Centroid => t,
-                CentreEstimator::HalfMax => {
-                    // The local background: the darker of the pixels just outside the run.
-                    let outside = |v: usize| f64::from(gray_at(view, u, v));
-                    let above = if top > 0 { outside(top - 1) } else { t };
-                    let below = if bottom + 1 < h {
-                        outside(bottom + 1)
-                    } else {
-                        t
-                    };
-                    let bg = above.min(below).min(t);
-                    let peak = (top..=bottom)
-                        .map(|v| f64::from(gray_at(view, u, v)))
-                        .fold(0.0, f64::max);
-                    (bg + 0.5 * (peak - bg)).max(t)
+            while top > lo_limit {
+                let g = gray_at(view, u, top - 1);
+                if g <= threshold {
+                    break;
                 }
-            };
-            let (mut sum_w, mut sum_wv) = (0.0f64, 0.0f64);
-            for v in top..=bottom {
-                let g = f64::from(gray_at(view, u, v));
-                if g > floor {
-                    sum_w += g - floor;
-                    sum_wv += (g - floor) * v as f64;
+                top -= 1;
+                sum_w += f64::from(g) - t;
+                sum_wv += (f64::from(g) - t) * top as f64;
+            }
+            while bottom < hi_limit {
+                let g = gray_at(view, u, bottom + 1);
+                if g <= threshold {
+                    break;
+                }
+                bottom += 1;
+                sum_w += f64::from(g) - t;
+                sum_wv += (f64::from(g) - t) * bottom as f64;
+            }
+            if params.estimator == CentreEstimator::HalfMax {
+                // The local background: the darker of the pixels just outside the run.
+                let outside = |v: usize| f64::from(gray_at(view, u, v));
+                let above = if top > 0 { outside(top - 1) } else { t };
+                let below = if bottom + 1 < h {
+                    outside(bottom + 1)
+                } else {
+                    t
+                };
+                let bg = above.min(below).min(t);
+                let peak = (top..=bottom)
+                    .map(|v| f64::from(gray_at(view, u, v)))
+                    .fold(0.0, f64::max);
+                let floor = (bg + 0.5 * (peak - bg)).max(t);
+                (sum_w, sum_wv) = (0.0, 0.0);
+                for v in top..=bottom {
+                    let g = f64::from(gray_at(view, u, v));
+                    if g > floor {
+                        sum_w += g - floor;
+                        sum_wv += (g - floor) * v as f64;
+                    }
                 }
             }
             if sum_w > 0.0 {
                 PixelPoint::new(u as f32, (sum_wv / sum_w) as f32)
             } else {
-                PixelPoint::new(u as f32, v0 as f32)
+                skeleton_row
             }
         })
         .collect();
+    let noise_px = centre_noise(&centres);
     if params.outlier_factor > 0.0 {
-        reject_outliers(&mut centres, params.outlier_factor, params.outlier_min_px);
+        reject_outliers(
+            &mut centres,
+            noise_px,
+            params.outlier_factor,
+            params.outlier_min_px,
+        );
     }
-    centres
+    Refined { centres, noise_px }
 }
 
 /// What a centre's neighbours say it should be: the median of the two columns either side (the
@@ -183,10 +211,15 @@ pub fn centre_noise(centres: &[PixelPoint]) -> f64 {
     1.4826 * f64::from(*m)
 }
 
-/// Replaces every centre further than `factor` × the line's noise ([`centre_noise`]), and at least
-/// `min_px`, from its neighbours' median by that median. Returns how many were replaced.
-pub fn reject_outliers(centres: &mut [PixelPoint], factor: f64, min_px: f64) -> usize {
-    let limit = (factor * centre_noise(centres)).max(min_px) as f32;
+/// Replaces every centre further than `factor` × the line's noise `noise_px` ([`centre_noise`]), and at
+/// least `min_px`, from its neighbours' median by that median. Returns how many were replaced.
+pub fn reject_outliers(
+    centres: &mut [PixelPoint],
+    noise_px: f64,
+    factor: f64,
+    min_px: f64,
+) -> usize {
+    let limit = (factor * noise_px).max(min_px) as f32;
     let fixes: Vec<(usize, f32)> = (0..centres.len())
         .filter_map(|i| {
             let m = neighbour_median(centres, i)?;
@@ -247,7 +280,7 @@ mod tests {
             let f = stripe(c, 4, 40);
             let view = RoiView::full(&f).expect("view");
             let skel = Skeleton::from_rows(40, &[Some(c.round() as u16); 4]);
-            let pts = refine(&view, &skel, 60, &SubpixelParams::default());
+            let pts = refine(&view, &skel, 60, &SubpixelParams::default()).centres;
             for p in pts {
                 assert!((p.v as f64 - c).abs() < 0.08, "centre {c}: got {}", p.v);
             }
@@ -271,7 +304,7 @@ mod tests {
             estimator,
             ..SubpixelParams::default()
         };
-        f64::from(refine(&view, &skel, 60, &params)[0].v)
+        f64::from(refine(&view, &skel, 60, &params).centres[0].v)
     }
 
     #[test]
@@ -313,7 +346,7 @@ mod tests {
         pts[17].v += 3.0;
         let noise = centre_noise(&pts);
         assert!((0.05..0.2).contains(&noise), "noise {noise}");
-        assert_eq!(reject_outliers(&mut pts, 5.0, 1.0), 1);
+        assert_eq!(reject_outliers(&mut pts, noise, 5.0, 1.0), 1);
         assert!(
             (pts[17].v - clean[17].v).abs() < 0.15,
             "{} vs {}",
@@ -346,7 +379,7 @@ mod tests {
         }));
         let view = RoiView::full(&f).expect("view");
         let skel = Skeleton::from_rows(30, &[Some(10)]);
-        let p = refine(&view, &skel, 60, &SubpixelParams::default());
+        let p = refine(&view, &skel, 60, &SubpixelParams::default()).centres;
         assert!((p[0].v - 10.0).abs() < 1e-6, "{:?}", p);
     }
 

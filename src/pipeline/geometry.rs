@@ -129,7 +129,7 @@ impl GeometryStage {
     /// `t_first`: the first frame's timestamp (the `capture_time` origin).
     pub fn new(config: &PipelineConfig, t_first: f64) -> GeometryStage {
         GeometryStage {
-            recon: Reconstructor::new(config.geometry),
+            recon: Reconstructor::new(config.geometry).placed_by(&config.calibration),
             flow: FlowMeter::new(config.bulk_density_kg_m3),
             t_first,
         }

@@ -46,7 +46,7 @@ pub use scene::{Particle, PlacedHeap};
 pub use truth::TrueProfile;
 
 use crate::frame::Frame;
-use crate::geometry::calibration::Calibration;
+use crate::geometry::calibration::{Calibration, Readout};
 use camera::Camera;
 use field::{FieldView, HeightField};
 use noise::{MARGIN, NoiseFields};
@@ -194,7 +194,18 @@ impl Simulator {
         config.validate()?;
         let cfg = config.clone();
         let camera = Camera::new(&cfg.camera)?;
-        let calibration = camera.calibration(cfg.camera.roi)?;
+        // A rolling shutter's readout is the camera's to know: its timestamps mark the ROI's middle row.
+        let readout = (cfg.sensor.line_time_s > 0.0).then_some(Readout {
+            line_time_s: cfg.sensor.line_time_s,
+            timestamp_row: None,
+        });
+        let calibration = camera
+            .calibration(cfg.camera.roi)?
+            .with_readout(readout)
+            .map_err(|e| SimError::Invalid {
+                field: "sensor.line_time_s".into(),
+                reason: e.to_string(),
+            })?;
 
         // The frame clock: nominal times with jitter, logged to the microsecond (as frames.csv).
         let m = &cfg.motion;
@@ -439,6 +450,35 @@ impl Simulator {
     /// line is lit and seen. Panics if `k >= frame_count()`.
     pub fn truth_profile(&self, k: usize) -> TrueProfile {
         self.profile_at(k, self.z[k])
+    }
+
+    /// The true profile along the cut frame `k`'s sensor saw, with the frame's row at `z`: with a rolling
+    /// shutter each sample's height is the surface's where the sensor row that sees it was exposed
+    /// (`z` plus the belt's travel in that row's delay from the ROI's middle), which is where the
+    /// reconstruction places the point it measures there. Without one, [`Simulator::profile_at`].
+    pub fn seen_profile(&self, k: usize, z: f64) -> TrueProfile {
+        let mut p = self.profile_at(k, z);
+        let lt = self.config.sensor.line_time_s;
+        if lt <= 0.0 {
+            return p;
+        }
+        let roi = self.calibration.roi;
+        let r_mid = f64::from(roi.y) + 0.5 * f64::from(roi.height);
+        let mm_per_row = 1000.0 * self.speeds[k] * lt;
+        for i in 0..p.len() {
+            let x = p.x_mm(i);
+            // The row depends on the height it sees, the height on the row: a fixed point, reached to
+            // well under a micrometre in three steps since a row moves the belt by 0.012 mm.
+            let mut y = p.y_mm[i];
+            for _ in 0..3 {
+                let Some((_, v)) = self.camera.project_plane(x, y) else {
+                    break;
+                };
+                y = self.height_at(x, z + mm_per_row * (v - r_mid));
+            }
+            p.y_mm[i] = y;
+        }
+        p
     }
 
     /// The true profile at belt coordinate `z` as frame `index` would see it.
@@ -793,12 +833,17 @@ impl Simulator {
             }
         }
         if let Some(r) = &look.reflection {
+            // A copy of the line's visible runs: where the line is hidden, so is its reflection (one
+            // polyline across the gap would draw a straight bridge of light no surface reflects).
             let strength = self.config.image.reflection_strength as f32;
             run.clear();
             for (j, p) in points[r.s0..(r.s0 + r.len).min(n)].iter().enumerate() {
                 if p.0.is_finite() && profile.visible[r.s0 + j] {
                     let dv = r.offset + r.tilt * j as f64;
                     run.push((p.0, p.1 + dv, p.2 * strength));
+                } else if !run.is_empty() {
+                    render::spans_from_polyline(&run, self.luts[1].sigma, spans);
+                    run.clear();
                 }
             }
             render::spans_from_polyline(&run, self.luts[1].sigma, spans);
@@ -859,5 +904,90 @@ impl Simulator {
     /// Projects a point of the laser plane with the simulated camera (distortion included).
     pub fn project_plane(&self, x: f64, y: f64) -> Option<(f64, f64)> {
         self.camera.project(Vector3::new(x, y, 0.0))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Where the line is hidden, its reflection is too: no light is drawn in the columns of a gap.
+    #[test]
+    fn a_reflection_does_not_bridge_a_hidden_stretch_of_the_line() {
+        let sim = Simulator::from_preset("high-speed", 5).expect("preset");
+        let mut profile = sim.truth_profile(0);
+        let n = profile.len();
+        let (a, b) = (n / 2 - 60, n / 2 + 60);
+        for v in &mut profile.visible[a..b] {
+            *v = false;
+        }
+        let look = LineLook {
+            rshift: 0,
+            glints: &[],
+            reflection: Some(Reflection {
+                s0: 0,
+                len: n,
+                offset: 26.0,
+                tilt: 0.0,
+            }),
+        };
+        let mut spans = Vec::new();
+        sim.line_spans(&profile, &look, &mut spans);
+        let mut line_only = Vec::new();
+        let plain = LineLook {
+            reflection: None,
+            ..look
+        };
+        sim.line_spans(&profile, &plain, &mut line_only);
+        // The reflection is drawn: about as many spans again as the line's.
+        assert!(
+            spans.len() > line_only.len() * 3 / 2,
+            "{} spans",
+            spans.len()
+        );
+        let column = |i: usize| {
+            sim.project_plane(profile.x_mm(i), profile.y_mm[i])
+                .expect("seen")
+                .0
+        };
+        let (lo, hi) = (
+            column(a - 1).ceil() as i32 + 1,
+            column(b).floor() as i32 - 1,
+        );
+        assert!(hi - lo > 50, "a gap of {} columns", hi - lo);
+        assert!(spans.iter().any(|s| s.col < lo) && spans.iter().any(|s| s.col > hi));
+        let inside: Vec<i32> = spans
+            .iter()
+            .filter(|s| (lo..=hi).contains(&s.col))
+            .map(|s| s.col)
+            .collect();
+        assert!(inside.is_empty(), "light in the gap's columns {inside:?}");
+    }
+
+    /// Without a rolling shutter the seen profile is the profile; with one, each sample's height is the
+    /// surface's where its sensor row was exposed, on a standing belt the same again.
+    #[test]
+    fn the_seen_profile_follows_the_rolling_shutter() {
+        let mut cfg = SceneConfig::preset("high-speed").expect("preset");
+        cfg.frames = 60;
+        let plain = Simulator::new(&cfg, 6).expect("scene");
+        let k = 40;
+        let z = plain.z_mm(k);
+        assert_eq!(plain.seen_profile(k, z), plain.profile_at(k, z));
+        cfg.sensor.line_time_s = 4e-6;
+        let rolling = Simulator::new(&cfg, 6).expect("scene");
+        let (seen, at_row) = (rolling.seen_profile(k, z), rolling.profile_at(k, z));
+        let roi = rolling.calibration().roi;
+        let r_mid = f64::from(roi.y) + 0.5 * f64::from(roi.height);
+        let mm_per_row = 1000.0 * rolling.belt_speed_m_s(k) * 4e-6;
+        let mut moved = 0;
+        for i in (0..seen.len()).step_by(7) {
+            let x = seen.x_mm(i);
+            let (_, v) = rolling.project_plane(x, seen.y_mm[i]).expect("seen");
+            let there = rolling.height_at(x, z + mm_per_row * (v - r_mid));
+            assert!((seen.y_mm[i] - there).abs() < 1e-3, "sample {i}");
+            moved += usize::from((seen.y_mm[i] - at_row.y_mm[i]).abs() > 0.05);
+        }
+        assert!(moved > 5, "the shutter moved {moved} samples");
     }
 }
