@@ -41,6 +41,40 @@ fn calibrate_writes_a_calibration_that_reproduces_the_points() {
     let cal = Calibration::load(&out).expect("loads");
     assert_eq!((cal.roi.x, cal.roi.width), (200, 900));
     assert!((cal.image_to_plane - truth).norm() < 1e-9 * truth.norm());
+    assert_eq!(cal.readout, None, "a global shutter by default");
+
+    // A rolling shutter's line time goes into [readout]; a timestamp row needs a line time.
+    let rolling = Command::new(env!("CARGO_BIN_EXE_flowtwin"))
+        .args(["calibrate", "--points"])
+        .arg(&points)
+        .arg("--out")
+        .arg(&out)
+        .args(["--line-time", "4e-6", "--timestamp-row", "100"])
+        .output()
+        .expect("runs");
+    assert!(
+        rolling.status.success(),
+        "{}",
+        String::from_utf8_lossy(&rolling.stderr)
+    );
+    let readout = Calibration::load(&out)
+        .expect("loads")
+        .readout
+        .expect("a readout");
+    assert_eq!(
+        (readout.line_time_s, readout.timestamp_row),
+        (4e-6, Some(100.0))
+    );
+    let lone_row = Command::new(env!("CARGO_BIN_EXE_flowtwin"))
+        .args(["calibrate", "--points"])
+        .arg(&points)
+        .arg("--out")
+        .arg(&out)
+        .args(["--timestamp-row", "100"])
+        .output()
+        .expect("runs");
+    assert!(!lone_row.status.success());
+    assert!(String::from_utf8_lossy(&lone_row.stderr).contains("--line-time"));
 }
 
 #[test]

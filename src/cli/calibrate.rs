@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use flowtwin::frame::Roi;
-use flowtwin::geometry::calibration::{Calibration, Correspondence, read_correspondences};
+use flowtwin::geometry::calibration::{Calibration, Correspondence, Readout, read_correspondences};
 use flowtwin::io::output::{OutputKind, PlannedOutput, check_outputs, write_atomic};
 
 use super::values;
@@ -27,6 +27,14 @@ pub struct CalibrateArgs {
     /// The largest reprojection RMS (mm) accepted; a worse fit is refused.
     #[arg(long, value_name = "MM", default_value_t = MAX_RMS_MM, value_parser = values::positive_mm)]
     pub max_rms: f64,
+    /// A rolling-shutter camera: seconds between the exposure starts of two successive sensor rows
+    /// (its data sheet's line time). The surface then places each point where its row saw the belt.
+    #[arg(long, value_name = "SECONDS", value_parser = values::positive)]
+    pub line_time: Option<f64>,
+    /// With --line-time: the full-frame row whose exposure the frames' timestamps mark (default: the
+    /// ROI's middle row).
+    #[arg(long, value_name = "ROW", requires = "line_time", value_parser = values::non_negative)]
+    pub timestamp_row: Option<f64>,
 }
 
 /// The fit's RMS error in image pixels: the plane points mapped back into the image against the
@@ -54,6 +62,11 @@ pub fn run(args: CalibrateArgs) -> anyhow::Result<()> {
     let points = read_correspondences(&args.points)?;
     let (cal, fit) = Calibration::fit(&points, args.roi.unwrap_or(Roi::PAPER), None)
         .with_context(|| format!("{}", args.points.display()))?;
+    let readout = args.line_time.map(|line_time_s| Readout {
+        line_time_s,
+        timestamp_row: args.timestamp_row,
+    });
+    let cal = cal.with_readout(readout)?;
     let px = rms_px(&cal, &points);
     anyhow::ensure!(
         fit.rms_mm <= args.max_rms,

@@ -464,7 +464,7 @@ impl Simulator {
         }
         let roi = self.calibration.roi;
         let r_mid = f64::from(roi.y) + 0.5 * f64::from(roi.height);
-        let mm_per_row = 1000.0 * self.speeds[k] * lt;
+        let mm_per_row = 1000.0 * self.speeds.get(k).copied().unwrap_or(0.0) * lt;
         for i in 0..p.len() {
             let x = p.x_mm(i);
             // The row depends on the height it sees, the height on the row: a fixed point, reached to
