@@ -1,6 +1,9 @@
 //! An endless simulated conveyor (`serve`'s `sim:` source) across 20 chunks of scene: it holds two
-//! chunks at most and its peak resident memory stays within 10 % of the early chunks'. In a test
+//! chunks at most and its peak resident memory stays within 25 % of the early chunks'. In a test
 //! binary of its own: resident memory is the process's, and another test's freed heap would count.
+//! The bound is wide because the allocator keeps freed chunks' pages: the same build read +8 % to +18 %
+//! from run to run, while an hour of frames stays within 2.4 % (docs/benchmarks.md). A chunk that is
+//! never freed would add one scene (≈ 15 MB, over 20 % of the early peak) per chunk.
 
 #[path = "../benches/support/soak.rs"]
 mod soak;
@@ -43,7 +46,7 @@ fn an_endless_simulated_conveyor_keeps_memory_flat_across_its_chunks() {
     let late = peaks[chunks - 3..].iter().copied().fold(0.0, f64::max);
     eprintln!("peak RSS per chunk {peaks:?} MB");
     assert!(
-        late <= early * 1.10,
+        late <= early * 1.25,
         "peak resident memory grew {:.1} % from chunks 3–5 to the last three",
         100.0 * (late / early - 1.0)
     );
