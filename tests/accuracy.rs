@@ -31,23 +31,26 @@ fn report(preset: &str, method: Method) -> &'static AccuracyReport {
         "low-speed" => (column, SEED_LOW),
         _ => (3 + column, SEED_HIGH),
     };
-    CELLS[i].get_or_init(|| {
-        let image = ImageParams {
-            method,
-            ..Default::default()
-        };
-        let r = evaluate_preset(
-            preset,
-            seed,
-            None,
-            image,
-            GeometryParams::default(),
-            &EvalOptions::default(),
-        )
-        .unwrap_or_else(|e| panic!("{preset} {method} seed {seed}: {e}"));
-        eprintln!("{}", r.summary());
-        r
-    })
+    CELLS[i].get_or_init(|| evaluate(preset, seed, method))
+}
+
+/// `preset` at `seed` with `method` and every other parameter at its default, its summary printed.
+fn evaluate(preset: &str, seed: u64, method: Method) -> AccuracyReport {
+    let image = ImageParams {
+        method,
+        ..Default::default()
+    };
+    let r = evaluate_preset(
+        preset,
+        seed,
+        None,
+        image,
+        GeometryParams::default(),
+        &EvalOptions::default(),
+    )
+    .unwrap_or_else(|e| panic!("{preset} {method} seed {seed}: {e}"));
+    eprintln!("{}", r.summary());
+    r
 }
 
 fn rows(preset: &str, method: Method, limit_mm: f64) {
@@ -367,20 +370,7 @@ fn harsh_path_line_choice_beats_topmost() {
 /// tuned on: `realistic` (6 m/s) and `realistic-slow` (1.2 m/s) rows ≤ 0.5 mm, the mesh between rows
 /// ≤ 1.1× the floor, volume within 0.5 %; `harsh` rows ≤ 1.0 mm, volume within 1 %.
 fn goals(preset: &str, seed: u64, rows_mm: f64, ratio: f64, volume_pct: f64) {
-    let image = ImageParams {
-        method: Method::Subpixel,
-        ..Default::default()
-    };
-    let r = evaluate_preset(
-        preset,
-        seed,
-        None,
-        image,
-        GeometryParams::default(),
-        &EvalOptions::default(),
-    )
-    .unwrap_or_else(|e| panic!("{preset} seed {seed}: {e}"));
-    eprintln!("{}", r.summary());
+    let r = evaluate(preset, seed, Method::Subpixel);
     assert!(r.rows.n > 10_000 && r.tare_frames > 0, "{}", r.summary());
     assert!(
         r.row_rmse_mm() <= rows_mm,

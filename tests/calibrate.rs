@@ -1,9 +1,22 @@
 //! `flowtwin calibrate` end to end: correspondences in, calibration.toml out, the RMS printed.
 
-use std::process::Command;
+use std::path::Path;
+use std::process::{Command, Output};
 
 use flowtwin::geometry::calibration::{Calibration, apply_homography};
 use nalgebra::Matrix3;
+
+/// `flowtwin calibrate --points POINTS --out OUT EXTRA`.
+fn calibrate(points: &Path, out: &Path, extra: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_flowtwin"))
+        .args(["calibrate", "--points"])
+        .arg(points)
+        .arg("--out")
+        .arg(out)
+        .args(extra)
+        .output()
+        .expect("runs")
+}
 
 #[test]
 fn calibrate_writes_a_calibration_that_reproduces_the_points() {
@@ -23,14 +36,7 @@ fn calibrate_writes_a_calibration_that_reproduces_the_points() {
     let points = dir.path().join("points.csv");
     std::fs::write(&points, csv).expect("write");
     let out = dir.path().join("calibration.toml");
-    let run = Command::new(env!("CARGO_BIN_EXE_flowtwin"))
-        .args(["calibrate", "--points"])
-        .arg(&points)
-        .arg("--out")
-        .arg(&out)
-        .args(["--roi", "200,100,900,550"])
-        .output()
-        .expect("runs");
+    let run = calibrate(&points, &out, &["--roi", "200,100,900,550"]);
     let stdout = String::from_utf8_lossy(&run.stdout);
     assert!(
         run.status.success(),
@@ -44,14 +50,11 @@ fn calibrate_writes_a_calibration_that_reproduces_the_points() {
     assert_eq!(cal.readout, None, "a global shutter by default");
 
     // A rolling shutter's line time goes into [readout]; a timestamp row needs a line time.
-    let rolling = Command::new(env!("CARGO_BIN_EXE_flowtwin"))
-        .args(["calibrate", "--points"])
-        .arg(&points)
-        .arg("--out")
-        .arg(&out)
-        .args(["--line-time", "4e-6", "--timestamp-row", "100"])
-        .output()
-        .expect("runs");
+    let rolling = calibrate(
+        &points,
+        &out,
+        &["--line-time", "4e-6", "--timestamp-row", "100"],
+    );
     assert!(
         rolling.status.success(),
         "{}",
@@ -65,14 +68,7 @@ fn calibrate_writes_a_calibration_that_reproduces_the_points() {
         (readout.line_time_s, readout.timestamp_row),
         (4e-6, Some(100.0))
     );
-    let lone_row = Command::new(env!("CARGO_BIN_EXE_flowtwin"))
-        .args(["calibrate", "--points"])
-        .arg(&points)
-        .arg("--out")
-        .arg(&out)
-        .args(["--timestamp-row", "100"])
-        .output()
-        .expect("runs");
+    let lone_row = calibrate(&points, &out, &["--timestamp-row", "100"]);
     assert!(!lone_row.status.success());
     assert!(String::from_utf8_lossy(&lone_row.stderr).contains("--line-time"));
 }
@@ -82,15 +78,7 @@ fn calibrate_errors_name_the_file_and_line_or_the_point_count() {
     let dir = tempfile::tempdir().expect("tempdir");
     let points = dir.path().join("bad.csv");
     std::fs::write(&points, "u,v,x_mm,y_mm\n1,2,3,4\n5,6,seven,8\n").expect("write");
-    let run = |p: &std::path::Path| {
-        Command::new(env!("CARGO_BIN_EXE_flowtwin"))
-            .args(["calibrate", "--points"])
-            .arg(p)
-            .arg("--out")
-            .arg(dir.path().join("c.toml"))
-            .output()
-            .expect("runs")
-    };
+    let run = |p: &Path| calibrate(p, &dir.path().join("c.toml"), &[]);
     let r = run(&points);
     let err = String::from_utf8_lossy(&r.stderr);
     assert!(!r.status.success());

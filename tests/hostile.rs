@@ -98,6 +98,45 @@ fn finish(child: Child) -> (Option<i32>, String) {
     )
 }
 
+/// Runs `cmd` to its end like `Command::output`, but kills it and fails the test when it is not done
+/// within `limit`: a run that hangs fails here rather than stalling the whole test suite.
+fn output_within(mut cmd: Command, limit: Duration) -> std::io::Result<std::process::Output> {
+    let mut child = cmd.stdout(Stdio::piped()).stderr(Stdio::piped()).spawn()?;
+    // Read both pipes while waiting, so a chatty child cannot block on a full pipe.
+    let pipe = |r: Option<Box<dyn Read + Send>>| {
+        std::thread::spawn(move || {
+            let mut buf = Vec::new();
+            if let Some(mut r) = r {
+                let _ = r.read_to_end(&mut buf);
+            }
+            buf
+        })
+    };
+    let out = pipe(child.stdout.take().map(|p| Box::new(p) as _));
+    let err = pipe(child.stderr.take().map(|p| Box::new(p) as _));
+    let t = Instant::now();
+    let status = loop {
+        if let Some(status) = child.try_wait()? {
+            break status;
+        }
+        if t.elapsed() > limit {
+            let _ = child.kill();
+            let _ = child.wait();
+            let err = err.join().unwrap_or_default();
+            panic!(
+                "still running after {limit:?}, killed: {}",
+                String::from_utf8_lossy(&err)
+            );
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    Ok(std::process::Output {
+        status,
+        stdout: out.join().unwrap_or_default(),
+        stderr: err.join().unwrap_or_default(),
+    })
+}
+
 /// Row 1: the surface and the recorder hold a window, so memory does not grow with the run. The
 /// surface kept for an export goes to the file as it leaves that window: the exported mesh holds the
 /// whole run all the same.
@@ -632,7 +671,10 @@ fn two_runs_cannot_write_one_file() {
     assert!(support::rrd::has_footer(&rrd));
 }
 
-/// Row 13: a full disk stops the run with one clear line naming it.
+/// Row 13: a full disk stops the run with one clear line naming it, within seconds: the file
+/// writer's failure is read at the next frame, and a flush queued behind the failed write is answered
+/// (rerun's own file sink left it waiting forever, and the run hung in about one try in twelve on a
+/// loaded core).
 #[test]
 fn a_full_disk_is_named_and_stops_the_run() {
     let tmp = tempfile::tempdir().unwrap();
@@ -645,9 +687,9 @@ fn a_full_disk_is_named_and_stops_the_run() {
         d = s(&small)
     );
     let t = Instant::now();
-    let out = Command::new("unshare")
-        .args(["-m", "sh", "-c", &script])
-        .output();
+    let mut cmd = Command::new("unshare");
+    cmd.args(["-m", "sh", "-c", &script]);
+    let out = output_within(cmd, Duration::from_secs(120));
     let Ok(out) = out else {
         eprintln!("skipped: no unshare here");
         return;
@@ -665,6 +707,50 @@ fn a_full_disk_is_named_and_stops_the_run() {
         "ran {:?} before stopping",
         t.elapsed()
     );
+}
+
+/// Row 13b: a viewer reading `--stdout` that goes away mid-stream is told about, and the run and its
+/// recording go on to the end (the stream's writer answers its flushes after the broken pipe).
+#[test]
+fn a_stdout_viewer_that_goes_away_does_not_stop_the_run() {
+    let tmp = tempfile::tempdir().unwrap();
+    let rrd = tmp.path().join("s.rrd");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_flowtwin"))
+        .args([
+            "run",
+            "--preset",
+            "high-speed",
+            "--frames",
+            "600",
+            "--stdout",
+            "-q",
+        ])
+        .args(["--save", s(&rrd)])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("flowtwin starts");
+    // Read the stream's first bytes, as a viewer that then closes does.
+    let mut first = vec![0u8; 20_000];
+    child
+        .stdout
+        .take()
+        .expect("stdout")
+        .read_exact(&mut first)
+        .expect("the stream starts");
+    assert_eq!(&first[..4], b"RRF2", "an rrd stream on stdout");
+    let t = Instant::now();
+    while child.try_wait().expect("status").is_none() {
+        if t.elapsed() > Duration::from_secs(120) {
+            child.kill().ok();
+            panic!("still running two minutes after its viewer went away");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let (code, err) = finish(child);
+    assert_eq!(code, Some(0), "{err}");
+    assert!(err.to_lowercase().contains("broken pipe"), "{err}");
+    assert!(support::rrd::has_footer(&rrd), "the recording is finished");
 }
 
 /// Row 14: a closed stdout is one line and a clean failure, not a panic.

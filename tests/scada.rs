@@ -3,6 +3,10 @@
 //! the MQTT messages of the same periods (the embedded broker, read by rumqttc). Bad clients (garbage
 //! bytes, unknown nodes, writes, oversized reads) get protocol errors while the others go on.
 
+mod support {
+    pub mod net;
+}
+
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -18,24 +22,7 @@ use opcua::types::{
     StatusCode, TimestampsToReturn, Variant, WriteValue,
 };
 use rumqttc::{Client, Event, MqttOptions, Packet, QoS};
-
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .map(|a| a.port())
-        .expect("a free port")
-}
-
-fn wait_for_port(port: u16, timeout: Duration) -> bool {
-    let until = Instant::now() + timeout;
-    while Instant::now() < until {
-        if std::net::TcpStream::connect(("127.0.0.1", port)).is_ok() {
-            return true;
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    false
-}
+use support::net::{free_port, wait_for_port};
 
 struct Ports {
     mqtt: u16,

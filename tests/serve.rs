@@ -2,6 +2,10 @@
 //! here on a free port; `.ci/run` installs it). A subscriber (rumqttc) records every message; the
 //! tests stop the broker mid-run, `kill -9` the service, and hand it bad site files.
 
+mod support {
+    pub mod net;
+}
+
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -9,27 +13,10 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use rumqttc::{Client, Event, MqttOptions, Packet, QoS};
+use support::net::{free_port, wait_for_port};
 
 fn flowtwin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_flowtwin"))
-}
-
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .map(|a| a.port())
-        .expect("a free port")
-}
-
-fn wait_for_port(port: u16, timeout: Duration) -> bool {
-    let until = Instant::now() + timeout;
-    while Instant::now() < until {
-        if std::net::TcpStream::connect(("127.0.0.1", port)).is_ok() {
-            return true;
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    false
 }
 
 /// A Mosquitto broker on a free port, its sessions persisted in `dir` (so a restart keeps the

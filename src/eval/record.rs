@@ -81,13 +81,13 @@ pub fn write_recording(report: &Report, markdown: &str, path: &Path) -> Result<(
         path: where_.clone(),
         reason: e.to_string(),
     })?;
-    let rec = RecordingStreamBuilder::new(APPLICATION_ID)
-        .recording_name("flowtwin eval")
-        .save(out.temp())
-        .map_err(|e| RecordError::Create {
+    let builder = RecordingStreamBuilder::new(APPLICATION_ID).recording_name("flowtwin eval");
+    let (rec, writer) = crate::viz::rrd_writer::save(builder, out.temp()).map_err(|reason| {
+        RecordError::Create {
             path: where_.clone(),
-            reason: e.to_string(),
-        })?;
+            reason,
+        }
+    })?;
     rec.set_log_tick_enabled(false);
     rec.set_log_time_enabled(false);
     let log = Log { rec, path };
@@ -181,6 +181,12 @@ pub fn write_recording(report: &Report, markdown: &str, path: &Path) -> Result<(
     })?;
     // Dropping the last handle joins the writer thread, which writes the footer.
     drop(rec);
+    if let Some(reason) = writer.failure() {
+        return Err(RecordError::Finish {
+            path: where_,
+            reason: reason.to_owned(),
+        });
+    }
     match out.commit() {
         Ok(bytes) if bytes > 0 => Ok(()),
         Ok(_) => Err(RecordError::Finish {

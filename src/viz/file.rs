@@ -13,6 +13,7 @@ use std::time::Duration;
 use rerun::RecordingStream;
 
 use super::items::{For, FrameItems, Item, log_items, log_static};
+use super::rrd_writer::{self, WriterState};
 use super::{Layout, VizError, quiet, stream_builder};
 use crate::io::output::{OutputError, OutputFile};
 
@@ -52,6 +53,7 @@ pub fn part_path(base: &Path, n: usize) -> PathBuf {
 /// One part being written.
 struct Part {
     rec: RecordingStream,
+    writer: WriterState,
     out: OutputFile,
     started_s: f64,
 }
@@ -117,18 +119,21 @@ impl RrdFile {
     fn open_part(&mut self, started_s: f64) -> Result<(), VizError> {
         let path = self.current_path();
         let out = OutputFile::create(&path).map_err(VizError::Output)?;
-        let rec = stream_builder(&self.name, &self.recording_id)
-            .batcher_config(FILE_BATCHING)
-            .save(out.temp())
-            .map(quiet)
-            .and_then(|rec| self.layout.send(&rec).map(|()| rec))
-            .map_err(|source| VizError::Save {
+        let builder = stream_builder(&self.name, &self.recording_id).batcher_config(FILE_BATCHING);
+        let (rec, writer) =
+            rrd_writer::save(builder, out.temp()).map_err(|reason| VizError::Create {
                 path: path.clone(),
-                source,
+                reason,
             })?;
+        let rec = quiet(rec);
+        self.layout.send(&rec).map_err(|source| VizError::Save {
+            path: path.clone(),
+            source,
+        })?;
         log_static(&rec, &self.statics)?;
         self.part = Some(Part {
             rec,
+            writer,
             out,
             started_s,
         });
@@ -147,6 +152,10 @@ impl RrdFile {
         let Some(part) = &self.part else {
             return Ok(());
         };
+        // A writer that failed (a full disk) stops the run at the next frame.
+        if let Some(reason) = part.writer.failure() {
+            return Err(self.write_failed(reason));
+        }
         self.unflushed_bytes += log_items(&part.rec, items, For::File)?;
         // Waiting for the writer now and then holds a fast run to the disk's pace, and finds a writer
         // that has died (a full disk) within seconds rather than at the end.
@@ -185,6 +194,9 @@ impl RrdFile {
         drop(part.rec);
         if let Err(e) = flushed {
             return Err(self.write_failed(&e.to_string()));
+        }
+        if let Some(reason) = part.writer.failure() {
+            return Err(self.write_failed(reason));
         }
         let bytes = part.out.commit().map_err(VizError::Output)?;
         self.done.push((path, bytes));

@@ -180,7 +180,8 @@ pub(crate) fn live_sinks(t: &LiveTargets) -> Result<Sinks, VizError> {
                     .into(),
             ));
         }
-        let sink = rerun::sink::FileSink::stdout()
+        // flowtwin's writer: a reader that goes away fails the flushes instead of hanging them.
+        let sink = super::rrd_writer::RrdWriter::new(std::io::stdout())
             .map_err(|e| VizError::Options(format!("--stdout: {e}")))?;
         sinks.push(Box::new(sink));
         urls.push("standard output".into());

@@ -33,7 +33,7 @@
 //! the saved file scrubbing back in time shows them again.
 //!
 //! # Sinks
-//! The [`file`] gets everything it keeps. Live viewers ([`grpc`]: `--spawn`, `--connect`, `--serve-grpc`,
+//! The [`file`] gets everything it keeps, through [`rrd_writer`]. Live viewers ([`grpc`]: `--spawn`, `--connect`, `--serve-grpc`,
 //! `--serve-web`, `--stdout`) are fed by a worker thread through a bounded queue ([`live`]); when it
 //! fills, debug layers are decimated, then dropped, never the mesh, metrics or warnings, and
 //! [`Recorder::log_frame`] never waits for a viewer.
@@ -51,6 +51,7 @@ mod live;
 mod options;
 pub mod paths;
 mod recorder;
+pub(crate) mod rrd_writer;
 mod web;
 
 use std::path::PathBuf;
@@ -75,6 +76,8 @@ pub enum VizError {
         path: PathBuf,
         source: rerun::RecordingStreamError,
     },
+    #[error("cannot record to {path}: {reason}")]
+    Create { path: PathBuf, reason: String },
     #[error(
         "cannot spawn a Rerun viewer: {0} (the `rerun` executable must be on PATH: \
          pip install rerun-sdk==0.36.3)"
