@@ -332,15 +332,20 @@ pub fn remove_small_components(skeleton: &mut Bitmap, min_px: usize) -> usize {
     // shadowing, so the order is that of a walk over every component.
     let mut pieces: Vec<Vec<(usize, usize)>> = Vec::new();
     let mut piece: Vec<(usize, usize)> = Vec::with_capacity(min_px);
+    // Every pixel a walk has reached: a small component is walked whole at its first start (the
+    // starts come in row-major order, the order its first stacked pixel is found in), and a walk
+    // that reaches a pixel seen before has reached a large component, since a small one seen before
+    // would have been walked whole and held the start too.
+    let mut seen = Bitmap::new(w, h);
     for &start in &starts {
-        if !small_component(skeleton, start, min_px, &mut piece) {
+        if seen.get(start.0 as isize, start.1 as isize) {
             continue;
         }
-        let first_stacked = piece
-            .iter()
-            .filter(|p| stacked[p.0])
-            .min_by_key(|p| (p.1, p.0));
-        if first_stacked == Some(&start) {
+        let small = small_component(skeleton, &seen, start, min_px, &mut piece);
+        for &(x, y) in &piece {
+            seen.set(x, y, true);
+        }
+        if small {
             pieces.push(piece.clone());
         }
     }
@@ -429,9 +434,11 @@ fn is_speck(skeleton: &Bitmap, piece: &[(usize, usize)], h: usize) -> bool {
 }
 
 /// The 8-connected component of `start` into `piece` when it has fewer than `min_px` pixels (`true`);
-/// `false` as soon as it reaches `min_px` (the walk stops there, so the line costs `min_px` steps).
+/// `false` as soon as it reaches `min_px` or a pixel in `seen` (one of a large component's), so the
+/// line costs at most `min_px` steps.
 fn small_component(
     img: &Bitmap,
+    seen: &Bitmap,
     start: (usize, usize),
     min_px: usize,
     piece: &mut Vec<(usize, usize)>,
@@ -446,7 +453,7 @@ fn small_component(
             for dx in -1isize..=1 {
                 let (nx, ny) = (x as isize + dx, y as isize + dy);
                 if img.get(nx, ny) && !piece.contains(&(nx as usize, ny as usize)) {
-                    if piece.len() + 1 >= min_px {
+                    if piece.len() + 1 >= min_px || seen.get(nx, ny) {
                         return false;
                     }
                     piece.push((nx as usize, ny as usize));
