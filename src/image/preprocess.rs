@@ -106,6 +106,41 @@ impl<'a> RoiView<'a> {
         let start = y * self.stride;
         &self.bytes[start..start + self.width * self.channels]
     }
+
+    /// Column `x`, read pixel by pixel down the rows (`x < width`).
+    #[inline]
+    pub fn column(&self, x: usize) -> Column<'a> {
+        debug_assert!(x < self.width);
+        Column {
+            bytes: self.bytes,
+            stride: self.stride,
+            offset: x * self.channels,
+            rgb: self.channels != 1,
+        }
+    }
+}
+
+/// One column of a [`RoiView`]: the gray value of any row without slicing the row out first.
+#[derive(Debug, Clone, Copy)]
+pub struct Column<'a> {
+    bytes: &'a [u8],
+    stride: usize,
+    offset: usize,
+    rgb: bool,
+}
+
+impl Column<'_> {
+    /// The gray value at row `y` (BT.601 for RGB, as [`grayscale`] computes it).
+    #[inline(always)]
+    pub fn gray(&self, y: usize) -> u8 {
+        let i = y * self.stride + self.offset;
+        if self.rgb {
+            let p = &self.bytes[i..i + 3];
+            luma(p[0], p[1], p[2])
+        } else {
+            self.bytes[i]
+        }
+    }
 }
 
 /// BT.601 gray value of one RGB pixel, rounded as OpenCV does.

@@ -10,7 +10,7 @@
 
 use super::bitmap::Bitmap;
 use super::features::PixelPoint;
-use super::preprocess::{RoiView, luma};
+use super::preprocess::RoiView;
 use super::prune::Skeleton;
 
 /// How the centre is read from the gray values across the stripe (`--centre-estimator`).
@@ -65,17 +65,6 @@ impl Default for SubpixelParams {
     }
 }
 
-#[inline]
-fn gray_at(view: &RoiView, u: usize, v: usize) -> u8 {
-    let row = view.row(v);
-    if view.channels() == 1 {
-        row[u]
-    } else {
-        let p = &row[3 * u..3 * u + 3];
-        luma(p[0], p[1], p[2])
-    }
-}
-
 /// The stripe centres of a skeleton ([`refine`]) and the line's noise across the stripe.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Refined {
@@ -104,7 +93,8 @@ pub fn refine(
             if u >= view.width() || v0 >= h {
                 return skeleton_row;
             }
-            let g0 = gray_at(view, u, v0);
+            let col = view.column(u);
+            let g0 = col.gray(v0);
             if g0 <= threshold {
                 return skeleton_row;
             }
@@ -116,7 +106,7 @@ pub fn refine(
             let (mut sum_w, mut sum_wv) = (f64::from(g0) - t, (f64::from(g0) - t) * v0 as f64);
             let (mut top, mut bottom) = (v0, v0);
             while top > lo_limit {
-                let g = gray_at(view, u, top - 1);
+                let g = col.gray(top - 1);
                 if g <= threshold {
                     break;
                 }
@@ -125,7 +115,7 @@ pub fn refine(
                 sum_wv += (f64::from(g) - t) * top as f64;
             }
             while bottom < hi_limit {
-                let g = gray_at(view, u, bottom + 1);
+                let g = col.gray(bottom + 1);
                 if g <= threshold {
                     break;
                 }
@@ -135,7 +125,7 @@ pub fn refine(
             }
             if params.estimator == CentreEstimator::HalfMax {
                 // The local background: the darker of the pixels just outside the run.
-                let outside = |v: usize| f64::from(gray_at(view, u, v));
+                let outside = |v: usize| f64::from(col.gray(v));
                 let above = if top > 0 { outside(top - 1) } else { t };
                 let below = if bottom + 1 < h {
                     outside(bottom + 1)
@@ -144,12 +134,12 @@ pub fn refine(
                 };
                 let bg = above.min(below).min(t);
                 let peak = (top..=bottom)
-                    .map(|v| f64::from(gray_at(view, u, v)))
+                    .map(|v| f64::from(col.gray(v)))
                     .fold(0.0, f64::max);
                 let floor = (bg + 0.5 * (peak - bg)).max(t);
                 (sum_w, sum_wv) = (0.0, 0.0);
                 for v in top..=bottom {
-                    let g = f64::from(gray_at(view, u, v));
+                    let g = f64::from(col.gray(v));
                     if g > floor {
                         sum_w += g - floor;
                         sum_wv += (g - floor) * v as f64;
