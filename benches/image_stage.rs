@@ -7,7 +7,7 @@
 use criterion::{Criterion, criterion_group, criterion_main};
 use flowtwin::frame::Frame;
 use flowtwin::image::preprocess::{self, RoiView};
-use flowtwin::image::stage::{self, ImageParams, Method};
+use flowtwin::image::stage::{self, ImageParams, LineSource, Method};
 use flowtwin::image::{features, path, prune, thin};
 use flowtwin::sim::Simulator;
 use std::hint::black_box;
@@ -183,6 +183,15 @@ fn bench(c: &mut Criterion) {
         g.bench_function(format!("frame_to_features/subpixel/{preset}"), |b| {
             b.iter(|| stage::detect(black_box(&view), &subpixel))
         });
+        // The same detector choosing its line among the thinned skeleton's pixels.
+        let on_skeleton = ImageParams {
+            line_source: LineSource::Skeleton,
+            ..subpixel
+        };
+        g.bench_function(
+            format!("frame_to_features/subpixel-skeleton/{preset}"),
+            |b| b.iter(|| stage::detect(black_box(&view), &on_skeleton)),
+        );
     }
     g.finish();
 

@@ -6,7 +6,8 @@
 //! simplification tolerance of `simplify`/`subpixel`, `MIN_COMPONENT=PX` the smallest skeleton component kept,
 //! `LINE_CHOICE=topmost|path` how the line is chosen in each column (`PATH_*` set the path's costs),
 //! `ESTIMATOR=half-max|centroid` the centre across the stripe, `OUTLIER=F` the outlier factor of the
-//! centres (0: none), `NOISE_FACTOR=F` how far the simplification's bound follows the centre noise.
+//! centres (0: none), `NOISE_FACTOR=F` how far the simplification's bound follows the centre noise,
+//! `LINE_SOURCE=stripe|skeleton` what `subpixel` chooses its line among.
 //! `TRUE_BELT=1` measures above the simulator's own belt instead of a tared one. PRESET may be a scene file
 //! (`*.toml`).
 
@@ -16,7 +17,7 @@ use flowtwin::eval::{EvalError, EvalOptions, evaluate, evaluate_scene};
 use flowtwin::geometry::cloud::PlanePoint;
 use flowtwin::geometry::measure::BeltProfile;
 use flowtwin::geometry::reconstruct::GeometryParams;
-use flowtwin::image::stage::{ImageParams, LineChoice, Method};
+use flowtwin::image::stage::{ImageParams, LineChoice, LineSource, Method};
 use flowtwin::image::subpixel::CentreEstimator;
 use flowtwin::pipeline::PipelineConfig;
 use flowtwin::sim::Simulator;
@@ -77,6 +78,16 @@ fn main() {
                     }
                 }
                 support::path_params_from_env(&mut image.path);
+                support::path_params_from_env(&mut image.stripe_path);
+                match std::env::var("LINE_SOURCE").as_deref() {
+                    Ok("stripe") => image.line_source = LineSource::Stripe,
+                    Ok("skeleton") => image.line_source = LineSource::Skeleton,
+                    Err(_) => {}
+                    Ok(other) => {
+                        eprintln!("LINE_SOURCE `{other}`: stripe or skeleton");
+                        std::process::exit(2);
+                    }
+                }
                 match std::env::var("ESTIMATOR").as_deref() {
                     Ok("half-max") => image.subpixel.estimator = CentreEstimator::HalfMax,
                     Ok("centroid") => image.subpixel.estimator = CentreEstimator::Centroid,

@@ -70,8 +70,14 @@ fn features_prints_table_one_for_every_method() {
     );
     for r in rows {
         assert_eq!(r["frames"], 12);
-        // The same skeleton for every method; features fewer than skeleton pixels; mm² known.
-        assert_eq!(r["skeleton_px"]["mean"], rows[0]["skeleton_px"]["mean"]);
+        // The same skeleton for every method on it; `subpixel` chooses its line among the stripe's runs,
+        // which thinning has not shortened at the line's ends. Features fewer than line pixels; mm² known.
+        let (px, skeleton_px) = (&r["skeleton_px"]["mean"], &rows[0]["skeleton_px"]["mean"]);
+        if r["method"] == "subpixel" {
+            assert!(px.as_f64() >= skeleton_px.as_f64(), "{px} vs {skeleton_px}");
+        } else {
+            assert_eq!(px, skeleton_px);
+        }
         let (f, s) = (
             r["features"]["mean"].as_f64().unwrap(),
             r["skeleton_px"]["mean"].as_f64().unwrap(),

@@ -3,6 +3,7 @@
 //! that hang or flood the run, clocks that jump, full disks, closed pipes), and checks what happens now.
 
 mod support {
+    pub mod net;
     pub mod rrd;
     pub mod runs;
 }
@@ -45,21 +46,34 @@ fn run_into(dir: &Path, metrics: &Path, extra: &[&str]) -> std::process::Output 
 
 /// A run of a simulated preset that lasts a few seconds (played at its capture rate).
 fn long_run(extra: &[&str]) -> Child {
+    spawn_run("1200", &[&["--realtime", "-q"], extra].concat())
+}
+
+/// `flowtwin run --preset high-speed --frames FRAMES` with `extra`, its output piped.
+fn spawn_run(frames: &str, extra: &[&str]) -> Child {
     Command::new(env!("CARGO_BIN_EXE_flowtwin"))
-        .args([
-            "run",
-            "--preset",
-            "high-speed",
-            "--frames",
-            "1200",
-            "--realtime",
-            "-q",
-        ])
+        .args(["run", "--preset", "high-speed", "--frames", frames])
         .args(extra)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
         .expect("flowtwin starts")
+}
+
+/// Waits for `child` to end; kills it and gives `None` when it is still running after `limit`.
+fn wait_within(child: &mut Child, limit: Duration) -> Option<std::process::ExitStatus> {
+    let t = Instant::now();
+    loop {
+        if let Some(status) = child.try_wait().expect("status") {
+            return Some(status);
+        }
+        if t.elapsed() > limit {
+            let _ = child.kill();
+            let _ = child.wait();
+            return None;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
 }
 
 /// Waits until `file` (being written beside its path) has grown, or the child ended.
@@ -114,21 +128,12 @@ fn output_within(mut cmd: Command, limit: Duration) -> std::io::Result<std::proc
     };
     let out = pipe(child.stdout.take().map(|p| Box::new(p) as _));
     let err = pipe(child.stderr.take().map(|p| Box::new(p) as _));
-    let t = Instant::now();
-    let status = loop {
-        if let Some(status) = child.try_wait()? {
-            break status;
-        }
-        if t.elapsed() > limit {
-            let _ = child.kill();
-            let _ = child.wait();
-            let err = err.join().unwrap_or_default();
-            panic!(
-                "still running after {limit:?}, killed: {}",
-                String::from_utf8_lossy(&err)
-            );
-        }
-        std::thread::sleep(Duration::from_millis(50));
+    let Some(status) = wait_within(&mut child, limit) else {
+        let err = err.join().unwrap_or_default();
+        panic!(
+            "still running after {limit:?}, killed: {}",
+            String::from_utf8_lossy(&err)
+        );
     };
     Ok(std::process::Output {
         status,
@@ -423,25 +428,18 @@ fn listening_on(port: u16) -> Option<String> {
 /// Row 8: `--serve` listens on this machine only unless told otherwise, and prints what it binds.
 #[test]
 fn serve_binds_this_machine_only() {
-    let port = std::net::TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .map(|a| a.port())
-        .expect("a free port");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_flowtwin"))
-        .args([
-            "run",
-            "--preset",
-            "high-speed",
-            "--frames",
-            "600",
+    let port = support::net::free_port();
+    let mut child = spawn_run(
+        "600",
+        &[
             "--realtime",
             "--no-save",
-        ])
-        .args(["--serve", "--serve-port", &port.to_string(), "-q"])
-        .stderr(Stdio::piped())
-        .stdout(Stdio::null())
-        .spawn()
-        .expect("starts");
+            "--serve",
+            "--serve-port",
+            &port.to_string(),
+            "-q",
+        ],
+    );
     let t = Instant::now();
     let addr = loop {
         if let Some(a) = listening_on(port) {
@@ -715,21 +713,7 @@ fn a_full_disk_is_named_and_stops_the_run() {
 fn a_stdout_viewer_that_goes_away_does_not_stop_the_run() {
     let tmp = tempfile::tempdir().unwrap();
     let rrd = tmp.path().join("s.rrd");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_flowtwin"))
-        .args([
-            "run",
-            "--preset",
-            "high-speed",
-            "--frames",
-            "600",
-            "--stdout",
-            "-q",
-        ])
-        .args(["--save", s(&rrd)])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("flowtwin starts");
+    let mut child = spawn_run("600", &["--stdout", "-q", "--save", s(&rrd)]);
     // Read the stream's first bytes, as a viewer that then closes does.
     let mut first = vec![0u8; 20_000];
     child
@@ -739,13 +723,8 @@ fn a_stdout_viewer_that_goes_away_does_not_stop_the_run() {
         .read_exact(&mut first)
         .expect("the stream starts");
     assert_eq!(&first[..4], b"RRF2", "an rrd stream on stdout");
-    let t = Instant::now();
-    while child.try_wait().expect("status").is_none() {
-        if t.elapsed() > Duration::from_secs(120) {
-            child.kill().ok();
-            panic!("still running two minutes after its viewer went away");
-        }
-        std::thread::sleep(Duration::from_millis(50));
+    if wait_within(&mut child, Duration::from_secs(120)).is_none() {
+        panic!("still running two minutes after its viewer went away");
     }
     let (code, err) = finish(child);
     assert_eq!(code, Some(0), "{err}");

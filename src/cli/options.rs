@@ -5,7 +5,7 @@
 use flowtwin::geometry::interpolate::InterpolationMethod;
 use flowtwin::geometry::mesh::Triangulator;
 use flowtwin::geometry::reconstruct::GeometryParams;
-use flowtwin::image::stage::{CentreLine, ImageParams, LineChoice, Method};
+use flowtwin::image::stage::{CentreLine, ImageParams, LineChoice, LineSource, Method};
 use flowtwin::image::subpixel::CentreEstimator;
 
 use flowtwin::viz::DEFAULT_GRPC_HISTORY;
@@ -74,6 +74,11 @@ pub struct ImageArgs {
     /// take) or topmost (the paper: the topmost pixel of each column).
     #[arg(long, value_enum, default_value_t = LineChoice::Path, hide_short_help = true)]
     pub line_choice: LineChoice,
+    /// What subpixel chooses its line among before it reads the centres: stripe (the binary stripe's
+    /// runs per column, no thinning; about twice as fast on a loaded frame) or skeleton (the thinned
+    /// skeleton, as the paper's detectors).
+    #[arg(long, value_enum, default_value_t = LineSource::Stripe, hide_short_help = true)]
+    pub line_source: LineSource,
 }
 
 impl ImageArgs {
@@ -84,6 +89,7 @@ impl ImageArgs {
             centre_line: self.centre_line,
             min_component_px: self.min_component,
             line_choice: self.line_choice,
+            line_source: self.line_source,
             ..Default::default()
         };
         p.preprocess.threshold = self.threshold;

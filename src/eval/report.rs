@@ -32,7 +32,7 @@ use super::paper::{self, ReconstructionRow};
 use super::stats::{Stat, median};
 use crate::geometry::measure::BeltProfile;
 use crate::geometry::quality::HISTOGRAM_EDGES;
-use crate::image::stage::{CentreLine, ImageParams, Method};
+use crate::image::stage::{CentreLine, ImageParams, LineSource, Method};
 use crate::pipeline::PipelineConfig;
 use crate::sim::{SceneConfig, SimError, Simulator};
 
@@ -317,8 +317,9 @@ fn run_scene(plan: &Plan, condition: &Condition, seed: u64) -> Result<SceneOutco
     let table = feature_table(&set, Some(&calibration), &params);
     warnings.extend(table.warnings.iter().cloned());
 
-    // The belt is tared once per kind of full-resolution line (`--centre-line`; subpixel: its centres).
-    let mut belts: HashMap<CentreLine, (BeltProfile, usize)> = HashMap::new();
+    // The belt is tared once per kind of full-resolution line (`--centre-line`; subpixel: its centres,
+    // the gray centroid line, read from the stripe's runs or from the skeleton).
+    let mut belts: HashMap<(CentreLine, bool), (BeltProfile, usize)> = HashMap::new();
     let mut results = Vec::with_capacity(plan.reconstructions.len());
     for r in &plan.reconstructions {
         let mut config = PipelineConfig {
@@ -333,11 +334,14 @@ fn run_scene(plan: &Plan, condition: &Condition, seed: u64) -> Result<SceneOutco
             limit: None,
             realtime: false,
         };
-        // The line areas are measured on: subpixel's own centres are the gray centroid line.
+        // The line areas are measured on: subpixel's own centres are the gray centroid line, on the
+        // skeleton's columns or on the stripe's.
+        let on_stripe =
+            r.method == Method::Subpixel && config.image.line_source == LineSource::Stripe;
         let key = if r.method == Method::Subpixel {
-            CentreLine::Gray
+            (CentreLine::Gray, on_stripe)
         } else {
-            config.image.centre_line
+            (config.image.centre_line, false)
         };
         let tare_frames = if let Some((b, n)) = belts.get(&key) {
             config.belt = Some(b.clone());

@@ -102,6 +102,38 @@ impl Bitmap {
         }
     }
 
+    /// The vertical runs of foreground, `(x, top, bottom)` (rows inclusive), in the row-major order of
+    /// their tops. A run starts where a pixel has none above it and ends where it has none below, so a
+    /// whole word of 64 columns is settled by two bitwise operations and only the runs' ends are visited.
+    pub fn vertical_runs(&self) -> Vec<(u16, u16, u16)> {
+        let mut runs: Vec<(u16, u16, u16)> = Vec::new();
+        // The run each column has open (its index in `runs`).
+        let mut open = vec![0u32; self.width];
+        for y in 0..self.height {
+            let (up, cur, down) = (
+                self.padded_row(y as isize - 1),
+                self.padded_row(y as isize),
+                self.padded_row(y as isize + 1),
+            );
+            for j in 1..self.stride - 1 {
+                let c = cur[j];
+                if c == 0 {
+                    continue;
+                }
+                for b in BitIter(c & !up[j]) {
+                    let x = (j - 1) * 64 + b;
+                    open[x] = runs.len() as u32;
+                    runs.push((x as u16, y as u16, y as u16));
+                }
+                for b in BitIter(c & !down[j]) {
+                    let x = (j - 1) * 64 + b;
+                    runs[open[x] as usize].2 = y as u16;
+                }
+            }
+        }
+        runs
+    }
+
     /// Builds an image from a predicate.
     pub fn from_fn(width: usize, height: usize, mut f: impl FnMut(usize, usize) -> bool) -> Bitmap {
         let mut b = Bitmap::new(width, height);
@@ -295,5 +327,36 @@ mod tests {
         let b = Bitmap::from_rows(&["#..", ".#", "..#"]);
         assert_eq!((b.width(), b.height()), (3, 3));
         assert_eq!(b.ones().collect::<Vec<_>>(), vec![(0, 0), (1, 1), (2, 2)]);
+    }
+
+    #[test]
+    fn vertical_runs_are_each_columns_runs_in_the_order_of_their_tops() {
+        let b = Bitmap::from_rows(&["#.#", "#..", "..#", "#.#"]);
+        // Column 0: rows 0–1 and 3; column 2: row 0 and rows 2–3.
+        assert_eq!(
+            b.vertical_runs(),
+            vec![(0, 0, 1), (2, 0, 0), (2, 2, 3), (0, 3, 3)]
+        );
+        assert!(Bitmap::new(70, 4).vertical_runs().is_empty());
+        // Across a word boundary and down to the last row.
+        for (w, h) in [(1, 1), (64, 3), (130, 7)] {
+            let img = Bitmap::from_fn(w, h, |x, y| (x * 5 + y * y * 3) % 7 < 3 || x + 1 == w);
+            let mut naive = Vec::new();
+            for x in 0..w {
+                let mut y = 0;
+                while y < h {
+                    if img.get(x as isize, y as isize) {
+                        let top = y;
+                        while y + 1 < h && img.get(x as isize, y as isize + 1) {
+                            y += 1;
+                        }
+                        naive.push((x as u16, top as u16, y as u16));
+                    }
+                    y += 1;
+                }
+            }
+            naive.sort_by_key(|&(x, top, _)| (top, x));
+            assert_eq!(img.vertical_runs(), naive, "{w}x{h}");
+        }
     }
 }

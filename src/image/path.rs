@@ -30,6 +30,9 @@
 //! column when a candidate there is its 8-connected neighbour (a shortcut: the path is then not always
 //! the exact optimum, but a run of the skeleton is followed as one piece); so a column with one
 //! candidate costs a few operations.
+//!
+//! [`choose_line_on_stripe`] runs the same path over the vertical runs of the binary stripe itself, not
+//! thinned (`subpixel`'s default line source): each run stands for its column with its middle row.
 
 use super::bitmap::Bitmap;
 use super::prune::Skeleton;
@@ -58,6 +61,19 @@ pub struct PathParams {
     /// What starting the line costs, at the frame's first piece or after a gap of more than `max_gap`
     /// columns: a piece of at most this many columns on its own is not taken.
     pub start_cost: f32,
+}
+
+impl PathParams {
+    /// The costs for a binary stripe's runs ([`choose_line_on_stripe`]): a speck or a glint is as wide
+    /// as its spot there, up to ten columns and more, where thinning leaves a few pixels of it, so a
+    /// piece on its own must cover more than 12 columns (on the `harsh` scene, seeds 501–502, the
+    /// skeleton's 4 let specks at the ROI's edge start the line: cross-section RMSE 1700 mm² against 180).
+    pub fn on_stripe() -> PathParams {
+        PathParams {
+            start_cost: 12.0,
+            ..PathParams::default()
+        }
+    }
 }
 
 impl Default for PathParams {
@@ -98,46 +114,77 @@ impl Candidate {
 /// pixel per column (the top of the chosen run), like [`super::prune::topmost_per_column`], which it
 /// equals on a single 8-connected line.
 pub fn choose_line(thinned: &Bitmap, params: &PathParams) -> Skeleton {
-    let (w, h) = (thinned.width(), thinned.height());
+    let h = thinned.height();
+    let (rows, _) = best_path(thinned, params, |c| c.top);
+    Skeleton::from_raw_rows(h, rows)
+}
+
+/// The line chosen among a binary stripe's runs ([`choose_line_on_stripe`]) and what it passed over.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StripeLine {
+    /// The middle row of the chosen run in each column (the upper middle of an even run).
+    pub line: Skeleton,
+    /// Specks above the line: pieces of runs above the chosen one in their columns, more than
+    /// [`SPECK_CLEARANCE_PX`] rows above it and at most [`SPECK_MAX_COLUMNS`] columns wide.
+    pub specks: usize,
+}
+
+/// Rows between a run above the line and the line's run for the run to count as a speck (closer, it is a
+/// piece of the stripe split by a dark grain).
+pub const SPECK_CLEARANCE_PX: u16 = 2;
+/// The widest piece above the line counted as a speck (columns).
+pub const SPECK_MAX_COLUMNS: usize = 12;
+
+/// The best path through the vertical runs of a binary stripe (not thinned): each column's run stands for
+/// the column with its middle row. The runs of a stripe overlap from one column to the next however steep
+/// it is, so the path follows it as one piece; a speck, a glint or a reflection is a run of its own, as on
+/// the skeleton, but as wide as its spot rather than thinned to a few pixels: `params.start_cost` must be
+/// set accordingly ([`PathParams::on_stripe`]).
+pub fn choose_line_on_stripe(binary: &Bitmap, params: &PathParams) -> StripeLine {
+    let h = binary.height();
+    let (rows, specks) = best_path(binary, params, |c| (c.top + c.bottom) / 2);
+    StripeLine {
+        line: Skeleton::from_raw_rows(h, rows),
+        specks,
+    }
+}
+
+/// The dynamic programme of the module documentation over the vertical runs of `img`: per column the row
+/// `row_of` gives the chosen run ([`Skeleton::NONE`] where the path leaves a gap), and the specks it
+/// passed over above itself ([`StripeLine::specks`]).
+fn best_path(
+    img: &Bitmap,
+    params: &PathParams,
+    row_of: impl Fn(&Candidate) -> u16,
+) -> (Vec<u16>, usize) {
+    let (w, h) = (img.width(), img.height());
     let mut rows = vec![Skeleton::NONE; w];
     // Rows are stored as u16 below Skeleton::NONE; a taller image (no camera has one) gets no line.
-    if w == 0 || h == 0 || h >= usize::from(Skeleton::NONE) {
-        return Skeleton::from_raw_rows(h, rows);
+    if w == 0 || h == 0 || h >= usize::from(Skeleton::NONE) || w > usize::from(u16::MAX) {
+        return (rows, 0);
     }
-    // The runs, in row-major order of their tops: a run goes on while the column's last pixel is the one
-    // just above.
-    let mut col_of: Vec<u16> = Vec::with_capacity(w + 64);
-    let mut found: Vec<Candidate> = Vec::with_capacity(w + 64);
-    let mut open = vec![NONE; w];
-    let mut count = vec![0u32; w + 1];
-    for (x, y) in thinned.ones() {
-        let y = y as u16;
-        let i = open[x];
-        if i != NONE && found[i as usize].bottom + 1 == y {
-            found[i as usize].bottom = y;
-        } else {
-            open[x] = found.len() as u32;
-            found.push(Candidate { top: y, bottom: y });
-            col_of.push(x as u16);
-            count[x + 1] += 1;
-        }
-    }
+    // The runs, in row-major order of their tops.
+    let found = img.vertical_runs();
     if found.is_empty() {
-        return Skeleton::from_raw_rows(h, rows);
+        return (rows, 0);
     }
     // By column (a counting sort; within a column top to bottom, the order they were found in).
+    let mut start = vec![0u32; w + 1];
+    for &(x, _, _) in &found {
+        start[usize::from(x) + 1] += 1;
+    }
     let mut total = 0;
-    for n in count.iter_mut() {
+    for n in start.iter_mut() {
         total += *n;
         *n = total;
     }
-    let start = count; // candidates of column u: start[u]..start[u + 1]
+    // candidates of column u: start[u]..start[u + 1]
     let mut cands = vec![Candidate { top: 0, bottom: 0 }; found.len()];
     let mut cand_col = vec![0u16; found.len()];
     let mut fill: Vec<u32> = start[..w].to_vec();
-    for (c, &u) in found.iter().zip(&col_of) {
+    for &(u, top, bottom) in &found {
         let slot = &mut fill[usize::from(u)];
-        cands[*slot as usize] = *c;
+        cands[*slot as usize] = Candidate { top, bottom };
         cand_col[*slot as usize] = u;
         *slot += 1;
     }
@@ -210,12 +257,53 @@ pub fn choose_line(thinned: &Bitmap, params: &PathParams) -> Skeleton {
     }
     // Back along the best path.
     let mut at = best[w - 1].1;
+    let mut chosen = vec![NONE; w];
     while at != NONE {
         let c = at as usize;
-        rows[usize::from(cand_col[c])] = cands[c].top;
+        let u = usize::from(cand_col[c]);
+        rows[u] = row_of(&cands[c]);
+        chosen[u] = at;
         at = from[c];
     }
-    Skeleton::from_raw_rows(h, rows)
+    let specks = specks_above(&cands, &start, &chosen);
+    (rows, specks)
+}
+
+/// The pieces of candidates above the chosen ones ([`StripeLine::specks`]): a candidate joins the piece
+/// of one in the previous column it touches (8-connected).
+fn specks_above(cands: &[Candidate], start: &[u32], chosen: &[u32]) -> usize {
+    // (candidate, piece) above the line in the previous column and in this one; (first, last) column of
+    // each piece.
+    let mut prev: Vec<(Candidate, usize)> = Vec::new();
+    let mut cur: Vec<(Candidate, usize)> = Vec::new();
+    let mut pieces: Vec<(usize, usize)> = Vec::new();
+    for (u, &c) in chosen.iter().enumerate() {
+        cur.clear();
+        if c != NONE {
+            let line = cands[c as usize];
+            for a in &cands[start[u] as usize..c as usize] {
+                if line.top.saturating_sub(a.bottom) <= SPECK_CLEARANCE_PX {
+                    continue;
+                }
+                let piece = match prev.iter().find(|(p, _)| a.distance(p) <= 1) {
+                    Some(&(_, i)) => {
+                        pieces[i].1 = u;
+                        i
+                    }
+                    None => {
+                        pieces.push((u, u));
+                        pieces.len() - 1
+                    }
+                };
+                cur.push((*a, piece));
+            }
+        }
+        std::mem::swap(&mut prev, &mut cur);
+    }
+    pieces
+        .iter()
+        .filter(|(first, last)| last - first < SPECK_MAX_COLUMNS)
+        .count()
 }
 
 #[cfg(test)]
@@ -321,6 +409,65 @@ mod tests {
         ]);
         let s = choose_line(&img, &PathParams::default());
         assert_eq!(rows(&s), rows(&topmost_per_column(&img)));
+    }
+
+    /// A binary stripe 7 rows thick whose top is `top(u)`, over the columns `cols`.
+    fn stripe(img: &mut Bitmap, cols: std::ops::Range<usize>, top: impl Fn(usize) -> usize) {
+        for u in cols {
+            for v in top(u)..top(u) + 7 {
+                img.set(u, v, true);
+            }
+        }
+    }
+
+    #[test]
+    fn a_binary_stripe_is_followed_at_its_middle_steep_or_not_and_a_speck_above_is_counted() {
+        // Level at rows 30–36 over columns 0..60, then falling 3 rows a column over 60..70 (each run
+        // overlaps the next), then level at rows 60–66; a 6×4 speck on rows 5–8 above columns 20..26.
+        let top = |u: usize| match u {
+            0..60 => 30,
+            60..70 => 30 + 3 * (u - 59),
+            _ => 60,
+        };
+        let mut img = Bitmap::new(120, 80);
+        stripe(&mut img, 0..120, top);
+        for u in 20..26 {
+            for v in 5..9 {
+                img.set(u, v, true);
+            }
+        }
+        let chosen = choose_line_on_stripe(&img, &PathParams::on_stripe());
+        assert!(
+            (0..120).all(|u| chosen.line.row(u) == Some(top(u) as u16 + 3)),
+            "{:?}",
+            rows(&chosen.line)
+        );
+        assert_eq!(chosen.specks, 1);
+        // A piece above the line wider than a speck is not one.
+        let mut wide = img.clone();
+        for u in 80..100 {
+            for v in 5..9 {
+                wide.set(u, v, true);
+            }
+        }
+        assert_eq!(
+            choose_line_on_stripe(&wide, &PathParams::on_stripe()).specks,
+            1
+        );
+    }
+
+    #[test]
+    fn a_blob_on_its_own_is_not_taken_for_a_piece_of_the_stripe() {
+        // The stripe over columns 100..700; a glint 9 columns wide at the ROI's edge, 90 columns from it.
+        let mut img = Bitmap::new(760, 80);
+        stripe(&mut img, 100..700, |_| 40);
+        stripe(&mut img, 0..9, |_| 10);
+        let chosen = choose_line_on_stripe(&img, &PathParams::on_stripe());
+        assert!((0..9).all(|u| chosen.line.row(u).is_none()));
+        assert!((100..700).all(|u| chosen.line.row(u) == Some(43)));
+        // With the skeleton's start cost the blob is worth starting the line for.
+        let skeleton_costs = choose_line_on_stripe(&img, &PathParams::default());
+        assert_eq!(skeleton_costs.line.row(4), Some(13));
     }
 
     #[test]

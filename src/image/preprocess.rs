@@ -215,78 +215,134 @@ struct RawBits {
 }
 
 fn threshold_bits(view: &RoiView, t: u8) -> RawBits {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2.
+        return unsafe { threshold_bits_avx2(view, t) };
+    }
+    match view.channels {
+        1 => threshold_bits_of::<1, false>(view, t),
+        _ => threshold_bits_of::<3, false>(view, t),
+    }
+}
+
+/// [`threshold_bits`] compiled for AVX2: the dark test reads 32 bytes at a time.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn threshold_bits_avx2(view: &RoiView, t: u8) -> RawBits {
+    match view.channels {
+        1 => threshold_bits_of::<1, true>(view, t),
+        _ => threshold_bits_of::<3, true>(view, t),
+    }
+}
+
+/// [`threshold_bits`] for `CH` channels; `AVX2` only where the caller checked the CPU has it.
+#[inline(always)]
+fn threshold_bits_of<const CH: usize, const AVX2: bool>(view: &RoiView, t: u8) -> RawBits {
     let (w, h) = (view.width, view.height);
     let mut bits = Bitmap::new(w, h);
     let mut spans = vec![(1usize, 0usize); h];
-    let ch = view.channels;
-    let runs = w / 16;
+    let full = w / 64;
     for (y, span) in spans.iter_mut().enumerate() {
         let src = view.row(y);
         let dst = bits.padded_row_mut(y);
-        // Runs of 16 pixels. Gray ≤ max(R, G, B), so an RGB run with no byte above t is background
-        // without computing any gray value, and isolated noise costs one run.
-        for (word, block) in dst[1..].iter_mut().zip(src.chunks_exact(64 * ch)) {
-            // A dark block of 64 pixels (no byte above t) is settled by one test.
-            let dark = if ch == 1 {
-                !any_above_n::<64>(block, t)
-            } else {
-                !any_above_n::<192>(block, t)
-            };
-            if dark {
+        let (mut first, mut last) = (usize::MAX, 0usize);
+        // Blocks of 64 pixels. Gray ≤ max(R, G, B), so a block with no byte above t is background
+        // without computing any gray value: one test settles it.
+        for (k, block) in src.chunks_exact(64 * CH).enumerate() {
+            if !block_above::<CH, AVX2>(block, t) {
                 continue;
             }
-            *word = block
-                .chunks_exact(16 * ch)
-                .enumerate()
-                .fold(0u64, |acc, (k, run)| {
-                    let run_bits = if ch == 1 {
-                        gray_above_16(run, t)
-                    } else {
-                        rgb_run_above(run, t)
-                    };
-                    acc | run_bits << (16 * k)
-                });
+            let mut word = 0u64;
+            for (r, run) in block.chunks_exact(16 * CH).enumerate() {
+                word |= run_above::<CH>(run, t) << (16 * r);
+            }
+            if word != 0 {
+                dst[1 + k] = word;
+                first = first.min(k);
+                last = k;
+            }
         }
-        for (r, run) in src.chunks_exact(16 * ch).enumerate().skip(w / 64 * 4) {
-            let run_bits = if ch == 1 {
-                gray_above_16(run, t)
-            } else {
-                rgb_run_above(run, t)
-            };
-            dst[1 + r / 4] |= run_bits << (16 * (r % 4));
-        }
-        if runs * 16 < w {
-            let r = runs;
-            let run = &src[r * 16 * ch..];
-            let run_bits = if ch == 1 {
-                run.iter()
+        // The last, partial word: runs of 16 pixels, then the pixels left.
+        let rest = &src[full * 64 * CH..];
+        if !rest.is_empty() {
+            let mut runs = rest.chunks_exact(16 * CH);
+            let mut word = 0u64;
+            for (r, run) in runs.by_ref().enumerate() {
+                word |= run_above::<CH>(run, t) << (16 * r);
+            }
+            let tail = runs.remainder();
+            let tail_bits = if CH == 1 {
+                tail.iter()
                     .enumerate()
                     .fold(0u64, |acc, (i, &g)| acc | ((g > t) as u64) << i)
             } else {
-                rgb_above(run, t)
+                rgb_above(tail, t)
             };
-            dst[1 + r / 4] |= run_bits << (16 * (r % 4));
-        }
-        let data = &dst[1..dst.len() - 1];
-        let any = match (
-            data.iter().position(|&x| x != 0),
-            data.iter().rposition(|&x| x != 0),
-        ) {
-            (Some(a), Some(b)) => {
-                *span = (a + 1, b + 1);
-                true
+            word |= tail_bits << ((rest.len() - tail.len()) / CH);
+            if word != 0 {
+                dst[1 + full] = word;
+                first = first.min(full);
+                last = full;
             }
-            _ => false,
-        };
-        if any && w > 0 {
+        }
+        if first <= last {
+            *span = (first + 1, last + 1);
             // Replicate the border columns into the padding (OpenCV's BORDER_REPLICATE).
-            let first = dst[1] & 1;
-            dst[0] = first << 63;
-            let last = (dst[1 + (w - 1) / 64] >> ((w - 1) % 64)) & 1;
-            dst[1 + w / 64] |= last << (w % 64);
+            dst[0] = (dst[1] & 1) << 63;
+            let last_px = (dst[1 + (w - 1) / 64] >> ((w - 1) % 64)) & 1;
+            dst[1 + w / 64] |= last_px << (w % 64);
         }
     }
     RawBits { bits, spans }
+}
+
+/// Whether any byte of a block of 64 pixels exceeds `t`.
+#[inline(always)]
+fn block_above<const CH: usize, const AVX2: bool>(block: &[u8], t: u8) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    if CH == 3 && AVX2 {
+        // SAFETY: AVX2 is only asked for by threshold_bits_avx2, which runs where the CPU has it.
+        return unsafe { any_above_192_avx2(block, t) };
+    }
+    if CH == 1 {
+        any_above_n::<64>(block, t)
+    } else {
+        any_above_n::<192>(block, t)
+    }
+}
+
+/// Bit i set where pixel i of a run of 16 has a gray value above `t`.
+#[inline(always)]
+fn run_above<const CH: usize>(run: &[u8], t: u8) -> u64 {
+    if CH == 1 {
+        gray_above_16(run, t)
+    } else {
+        rgb_run_above(run, t)
+    }
+}
+
+/// Whether any of the 192 bytes exceeds `t`, 32 at a time.
+#[cfg(target_arch = "x86_64")]
+#[inline]
+#[target_feature(enable = "avx2")]
+fn any_above_192_avx2(bytes: &[u8], t: u8) -> bool {
+    use std::arch::x86_64::*;
+    let bytes: &[u8; 192] = bytes.try_into().expect("block of 192 bytes");
+    let p = bytes.as_ptr() as *const __m256i;
+    // SAFETY: the six loads read bytes 0..192 of the array.
+    let (a, b, c) = unsafe {
+        (
+            _mm256_max_epu8(_mm256_loadu_si256(p), _mm256_loadu_si256(p.add(1))),
+            _mm256_max_epu8(_mm256_loadu_si256(p.add(2)), _mm256_loadu_si256(p.add(3))),
+            _mm256_max_epu8(_mm256_loadu_si256(p.add(4)), _mm256_loadu_si256(p.add(5))),
+        )
+    };
+    let over = _mm256_subs_epu8(
+        _mm256_max_epu8(_mm256_max_epu8(a, b), c),
+        _mm256_set1_epi8(t as i8),
+    );
+    _mm256_testz_si256(over, over) == 0
 }
 
 /// Bit i set where RGB pixel i of the run (at most 64 pixels) has a gray value above `t`.
@@ -322,9 +378,9 @@ fn any_above_n<const N: usize>(bytes: &[u8], t: u8) -> bool {
 }
 
 /// Bit i set where RGB pixel i of 16 has a gray value above `t`. The bytes above `t` are found
-/// 16 at a time; gray values are computed only for the pixels holding one (a pixel whose three
-/// bytes are all ≤ t has gray ≤ t), so a dark run costs a few instructions and a noise pixel one
-/// gray value.
+/// 16 at a time; gray values are computed only for the pixels with some but not all of their bytes
+/// above it (gray lies between the smallest and the largest channel), so a dark run costs a few
+/// instructions and a noise pixel one gray value.
 #[inline(always)]
 fn rgb_run_above(run: &[u8], t: u8) -> u64 {
     let run: &[u8; 48] = run.try_into().expect("16 RGB pixels");
@@ -355,12 +411,18 @@ fn rgb_run_above(run: &[u8], t: u8) -> u64 {
     if bytes_over == 0 {
         return 0;
     }
-    // Bit 3i: pixel i has a byte above t.
-    let pixels = (bytes_over | bytes_over >> 1 | bytes_over >> 2) & 0x2492_4924_9249;
+    // Bit 3i: pixel i has a byte above t; all three of its bytes. A gray value is at least the
+    // smallest channel (the weights sum to 1 and it rounds to nearest), so a pixel whose three bytes
+    // are above t is above it without computing it: most of a lit stripe.
+    const FIRST_BYTES: u64 = 0x2492_4924_9249;
+    let any = (bytes_over | bytes_over >> 1 | bytes_over >> 2) & FIRST_BYTES;
+    let all = bytes_over & bytes_over >> 1 & bytes_over >> 2 & FIRST_BYTES;
     let mut out = 0u64;
-    for bit in super::bitmap::BitIter(pixels) {
-        let i = bit / 3;
-        out |= ((luma(run[bit], run[bit + 1], run[bit + 2]) > t) as u64) << i;
+    for bit in super::bitmap::BitIter(all) {
+        out |= 1 << (bit / 3);
+    }
+    for bit in super::bitmap::BitIter(any & !all) {
+        out |= ((luma(run[bit], run[bit + 1], run[bit + 2]) > t) as u64) << (bit / 3);
     }
     out
 }
@@ -402,16 +464,24 @@ fn majority3x3(raw: &RawBits) -> Bitmap {
     let mut h1 = vec![0u64; stride];
     for y in 0..h {
         let (yu, yd) = (y.saturating_sub(1), (y + 1).min(h - 1));
-        // Only words next to a thresholded pixel in the three rows can reach 5 of 9.
-        let (lo, hi) = [yu, y, yd].iter().fold((usize::MAX, 0), |(lo, hi), &r| {
+        // 5 of 9 needs pixels in two of the three rows (a row holds at most 3 of them), so only the
+        // words next to the spans of two rows can reach it: from the second-lowest start to the
+        // second-highest end (a row of isolated noise alone is skipped).
+        let (mut los, mut his, mut n) = ([usize::MAX; 3], [0usize; 3], 0);
+        for r in [yu, y, yd] {
             let (a, b) = raw.spans[r];
             if a <= b {
-                (lo.min(a), hi.max(b))
-            } else {
-                (lo, hi)
+                (los[n], his[n]) = (a, b);
+                n += 1;
             }
-        });
-        if lo > hi {
+        }
+        if n < 2 {
+            continue;
+        }
+        los[..n].sort_unstable();
+        his[..n].sort_unstable();
+        let (lo, hi) = (los[1], his[n - 2]);
+        if lo > hi + 2 {
             continue;
         }
         let (lo, hi) = (lo.saturating_sub(1).max(1), (hi + 1).min(words));
@@ -572,6 +642,10 @@ mod tests {
             let f = Frame::Rgb(::image::RgbImage::from_raw(w as u32, h as u32, px).expect("size"));
             let v = RoiView::full(&f).expect("view");
             prop_assert_eq!(binarize(&v, t), reference(&v, t));
+            // The baseline (SSE2) dark test gives the AVX2 one's bits, wherever this runs.
+            let (baseline, dispatched) = (threshold_bits_of::<3, false>(&v, t), threshold_bits(&v, t));
+            prop_assert_eq!(baseline.bits, dispatched.bits);
+            prop_assert_eq!(baseline.spans, dispatched.spans);
         }
 
         #[test]

@@ -95,6 +95,28 @@ impl Skeleton {
     }
 }
 
+/// Moves every column's pixel to the middle of the vertical run of `binary` holding it (the upper
+/// middle of an even run): the line chosen among a binary stripe's runs stands for the stripe's middle,
+/// not its top edge. A pixel outside `binary`'s foreground stays.
+pub fn centre_on_runs(skeleton: &mut Skeleton, binary: &Bitmap) {
+    let h = binary.height();
+    for (u, row) in skeleton.rows.iter_mut().enumerate() {
+        if *row == Skeleton::NONE || !binary.get(u as isize, *row as isize) {
+            continue;
+        }
+        let (x, v) = (u as isize, usize::from(*row));
+        let mut top = v;
+        while top > 0 && binary.get(x, top as isize - 1) {
+            top -= 1;
+        }
+        let mut bottom = v;
+        while bottom + 1 < h && binary.get(x, bottom as isize + 1) {
+            bottom += 1;
+        }
+        *row = ((top + bottom) / 2) as u16;
+    }
+}
+
 /// Keeps the topmost foreground pixel of every column.
 pub fn topmost_per_column(skeleton: &Bitmap) -> Skeleton {
     let (w, h) = (skeleton.width(), skeleton.height());
@@ -467,6 +489,19 @@ fn small_component(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn centre_on_runs_moves_each_pixel_to_its_runs_middle() {
+        // Column 0: a run over rows 1–4 (middle 2, the upper of 2 and 3); column 1: rows 0–4 (middle 2);
+        // column 2: a pixel on background stays; column 3: no pixel.
+        let binary = Bitmap::from_rows(&[".#..", "##..", "##..", "##..", "##.."]);
+        let mut line = Skeleton::from_rows(5, &[Some(4), Some(0), Some(3), None]);
+        centre_on_runs(&mut line, &binary);
+        assert_eq!(line.rows(), &[2, 2, 3, Skeleton::NONE]);
+        // A pixel already in the middle stays where it is.
+        centre_on_runs(&mut line, &binary);
+        assert_eq!(line.rows(), &[2, 2, 3, Skeleton::NONE]);
+    }
 
     #[test]
     fn a_forked_line_keeps_its_upper_branch() {

@@ -93,6 +93,10 @@ pub struct ImageParams {
     pub line_choice: LineChoice,
     /// The costs of [`LineChoice::Path`].
     pub path: PathParams,
+    /// What `subpixel` chooses its line among (`--line-source`).
+    pub line_source: LineSource,
+    /// The costs of [`LineChoice::Path`] over a binary stripe ([`LineSource::Stripe`]).
+    pub stripe_path: PathParams,
 }
 
 impl Default for ImageParams {
@@ -111,8 +115,25 @@ impl Default for ImageParams {
             continuity: prune::ContinuityParams::default(),
             line_choice: LineChoice::default(),
             path: PathParams::default(),
+            line_source: LineSource::default(),
+            stripe_path: PathParams::on_stripe(),
         }
     }
+}
+
+/// What [`Method::Subpixel`] chooses the line among before it reads the centres (`--line-source`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LineSource {
+    /// The binary stripe's vertical runs, without thinning: each column's run stands for the column
+    /// with its middle row, where the centroid starts ([`path::choose_line_on_stripe`]). What a
+    /// profiler's per-column peak search does; the skeleton only ever told the centroid which run to
+    /// read. The default: half the image stage's instructions on a loaded `harsh` frame (no thinning,
+    /// no small-piece walk), and rows as accurate or better (docs/method.md, "Line source").
+    #[default]
+    Stripe,
+    /// The thinned, pruned skeleton's pixels (§III-B), as every other detector.
+    Skeleton,
 }
 
 /// How the laser line is chosen among the skeleton pixels of each column after thinning (`--line-choice`).
@@ -205,6 +226,9 @@ impl FrameFeatures {
 
 /// Runs the image stage on a ROI view.
 pub fn detect(view: &RoiView, params: &ImageParams) -> FrameFeatures {
+    if params.method == Method::Subpixel && params.line_source == LineSource::Stripe {
+        return detect_on_stripe(view, params);
+    }
     let t0 = Instant::now();
     let binary = preprocess::binarize(view, params.preprocess.threshold);
     let t1 = Instant::now();
@@ -235,22 +259,7 @@ pub fn detect(view: &RoiView, params: &ImageParams) -> FrameFeatures {
     prune::reject_outlier_pieces(&mut skeleton, &thinned, &params.continuity);
     let t3 = Instant::now();
     let (features, dense) = if params.method == Method::Subpixel {
-        let refined = subpixel::refine(
-            view,
-            &skeleton,
-            params.preprocess.threshold,
-            &params.subpixel,
-        );
-        let dense = refined.centres;
-        // The bound follows the line's own noise, so a noisy stripe is not chased wiggle by wiggle.
-        let simplify = SimplifyParams {
-            epsilon: params
-                .subpixel
-                .epsilon
-                .max(params.subpixel.noise_factor * refined.noise_px),
-            ..params.simplify
-        };
-        (features::simplify_points(&dense, &simplify), dense)
+        subpixel_features(view, &skeleton, params)
     } else {
         let dense = skeleton
             .pixels()
@@ -287,6 +296,67 @@ pub fn detect(view: &RoiView, params: &ImageParams) -> FrameFeatures {
             binarize_us: us(t0, t1),
             thin_us: us(t1, t2),
             prune_us: us(t2, t3),
+            features_us: us(t3, t4),
+        },
+    }
+}
+
+/// `subpixel`'s feature points and the sub-pixel line they stand for, from the line's column rows.
+fn subpixel_features(
+    view: &RoiView,
+    line: &Skeleton,
+    params: &ImageParams,
+) -> (Vec<PixelPoint>, Vec<PixelPoint>) {
+    let refined = subpixel::refine(view, line, params.preprocess.threshold, &params.subpixel);
+    let dense = refined.centres;
+    // The bound follows the line's own noise, so a noisy stripe is not chased wiggle by wiggle.
+    let simplify = SimplifyParams {
+        epsilon: params
+            .subpixel
+            .epsilon
+            .max(params.subpixel.noise_factor * refined.noise_px),
+        ..params.simplify
+    };
+    (features::simplify_points(&dense, &simplify), dense)
+}
+
+/// [`detect`] for `subpixel` on the binary stripe ([`LineSource::Stripe`]): no thinning; the line is
+/// chosen among the stripe's runs, its rows are the runs' middles, and the centres are read from there.
+fn detect_on_stripe(view: &RoiView, params: &ImageParams) -> FrameFeatures {
+    let t0 = Instant::now();
+    let binary = preprocess::binarize(view, params.preprocess.threshold);
+    let t1 = Instant::now();
+    let (mut skeleton, specks_left_out) = match params.line_choice {
+        LineChoice::Topmost => {
+            let mut top = prune::topmost_per_column(&binary);
+            prune::centre_on_runs(&mut top, &binary);
+            (top, 0)
+        }
+        LineChoice::Path => {
+            let chosen = path::choose_line_on_stripe(&binary, &params.stripe_path);
+            (chosen.line, chosen.specks)
+        }
+    };
+    // A replaced piece takes the next foreground pixel below it on the line's level: the top of a run,
+    // moved to the run's middle as the path's rows are.
+    if prune::reject_outlier_pieces(&mut skeleton, &binary, &params.continuity) > 0 {
+        prune::centre_on_runs(&mut skeleton, &binary);
+    }
+    let t3 = Instant::now();
+    let (features, dense) = subpixel_features(view, &skeleton, params);
+    let t4 = Instant::now();
+    let us = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e6;
+    FrameFeatures {
+        binary: params.keep_binary.then_some(binary),
+        skeleton,
+        features,
+        centre_line: dense.clone(),
+        dense,
+        specks_left_out,
+        timings: StageTimings {
+            binarize_us: us(t0, t1),
+            thin_us: 0.0,
+            prune_us: us(t1, t3),
             features_us: us(t3, t4),
         },
     }
@@ -365,6 +435,50 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn both_line_sources_read_the_same_centres_on_a_clean_stripe() {
+        let frame = stripe_frame(300, 120);
+        let view = RoiView::full(&frame).expect("view");
+        let run = |line_source| {
+            let params = ImageParams {
+                method: Method::Subpixel,
+                line_source,
+                ..Default::default()
+            };
+            detect(&view, &params)
+        };
+        let (stripe, skeleton) = (run(LineSource::Stripe), run(LineSource::Skeleton));
+        // Thinning shortens the line at its ends; in every column of the skeleton's line both read the
+        // same run of the stripe, whose centroid is its middle (a flat stripe 4–5 px thick).
+        assert!(skeleton.dense.len() >= 290 && stripe.dense.len() >= skeleton.dense.len());
+        for p in &skeleton.dense {
+            let q = stripe.dense.iter().find(|q| q.u == p.u).expect("column");
+            assert!(
+                (p.v - q.v).abs() < 1e-4,
+                "column {}: {} vs {}",
+                p.u,
+                p.v,
+                q.v
+            );
+            let centre = 40.0 + 0.25 * p.u;
+            assert!(
+                (q.v - centre).abs() <= 0.5,
+                "column {}: {} vs {centre}",
+                p.u,
+                q.v
+            );
+        }
+        // Its line is the runs' middles, and nothing was thinned.
+        for (u, v) in stripe.skeleton.pixels() {
+            assert!(
+                (v as f32 - (40.0 + 0.25 * u as f32)).abs() <= 1.0,
+                "column {u}: {v}"
+            );
+        }
+        assert_eq!((stripe.timings.thin_us, stripe.specks_left_out), (0.0, 0));
+        assert_eq!(stripe.centre_line, stripe.dense);
     }
 
     #[test]

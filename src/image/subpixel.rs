@@ -102,8 +102,10 @@ pub fn refine(
             let hi_limit = (v0 + params.half_window as usize).min(h - 1);
             // The run above the threshold that holds the skeleton pixel (the stripe, not a reflection
             // below it), weighted by the gray above the threshold as it is walked: every pixel of the
-            // run is above it, so the centroid needs no second read.
-            let (mut sum_w, mut sum_wv) = (f64::from(g0) - t, (f64::from(g0) - t) * v0 as f64);
+            // run is above it, so the centroid needs no second read. The sums are of integers, exact
+            // in u64 as in f64.
+            let weight = |g: u8| u64::from(g - threshold);
+            let (mut sum_w, mut sum_wv) = (weight(g0), weight(g0) * v0 as u64);
             let (mut top, mut bottom) = (v0, v0);
             while top > lo_limit {
                 let g = col.gray(top - 1);
@@ -111,8 +113,8 @@ pub fn refine(
                     break;
                 }
                 top -= 1;
-                sum_w += f64::from(g) - t;
-                sum_wv += (f64::from(g) - t) * top as f64;
+                sum_w += weight(g);
+                sum_wv += weight(g) * top as u64;
             }
             while bottom < hi_limit {
                 let g = col.gray(bottom + 1);
@@ -120,9 +122,10 @@ pub fn refine(
                     break;
                 }
                 bottom += 1;
-                sum_w += f64::from(g) - t;
-                sum_wv += (f64::from(g) - t) * bottom as f64;
+                sum_w += weight(g);
+                sum_wv += weight(g) * bottom as u64;
             }
+            let (mut sum_w, mut sum_wv) = (sum_w as f64, sum_wv as f64);
             if params.estimator == CentreEstimator::HalfMax {
                 // The local background: the darker of the pixels just outside the run.
                 let outside = |v: usize| f64::from(col.gray(v));
@@ -153,10 +156,13 @@ pub fn refine(
             }
         })
         .collect();
-    let noise_px = centre_noise(&centres);
+    // The medians once, for the noise and the outliers alike.
+    let medians = neighbour_medians(&centres);
+    let noise_px = noise_of(&centres, &medians);
     if params.outlier_factor > 0.0 {
-        reject_outliers(
+        replace_outliers(
             &mut centres,
+            &medians,
             noise_px,
             params.outlier_factor,
             params.outlier_min_px,
@@ -181,17 +187,32 @@ fn neighbour_median(c: &[PixelPoint], i: usize) -> Option<f32> {
     if !adjacent {
         return None;
     }
-    let mut v = near.map(|p| p.v);
-    v.sort_by(f32::total_cmp);
-    Some(0.5 * (v[1] + v[2]))
+    // The middle two of four: the larger of the pairs' minima and the smaller of their maxima.
+    let [a, b, c, d] = near.map(|p| p.v);
+    let (low, high) = (a.min(b).max(c.min(d)), a.max(b).min(c.max(d)));
+    Some(0.5 * (low + high))
+}
+
+/// Every centre's [`neighbour_median`].
+fn neighbour_medians(centres: &[PixelPoint]) -> Vec<Option<f32>> {
+    (0..centres.len())
+        .map(|i| neighbour_median(centres, i))
+        .collect()
 }
 
 /// The line's noise across the stripe, rows: the robust spread (1.4826 × median absolute value) of
 /// each centre's distance from its neighbours' median ([`neighbour_median`]); 0 with fewer than 8
 /// such columns.
 pub fn centre_noise(centres: &[PixelPoint]) -> f64 {
-    let mut d: Vec<f32> = (0..centres.len())
-        .filter_map(|i| neighbour_median(centres, i).map(|m| (centres[i].v - m).abs()))
+    noise_of(centres, &neighbour_medians(centres))
+}
+
+/// [`centre_noise`] with the medians computed.
+fn noise_of(centres: &[PixelPoint], medians: &[Option<f32>]) -> f64 {
+    let mut d: Vec<f32> = centres
+        .iter()
+        .zip(medians)
+        .filter_map(|(c, m)| m.map(|m| (c.v - m).abs()))
         .collect();
     if d.len() < 8 {
         return 0.0;
@@ -209,17 +230,29 @@ pub fn reject_outliers(
     factor: f64,
     min_px: f64,
 ) -> usize {
+    let medians = neighbour_medians(centres);
+    replace_outliers(centres, &medians, noise_px, factor, min_px)
+}
+
+/// [`reject_outliers`] with the medians computed (on the centres before any is replaced).
+fn replace_outliers(
+    centres: &mut [PixelPoint],
+    medians: &[Option<f32>],
+    noise_px: f64,
+    factor: f64,
+    min_px: f64,
+) -> usize {
     let limit = (factor * noise_px).max(min_px) as f32;
-    let fixes: Vec<(usize, f32)> = (0..centres.len())
-        .filter_map(|i| {
-            let m = neighbour_median(centres, i)?;
-            ((centres[i].v - m).abs() > limit).then_some((i, m))
-        })
-        .collect();
-    for &(i, m) in &fixes {
-        centres[i].v = m;
+    let mut replaced = 0;
+    for (c, m) in centres.iter_mut().zip(medians) {
+        if let Some(m) = *m
+            && (c.v - m).abs() > limit
+        {
+            c.v = m;
+            replaced += 1;
+        }
     }
-    fixes.len()
+    replaced
 }
 
 /// The centre of the binary stripe in every skeleton column: the midpoint of the run of foreground

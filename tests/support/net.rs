@@ -1,5 +1,7 @@
 //! Loopback ports for the tests that start servers.
 
+#![allow(dead_code)]
+
 use std::time::{Duration, Instant};
 
 /// A port that was free on 127.0.0.1 a moment ago.
