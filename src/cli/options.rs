@@ -53,7 +53,8 @@ pub struct ImageArgs {
     pub centre_line: CentreLine,
     /// Skeleton pieces smaller than this (px) lying above the line (dust, specks): removed before
     /// --line-choice topmost, counted for the dusty-frame warning with path (which passes over them);
-    /// 0 keeps everything, as the paper.
+    /// 0 keeps everything, as the paper. Not used by subpixel on the stripe (--line-source), which
+    /// counts what its path passed over.
     #[arg(long, default_value_t = 6, hide_short_help = true)]
     pub min_component: usize,
     /// After pruning, judge pieces of the line this many columns long or shorter against the line
@@ -75,8 +76,8 @@ pub struct ImageArgs {
     #[arg(long, value_enum, default_value_t = LineChoice::Path, hide_short_help = true)]
     pub line_choice: LineChoice,
     /// What subpixel chooses its line among before it reads the centres: stripe (the binary stripe's
-    /// runs per column, no thinning; about twice as fast on a loaded frame) or skeleton (the thinned
-    /// skeleton, as the paper's detectors).
+    /// runs per column, no thinning; about twice as fast on a loaded frame; with --line-choice path) or
+    /// skeleton (the thinned skeleton, as the paper's detectors; always with --line-choice topmost).
     #[arg(long, value_enum, default_value_t = LineSource::Stripe, hide_short_help = true)]
     pub line_source: LineSource,
 }

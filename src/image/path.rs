@@ -115,7 +115,7 @@ impl Candidate {
 /// equals on a single 8-connected line.
 pub fn choose_line(thinned: &Bitmap, params: &PathParams) -> Skeleton {
     let h = thinned.height();
-    let (rows, _) = best_path(thinned, params, |c| c.top);
+    let (rows, _) = best_path(thinned, params, |c| c.top, false);
     Skeleton::from_raw_rows(h, rows)
 }
 
@@ -142,7 +142,7 @@ pub const SPECK_MAX_COLUMNS: usize = 12;
 /// set accordingly ([`PathParams::on_stripe`]).
 pub fn choose_line_on_stripe(binary: &Bitmap, params: &PathParams) -> StripeLine {
     let h = binary.height();
-    let (rows, specks) = best_path(binary, params, |c| (c.top + c.bottom) / 2);
+    let (rows, specks) = best_path(binary, params, |c| (c.top + c.bottom) / 2, true);
     StripeLine {
         line: Skeleton::from_raw_rows(h, rows),
         specks,
@@ -150,12 +150,13 @@ pub fn choose_line_on_stripe(binary: &Bitmap, params: &PathParams) -> StripeLine
 }
 
 /// The dynamic programme of the module documentation over the vertical runs of `img`: per column the row
-/// `row_of` gives the chosen run ([`Skeleton::NONE`] where the path leaves a gap), and the specks it
-/// passed over above itself ([`StripeLine::specks`]).
+/// `row_of` gives the chosen run ([`Skeleton::NONE`] where the path leaves a gap), and with `count_specks`
+/// the specks it passed over above itself ([`StripeLine::specks`]; 0 without).
 fn best_path(
     img: &Bitmap,
     params: &PathParams,
     row_of: impl Fn(&Candidate) -> u16,
+    count_specks: bool,
 ) -> (Vec<u16>, usize) {
     let (w, h) = (img.width(), img.height());
     let mut rows = vec![Skeleton::NONE; w];
@@ -257,15 +258,21 @@ fn best_path(
     }
     // Back along the best path.
     let mut at = best[w - 1].1;
-    let mut chosen = vec![NONE; w];
+    let mut chosen = vec![NONE; if count_specks { w } else { 0 }];
     while at != NONE {
         let c = at as usize;
         let u = usize::from(cand_col[c]);
         rows[u] = row_of(&cands[c]);
-        chosen[u] = at;
+        if count_specks {
+            chosen[u] = at;
+        }
         at = from[c];
     }
-    let specks = specks_above(&cands, &start, &chosen);
+    let specks = if count_specks {
+        specks_above(&cands, &start, &chosen)
+    } else {
+        0
+    };
     (rows, specks)
 }
 

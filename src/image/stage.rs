@@ -83,7 +83,8 @@ pub struct ImageParams {
     /// of light above the line): removed before the topmost rule, only counted with the path, which
     /// passes over them by itself (the dusty-frame warning); 0 keeps and counts nothing, as the paper. On
     /// the `harsh` scene (s2026) 6 px takes the topmost rule's rows from 37.1 to 10.5 mm RMSE; clean
-    /// scenes are unchanged.
+    /// scenes are unchanged. Not used by `subpixel` on the stripe ([`LineSource::Stripe`]), which counts
+    /// the specks its path passed over.
     pub min_component_px: usize,
     /// Short pieces of the pruned line far from the line around them (dust, glints, a reflection in a
     /// gap of the line) are replaced by the line below them or dropped
@@ -129,7 +130,9 @@ pub enum LineSource {
     /// with its middle row, where the centroid starts ([`path::choose_line_on_stripe`]). What a
     /// profiler's per-column peak search does; the skeleton only ever told the centroid which run to
     /// read. The default: half the image stage's instructions on a loaded `harsh` frame (no thinning,
-    /// no small-piece walk), and rows as accurate or better (docs/method.md, "Line source").
+    /// no small-piece walk), and rows as accurate or better (docs/method.md, "Line source"). With the
+    /// path line choice only: the paper's topmost rule reads from the skeleton, whose small specks are
+    /// removed first ([`ImageParams::min_component_px`]); on the stripe a speck would win its columns.
     #[default]
     Stripe,
     /// The thinned, pruned skeleton's pixels (§III-B), as every other detector.
@@ -226,7 +229,10 @@ impl FrameFeatures {
 
 /// Runs the image stage on a ROI view.
 pub fn detect(view: &RoiView, params: &ImageParams) -> FrameFeatures {
-    if params.method == Method::Subpixel && params.line_source == LineSource::Stripe {
+    if params.method == Method::Subpixel
+        && params.line_source == LineSource::Stripe
+        && params.line_choice == LineChoice::Path
+    {
         return detect_on_stripe(view, params);
     }
     let t0 = Instant::now();
@@ -320,23 +326,15 @@ fn subpixel_features(
     (features::simplify_points(&dense, &simplify), dense)
 }
 
-/// [`detect`] for `subpixel` on the binary stripe ([`LineSource::Stripe`]): no thinning; the line is
-/// chosen among the stripe's runs, its rows are the runs' middles, and the centres are read from there.
+/// [`detect`] for `subpixel` on the binary stripe ([`LineSource::Stripe`] with [`LineChoice::Path`]): no
+/// thinning; the line is chosen among the stripe's runs, its rows are the runs' middles, and the centres
+/// are read from there.
 fn detect_on_stripe(view: &RoiView, params: &ImageParams) -> FrameFeatures {
     let t0 = Instant::now();
     let binary = preprocess::binarize(view, params.preprocess.threshold);
     let t1 = Instant::now();
-    let (mut skeleton, specks_left_out) = match params.line_choice {
-        LineChoice::Topmost => {
-            let mut top = prune::topmost_per_column(&binary);
-            prune::centre_on_runs(&mut top, &binary);
-            (top, 0)
-        }
-        LineChoice::Path => {
-            let chosen = path::choose_line_on_stripe(&binary, &params.stripe_path);
-            (chosen.line, chosen.specks)
-        }
-    };
+    let chosen = path::choose_line_on_stripe(&binary, &params.stripe_path);
+    let (mut skeleton, specks_left_out) = (chosen.line, chosen.specks);
     // A replaced piece takes the next foreground pixel below it on the line's level: the top of a run,
     // moved to the run's middle as the path's rows are.
     if prune::reject_outlier_pieces(&mut skeleton, &binary, &params.continuity) > 0 {
@@ -479,6 +477,18 @@ mod tests {
         }
         assert_eq!((stripe.timings.thin_us, stripe.specks_left_out), (0.0, 0));
         assert_eq!(stripe.centre_line, stripe.dense);
+        // The paper's topmost rule reads from the skeleton whatever the line source.
+        let topmost = |line_source| {
+            let params = ImageParams {
+                method: Method::Subpixel,
+                line_choice: LineChoice::Topmost,
+                line_source,
+                ..Default::default()
+            };
+            detect(&view, &params)
+        };
+        let (a, b) = (topmost(LineSource::Stripe), topmost(LineSource::Skeleton));
+        assert_eq!((&a.skeleton, &a.dense), (&b.skeleton, &b.dense));
     }
 
     #[test]
