@@ -3,7 +3,8 @@
     python3 tests/browser/view_twin.py URL SCREENSHOT.png [--seconds S] [--viewport WxH]
 
 Loads URL (flowtwin's `--serve-web` page) with Debian's chromium through Playwright, waits for the
-viewer's Wasm to start, gives it S seconds to receive the stream, takes a screenshot and checks it:
+viewer's Wasm to start, gives it S seconds to receive the stream (and up to a minute more, looking every
+2 s, when the mesh is not on screen yet), takes a screenshot and checks it:
 the viewer did not crash, and the height-coloured mesh is on screen (viridis' dark end, the colour of
 the belt under a thin load, covers a good part of the picture). Prints one JSON line with what it saw;
 exits 1 when a check fails.
@@ -87,9 +88,17 @@ def main():
             time.sleep(0.5)
         seen["started_s"] = round(time.time() - started, 1)
         time.sleep(seconds)
-        text = page.evaluate("document.body.innerText")
+        # A slow start (the Wasm still compiling on a busy machine) gets up to a minute more, looked at
+        # every 2 s; the check is the same.
+        deadline = time.time() + 60
+        while True:
+            text = page.evaluate("document.body.innerText")
+            page.screenshot(path=shot, timeout=120_000)
+            if mesh_share(shot) >= 0.02 or "crashed" in text.lower() or time.time() > deadline:
+                break
+            time.sleep(2)
+        seen["waited_s"] = round(time.time() - started, 1)
         seen["final_url"] = page.url
-        page.screenshot(path=shot, timeout=120_000)
         browser.close()
     seen["crashed"] = "crashed" in text.lower()
     seen["mesh_share"] = round(mesh_share(shot), 4)
