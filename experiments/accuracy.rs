@@ -17,8 +17,7 @@ use flowtwin::eval::{EvalError, EvalOptions, evaluate, evaluate_scene};
 use flowtwin::geometry::cloud::PlanePoint;
 use flowtwin::geometry::measure::BeltProfile;
 use flowtwin::geometry::reconstruct::GeometryParams;
-use flowtwin::image::stage::{ImageParams, LineChoice, LineSource, Method};
-use flowtwin::image::subpixel::CentreEstimator;
+use flowtwin::image::stage::{ImageParams, Method};
 use flowtwin::pipeline::PipelineConfig;
 use flowtwin::sim::Simulator;
 use flowtwin::sim::config::SceneConfig;
@@ -68,34 +67,16 @@ fn main() {
                 if let Some(m) = env_f64("MAX_OFFSET") {
                     image.continuity.max_offset_px = m as u16;
                 }
-                match std::env::var("LINE_CHOICE").as_deref() {
-                    Ok("path") => image.line_choice = LineChoice::Path,
-                    Ok("topmost") => image.line_choice = LineChoice::Topmost,
-                    Err(_) => {}
-                    Ok(other) => {
-                        eprintln!("LINE_CHOICE `{other}`: topmost or path");
-                        std::process::exit(2);
-                    }
+                if let Some(v) = support::env_choice("LINE_CHOICE") {
+                    image.line_choice = v;
                 }
                 support::path_params_from_env(&mut image.path);
                 support::path_params_from_env(&mut image.stripe_path);
-                match std::env::var("LINE_SOURCE").as_deref() {
-                    Ok("stripe") => image.line_source = LineSource::Stripe,
-                    Ok("skeleton") => image.line_source = LineSource::Skeleton,
-                    Err(_) => {}
-                    Ok(other) => {
-                        eprintln!("LINE_SOURCE `{other}`: stripe or skeleton");
-                        std::process::exit(2);
-                    }
+                if let Some(v) = support::env_choice("LINE_SOURCE") {
+                    image.line_source = v;
                 }
-                match std::env::var("ESTIMATOR").as_deref() {
-                    Ok("half-max") => image.subpixel.estimator = CentreEstimator::HalfMax,
-                    Ok("centroid") => image.subpixel.estimator = CentreEstimator::Centroid,
-                    Err(_) => {}
-                    Ok(other) => {
-                        eprintln!("ESTIMATOR `{other}`: half-max or centroid");
-                        std::process::exit(2);
-                    }
+                if let Some(v) = support::env_choice("ESTIMATOR") {
+                    image.subpixel.estimator = v;
                 }
                 if let Some(f) = env_f64("OUTLIER") {
                     image.subpixel.outlier_factor = f;

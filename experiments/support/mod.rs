@@ -24,3 +24,18 @@ pub fn path_params_from_env(path: &mut PathParams) {
         path.max_gap = v as usize;
     }
 }
+
+/// The value of the environment variable `name` as one of `T`'s names (`--help`'s spellings); `None`
+/// when unset. An unknown name ends the experiment with the names it takes.
+#[allow(dead_code)] // not every example reads a choice
+pub fn env_choice<T: clap::ValueEnum>(name: &str) -> Option<T> {
+    let value = std::env::var(name).ok()?;
+    T::from_str(&value, true).map(Some).unwrap_or_else(|_| {
+        let names: Vec<String> = T::value_variants()
+            .iter()
+            .filter_map(|v| v.to_possible_value().map(|p| p.get_name().to_string()))
+            .collect();
+        eprintln!("{name} `{value}`: {}", names.join(" or "));
+        std::process::exit(2);
+    })
+}

@@ -106,7 +106,7 @@ impl Bitmap {
     /// their tops. A run starts where a pixel has none above it and ends where it has none below, so a
     /// whole word of 64 columns is settled by two bitwise operations and only the runs' ends are visited.
     pub fn vertical_runs(&self) -> Vec<(u16, u16, u16)> {
-        let mut runs: Vec<(u16, u16, u16)> = Vec::new();
+        let mut runs: Vec<(u16, u16, u16)> = Vec::with_capacity(2 * self.width);
         // The run each column has open (its index in `runs`).
         let mut open = vec![0u32; self.width];
         for y in 0..self.height {
