@@ -106,6 +106,14 @@ impl Bitmap {
     /// their tops. A run starts where a pixel has none above it and ends where it has none below, so a
     /// whole word of 64 columns is settled by two bitwise operations and only the runs' ends are visited.
     pub fn vertical_runs(&self) -> Vec<(u16, u16, u16)> {
+        self.vertical_runs_in(&Occupancy::of(self))
+    }
+
+    /// [`Bitmap::vertical_runs`] visiting only the words `occupied` marks (it must mark every word
+    /// holding foreground, as binarisation's [`Occupancy`] does): a frame's stripe fills a few words of
+    /// a third of the rows.
+    pub fn vertical_runs_in(&self, occupied: &Occupancy) -> Vec<(u16, u16, u16)> {
+        debug_assert_eq!(occupied.height, self.height);
         let mut runs: Vec<(u16, u16, u16)> = Vec::with_capacity(2 * self.width);
         // The run each column has open (its index in `runs`).
         let mut open = vec![0u32; self.width];
@@ -115,7 +123,7 @@ impl Bitmap {
                 self.padded_row(y as isize),
                 self.padded_row(y as isize + 1),
             );
-            for j in 1..self.stride - 1 {
+            for j in occupied.words(y) {
                 let c = cur[j];
                 if c == 0 {
                     continue;
@@ -175,6 +183,63 @@ impl Bitmap {
             0 => u64::MAX,
             r => (1u64 << r) - 1,
         }
+    }
+}
+
+/// Which words of each row of a [`Bitmap`] may hold foreground, one bit per padded word index (bit `j`
+/// of a row's mask is word `j` of [`Bitmap::padded_row`]). A word not marked is background; a marked
+/// one may still be empty. Binarisation knows it for free, so the passes after it visit only those
+/// words: a frame's stripe fills a few words of a third of the rows.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Occupancy {
+    height: usize,
+    /// Mask words per row.
+    per_row: usize,
+    masks: Vec<u64>,
+}
+
+impl Occupancy {
+    /// Nothing marked, for an image of `stride` padded words a row and `height` rows.
+    pub(crate) fn none(stride: usize, height: usize) -> Occupancy {
+        let per_row = stride.div_ceil(64);
+        Occupancy {
+            height,
+            per_row,
+            masks: vec![0; per_row * height],
+        }
+    }
+
+    /// The words of `bitmap` that hold foreground, found by reading every word.
+    pub fn of(bitmap: &Bitmap) -> Occupancy {
+        let mut occupied = Occupancy::none(bitmap.stride, bitmap.height);
+        for y in 0..bitmap.height {
+            let row = bitmap.padded_row(y as isize);
+            let masks = occupied.row_mut(y);
+            for (j, &word) in row.iter().enumerate() {
+                masks[j / 64] |= u64::from(word != 0) << (j % 64);
+            }
+        }
+        occupied
+    }
+
+    /// Row `y`'s mask words.
+    #[inline]
+    pub(crate) fn row(&self, y: usize) -> &[u64] {
+        &self.masks[y * self.per_row..(y + 1) * self.per_row]
+    }
+
+    #[inline]
+    pub(crate) fn row_mut(&mut self, y: usize) -> &mut [u64] {
+        &mut self.masks[y * self.per_row..(y + 1) * self.per_row]
+    }
+
+    /// The marked words of row `y` (padded indices), left to right.
+    #[inline]
+    pub fn words(&self, y: usize) -> impl Iterator<Item = usize> + '_ {
+        self.row(y)
+            .iter()
+            .enumerate()
+            .flat_map(|(k, &m)| BitIter(m).map(move |b| 64 * k + b))
     }
 }
 

@@ -34,7 +34,7 @@
 //! [`choose_line_on_stripe`] runs the same path over the vertical runs of the binary stripe itself, not
 //! thinned (`subpixel`'s default line source): each run stands for its column with its middle row.
 
-use super::bitmap::Bitmap;
+use super::bitmap::{Bitmap, Occupancy};
 use super::prune::Skeleton;
 
 /// The costs of [`choose_line`] (see the module documentation), in units of one covered column.
@@ -114,8 +114,8 @@ impl Candidate {
 /// pixel per column (the top of the chosen run), like [`super::prune::topmost_per_column`], which it
 /// equals on a single 8-connected line.
 pub fn choose_line(thinned: &Bitmap, params: &PathParams) -> Skeleton {
-    let h = thinned.height();
-    let (rows, _) = best_path(thinned, params, |c| c.top, false);
+    let (w, h) = (thinned.width(), thinned.height());
+    let (rows, _) = best_path(w, h, thinned.vertical_runs(), params, |c| c.top, false);
     Skeleton::from_raw_rows(h, rows)
 }
 
@@ -141,31 +141,42 @@ pub const SPECK_MAX_COLUMNS: usize = 12;
 /// the skeleton, but as wide as its spot rather than thinned to a few pixels: `params.start_cost` must be
 /// set accordingly ([`PathParams::on_stripe`]).
 pub fn choose_line_on_stripe(binary: &Bitmap, params: &PathParams) -> StripeLine {
-    let h = binary.height();
-    let (rows, specks) = best_path(binary, params, |c| (c.top + c.bottom) / 2, true);
+    choose_line_on_stripe_in(binary, &Occupancy::of(binary), params)
+}
+
+/// [`choose_line_on_stripe`] reading only the words `occupied` marks (every word holding foreground,
+/// as [`super::preprocess::binarize_occupied`] gives them).
+pub fn choose_line_on_stripe_in(
+    binary: &Bitmap,
+    occupied: &Occupancy,
+    params: &PathParams,
+) -> StripeLine {
+    let (w, h) = (binary.width(), binary.height());
+    let runs = binary.vertical_runs_in(occupied);
+    let (rows, specks) = best_path(w, h, runs, params, |c| (c.top + c.bottom) / 2, true);
     StripeLine {
         line: Skeleton::from_raw_rows(h, rows),
         specks,
     }
 }
 
-/// The dynamic programme of the module documentation over the vertical runs of `img`: per column the row
-/// `row_of` gives the chosen run ([`Skeleton::NONE`] where the path leaves a gap), and with `count_specks`
-/// the specks it passed over above itself ([`StripeLine::specks`]; 0 without).
+/// The dynamic programme of the module documentation over the vertical runs (`found`, as
+/// [`Bitmap::vertical_runs`] gives them) of a `w`×`h` image: per column the row `row_of` gives the chosen
+/// run ([`Skeleton::NONE`] where the path leaves a gap), and with `count_specks` the specks it passed over
+/// above itself ([`StripeLine::specks`]; 0 without).
 fn best_path(
-    img: &Bitmap,
+    w: usize,
+    h: usize,
+    found: Vec<(u16, u16, u16)>,
     params: &PathParams,
     row_of: impl Fn(&Candidate) -> u16,
     count_specks: bool,
 ) -> (Vec<u16>, usize) {
-    let (w, h) = (img.width(), img.height());
     let mut rows = vec![Skeleton::NONE; w];
     // Rows are stored as u16 below Skeleton::NONE; a taller image (no camera has one) gets no line.
     if w == 0 || h == 0 || h >= usize::from(Skeleton::NONE) || w > usize::from(u16::MAX) {
         return (rows, 0);
     }
-    // The runs, in row-major order of their tops.
-    let found = img.vertical_runs();
     if found.is_empty() {
         return (rows, 0);
     }

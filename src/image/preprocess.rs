@@ -9,7 +9,7 @@
 //!   followed by the threshold is a 5-of-9 majority vote over the thresholded pixels, done 64 pixels
 //!   at a time with bitwise adders.
 
-use super::bitmap::Bitmap;
+use super::bitmap::{BitIter, Bitmap, Occupancy};
 use crate::frame::{Frame, Roi};
 
 /// ITU-R BT.601 luma weights in OpenCV's 14-bit fixed point (`R2Y`, `G2Y`, `B2Y`; they sum to 2^14).
@@ -201,17 +201,22 @@ pub fn threshold(img: &::image::GrayImage, t: u8) -> Bitmap {
 /// ROI → grayscale → 3×3 median → threshold, in one pass, equal to
 /// `threshold(&median3x3(&grayscale(view)), t)` pixel for pixel.
 pub fn binarize(view: &RoiView, t: u8) -> Bitmap {
+    binarize_occupied(view, t).0
+}
+
+/// [`binarize`] and the words of each row that hold its foreground (exactly those), for the passes
+/// after it to visit only them.
+pub fn binarize_occupied(view: &RoiView, t: u8) -> (Bitmap, Occupancy) {
     let raw = threshold_bits(view, t);
     majority3x3(&raw)
 }
 
 /// The thresholded gray image, with each row's padding bits set to replicate its border pixels
 /// (bit 63 of the left pad word = column 0, bit `width` = column `width − 1`), ready for
-/// [`majority3x3`]. Rows that are entirely background are flagged so later passes skip them.
+/// [`majority3x3`], and which of its words (padding included) hold a pixel.
 struct RawBits {
     bits: Bitmap,
-    /// Per row, the first and last data word (padded index) holding a pixel; `(1, 0)` when empty.
-    spans: Vec<(usize, usize)>,
+    occupied: Occupancy,
 }
 
 fn threshold_bits(view: &RoiView, t: u8) -> RawBits {
@@ -241,12 +246,13 @@ unsafe fn threshold_bits_avx2(view: &RoiView, t: u8) -> RawBits {
 fn threshold_bits_of<const CH: usize, const AVX2: bool>(view: &RoiView, t: u8) -> RawBits {
     let (w, h) = (view.width, view.height);
     let mut bits = Bitmap::new(w, h);
-    let mut spans = vec![(1usize, 0usize); h];
+    let mut occupied = Occupancy::none(w.div_ceil(64) + 2, h);
     let full = w / 64;
-    for (y, span) in spans.iter_mut().enumerate() {
+    for y in 0..h {
         let src = view.row(y);
         let dst = bits.padded_row_mut(y);
-        let (mut first, mut last) = (usize::MAX, 0usize);
+        let marks = occupied.row_mut(y);
+        let mut any = false;
         // Blocks of 64 pixels. Gray ≤ max(R, G, B), so a block with no byte above t is background
         // without computing any gray value: one test settles it.
         for (k, block) in src.chunks_exact(64 * CH).enumerate() {
@@ -259,8 +265,8 @@ fn threshold_bits_of<const CH: usize, const AVX2: bool>(view: &RoiView, t: u8) -
             }
             if word != 0 {
                 dst[1 + k] = word;
-                first = first.min(k);
-                last = k;
+                marks[(1 + k) / 64] |= 1 << ((1 + k) % 64);
+                any = true;
             }
         }
         // The last, partial word: runs of 16 pixels, then the pixels left.
@@ -282,19 +288,20 @@ fn threshold_bits_of<const CH: usize, const AVX2: bool>(view: &RoiView, t: u8) -
             word |= tail_bits << ((rest.len() - tail.len()) / CH);
             if word != 0 {
                 dst[1 + full] = word;
-                first = first.min(full);
-                last = full;
+                marks[(1 + full) / 64] |= 1 << ((1 + full) % 64);
+                any = true;
             }
         }
-        if first <= last {
-            *span = (first + 1, last + 1);
+        if any {
             // Replicate the border columns into the padding (OpenCV's BORDER_REPLICATE).
             dst[0] = (dst[1] & 1) << 63;
+            marks[0] |= dst[0] >> 63;
             let last_px = (dst[1 + (w - 1) / 64] >> ((w - 1) % 64)) & 1;
             dst[1 + w / 64] |= last_px << (w % 64);
+            marks[(1 + w / 64) / 64] |= last_px << ((1 + w / 64) % 64);
         }
     }
-    RawBits { bits, spans }
+    RawBits { bits, occupied }
 }
 
 /// Whether any byte of a block of 64 pixels exceeds `t`.
@@ -418,10 +425,10 @@ fn rgb_run_above(run: &[u8], t: u8) -> u64 {
     let any = (bytes_over | bytes_over >> 1 | bytes_over >> 2) & FIRST_BYTES;
     let all = bytes_over & bytes_over >> 1 & bytes_over >> 2 & FIRST_BYTES;
     let mut out = 0u64;
-    for bit in super::bitmap::BitIter(all) {
+    for bit in BitIter(all) {
         out |= 1 << (bit / 3);
     }
-    for bit in super::bitmap::BitIter(any & !all) {
+    for bit in BitIter(any & !all) {
         out |= ((luma(run[bit], run[bit + 1], run[bit + 2]) > t) as u64) << (bit / 3);
     }
     out
@@ -449,76 +456,115 @@ fn gray_above_16(run: &[u8], t: u8) -> u64 {
     }
 }
 
-/// 5-of-9 majority over each pixel's 3×3 window, rows and columns replicated at the borders.
-fn majority3x3(raw: &RawBits) -> Bitmap {
+/// 5-of-9 majority over each pixel's 3×3 window, rows and columns replicated at the borders, and the
+/// words of its rows that hold foreground.
+fn majority3x3(raw: &RawBits) -> (Bitmap, Occupancy) {
     let src = &raw.bits;
     let (w, h) = (src.width(), src.height());
-    let mut out = Bitmap::new(w, h);
-    if w == 0 || h == 0 {
-        return out;
-    }
     let words = src.words_per_row();
+    let mut out = Bitmap::new(w, h);
+    let mut occupied = Occupancy::none(words + 2, h);
+    if w == 0 || h == 0 {
+        return (out, occupied);
+    }
     let last_mask = src.last_word_mask();
+    // The words within one word of a pixel of each row (a window's three columns lie in them).
+    let per_row = raw.occupied.row(0).len();
+    let mut near = vec![0u64; per_row * h];
+    for (y, grown) in near.chunks_exact_mut(per_row).enumerate() {
+        dilate(raw.occupied.row(y), grown);
+    }
+    let near_row = |y: usize| &near[y * per_row..(y + 1) * per_row];
+    // Data words only (padded indices 1..=words).
+    let mut data = vec![0u64; per_row];
+    for j in 1..=words {
+        data[j / 64] |= 1 << (j % 64);
+    }
+    let mut candidates = vec![0u64; data.len()];
     let stride = words + 2;
     let mut h0 = vec![0u64; stride];
     let mut h1 = vec![0u64; stride];
     for y in 0..h {
         let (yu, yd) = (y.saturating_sub(1), (y + 1).min(h - 1));
-        // 5 of 9 needs pixels in two of the three rows (a row holds at most 3 of them), so only the
-        // words next to the spans of two rows can reach it: from the second-lowest start to the
-        // second-highest end (a row of isolated noise alone is skipped).
-        let (mut los, mut his, mut n) = ([usize::MAX; 3], [0usize; 3], 0);
-        for r in [yu, y, yd] {
-            let (a, b) = raw.spans[r];
-            if a <= b {
-                (los[n], his[n]) = (a, b);
-                n += 1;
-            }
+        // 5 of 9 needs pixels in two of the three rows (a row holds at most 3 of them), so only a word
+        // near pixels of two rows can hold any: the stripe's few words, not a row of isolated noise.
+        let mut any = 0;
+        for (k, c) in candidates.iter_mut().enumerate() {
+            let (a, b, d) = (near_row(yu)[k], near_row(y)[k], near_row(yd)[k]);
+            *c = ((a & b) | (a & d) | (b & d)) & data[k];
+            any |= *c;
         }
-        if n < 2 {
+        if any == 0 {
             continue;
         }
-        los[..n].sort_unstable();
-        his[..n].sort_unstable();
-        let (lo, hi) = (los[1], his[n - 2]);
-        if lo > hi + 2 {
-            continue;
-        }
-        let (lo, hi) = (lo.saturating_sub(1).max(1), (hi + 1).min(words));
         let (up, cur, down) = (
             src.padded_row(yu as isize),
             src.padded_row(y as isize),
             src.padded_row(yd as isize),
         );
-        // Column sums of the three rows as 2-bit numbers (h1 h0).
+        // Column sums of the three rows as 2-bit numbers (h1 h0), over the candidates and a word
+        // either side.
+        let first = candidates.iter().position(|&m| m != 0).unwrap_or(0);
+        let last = candidates.iter().rposition(|&m| m != 0).unwrap_or(0);
+        let (lo, hi) = (
+            64 * first + candidates[first].trailing_zeros() as usize,
+            64 * last + 63 - candidates[last].leading_zeros() as usize,
+        );
         for j in lo - 1..=hi + 1 {
             let (a, b, c) = (up[j], cur[j], down[j]);
             h0[j] = a ^ b ^ c;
             h1[j] = (a & b) | (c & (a ^ b));
         }
         let dst = out.padded_row_mut(y);
-        for j in lo..=hi {
-            let west = |v: &[u64]| (v[j] << 1) | (v[j - 1] >> 63);
-            let east = |v: &[u64]| (v[j] >> 1) | (v[j + 1] << 63);
-            let (x0, x1) = (h0[j], h1[j]);
-            let (y0, y1) = (west(&h0), west(&h1));
-            let (z0, z1) = (east(&h0), east(&h1));
-            // Total = (x0 + y0 + z0) + 2 (x1 + y1 + z1); the low sum's carry joins the twos.
-            let ones = x0 ^ y0 ^ z0;
-            let carry = (x0 & y0) | (z0 & (x0 ^ y0));
-            // Count of the four "two" bits (x1, y1, z1, carry): at least 2, at least 3.
-            let (a, b, c, d) = (x1, y1, z1, carry);
-            let ge2 = (a & b) | (c & d) | ((a | b) & (c | d));
-            let ge3 = (a & b & (c | d)) | (c & d & (a | b));
-            // Total ≥ 5  ⇔  twos ≥ 3, or twos = 2 and the ones bit.
-            let mut word = ge3 | (ge2 & ones);
-            if j == words {
-                word &= last_mask;
+        let marks = occupied.row_mut(y);
+        for (k, &mask) in candidates.iter().enumerate() {
+            for j in BitIter(mask).map(|b| 64 * k + b) {
+                // Five of a window's nine need two pixels in one of its columns (three columns of at
+                // most one make three): a word of isolated noise has no column sum of two near it.
+                let (x1, y1, z1) = (
+                    h1[j],
+                    (h1[j] << 1) | (h1[j - 1] >> 63),
+                    (h1[j] >> 1) | (h1[j + 1] << 63),
+                );
+                if x1 | y1 | z1 == 0 {
+                    continue;
+                }
+                let x0 = h0[j];
+                let (y0, z0) = ((x0 << 1) | (h0[j - 1] >> 63), (x0 >> 1) | (h0[j + 1] << 63));
+                // Total = (x0 + y0 + z0) + 2 (x1 + y1 + z1); the low sum's carry joins the twos.
+                let ones = x0 ^ y0 ^ z0;
+                let carry = (x0 & y0) | (z0 & (x0 ^ y0));
+                // Count of the four "two" bits (x1, y1, z1, carry): at least 2, at least 3.
+                let (a, b, c, d) = (x1, y1, z1, carry);
+                let ge2 = (a & b) | (c & d) | ((a | b) & (c | d));
+                let ge3 = (a & b & (c | d)) | (c & d & (a | b));
+                // Total ≥ 5  ⇔  twos ≥ 3, or twos = 2 and the ones bit.
+                let mut word = ge3 | (ge2 & ones);
+                if j == words {
+                    word &= last_mask;
+                }
+                if word != 0 {
+                    dst[j] = word;
+                    marks[k] |= 1 << (j % 64);
+                }
             }
-            dst[j] = word;
         }
     }
-    out
+    (out, occupied)
+}
+
+/// A row's word mask grown by one word either way, into `grown`.
+fn dilate(mask: &[u64], grown: &mut [u64]) {
+    for (k, g) in grown.iter_mut().enumerate() {
+        let m = mask[k];
+        *g = m | m << 1 | m >> 1;
+        if k > 0 {
+            *g |= mask[k - 1] >> 63;
+        }
+        if k + 1 < mask.len() {
+            *g |= mask[k + 1] << 63;
+        }
+    }
 }
 
 #[cfg(test)]
@@ -627,6 +673,28 @@ mod tests {
         threshold(&median3x3(&grayscale(view)), t)
     }
 
+    #[test]
+    fn binarize_marks_words_past_the_first_64_of_a_wide_row() {
+        // 4200 columns: 66 words, 68 with the padding, so a row's marks take two mask words. Pixels on
+        // both sides of column 63·64 (padded words 63 and 64, either side of the first mask word) and at the far end.
+        let (w, h) = (4200u32, 5u32);
+        let lit = |x: u32, y: u32| {
+            (4020..4050).contains(&x) && (1..4).contains(&y)
+                || x >= w - 3
+                || (x * 7 + y).is_multiple_of(97)
+        };
+        let px: Vec<u8> = (0..w * h)
+            .map(|i| if lit(i % w, i / w) { 200 } else { 10 })
+            .collect();
+        let f = gray(w, h, &px);
+        let v = RoiView::full(&f).expect("view");
+        let (binary, occupied) = binarize_occupied(&v, 100);
+        assert_eq!(binary, reference(&v, 100));
+        assert!(binary.get(4030, 2) && binary.get(4040, 2) && binary.get(4199, 2));
+        assert_eq!(occupied, Occupancy::of(&binary));
+        assert_eq!(binary.vertical_runs_in(&occupied), binary.vertical_runs());
+    }
+
     proptest! {
         #[test]
         fn binarize_equals_gray_median_threshold_rgb(
@@ -641,11 +709,14 @@ mod tests {
             }).collect();
             let f = Frame::Rgb(::image::RgbImage::from_raw(w as u32, h as u32, px).expect("size"));
             let v = RoiView::full(&f).expect("view");
-            prop_assert_eq!(binarize(&v, t), reference(&v, t));
+            let (binary, occupied) = binarize_occupied(&v, t);
+            prop_assert_eq!(&binary, &reference(&v, t));
+            // The words marked are exactly those holding foreground.
+            prop_assert_eq!(occupied, Occupancy::of(&binary));
             // The baseline (SSE2) dark test gives the AVX2 one's bits, wherever this runs.
             let (baseline, dispatched) = (threshold_bits_of::<3, false>(&v, t), threshold_bits(&v, t));
             prop_assert_eq!(baseline.bits, dispatched.bits);
-            prop_assert_eq!(baseline.spans, dispatched.spans);
+            prop_assert_eq!(baseline.occupied, dispatched.occupied);
         }
 
         #[test]

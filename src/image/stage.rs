@@ -185,6 +185,17 @@ pub struct StageTimings {
 }
 
 impl StageTimings {
+    /// The times between the stage's five instants: start, binarised, thinned, line chosen, done.
+    fn between([t0, t1, t2, t3, t4]: [Instant; 5]) -> StageTimings {
+        let us = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e6;
+        StageTimings {
+            binarize_us: us(t0, t1),
+            thin_us: us(t1, t2),
+            prune_us: us(t2, t3),
+            features_us: us(t3, t4),
+        }
+    }
+
     pub fn total_us(&self) -> f64 {
         self.binarize_us + self.thin_us + self.prune_us + self.features_us
     }
@@ -289,8 +300,6 @@ pub fn detect(view: &RoiView, params: &ImageParams) -> FrameFeatures {
             None => dense.clone(),
         },
     };
-    let t4 = Instant::now();
-    let us = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e6;
     FrameFeatures {
         binary: kept,
         skeleton,
@@ -298,12 +307,7 @@ pub fn detect(view: &RoiView, params: &ImageParams) -> FrameFeatures {
         dense,
         centre_line,
         specks_left_out,
-        timings: StageTimings {
-            binarize_us: us(t0, t1),
-            thin_us: us(t1, t2),
-            prune_us: us(t2, t3),
-            features_us: us(t3, t4),
-        },
+        timings: StageTimings::between([t0, t1, t2, t3, Instant::now()]),
     }
 }
 
@@ -331,9 +335,9 @@ fn subpixel_features(
 /// are read from there.
 fn detect_on_stripe(view: &RoiView, params: &ImageParams) -> FrameFeatures {
     let t0 = Instant::now();
-    let binary = preprocess::binarize(view, params.preprocess.threshold);
+    let (binary, occupied) = preprocess::binarize_occupied(view, params.preprocess.threshold);
     let t1 = Instant::now();
-    let chosen = path::choose_line_on_stripe(&binary, &params.stripe_path);
+    let chosen = path::choose_line_on_stripe_in(&binary, &occupied, &params.stripe_path);
     let (mut skeleton, specks_left_out) = (chosen.line, chosen.specks);
     // A replaced piece takes the next foreground pixel below it on the line's level: the top of a run,
     // moved to the run's middle as the path's rows are.
@@ -342,8 +346,6 @@ fn detect_on_stripe(view: &RoiView, params: &ImageParams) -> FrameFeatures {
     }
     let t3 = Instant::now();
     let (features, dense) = subpixel_features(view, &skeleton, params);
-    let t4 = Instant::now();
-    let us = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e6;
     FrameFeatures {
         binary: params.keep_binary.then_some(binary),
         skeleton,
@@ -351,12 +353,8 @@ fn detect_on_stripe(view: &RoiView, params: &ImageParams) -> FrameFeatures {
         centre_line: dense.clone(),
         dense,
         specks_left_out,
-        timings: StageTimings {
-            binarize_us: us(t0, t1),
-            thin_us: 0.0,
-            prune_us: us(t1, t3),
-            features_us: us(t3, t4),
-        },
+        // No thinning.
+        timings: StageTimings::between([t0, t1, t1, t3, Instant::now()]),
     }
 }
 
