@@ -18,6 +18,11 @@
 //! cargo bench --bench serve -- --conveyors 4 --opcua-clients 20 --modbus-pollers 10   # SCADA load
 //! ```
 
+mod support {
+    #[path = "../../tests/support/opcua.rs"]
+    pub mod opcua;
+}
+
 use std::process::{Command, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -425,31 +430,8 @@ async fn opcua_client(
             }
         }
     };
-    // The namespace index of urn:flowtwin.
-    let Ok(v) = session
-        .read(
-            &[ReadValueId {
-                node_id: opcua::types::VariableId::Server_NamespaceArray.into(),
-                attribute_id: AttributeId::Value as u32,
-                ..Default::default()
-            }],
-            TimestampsToReturn::Neither,
-            0.0,
-        )
-        .await
-    else {
-        return;
-    };
-    let ns = match &v[0].value {
-        Some(opcua::types::Variant::Array(a)) => a
-            .values
-            .iter()
-            .position(
-                |v| matches!(v, opcua::types::Variant::String(s) if s.as_ref() == "urn:flowtwin"),
-            )
-            .unwrap_or(1) as u16,
-        _ => 1,
-    };
+    // flowtwin's namespace (1 when the server does not say).
+    let ns = support::opcua::namespace_index(&session).await.unwrap_or(1);
     let s2 = stats.clone();
     let Ok(sub) = session
         .create_subscription(

@@ -5,6 +5,7 @@
 
 mod support {
     pub mod net;
+    pub mod opcua;
 }
 
 use std::io::{Read, Write};
@@ -227,25 +228,9 @@ fn ns_node(ns: u16, path: &str) -> NodeId {
 }
 
 async fn namespace_index(s: &Session) -> u16 {
-    let v = s
-        .read(
-            &[ReadValueId {
-                node_id: opcua::types::VariableId::Server_NamespaceArray.into(),
-                attribute_id: AttributeId::Value as u32,
-                ..Default::default()
-            }],
-            TimestampsToReturn::Neither,
-            0.0,
-        )
+    support::opcua::namespace_index(s)
         .await
-        .expect("namespace array");
-    let Some(Variant::Array(a)) = &v[0].value else {
-        panic!("no namespace array: {v:?}")
-    };
-    a.values
-        .iter()
-        .position(|v| matches!(v, Variant::String(s) if s.as_ref() == "urn:flowtwin"))
-        .expect("urn:flowtwin is registered") as u16
+        .expect("flowtwin's namespace")
 }
 
 /// The browse names below a node (forward hierarchical references).

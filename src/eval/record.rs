@@ -8,6 +8,7 @@
 //! `eval/<condition>/table1/<method>/<figure>` (Scalars), `eval/log` (TextLog, one line per scene).
 
 use std::path::Path;
+use std::time::Duration;
 
 use rerun::archetypes::{BarChart, Scalars, TextDocument, TextLog};
 use rerun::{EntityPath, EntityPathPart, RecordingStream, RecordingStreamBuilder};
@@ -175,18 +176,12 @@ pub fn write_recording(report: &Report, markdown: &str, path: &Path) -> Result<(
         }
     }
     let Log { rec, .. } = log;
-    rec.flush_blocking().map_err(|e| RecordError::Finish {
-        path: where_.clone(),
-        reason: e.to_string(),
+    crate::viz::rrd_writer::close(rec, &writer, Duration::MAX).map_err(|reason| {
+        RecordError::Finish {
+            path: where_.clone(),
+            reason,
+        }
     })?;
-    // Dropping the last handle joins the writer thread, which writes the footer.
-    drop(rec);
-    if let Some(reason) = writer.failure() {
-        return Err(RecordError::Finish {
-            path: where_,
-            reason: reason.to_owned(),
-        });
-    }
     match out.commit() {
         Ok(bytes) if bytes > 0 => Ok(()),
         Ok(_) => Err(RecordError::Finish {

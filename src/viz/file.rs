@@ -189,15 +189,8 @@ impl RrdFile {
             return Ok(());
         };
         let path = part.out.path().to_owned();
-        let flushed = part.rec.flush_with_timeout(FINISH_WAIT);
-        // Dropping the last handle joins the writer thread, which writes the footer.
-        drop(part.rec);
-        if let Err(e) = flushed {
-            return Err(self.write_failed(&e.to_string()));
-        }
-        if let Some(reason) = part.writer.failure() {
-            return Err(self.write_failed(reason));
-        }
+        rrd_writer::close(part.rec, &part.writer, FINISH_WAIT)
+            .map_err(|reason| self.write_failed(&reason))?;
         let bytes = part.out.commit().map_err(VizError::Output)?;
         self.done.push((path, bytes));
         Ok(())

@@ -102,6 +102,23 @@ pub(crate) fn save(
     Ok((rec, state))
 }
 
+/// Ends a recording made by [`save`]: flushes it (waiting at most `wait`), drops it so that the writer
+/// writes the footer and stops, and says why the file is incomplete if it is (the flush's or the
+/// writer's error). The file is then whole, ready to be committed.
+pub(crate) fn close(
+    rec: RecordingStream,
+    writer: &WriterState,
+    wait: Duration,
+) -> Result<(), String> {
+    let flushed = rec.flush_with_timeout(wait);
+    // Dropping the last handle joins the writer thread, which writes the footer.
+    drop(rec);
+    flushed.map_err(|e| e.to_string())?;
+    writer
+        .failure()
+        .map_or(Ok(()), |reason| Err(reason.to_owned()))
+}
+
 fn write_queue<W: Write>(mut encoder: Encoder<W>, rx: &Receiver<Command>, state: &WriterState) {
     // The queue ends when the sink is dropped.
     for cmd in rx {
