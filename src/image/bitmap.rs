@@ -106,7 +106,7 @@ impl Bitmap {
     /// their tops. A run starts where a pixel has none above it and ends where it has none below, so a
     /// whole word of 64 columns is settled by two bitwise operations and only the runs' ends are visited.
     pub fn vertical_runs(&self) -> Vec<(u16, u16, u16)> {
-        self.vertical_runs_in(&Occupancy::of(self))
+        self.runs_in_words(|_| 1..self.stride - 1)
     }
 
     /// [`Bitmap::vertical_runs`] visiting only the words `occupied` marks (it must mark every word
@@ -114,6 +114,16 @@ impl Bitmap {
     /// a third of the rows.
     pub fn vertical_runs_in(&self, occupied: &Occupancy) -> Vec<(u16, u16, u16)> {
         debug_assert_eq!(occupied.height, self.height);
+        self.runs_in_words(|y| occupied.words(y))
+    }
+
+    /// The vertical runs, reading in each row `y` the padded word indices `words(y)` gives (they
+    /// must include every word of the row that holds foreground).
+    #[inline]
+    fn runs_in_words<I: Iterator<Item = usize>>(
+        &self,
+        words: impl Fn(usize) -> I,
+    ) -> Vec<(u16, u16, u16)> {
         let mut runs: Vec<(u16, u16, u16)> = Vec::with_capacity(2 * self.width);
         // The run each column has open (its index in `runs`).
         let mut open = vec![0u32; self.width];
@@ -123,7 +133,7 @@ impl Bitmap {
                 self.padded_row(y as isize),
                 self.padded_row(y as isize + 1),
             );
-            for j in occupied.words(y) {
+            for j in words(y) {
                 let c = cur[j];
                 if c == 0 {
                     continue;

@@ -115,6 +115,9 @@ impl Candidate {
 /// equals on a single 8-connected line.
 pub fn choose_line(thinned: &Bitmap, params: &PathParams) -> Skeleton {
     let (w, h) = (thinned.width(), thinned.height());
+    if !fits_u16(w, h) {
+        return Skeleton::from_raw_rows(h, vec![Skeleton::NONE; w]);
+    }
     let (rows, _) = best_path(w, h, thinned.vertical_runs(), params, |c| c.top, false);
     Skeleton::from_raw_rows(h, rows)
 }
@@ -152,6 +155,12 @@ pub fn choose_line_on_stripe_in(
     params: &PathParams,
 ) -> StripeLine {
     let (w, h) = (binary.width(), binary.height());
+    if !fits_u16(w, h) {
+        return StripeLine {
+            line: Skeleton::from_raw_rows(h, vec![Skeleton::NONE; w]),
+            specks: 0,
+        };
+    }
     let runs = binary.vertical_runs_in(occupied);
     let (rows, specks) = best_path(w, h, runs, params, |c| (c.top + c.bottom) / 2, true);
     StripeLine {
@@ -160,10 +169,16 @@ pub fn choose_line_on_stripe_in(
     }
 }
 
+/// Whether a `w`×`h` image's columns and rows fit the `u16` the runs and the line store them in (rows
+/// below [`Skeleton::NONE`]); a larger image (no camera has one) gets no line.
+fn fits_u16(w: usize, h: usize) -> bool {
+    w > 0 && h > 0 && h < usize::from(Skeleton::NONE) && w <= usize::from(u16::MAX)
+}
+
 /// The dynamic programme of the module documentation over the vertical runs (`found`, as
-/// [`Bitmap::vertical_runs`] gives them) of a `w`×`h` image: per column the row `row_of` gives the chosen
-/// run ([`Skeleton::NONE`] where the path leaves a gap), and with `count_specks` the specks it passed over
-/// above itself ([`StripeLine::specks`]; 0 without).
+/// [`Bitmap::vertical_runs`] gives them) of a `w`×`h` image that [`fits_u16`]: per column the row
+/// `row_of` gives the chosen run ([`Skeleton::NONE`] where the path leaves a gap), and with
+/// `count_specks` the specks it passed over above itself ([`StripeLine::specks`]; 0 without).
 fn best_path(
     w: usize,
     h: usize,
@@ -173,10 +188,7 @@ fn best_path(
     count_specks: bool,
 ) -> (Vec<u16>, usize) {
     let mut rows = vec![Skeleton::NONE; w];
-    // Rows are stored as u16 below Skeleton::NONE; a taller image (no camera has one) gets no line.
-    if w == 0 || h == 0 || h >= usize::from(Skeleton::NONE) || w > usize::from(u16::MAX) {
-        return (rows, 0);
-    }
+    debug_assert!(fits_u16(w, h));
     if found.is_empty() {
         return (rows, 0);
     }

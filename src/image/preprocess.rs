@@ -213,7 +213,7 @@ pub fn binarize_occupied(view: &RoiView, t: u8) -> (Bitmap, Occupancy) {
 
 /// The thresholded gray image, with each row's padding bits set to replicate its border pixels
 /// (bit 63 of the left pad word = column 0, bit `width` = column `width − 1`), ready for
-/// [`majority3x3`], and which of its words (padding included) hold a pixel.
+/// [`majority3x3`], and which of its data words hold a pixel.
 struct RawBits {
     bits: Bitmap,
     occupied: Occupancy,
@@ -261,7 +261,7 @@ fn threshold_bits_of<const CH: usize, const AVX2: bool>(view: &RoiView, t: u8) -
             }
             let mut word = 0u64;
             for (r, run) in block.chunks_exact(16 * CH).enumerate() {
-                word |= run_above::<CH>(run, t) << (16 * r);
+                word |= run_above::<CH, AVX2>(run, t) << (16 * r);
             }
             if word != 0 {
                 dst[1 + k] = word;
@@ -275,7 +275,7 @@ fn threshold_bits_of<const CH: usize, const AVX2: bool>(view: &RoiView, t: u8) -
             let mut runs = rest.chunks_exact(16 * CH);
             let mut word = 0u64;
             for (r, run) in runs.by_ref().enumerate() {
-                word |= run_above::<CH>(run, t) << (16 * r);
+                word |= run_above::<CH, AVX2>(run, t) << (16 * r);
             }
             let tail = runs.remainder();
             let tail_bits = if CH == 1 {
@@ -294,11 +294,10 @@ fn threshold_bits_of<const CH: usize, const AVX2: bool>(view: &RoiView, t: u8) -
         }
         if any {
             // Replicate the border columns into the padding (OpenCV's BORDER_REPLICATE).
+            // The padding is not marked: it holds a pixel only beside a marked word.
             dst[0] = (dst[1] & 1) << 63;
-            marks[0] |= dst[0] >> 63;
             let last_px = (dst[1 + (w - 1) / 64] >> ((w - 1) % 64)) & 1;
             dst[1 + w / 64] |= last_px << (w % 64);
-            marks[(1 + w / 64) / 64] |= last_px << ((1 + w / 64) % 64);
         }
     }
     RawBits { bits, occupied }
@@ -321,7 +320,12 @@ fn block_above<const CH: usize, const AVX2: bool>(block: &[u8], t: u8) -> bool {
 
 /// Bit i set where pixel i of a run of 16 has a gray value above `t`.
 #[inline(always)]
-fn run_above<const CH: usize>(run: &[u8], t: u8) -> u64 {
+fn run_above<const CH: usize, const AVX2: bool>(run: &[u8], t: u8) -> u64 {
+    #[cfg(target_arch = "x86_64")]
+    if CH == 3 && AVX2 {
+        // SAFETY: AVX2 is only asked for by threshold_bits_avx2, which runs where the CPU has it.
+        return unsafe { rgb_run_above_ssse3(run, t) };
+    }
     if CH == 1 {
         gray_above_16(run, t)
     } else {
@@ -434,6 +438,82 @@ fn rgb_run_above(run: &[u8], t: u8) -> u64 {
     out
 }
 
+/// [`rgb_run_above`] with byte shuffles (SSSE3, part of AVX2): each pixel's three "above `t`" flags
+/// are gathered into three vectors, one lane a pixel, so the pixels with all three bytes above `t`
+/// and those with none come out as two 16-bit masks without a loop over bits; a gray value is
+/// computed only for the pixels with some bytes above `t` but not all.
+#[cfg(target_arch = "x86_64")]
+#[inline]
+#[target_feature(enable = "avx2")]
+fn rgb_run_above_ssse3(run: &[u8], t: u8) -> u64 {
+    use std::arch::x86_64::*;
+    let run: &[u8; 48] = run.try_into().expect("16 RGB pixels");
+    let p = run.as_ptr() as *const __m128i;
+    // SAFETY: the loads read bytes 0..48 of the array.
+    let (a, b, c) = unsafe {
+        (
+            _mm_loadu_si128(p),
+            _mm_loadu_si128(p.add(1)),
+            _mm_loadu_si128(p.add(2)),
+        )
+    };
+    let tv = _mm_set1_epi8(t as i8);
+    let zero = _mm_setzero_si128();
+    // 0xFF where a byte is at most t.
+    let (da, db, dc) = (
+        _mm_cmpeq_epi8(_mm_subs_epu8(a, tv), zero),
+        _mm_cmpeq_epi8(_mm_subs_epu8(b, tv), zero),
+        _mm_cmpeq_epi8(_mm_subs_epu8(c, tv), zero),
+    );
+    if _mm_movemask_epi8(_mm_and_si128(_mm_and_si128(da, db), dc)) == 0xFFFF {
+        return 0; // all 48 bytes dark
+    }
+    // Lane i of channel k takes byte 3i + k of the 48: from `a` for 3i + k < 16, `b` below 32, `c`
+    // above; −1 (0x80) zeroes the lanes another vector supplies.
+    let gather = |k: i8| {
+        let idx = |i: i8, lo: i8| {
+            let at = 3 * i + k - lo;
+            if (0..16).contains(&at) { at } else { -1 }
+        };
+        let mask = |lo: i8| {
+            _mm_setr_epi8(
+                idx(0, lo),
+                idx(1, lo),
+                idx(2, lo),
+                idx(3, lo),
+                idx(4, lo),
+                idx(5, lo),
+                idx(6, lo),
+                idx(7, lo),
+                idx(8, lo),
+                idx(9, lo),
+                idx(10, lo),
+                idx(11, lo),
+                idx(12, lo),
+                idx(13, lo),
+                idx(14, lo),
+                idx(15, lo),
+            )
+        };
+        _mm_or_si128(
+            _mm_or_si128(
+                _mm_shuffle_epi8(da, mask(0)),
+                _mm_shuffle_epi8(db, mask(16)),
+            ),
+            _mm_shuffle_epi8(dc, mask(32)),
+        )
+    };
+    let (r, g, bl) = (gather(0), gather(1), gather(2));
+    let some_dark = _mm_movemask_epi8(_mm_or_si128(_mm_or_si128(r, g), bl)) as u32;
+    let all_dark = _mm_movemask_epi8(_mm_and_si128(_mm_and_si128(r, g), bl)) as u32;
+    // All three bytes above t: above it (gray lies between the smallest and the largest channel).
+    let mut out = u64::from(!some_dark & 0xFFFF);
+    for i in BitIter(u64::from(some_dark & !all_dark)) {
+        out |= ((luma(run[3 * i], run[3 * i + 1], run[3 * i + 2]) > t) as u64) << i;
+    }
+    out
+}
+
 /// Bit i set where gray byte i of 16 exceeds `t`.
 #[inline(always)]
 fn gray_above_16(run: &[u8], t: u8) -> u64 {
@@ -481,6 +561,7 @@ fn majority3x3(raw: &RawBits) -> (Bitmap, Occupancy) {
         data[j / 64] |= 1 << (j % 64);
     }
     let mut candidates = vec![0u64; data.len()];
+    let mut summed = vec![0u64; data.len()];
     let stride = words + 2;
     let mut h0 = vec![0u64; stride];
     let mut h1 = vec![0u64; stride];
@@ -502,18 +583,15 @@ fn majority3x3(raw: &RawBits) -> (Bitmap, Occupancy) {
             src.padded_row(y as isize),
             src.padded_row(yd as isize),
         );
-        // Column sums of the three rows as 2-bit numbers (h1 h0), over the candidates and a word
-        // either side.
-        let first = candidates.iter().position(|&m| m != 0).unwrap_or(0);
-        let last = candidates.iter().rposition(|&m| m != 0).unwrap_or(0);
-        let (lo, hi) = (
-            64 * first + candidates[first].trailing_zeros() as usize,
-            64 * last + 63 - candidates[last].leading_zeros() as usize,
-        );
-        for j in lo - 1..=hi + 1 {
-            let (a, b, c) = (up[j], cur[j], down[j]);
-            h0[j] = a ^ b ^ c;
-            h1[j] = (a & b) | (c & (a ^ b));
+        // Column sums of the three rows as 2-bit numbers (h1 h0), on the candidates and the word
+        // either side of each.
+        dilate(&candidates, &mut summed);
+        for (k, &mask) in summed.iter().enumerate() {
+            for j in BitIter(mask).map(|b| 64 * k + b) {
+                let (a, b, c) = (up[j], cur[j], down[j]);
+                h0[j] = a ^ b ^ c;
+                h1[j] = (a & b) | (c & (a ^ b));
+            }
         }
         let dst = out.padded_row_mut(y);
         let marks = occupied.row_mut(y);
