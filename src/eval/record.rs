@@ -83,12 +83,11 @@ pub fn write_recording(report: &Report, markdown: &str, path: &Path) -> Result<(
         reason: e.to_string(),
     })?;
     let builder = RecordingStreamBuilder::new(APPLICATION_ID).recording_name("flowtwin eval");
-    let (rec, writer) = crate::viz::rrd_writer::save(builder, out.temp()).map_err(|reason| {
-        RecordError::Create {
+    let (rec, writer) =
+        crate::viz::rrd_writer::save(builder, out.temp()).map_err(|e| RecordError::Create {
             path: where_.clone(),
-            reason,
-        }
-    })?;
+            reason: e.to_string(),
+        })?;
     rec.set_log_tick_enabled(false);
     rec.set_log_time_enabled(false);
     let log = Log { rec, path };
@@ -176,10 +175,10 @@ pub fn write_recording(report: &Report, markdown: &str, path: &Path) -> Result<(
         }
     }
     let Log { rec, .. } = log;
-    crate::viz::rrd_writer::close(rec, &writer, Duration::MAX).map_err(|reason| {
+    crate::viz::rrd_writer::close(rec, &writer, Duration::MAX).map_err(|e| {
         RecordError::Finish {
             path: where_.clone(),
-            reason,
+            reason: e.to_string(),
         }
     })?;
     match out.commit() {

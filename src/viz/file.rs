@@ -121,9 +121,9 @@ impl RrdFile {
         let out = OutputFile::create(&path).map_err(VizError::Output)?;
         let builder = stream_builder(&self.name, &self.recording_id).batcher_config(FILE_BATCHING);
         let (rec, writer) =
-            rrd_writer::save(builder, out.temp()).map_err(|reason| VizError::Create {
+            rrd_writer::save(builder, out.temp()).map_err(|e| VizError::Create {
                 path: path.clone(),
-                reason,
+                reason: e.to_string(),
             })?;
         let rec = quiet(rec);
         self.layout.send(&rec).map_err(|source| VizError::Save {
@@ -190,7 +190,7 @@ impl RrdFile {
         };
         let path = part.out.path().to_owned();
         rrd_writer::close(part.rec, &part.writer, FINISH_WAIT)
-            .map_err(|reason| self.write_failed(&reason))?;
+            .map_err(|e| self.write_failed(&e.to_string()))?;
         let bytes = part.out.commit().map_err(VizError::Output)?;
         self.done.push((path, bytes));
         Ok(())

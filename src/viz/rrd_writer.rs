@@ -90,15 +90,33 @@ impl RrdWriter {
     }
 }
 
+/// Why [`save`] could not start a recording or [`close`] could not finish one; the callers add the
+/// path.
+#[derive(Debug, thiserror::Error)]
+pub(crate) enum RrdFileError {
+    /// The file could not be created, or its header not written.
+    #[error("{0}")]
+    Create(std::io::Error),
+    /// rerun refused the recording stream.
+    #[error("{0}")]
+    Stream(rerun::RecordingStreamError),
+    /// The last messages were not written within the wait.
+    #[error("{0}")]
+    Flush(SinkFlushError),
+    /// Writing failed (the writer's first error: a full disk, a closed pipe).
+    #[error("{0}")]
+    Write(String),
+}
+
 /// A recording stream from `builder` that writes to `path` alone, with its writer's state.
 pub(crate) fn save(
     builder: RecordingStreamBuilder,
     path: &Path,
-) -> Result<(RecordingStream, WriterState), String> {
-    let writer = RrdWriter::create(path).map_err(|e| e.to_string())?;
+) -> Result<(RecordingStream, WriterState), RrdFileError> {
+    let writer = RrdWriter::create(path).map_err(RrdFileError::Create)?;
     let state = writer.state();
     let sinks: Vec<Box<dyn LogSink>> = vec![Box::new(writer)];
-    let rec = builder.set_sinks(sinks).map_err(|e| e.to_string())?;
+    let rec = builder.set_sinks(sinks).map_err(RrdFileError::Stream)?;
     Ok((rec, state))
 }
 
@@ -109,14 +127,14 @@ pub(crate) fn close(
     rec: RecordingStream,
     writer: &WriterState,
     wait: Duration,
-) -> Result<(), String> {
+) -> Result<(), RrdFileError> {
     let flushed = rec.flush_with_timeout(wait);
     // Dropping the last handle joins the writer thread, which writes the footer.
     drop(rec);
-    flushed.map_err(|e| e.to_string())?;
+    flushed.map_err(RrdFileError::Flush)?;
     writer
         .failure()
-        .map_or(Ok(()), |reason| Err(reason.to_owned()))
+        .map_or(Ok(()), |reason| Err(RrdFileError::Write(reason.to_owned())))
 }
 
 fn write_queue<W: Write>(mut encoder: Encoder<W>, rx: &Receiver<Command>, state: &WriterState) {
