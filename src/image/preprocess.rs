@@ -398,21 +398,10 @@ fn rgb_run_above(run: &[u8], t: u8) -> u64 {
     #[cfg(target_arch = "x86_64")]
     let bytes_over: u64 = {
         use std::arch::x86_64::*;
-        // SAFETY: SSE2 is part of the x86-64 baseline; the loads read bytes 0..48 of the array.
-        unsafe {
-            let p = run.as_ptr() as *const __m128i;
-            let tv = _mm_set1_epi8(t as i8);
-            let zero = _mm_setzero_si128();
-            let dark = |v: __m128i| {
-                _mm_movemask_epi8(_mm_cmpeq_epi8(_mm_subs_epu8(v, tv), zero)) as u32 as u64
-            };
-            let (a, b, c) = (
-                _mm_loadu_si128(p),
-                _mm_loadu_si128(p.add(1)),
-                _mm_loadu_si128(p.add(2)),
-            );
-            !(dark(a) | dark(b) << 16 | dark(c) << 32) & 0xFFFF_FFFF_FFFF
-        }
+        // SAFETY: SSE2 is part of the x86-64 baseline.
+        let mask = |v: __m128i| unsafe { _mm_movemask_epi8(v) } as u32 as u64;
+        let [a, b, c] = dark_bytes_48(run, t);
+        !(mask(a) | mask(b) << 16 | mask(c) << 32) & 0xFFFF_FFFF_FFFF
     };
     #[cfg(not(target_arch = "x86_64"))]
     let bytes_over: u64 = run
@@ -438,6 +427,19 @@ fn rgb_run_above(run: &[u8], t: u8) -> u64 {
     out
 }
 
+/// The 48 bytes of 16 RGB pixels as three vectors, 0xFF where a byte is at most `t` (SSE2).
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn dark_bytes_48(run: &[u8; 48], t: u8) -> [std::arch::x86_64::__m128i; 3] {
+    use std::arch::x86_64::*;
+    let p = run.as_ptr() as *const __m128i;
+    // SAFETY: SSE2 is part of the x86-64 baseline; the loads read bytes 0..48 of the array.
+    unsafe {
+        let (tv, zero) = (_mm_set1_epi8(t as i8), _mm_setzero_si128());
+        [0, 1, 2].map(|i| _mm_cmpeq_epi8(_mm_subs_epu8(_mm_loadu_si128(p.add(i)), tv), zero))
+    }
+}
+
 /// [`rgb_run_above`] with byte shuffles (SSSE3, part of AVX2): each pixel's three "above `t`" flags
 /// are gathered into three vectors, one lane a pixel, so the pixels with all three bytes above `t`
 /// and those with none come out as two 16-bit masks without a loop over bits; a gray value is
@@ -448,23 +450,7 @@ fn rgb_run_above(run: &[u8], t: u8) -> u64 {
 fn rgb_run_above_ssse3(run: &[u8], t: u8) -> u64 {
     use std::arch::x86_64::*;
     let run: &[u8; 48] = run.try_into().expect("16 RGB pixels");
-    let p = run.as_ptr() as *const __m128i;
-    // SAFETY: the loads read bytes 0..48 of the array.
-    let (a, b, c) = unsafe {
-        (
-            _mm_loadu_si128(p),
-            _mm_loadu_si128(p.add(1)),
-            _mm_loadu_si128(p.add(2)),
-        )
-    };
-    let tv = _mm_set1_epi8(t as i8);
-    let zero = _mm_setzero_si128();
-    // 0xFF where a byte is at most t.
-    let (da, db, dc) = (
-        _mm_cmpeq_epi8(_mm_subs_epu8(a, tv), zero),
-        _mm_cmpeq_epi8(_mm_subs_epu8(b, tv), zero),
-        _mm_cmpeq_epi8(_mm_subs_epu8(c, tv), zero),
-    );
+    let [da, db, dc] = dark_bytes_48(run, t);
     if _mm_movemask_epi8(_mm_and_si128(_mm_and_si128(da, db), dc)) == 0xFFFF {
         return 0; // all 48 bytes dark
     }
