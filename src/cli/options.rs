@@ -59,7 +59,8 @@ pub struct ImageArgs {
     pub min_component: usize,
     /// After pruning, judge pieces of the line this many columns long or shorter against the line
     /// around them, and replace or drop those further than --continuity-offset (dust, glints,
-    /// reflections in a gap of the line); 0 keeps them, as the paper.
+    /// reflections in a gap of the line); 0 keeps them, as the paper. After subpixel's path over the
+    /// stripe, a piece runs on across the gaps the path steps over for free (a line in dashes).
     #[arg(long, default_value_t = 12, hide_short_help = true)]
     pub continuity_piece: usize,
     /// Rows (px) a judged piece may lie from the line around it; also the jump that splits the line

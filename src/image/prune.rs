@@ -170,6 +170,14 @@ impl PieceEnd {
 
 /// The end at column `u` of a piece, with the slope from column `from` (inside the piece) to it.
 fn end_tangent(rows: &[u16], u: usize, from: usize) -> PieceEnd {
+    // A piece that runs on across gaps may have no pixel at `from`: the next column towards `u` with one.
+    let has_pixel = |x: &usize| rows[*x] != Skeleton::NONE;
+    let from = if from <= u {
+        (from..=u).find(has_pixel)
+    } else {
+        (u..=from).rev().find(has_pixel)
+    }
+    .unwrap_or(u);
     let v = f32::from(rows[u]);
     let slope = if from == u {
         0.0
@@ -198,6 +206,14 @@ pub struct ContinuityParams {
     /// Pieces up to this many columns long are judged too, but only when they lie below the line (a
     /// reflection filling a gap of a faint line).
     pub max_sunk_piece_px: usize,
+    /// A piece runs on across a gap of at most this many empty columns when its rows on either side
+    /// differ by at most `1 + chain_slope × gap` (the path's free step, [`super::path::PathParams`]);
+    /// 0: a gap ends a piece. After the path over a binary stripe's runs: a heap's top broken into
+    /// dashes is then one long piece, where each dash on its own, judged against the belt either side,
+    /// would be swapped for the reflection under it.
+    pub chain_gap_px: usize,
+    /// Rows a piece may climb or fall per column of a gap it runs on across (see `chain_gap_px`).
+    pub chain_slope: f32,
 }
 
 impl Default for ContinuityParams {
@@ -207,6 +223,8 @@ impl Default for ContinuityParams {
             max_offset_px: 20,
             reach_px: 80,
             max_sunk_piece_px: 24,
+            chain_gap_px: 0,
+            chain_slope: 0.0,
         }
     }
 }
@@ -239,14 +257,25 @@ pub fn reject_outlier_pieces(
             continue;
         }
         let start = u;
-        u += 1;
-        while u < rows.len()
-            && rows[u] != Skeleton::NONE
-            && rows[u].abs_diff(rows[u - 1]) <= params.max_offset_px
-        {
-            u += 1;
+        let mut last = u; // the piece's last column with a pixel
+        loop {
+            let reach = (last + 2 + params.chain_gap_px).min(rows.len());
+            let Some(next) = (last + 1..reach).find(|&x| rows[x] != Skeleton::NONE) else {
+                break;
+            };
+            let (gap, step) = (next - last - 1, rows[next].abs_diff(rows[last]));
+            let joins = if gap == 0 {
+                step <= params.max_offset_px
+            } else {
+                f32::from(step) <= 1.0 + params.chain_slope * gap as f32
+            };
+            if !joins {
+                break;
+            }
+            last = next;
         }
-        pieces.push((start, u));
+        pieces.push((start, last + 1));
+        u = last + 1;
     }
     // References: longer than any judged piece.
     let judged_len = params.max_piece_px.max(params.max_sunk_piece_px);
@@ -294,16 +323,21 @@ pub fn reject_outlier_pieces(
         // Short pieces are judged both ways; longer ones only when they lie below the line (reflections
         // lie below it, §III-B, and a faint line can leave long stretches of them in its gaps).
         let both_ways = end - start <= params.max_piece_px;
-        let off = (start..end).any(|u| {
-            band(u).is_some_and(|(lo, hi)| {
-                let v = f32::from(rows[u]);
-                v - hi > limit || (both_ways && lo - v > limit)
-            })
-        });
+        let off = (start..end)
+            .filter(|&u| rows[u] != Skeleton::NONE)
+            .any(|u| {
+                band(u).is_some_and(|(lo, hi)| {
+                    let v = f32::from(rows[u]);
+                    v - hi > limit || (both_ways && lo - v > limit)
+                })
+            });
         if !off {
             continue;
         }
         for (u, &row) in rows.iter().enumerate().take(end).skip(start) {
+            if row == Skeleton::NONE {
+                continue; // a gap the piece runs on across
+            }
             let Some((lo, hi)) = band(u) else { continue };
             let e = 0.5 * (lo + hi);
             if f32::from(row) >= lo - limit && f32::from(row) <= hi + limit {
@@ -623,6 +657,48 @@ mod tests {
         let p = ContinuityParams::default();
         assert_eq!(reject_outlier_pieces(&mut s, &img, &p), 3);
         assert!((0..60).all(|u| s.row(u) == Some(40)), "{:?}", s.rows());
+    }
+
+    #[test]
+    fn a_line_in_dashes_runs_on_across_its_gaps_and_a_speck_off_it_does_not() {
+        // The line at row 40 over columns 0..60 and 180..220; between them a heap's top in six 9-column
+        // dashes climbing 4 rows from one to the next across 9-column gaps (rows 30, 26, ..., 10), and a
+        // speck at row 2 over columns 12..15, above the line's first piece.
+        let dashes: Vec<(std::ops::Range<usize>, usize)> = (0..6)
+            .map(|k| (70 + 18 * k..79 + 18 * k, 30 - 4 * k))
+            .collect();
+        let mut all = vec![(0..60, 40), (180..220, 40), (12..15, 2)];
+        all.extend(dashes.iter().cloned());
+        let (img, mut s) = strokes(220, 50, &all);
+        // Each dash alone is a short piece more than 20 rows above the chord joining the belt: judged off.
+        let alone = ContinuityParams::default();
+        let mut t = s.clone();
+        assert_eq!(reject_outlier_pieces(&mut t, &img, &alone), 3 + 27);
+        assert!(
+            dashes[3..]
+                .iter()
+                .all(|(c, _)| c.clone().all(|u| t.row(u).is_none()))
+        );
+        // Running on across gaps that climb no more than the path's free step, they are one long piece.
+        let chained = ContinuityParams {
+            chain_gap_px: 40,
+            chain_slope: 0.75,
+            ..ContinuityParams::default()
+        };
+        assert_eq!(reject_outlier_pieces(&mut s, &img, &chained), 3);
+        for (cols, row) in &dashes {
+            assert!(
+                cols.clone().all(|u| s.row(u) == Some(*row as u16)),
+                "{:?}",
+                s.rows()
+            );
+        }
+        // The speck, 38 rows above the line, joins nothing and gives way to the line below it.
+        assert!(
+            (12..15).all(|u| s.row(u) == Some(40)),
+            "{:?}",
+            &s.rows()[10..16]
+        );
     }
 
     #[test]

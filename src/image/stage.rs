@@ -339,9 +339,15 @@ fn detect_on_stripe(view: &RoiView, params: &ImageParams) -> FrameFeatures {
     let t1 = Instant::now();
     let chosen = path::choose_line_on_stripe_in(&binary, &occupied, &params.stripe_path);
     let (mut skeleton, specks_left_out) = (chosen.line, chosen.specks);
-    // A replaced piece takes the next foreground pixel below it on the line's level: the top of a run,
-    // moved to the run's middle as the path's rows are.
-    if prune::reject_outlier_pieces(&mut skeleton, &binary, &params.continuity) > 0 {
+    // The continuity test's pieces run on across the gaps the path steps over for free
+    // ([`prune::ContinuityParams::chain_gap_px`]). A replaced piece takes the next foreground pixel
+    // below it on the line's level: the top of a run, moved to the run's middle as the path's rows are.
+    let continuity = prune::ContinuityParams {
+        chain_gap_px: params.stripe_path.max_gap,
+        chain_slope: params.stripe_path.gap_slope,
+        ..params.continuity
+    };
+    if prune::reject_outlier_pieces(&mut skeleton, &binary, &continuity) > 0 {
         prune::centre_on_runs(&mut skeleton, &binary);
     }
     let t3 = Instant::now();
@@ -561,6 +567,49 @@ mod tests {
         // The features and the line they stand for do not depend on the measuring line.
         assert_eq!(run.features, skeleton.features);
         assert_eq!(run.dense, skeleton.dense);
+    }
+
+    #[test]
+    fn a_heap_in_dashes_over_its_reflection_keeps_its_dashes() {
+        // The belt on row 150 left of column 92 and right of 216; between them a heap rising half a row
+        // a column to 31 rows above it, seen in six 9-column dashes (a 9-column gap after each), and
+        // the dashes' weaker reflection 28 rows below them, near the belt's level. Stripes 5 rows thick.
+        let heap =
+            |x: u32| 150.0 - 0.5 * (x.saturating_sub(92).min(216u32.saturating_sub(x))) as f64;
+        let dash = |x: u32| (100..208).contains(&x) && (x - 100) % 18 < 9;
+        let frame = Frame::Gray(::image::GrayImage::from_fn(300, 200, |x, y| {
+            let y = f64::from(y);
+            let belt = !(92..216).contains(&x) && (y - 150.0).abs() <= 2.0;
+            let top = dash(x) && (y - heap(x)).abs() <= 2.0;
+            let reflection = dash(x) && (y - heap(x) - 28.0).abs() <= 2.0;
+            ::image::Luma(if belt || top {
+                [230]
+            } else if reflection {
+                [120]
+            } else {
+                [15]
+            })
+        }));
+        let params = ImageParams {
+            method: Method::Subpixel,
+            ..ImageParams::default()
+        };
+        let out = process_frame(&frame, Roi::full(300, 200), &params).expect("fits");
+        // The path follows the dashes up the heap: each step across a gap climbs less than the gap
+        // allows. The dashes near the top lie more than 20 rows above the chord joining the belt on
+        // either side, and each is shorter than the continuity test's pieces: judged against the belt
+        // alone they would be swapped for the reflection under them.
+        let on_heap =
+            (100..208)
+                .filter(|&u| dash(u))
+                .filter(|&u| match out.skeleton.row(u as usize) {
+                    Some(v) => (v as f64 - heap(u)).abs() <= 1.5,
+                    None => false,
+                });
+        assert_eq!(on_heap.count(), 54, "{:?}", &out.skeleton.rows()[92..216]);
+        for u in (0..90).chain(218..300) {
+            assert_eq!(out.skeleton.row(u), Some(150), "column {u}");
+        }
     }
 
     #[test]
