@@ -8,13 +8,13 @@
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group};
-use flowtwin::frame::Roi;
-use flowtwin::geometry::calibration::Calibration;
-use flowtwin::geometry::cloud::PixelOrigin;
-use flowtwin::geometry::interpolate::{InterpolationMethod, InterpolationParams};
-use flowtwin::geometry::mesh::{SurfaceParams, Triangulator};
-use flowtwin::geometry::reconstruct::{GeometryParams, Reconstructor};
-use flowtwin::sim::synthetic::SyntheticHeap;
+use flowtwin_core::frame::Roi;
+use flowtwin_core::geometry::calibration::Calibration;
+use flowtwin_core::geometry::cloud::PixelOrigin;
+use flowtwin_core::geometry::interpolate::{InterpolationMethod, InterpolationParams};
+use flowtwin_core::geometry::mesh::{SurfaceParams, Triangulator};
+use flowtwin_core::geometry::reconstruct::{GeometryParams, Reconstructor};
+use flowtwin_core::synthetic::SyntheticHeap;
 use nalgebra::Matrix3;
 
 const FPS: f64 = 60.0;

@@ -5,11 +5,12 @@
 //! case), and a synthetic stress frame with a thicker stripe, taller heaps and 0.1 % salt noise.
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use flowtwin::frame::Frame;
-use flowtwin::image::preprocess::{self, RoiView};
-use flowtwin::image::stage::{self, ImageParams, LineSource, Method};
-use flowtwin::image::{features, path, prune, thin};
-use flowtwin::sim::Simulator;
+use flowtwin_core::choice::Choice;
+use flowtwin_core::frame::Frame;
+use flowtwin_core::image::preprocess::{self, RoiView};
+use flowtwin_core::image::stage::{self, ImageParams, LineSource, Method};
+use flowtwin_core::image::{features, path, prune, thin};
+use flowtwin_sim::Simulator;
 use std::hint::black_box;
 
 /// A green laser line over gravel heaps: a Gaussian cross-profile (σ ≈ 2 px) saturating at its core,
@@ -75,7 +76,7 @@ fn loaded_frame(preset: &str, threshold: u8) -> Frame {
 }
 
 /// The thinned ROI of a `harsh` frame with the most skeleton pixels off the topmost line among a few.
-fn harsh_thinned(threshold: u8) -> flowtwin::image::bitmap::Bitmap {
+fn harsh_thinned(threshold: u8) -> flowtwin_core::image::bitmap::Bitmap {
     let sim = Simulator::from_preset("harsh", 11).expect("preset");
     (0..sim.frame_count())
         .step_by(20)
@@ -105,7 +106,7 @@ fn bench(c: &mut Criterion) {
     let t = params.preprocess.threshold;
 
     let mut g = c.benchmark_group("image_stage_850x500_rgb");
-    for method in Method::ALL {
+    for &method in Method::ALL {
         let p = ImageParams { method, ..params };
         g.bench_function(format!("frame_to_features/{method}"), |b| {
             b.iter(|| stage::detect(black_box(&view), &p))

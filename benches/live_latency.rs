@@ -16,11 +16,11 @@ use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use flowtwin::geometry::reconstruct::GeometryParams;
-use flowtwin::image::stage::ImageParams;
-use flowtwin::pipeline::{self, Flow, PipelineConfig};
-use flowtwin::sim::Simulator;
-use flowtwin::viz::{Recorder, RecorderOptions, SceneInfo};
+use flowtwin_core::geometry::reconstruct::GeometryParams;
+use flowtwin_core::image::stage::ImageParams;
+use flowtwin_pipeline::{Flow, PipelineConfig};
+use flowtwin_sim::Simulator;
+use flowtwin_viz::{Recorder, RecorderOptions, SceneInfo};
 use re_log_channel::DataSourceMessage;
 use rerun::external::re_grpc_server::{self, ServerOptions, shutdown};
 use rerun::log::{Chunk, LogMsg};
@@ -107,7 +107,7 @@ fn main() {
         })
     };
 
-    let mut config = flowtwin::sim::SceneConfig::preset(&preset).expect("a preset");
+    let mut config = flowtwin_sim::SceneConfig::preset(&preset).expect("a preset");
     config.frames = frames;
     let sim = Arc::new(Simulator::new(&config, 7).expect("a scene"));
     let cal = sim.calibration().clone();
@@ -131,7 +131,7 @@ fn main() {
     let stop = AtomicBool::new(false);
     let mut sink_ms = Vec::with_capacity(frames);
     let started = Instant::now();
-    let (summary, _) = pipeline::run(sim.as_ref(), &pconfig, &stop, |out| {
+    let (summary, _) = flowtwin_pipeline::run(sim.as_ref(), &pconfig, &stop, |out| {
         if let Some(c) = out.captured {
             if let Some(slot) = captured.lock().expect("lock").get_mut(out.index as usize) {
                 *slot = Some(c);

@@ -6,7 +6,7 @@
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use flowtwin::sim::{SceneConfig, Simulator};
+use flowtwin_sim::{SceneConfig, Simulator};
 
 fn render(c: &mut Criterion) {
     let mut group = c.benchmark_group("sim_roi_frame");

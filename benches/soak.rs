@@ -65,7 +65,7 @@ fn parse() -> Result<soak::SoakOptions, String> {
 
 fn main() -> ExitCode {
     // As the binary does.
-    flowtwin::runtime::limit_malloc_arenas();
+    flowtwin_pipeline::runtime::limit_malloc_arenas();
     let opts = match parse() {
         Ok(o) => o,
         Err(e) => {

@@ -11,11 +11,11 @@
 
 use std::sync::atomic::AtomicBool;
 
-use flowtwin::geometry::reconstruct::GeometryParams;
-use flowtwin::image::stage::ImageParams;
-use flowtwin::pipeline::{self, Flow, FrameOutput, PipelineConfig};
-use flowtwin::sim::Simulator;
-use flowtwin::viz::{Recorder, RecorderOptions, SceneInfo};
+use flowtwin_core::geometry::reconstruct::GeometryParams;
+use flowtwin_core::image::stage::ImageParams;
+use flowtwin_pipeline::{Flow, FrameOutput, PipelineConfig};
+use flowtwin_sim::Simulator;
+use flowtwin_viz::{Recorder, RecorderOptions, SceneInfo};
 use rerun::archetypes::{Points3D, Scalars};
 
 /// The frame's highest feature point (x, y on the laser plane), if it has any.
@@ -38,7 +38,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut recorder = Recorder::new(&options, &SceneInfo::from_calibration(&config.calibration))?;
     let stop = AtomicBool::new(false);
     let mut error = None;
-    pipeline::run(&sim, &config, &stop, |out| {
+    flowtwin_pipeline::run(&sim, &config, &stop, |out| {
         let logged = recorder.log_frame(&out).and_then(|()| {
             let Some((x, y)) = peak(&out) else {
                 return Ok(());

@@ -11,12 +11,12 @@
 use std::path::PathBuf;
 use std::sync::atomic::AtomicBool;
 
-use flowtwin::geometry::calibration::Calibration;
-use flowtwin::geometry::reconstruct::GeometryParams;
-use flowtwin::image::stage::{ImageParams, Method};
-use flowtwin::io::FrameSource;
-use flowtwin::io::frames;
-use flowtwin::pipeline::{self, Flow, PipelineConfig};
+use flowtwin_core::geometry::calibration::Calibration;
+use flowtwin_core::geometry::reconstruct::GeometryParams;
+use flowtwin_core::image::stage::{ImageParams, Method};
+use flowtwin_io::FrameSource;
+use flowtwin_io::frames;
+use flowtwin_pipeline::{Flow, PipelineConfig};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let dir = std::env::args()
@@ -47,7 +47,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut config = PipelineConfig::new(image, GeometryParams::default(), calibration);
     config.workers = 2;
     let stop = AtomicBool::new(false);
-    let (summary, recon) = pipeline::run(&list, &config, &stop, |out| {
+    let (summary, recon) = flowtwin_pipeline::run(&list, &config, &stop, |out| {
         let top = out.profile.iter().map(|p| p.y).fold(f64::NAN, f64::max);
         println!(
             "frame {:3}  t {:.3} s  z {:7.1} mm  {:3} feature points  highest {:6.1} mm  {} interpolated rows  {}",

@@ -13,14 +13,15 @@
 
 mod support;
 
-use flowtwin::eval::{EvalError, EvalOptions, evaluate, evaluate_scene};
-use flowtwin::geometry::cloud::PlanePoint;
-use flowtwin::geometry::measure::BeltProfile;
-use flowtwin::geometry::reconstruct::GeometryParams;
-use flowtwin::image::stage::{ImageParams, Method};
-use flowtwin::pipeline::PipelineConfig;
-use flowtwin::sim::Simulator;
-use flowtwin::sim::config::SceneConfig;
+use flowtwin_core::choice::Choice;
+use flowtwin_core::geometry::cloud::PlanePoint;
+use flowtwin_core::geometry::measure::BeltProfile;
+use flowtwin_core::geometry::reconstruct::GeometryParams;
+use flowtwin_core::image::stage::{ImageParams, Method};
+use flowtwin_eval::{EvalError, EvalOptions, evaluate, evaluate_scene};
+use flowtwin_pipeline::PipelineConfig;
+use flowtwin_sim::Simulator;
+use flowtwin_sim::config::SceneConfig;
 use support::env_f64;
 
 fn main() {
@@ -135,7 +136,7 @@ fn true_belt(
     scene: &SceneConfig,
     seed: u64,
     image: ImageParams,
-) -> Result<flowtwin::eval::AccuracyReport, flowtwin::eval::EvalError> {
+) -> Result<flowtwin_eval::AccuracyReport, flowtwin_eval::EvalError> {
     let sim = std::sync::Arc::new(Simulator::new(scene, seed)?);
     let he = sim.belt_half_extent_mm();
     let points = (0..=(2.0 * he) as usize)

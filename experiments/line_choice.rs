@@ -8,10 +8,10 @@
 
 mod support;
 
-use flowtwin::image::preprocess::RoiView;
-use flowtwin::image::stage::{self, ImageParams, LineChoice};
-use flowtwin::sim::tare::TARE_SEED_OFFSET;
-use flowtwin::sim::{SceneConfig, Simulator};
+use flowtwin_core::image::preprocess::RoiView;
+use flowtwin_core::image::stage::{self, ImageParams, LineChoice};
+use flowtwin_sim::tare::TARE_SEED_OFFSET;
+use flowtwin_sim::{SceneConfig, Simulator};
 use support::env_f64;
 
 #[derive(Default, Debug)]

@@ -4,11 +4,13 @@
 //!
 //! `cargo run --release --features experiments --example mesh_quality [FRAMES] [SEED] [CLUSTER_SHARE]`
 
-use flowtwin::geometry::interpolate::{InterpolationMethod, InterpolationParams, Interpolator};
-use flowtwin::geometry::mesh::{SurfaceParams, Triangulator};
-use flowtwin::geometry::quality::{QualitySpace, mesh_quality};
-use flowtwin::geometry::reconstruct::{GeometryParams, Reconstructor};
-use flowtwin::sim::synthetic::SyntheticHeap;
+use flowtwin_core::geometry::interpolate::{
+    InterpolationMethod, InterpolationParams, Interpolator,
+};
+use flowtwin_core::geometry::mesh::{SurfaceParams, Triangulator};
+use flowtwin_core::geometry::quality::{QualitySpace, mesh_quality};
+use flowtwin_core::geometry::reconstruct::{GeometryParams, Reconstructor};
+use flowtwin_core::synthetic::SyntheticHeap;
 
 fn main() {
     let mut args = std::env::args().skip(1);
@@ -100,7 +102,7 @@ fn main() {
             let mut rec_smooth = Reconstructor::new(params);
             let (mut e2, mut f2, mut d2, mut m) = (0.0, 0.0, 0.0, 0usize);
             let mut z_prev = 0.0;
-            let mut row_prev = flowtwin::geometry::cloud::Row::default();
+            let mut row_prev = flowtwin_core::geometry::cloud::Row::default();
             for k in 0..frames {
                 let t = k as f64 / 60.0;
                 let z = 1000.0 * speed * t;

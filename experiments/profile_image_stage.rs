@@ -3,9 +3,9 @@
 //! `low-speed` with the default detector; with one: the most loaded of every 20th frame of PRESET with
 //! `subpixel`, as the `image_stage_loaded_850x500_rgb` bench. `LINE_SOURCE=skeleton` chooses `subpixel`'s
 //! line among the thinned skeleton's pixels.
-use flowtwin::image::preprocess::{self, RoiView};
-use flowtwin::image::stage::{self, CentreLine, ImageParams, LineSource, Method};
-use flowtwin::sim::Simulator;
+use flowtwin_core::image::preprocess::{self, RoiView};
+use flowtwin_core::image::stage::{self, CentreLine, ImageParams, LineSource, Method};
+use flowtwin_sim::Simulator;
 
 fn main() {
     let n: usize = std::env::args()

@@ -18,8 +18,8 @@ mod sim_frames;
 use std::path::PathBuf;
 use std::time::Instant;
 
-use flowtwin::pipeline::FrameOutput;
-use flowtwin::viz::{Layer, Layers, Recorder, RecorderOptions, SceneInfo};
+use flowtwin_pipeline::FrameOutput;
+use flowtwin_viz::{Layer, Layers, Recorder, RecorderOptions, SceneInfo};
 
 /// Process CPU time (user + system), seconds, from /proc (Linux); 0 elsewhere.
 fn cpu_time_s() -> f64 {

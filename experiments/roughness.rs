@@ -5,8 +5,8 @@
 //! `cargo run --release --features experiments --example roughness -- [PRESET] [SEED]` (default:
 //! high-speed, seed 8101).
 
-use flowtwin::sim::Simulator;
-use flowtwin::sim::config::SceneConfig;
+use flowtwin_sim::Simulator;
+use flowtwin_sim::config::SceneConfig;
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();

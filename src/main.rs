@@ -5,7 +5,7 @@ mod cli;
 use clap::Parser;
 
 fn main() -> std::process::ExitCode {
-    flowtwin::runtime::limit_malloc_arenas();
+    flowtwin_pipeline::runtime::limit_malloc_arenas();
     let args = match cli::Cli::try_parse() {
         Ok(a) => a,
         Err(e) => match value_error(&e) {

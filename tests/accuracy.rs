@@ -12,9 +12,9 @@
 
 use std::sync::OnceLock;
 
-use flowtwin::eval::{AccuracyReport, EvalOptions, evaluate_preset};
-use flowtwin::geometry::reconstruct::GeometryParams;
-use flowtwin::image::stage::{ImageParams, LineChoice, Method};
+use flowtwin_core::geometry::reconstruct::GeometryParams;
+use flowtwin_core::image::stage::{ImageParams, LineChoice, Method};
+use flowtwin_eval::{AccuracyReport, EvalOptions, evaluate_preset};
 
 /// Fresh seeds: the developers looked at 1–11.
 const SEED_LOW: u64 = 2026;

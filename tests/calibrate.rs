@@ -3,7 +3,7 @@
 use std::path::Path;
 use std::process::{Command, Output};
 
-use flowtwin::geometry::calibration::{Calibration, apply_homography};
+use flowtwin_core::geometry::calibration::{Calibration, apply_homography};
 use nalgebra::Matrix3;
 
 /// `flowtwin calibrate --points POINTS --out OUT EXTRA`.

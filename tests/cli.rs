@@ -128,7 +128,7 @@ fn run_writes_the_documented_outputs() {
     );
     let m = std::fs::read_to_string(&metrics).expect("metrics");
     let lines: Vec<&str> = m.lines().collect();
-    assert_eq!(lines[0], flowtwin::io::export::METRICS_HEADER);
+    assert_eq!(lines[0], flowtwin_io::export::METRICS_HEADER);
     assert_eq!(lines.len(), 11, "a header and one row per frame");
     // z grows by 100 mm a frame at 6 m/s and 60 fps.
     let z: Vec<f64> = lines[1..]

@@ -3,15 +3,16 @@
 //! those of `evaluate_preset` (the reconstruction tests' code path); the report's files are all there and
 //! readable (JSON, Markdown with the paper's numbers, PNG histograms, a Rerun recording).
 
+use flowtwin_core::choice::Choice;
 use std::collections::BTreeSet;
 use std::io::BufReader;
 use std::path::Path;
 use std::process::Command;
 use std::sync::OnceLock;
 
-use flowtwin::eval::{EvalOptions, evaluate_preset};
-use flowtwin::geometry::reconstruct::GeometryParams;
-use flowtwin::image::stage::{ImageParams, Method};
+use flowtwin_core::geometry::reconstruct::GeometryParams;
+use flowtwin_core::image::stage::{ImageParams, Method};
+use flowtwin_eval::{EvalOptions, evaluate_preset};
 use rerun::StoreKind;
 use rerun::external::re_log_encoding::DecoderApp;
 use rerun::log::{Chunk, LogMsg};
@@ -357,7 +358,7 @@ fn the_report_files_are_complete() {
 
     let readme = std::fs::read_to_string(run.dir.path().join("README.md")).expect("README");
     assert!(readme.starts_with("# Project\n\nintro\n\n## Results\n"));
-    assert!(readme.contains(flowtwin::eval::markdown::README_BEGIN));
+    assert!(readme.contains(flowtwin_eval::markdown::README_BEGIN));
     assert!(readme.contains("### `flowtwin eval`") && readme.contains("#### Table I"));
     assert!(
         readme.contains("report/aspect_ratio_low-speed.png"),

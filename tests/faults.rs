@@ -113,9 +113,9 @@ fn an_image_of_another_size_or_format() {
     let clean = run(&dir, tmp.path(), "clean", &[]);
     // Frame 7: a 640×480 image. Frame 15: the same picture as an RGB PNG (gray g as (g, g, g), whose
     // BT.601 gray is g again, so its features must be the clean frame's).
-    flowtwin::io::frames::save_frame(
+    flowtwin_io::frames::save_frame(
         &frame_path(&dir, 7),
-        &flowtwin::frame::Frame::Gray(::image::GrayImage::from_pixel(
+        &flowtwin_core::frame::Frame::Gray(::image::GrayImage::from_pixel(
             640,
             480,
             ::image::Luma([20]),
@@ -412,7 +412,7 @@ fn endless_camera(tmp: &Path) -> Vec<String> {
 fn wait_for_frames(child: &mut std::process::Child, metrics: &Path) {
     let t = Instant::now();
     // Until the run ends, the file is written beside its path.
-    let writing = flowtwin::io::output::temp_path(metrics);
+    let writing = flowtwin_io::output::temp_path(metrics);
     while std::fs::metadata(&writing).map_or(0, |m| m.len()) < 20_000 {
         if let Some(status) = child.try_wait().expect("the child's status") {
             let mut err = String::new();
@@ -480,7 +480,7 @@ fn ctrl_c_leaves_complete_outputs() {
     assert!(support::rrd::has_footer(&rrd));
     for f in [&rrd, &metrics, &mesh] {
         assert!(
-            !flowtwin::io::output::temp_path(f).exists(),
+            !flowtwin_io::output::temp_path(f).exists(),
             "{f:?} left its temporary file"
         );
     }

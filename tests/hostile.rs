@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use flowtwin::io::output::temp_path;
+use flowtwin_io::output::temp_path;
 use support::runs::{Metrics, flowtwin, simulate, stderr};
 
 const FRAMES: usize = 30;

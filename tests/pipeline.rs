@@ -5,10 +5,10 @@ use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
-use flowtwin::geometry::reconstruct::GeometryParams;
-use flowtwin::image::stage::ImageParams;
-use flowtwin::pipeline::{self, Flow, PipelineConfig};
-use flowtwin::sim::{SceneConfig, Simulator};
+use flowtwin_core::geometry::reconstruct::GeometryParams;
+use flowtwin_core::image::stage::ImageParams;
+use flowtwin_pipeline::{Flow, PipelineConfig};
+use flowtwin_sim::{SceneConfig, Simulator};
 
 fn scene(frames: usize) -> Arc<Simulator> {
     let mut config = SceneConfig::preset("high-speed").expect("preset");
@@ -37,7 +37,7 @@ fn realtime_releases_each_frame_no_earlier_than_its_capture_time() {
     let stop = AtomicBool::new(false);
     let started = Instant::now();
     let mut captured = Vec::new();
-    let (summary, _) = pipeline::run(sim.as_ref(), &config(&sim, true), &stop, |out| {
+    let (summary, _) = flowtwin_pipeline::run(sim.as_ref(), &config(&sim, true), &stop, |out| {
         captured.push((out.index as usize, out.captured.expect("a capture instant")));
         Flow::Continue
     })
@@ -70,10 +70,10 @@ fn a_rolling_shutters_points_are_placed_where_the_sensor_saw_them() {
     scene.sensor.line_time_s = 2e-6;
     let sim = Simulator::new(&scene, 4142).expect("scene");
     assert!(sim.calibration().readout.is_some());
-    let errors = |calibration: flowtwin::geometry::calibration::Calibration| {
+    let errors = |calibration: flowtwin_core::geometry::calibration::Calibration| {
         let config = PipelineConfig {
             image: ImageParams {
-                method: flowtwin::image::stage::Method::Subpixel,
+                method: flowtwin_core::image::stage::Method::Subpixel,
                 ..Default::default()
             },
             calibration,
@@ -81,7 +81,7 @@ fn a_rolling_shutters_points_are_placed_where_the_sensor_saw_them() {
         };
         let stop = AtomicBool::new(false);
         let mut rows = Vec::new();
-        let (_, recon) = pipeline::run(&sim, &config, &stop, |out| {
+        let (_, recon) = flowtwin_pipeline::run(&sim, &config, &stop, |out| {
             rows.push(out.z_mm);
             Flow::Continue
         })

@@ -9,12 +9,12 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::io::BufReader;
 use std::path::Path;
 
-use flowtwin::geometry::cloud::PlanePoint;
-use flowtwin::geometry::mesh::MeshChunk;
-use flowtwin::image::features::PixelPoint;
-use flowtwin::image::prune::Skeleton;
-use flowtwin::pipeline::FrameOutput;
-use flowtwin::viz::{Layer, Layers, Recorder, RecorderOptions, SceneInfo};
+use flowtwin_core::geometry::cloud::PlanePoint;
+use flowtwin_core::geometry::mesh::MeshChunk;
+use flowtwin_core::image::features::PixelPoint;
+use flowtwin_core::image::prune::Skeleton;
+use flowtwin_pipeline::FrameOutput;
+use flowtwin_viz::{Layer, Layers, Recorder, RecorderOptions, SceneInfo};
 use rerun::StoreKind;
 use rerun::archetypes::Mesh3D;
 use rerun::external::re_log_encoding::DecoderApp;

@@ -1,8 +1,8 @@
 //! The simulator against its own ground truth: calibration, stripe position, volume, determinism.
 
-use flowtwin::frame::{Frame, Roi};
-use flowtwin::geometry::calibration::Calibration;
-use flowtwin::sim::{
+use flowtwin_core::frame::{Frame, Roi};
+use flowtwin_core::geometry::calibration::Calibration;
+use flowtwin_sim::{
     BedConfig, HeapConfig, ImageFormat, ScatterConfig, SceneConfig, SimError, Simulator,
     preset_names, write_sequence,
 };
@@ -32,7 +32,7 @@ fn check_calibration_round_trip(config: &SceneConfig) {
     let sim = Simulator::new(config, 3).expect("builds");
     let dir = tempfile::tempdir().expect("tempdir");
     let path = dir.path().join("calibration.toml");
-    flowtwin::io::output::write_atomic(&path, sim.calibration().to_toml().as_bytes())
+    flowtwin_io::output::write_atomic(&path, sim.calibration().to_toml().as_bytes())
         .expect("saves");
     let cal = Calibration::load(&path).expect("loads");
     assert_eq!(cal.roi, Roi::PAPER);
@@ -345,14 +345,14 @@ fn frames_csv_gives_back_the_truth_z() {
     let dir = tempfile::tempdir().expect("tempdir");
     // Write only the frame list (cheap) through the crate's writer, then read it back.
     let records: Vec<_> = (0..sim.frame_count())
-        .map(|k| flowtwin::io::frames::FrameRecord {
+        .map(|k| flowtwin_io::frames::FrameRecord {
             file: format!("frame_{k:05}.png").into(),
             timestamp_s: sim.timestamp_s(k),
             belt_speed_m_s: sim.belt_speed_m_s(k),
         })
         .collect();
-    flowtwin::io::frames::write_frame_list(dir.path(), &records).expect("writes");
-    let list = flowtwin::io::frames::read_frame_list(dir.path()).expect("reads");
+    flowtwin_io::frames::write_frame_list(dir.path(), &records).expect("writes");
+    let list = flowtwin_io::frames::read_frame_list(dir.path()).expect("reads");
     let mut z = 0.0;
     let mut stopped = 0;
     for (k, r) in list.records.iter().enumerate() {
@@ -528,7 +528,7 @@ fn readme_pictures() {
     // The lower rows of the ROI hold the line; the rows above are only dark noise.
     let crop = ::image::imageops::crop_imm(img, 0, 330, img.width(), 170).to_image();
     crop.save(dir.join("sim_frame.png")).expect("saves");
-    flowtwin::sim::output::truth_picture(&sim, k, 700.0, 300.0)
+    flowtwin_sim::output::truth_picture(&sim, k, 700.0, 300.0)
         .save(dir.join("sim_truth.png"))
         .expect("saves");
     for name in ["sim_frame.png", "sim_truth.png"] {
@@ -538,7 +538,7 @@ fn readme_pictures() {
 }
 
 /// A tall heap that has just passed the laser plane, between it and a downstream camera.
-fn passed_heap(side: flowtwin::sim::CameraSide) -> (Simulator, usize) {
+fn passed_heap(side: flowtwin_sim::CameraSide) -> (Simulator, usize) {
     let mut cfg = bare(30).noise_free();
     cfg.camera.side = side;
     let (mass, a, h, p) = (2.0, 100.0, 150.0, 1.5);
@@ -558,7 +558,7 @@ fn passed_heap(side: flowtwin::sim::CameraSide) -> (Simulator, usize) {
 
 #[test]
 fn material_between_camera_and_plane_hides_the_line() {
-    let (sim, k) = passed_heap(flowtwin::sim::CameraSide::Downstream);
+    let (sim, k) = passed_heap(flowtwin_sim::CameraSide::Downstream);
     let truth = sim.truth_profile(k);
     assert!(
         truth.y_mm.iter().all(|&y| y == 0.0),
@@ -591,7 +591,7 @@ fn material_between_camera_and_plane_hides_the_line() {
 
 #[test]
 fn an_upstream_camera_is_not_blocked_by_material_that_has_passed() {
-    let (sim, k) = passed_heap(flowtwin::sim::CameraSide::Upstream);
+    let (sim, k) = passed_heap(flowtwin_sim::CameraSide::Upstream);
     let truth = sim.truth_profile(k);
     assert!(truth.visible.iter().all(|&v| v));
 }
@@ -683,8 +683,8 @@ fn truth_json_describes_every_frame() {
     let total = v["total_volume_mm3"].as_f64().expect("volume");
     assert!((total - sim.total_volume_mm3()).abs() < 0.01);
     // The images are the gray frames the list names, full size.
-    let list = flowtwin::io::frames::read_frame_list(dir.path()).expect("reads");
-    let img = flowtwin::io::frames::load_frame(&list.path_of(&list.records[2])).expect("loads");
+    let list = flowtwin_io::frames::read_frame_list(dir.path()).expect("reads");
+    let img = flowtwin_io::frames::load_frame(&list.path_of(&list.records[2])).expect("loads");
     assert!(matches!(img, Frame::Gray(_)));
     assert_eq!((img.width(), img.height()), (1280, 720));
 }
@@ -717,7 +717,7 @@ fn an_hour_at_6_m_s_builds_and_renders_in_bounded_memory() {
         assert_eq!(sim.frame(k).roi_image.width(), 850);
     }
     assert!(
-        sim.cached_tiles() <= flowtwin::sim::field::TILE_CACHE,
+        sim.cached_tiles() <= flowtwin_sim::field::TILE_CACHE,
         "{} tiles held",
         sim.cached_tiles()
     );

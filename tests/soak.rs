@@ -18,11 +18,7 @@ fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
     let guard = ONE_AT_A_TIME
         .lock()
         .unwrap_or_else(std::sync::PoisonError::into_inner);
-    #[cfg(all(target_os = "linux", target_env = "gnu"))]
-    // SAFETY: malloc_trim only returns free heap pages to the system.
-    unsafe {
-        libc::malloc_trim(0);
-    }
+    flowtwin_pipeline::runtime::release_free_memory();
     guard
 }
 

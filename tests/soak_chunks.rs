@@ -10,11 +10,11 @@ mod soak;
 
 #[test]
 fn an_endless_simulated_conveyor_keeps_memory_flat_across_its_chunks() {
-    use flowtwin::geometry::reconstruct::GeometryParams;
-    use flowtwin::image::stage::ImageParams;
-    use flowtwin::pipeline::{self, Flow, PipelineConfig};
-    use flowtwin::sim::SceneConfig;
-    use flowtwin::sim::endless::EndlessSim;
+    use flowtwin_core::geometry::reconstruct::GeometryParams;
+    use flowtwin_core::image::stage::ImageParams;
+    use flowtwin_pipeline::{Flow, PipelineConfig};
+    use flowtwin_sim::SceneConfig;
+    use flowtwin_sim::endless::EndlessSim;
 
     // 20 chunks of 10 s (600 frames) each, as `serve`'s `sim:` source has them every 10 minutes.
     let (chunk, chunks) = (600usize, 20usize);
@@ -30,7 +30,7 @@ fn an_endless_simulated_conveyor_keeps_memory_flat_across_its_chunks() {
     let mut peaks = vec![0.0f64; chunks];
     let mut held = 0;
     let mut seen = 0usize;
-    let (summary, _) = pipeline::run(&sim, &config, &stop, |out| {
+    let (summary, _) = flowtwin_pipeline::run(&sim, &config, &stop, |out| {
         seen += 1;
         if seen.is_multiple_of(30) {
             let c = out.index as usize / chunk;

@@ -3,7 +3,7 @@
 use std::path::Path;
 use std::process::{Command, Output};
 
-use flowtwin::geometry::measure::BeltProfile;
+use flowtwin_core::geometry::measure::BeltProfile;
 
 fn flowtwin(args: &[&str]) -> Output {
     let out = Command::new(env!("CARGO_BIN_EXE_flowtwin"))

@@ -1,5 +1,5 @@
 //! The soak run shared by `benches/soak.rs` (an hour) and `tests/soak.rs` (two minutes): the real
-//! pipeline (`flowtwin::pipeline::run`, the simulator as its source, the geometry keeping the latest N m of
+//! pipeline (`flowtwin_pipeline::run`, the simulator as its source, the geometry keeping the latest N m of
 //! surface, a sink that drops the outputs or records them to an `.rrd` as `run --save` does) over simulated 60 fps input, sampling the resident memory
 //! (`VmRSS` of `/proc/self/status`) every simulated second and reporting each simulated minute's peak,
 //! median and last sample. The check compares the peaks (the memory a minute needed at most): the
@@ -12,13 +12,13 @@ use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
-use flowtwin::geometry::cloud::PlanePoint;
-use flowtwin::geometry::measure::BeltProfile;
-use flowtwin::geometry::reconstruct::GeometryParams;
-use flowtwin::image::stage::ImageParams;
-use flowtwin::pipeline::{self, Flow, PipelineConfig};
-use flowtwin::sim::{SceneConfig, Simulator};
-use flowtwin::viz::{Recorder, RecorderOptions, SceneInfo};
+use flowtwin_core::geometry::cloud::PlanePoint;
+use flowtwin_core::geometry::measure::BeltProfile;
+use flowtwin_core::geometry::reconstruct::GeometryParams;
+use flowtwin_core::image::stage::ImageParams;
+use flowtwin_pipeline::{Flow, PipelineConfig};
+use flowtwin_sim::{SceneConfig, Simulator};
+use flowtwin_viz::{Recorder, RecorderOptions, SceneInfo};
 
 /// What to run.
 #[derive(Debug, Clone)]
@@ -52,7 +52,7 @@ impl Default for SoakOptions {
             seed: 60,
             tolerance: 0.10,
             save: None,
-            part_minutes: flowtwin::viz::DEFAULT_PART_MINUTES,
+            part_minutes: flowtwin_viz::DEFAULT_PART_MINUTES,
         }
     }
 }
@@ -174,7 +174,7 @@ pub fn run(
     let mut samples = Vec::with_capacity(opts.minutes);
     let (mut seen, mut warnings) = (0usize, 0usize);
     let mut minute: Vec<f64> = Vec::with_capacity(per_minute / per_second + 1);
-    let (summary, recon) = pipeline::run(sim.as_ref(), &config, &stop, |out| {
+    let (summary, recon) = flowtwin_pipeline::run(sim.as_ref(), &config, &stop, |out| {
         seen += 1;
         warnings += out.warnings.len();
         if let Some(rec) = recorder.as_mut()

@@ -1,6 +1,6 @@
 //! What the examples share: the experiment settings they read from the environment.
 
-use flowtwin::image::path::PathParams;
+use flowtwin_core::image::path::PathParams;
 
 /// The variable `name` as a number, if set and one.
 pub fn env_f64(name: &str) -> Option<f64> {
@@ -28,14 +28,13 @@ pub fn path_params_from_env(path: &mut PathParams) {
 /// The value of the environment variable `name` as one of `T`'s names (`--help`'s spellings); `None`
 /// when unset. An unknown name ends the experiment with the names it takes.
 #[allow(dead_code)] // not every example reads a choice
-pub fn env_choice<T: clap::ValueEnum>(name: &str) -> Option<T> {
+pub fn env_choice<T: flowtwin_core::choice::Choice>(name: &str) -> Option<T> {
     let value = std::env::var(name).ok()?;
-    T::from_str(&value, true).map(Some).unwrap_or_else(|_| {
-        let names: Vec<String> = T::value_variants()
-            .iter()
-            .filter_map(|v| v.to_possible_value().map(|p| p.get_name().to_string()))
-            .collect();
-        eprintln!("{name} `{value}`: {}", names.join(" or "));
-        std::process::exit(2);
-    })
+    match flowtwin_core::choice::parse::<T>(&value) {
+        Ok(v) => Some(v),
+        Err(e) => {
+            eprintln!("{name}: {e}");
+            std::process::exit(2);
+        }
+    }
 }

@@ -2,8 +2,8 @@
 //! loads round-trips through its file, and cross-sections above it are never negative.
 #![no_main]
 
-use flowtwin::geometry::cloud::PlanePoint;
-use flowtwin::geometry::measure::{BeltProfile, cross_section};
+use flowtwin_core::geometry::cloud::PlanePoint;
+use flowtwin_core::geometry::measure::{BeltProfile, cross_section};
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {

@@ -2,7 +2,7 @@
 //! writes a file that loads back to the same calibration, and maps pixels without panicking.
 #![no_main]
 
-use flowtwin::geometry::calibration::Calibration;
+use flowtwin_core::geometry::calibration::Calibration;
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {

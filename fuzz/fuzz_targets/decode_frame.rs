@@ -4,9 +4,9 @@
 
 use std::path::Path;
 
-use flowtwin::image::preprocess::RoiView;
-use flowtwin::image::stage::{self, ImageParams};
-use flowtwin::io::frames::decode_frame;
+use flowtwin_core::image::preprocess::RoiView;
+use flowtwin_core::image::stage::{self, ImageParams};
+use flowtwin_io::frames::decode_frame;
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {

@@ -7,15 +7,15 @@
 
 use std::sync::OnceLock;
 
-use flowtwin::geometry::calibration::Calibration;
-use flowtwin::geometry::measure::BeltProfile;
-use flowtwin::geometry::reconstruct::GeometryParams;
-use flowtwin::image::preprocess::RoiView;
-use flowtwin::image::stage::{self, CentreLine, ImageParams, LineChoice, Method};
-use flowtwin::frame::{Frame, Roi};
-use flowtwin::pipeline::{Detection, GeometryStage, PipelineConfig};
-use flowtwin::sim::CameraConfig;
-use flowtwin::sim::camera::Camera;
+use flowtwin_core::geometry::calibration::Calibration;
+use flowtwin_core::geometry::measure::BeltProfile;
+use flowtwin_core::geometry::reconstruct::GeometryParams;
+use flowtwin_core::image::preprocess::RoiView;
+use flowtwin_core::image::stage::{self, CentreLine, ImageParams, LineChoice, Method};
+use flowtwin_core::frame::{Frame, Roi};
+use flowtwin_pipeline::{Detection, GeometryStage, PipelineConfig};
+use flowtwin_sim::CameraConfig;
+use flowtwin_sim::camera::Camera;
 use libfuzzer_sys::fuzz_target;
 
 /// The simulated camera's calibration over the paper's ROI: a realistic homography.

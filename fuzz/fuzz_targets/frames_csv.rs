@@ -5,7 +5,7 @@
 
 use std::path::Path;
 
-use flowtwin::io::frames::parse_frame_list;
+use flowtwin_io::frames::parse_frame_list;
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {

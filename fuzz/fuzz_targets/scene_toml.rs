@@ -3,8 +3,8 @@
 //! refused).
 #![no_main]
 
-use flowtwin::sim::SceneConfig;
-use flowtwin::sim::camera::Camera;
+use flowtwin_sim::SceneConfig;
+use flowtwin_sim::camera::Camera;
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {

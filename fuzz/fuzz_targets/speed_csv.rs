@@ -5,7 +5,7 @@
 
 use std::path::Path;
 
-use flowtwin::io::speed::parse_speed_csv;
+use flowtwin_io::speed::parse_speed_csv;
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {

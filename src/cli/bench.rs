@@ -1,9 +1,9 @@
 //! `flowtwin bench`: loads every frame into memory first (decoding and rendering are not timed), then
 //! runs the image stage and the geometry over them on one thread and prints the per-frame medians. The
-//! figures come from `flowtwin::eval::bench_frames`, as `flowtwin eval`'s Tables II and III.
+//! figures come from `flowtwin_eval::bench_frames`, as `flowtwin eval`'s Tables II and III.
 
-use flowtwin::eval::{bench_frames, load_source};
-use flowtwin::pipeline::PipelineConfig;
+use flowtwin_eval::{bench_frames, load_source};
+use flowtwin_pipeline::PipelineConfig;
 
 use super::input::InputArgs;
 use super::options::{self, DetectorArgs, GeometryArgs};
@@ -39,7 +39,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         input.calibration.clone(),
     );
     config.belt = match &args.belt {
-        Some(p) => Some(flowtwin::geometry::measure::BeltProfile::load(p)?),
+        Some(p) => Some(flowtwin_core::geometry::measure::BeltProfile::load(p)?),
         None => input.simulated_belt(),
     };
     // Everything into memory first (on every core: loading is not timed).

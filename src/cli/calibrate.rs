@@ -3,9 +3,11 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
-use flowtwin::frame::Roi;
-use flowtwin::geometry::calibration::{Calibration, Correspondence, Readout, read_correspondences};
-use flowtwin::io::output::{OutputKind, PlannedOutput, check_outputs, write_atomic};
+use flowtwin_core::frame::Roi;
+use flowtwin_core::geometry::calibration::{
+    Calibration, Correspondence, Readout, read_correspondences,
+};
+use flowtwin_io::output::{OutputKind, PlannedOutput, check_outputs, write_atomic};
 
 use super::values;
 

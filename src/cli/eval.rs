@@ -1,15 +1,16 @@
 //! `flowtwin eval --out DIR`: the paper's §V (Tables I–III, Figs. 9 and 11) on simulated scenes with fresh
 //! seeds, the project's methods and their accuracy against the ground truth beside it; writes
-//! `DIR/report.md`, `DIR/report.json`, the histogram PNGs and `DIR/report.rrd` (`flowtwin::eval::report`).
+//! `DIR/report.md`, `DIR/report.json`, the histogram PNGs and `DIR/report.rrd` (`flowtwin_eval::report`).
 
+use flowtwin_core::choice::Choice;
 use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::Context;
 
-use flowtwin::eval::output;
-use flowtwin::eval::report::{self, Condition, Plan, Reconstruction};
-use flowtwin::image::stage::Method;
+use flowtwin_core::image::stage::Method;
+use flowtwin_eval::output;
+use flowtwin_eval::report::{self, Condition, Plan, Reconstruction};
 
 use super::options::ImageArgs;
 use super::values;
@@ -35,7 +36,7 @@ pub struct EvalArgs {
     #[arg(long, value_delimiter = ',', default_value = "low-speed,high-speed")]
     pub conditions: Vec<String>,
     /// Feature detector(s) for Table I and the reconstructions; repeat or separate by commas (default: all).
-    #[arg(long, value_enum, value_delimiter = ',')]
+    #[arg(long, value_parser = super::values::choice::<Method>(), value_delimiter = ',')]
     pub method: Vec<Method>,
     /// Interpolation: the largest distance (mm) between rows before rows are inserted (paper: z_d = 20).
     #[arg(long, default_value_t = 20.0, allow_negative_numbers = true, value_parser = values::positive_mm)]
@@ -96,7 +97,8 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         .collect::<anyhow::Result<_>>()?;
     if !args.method.is_empty() {
         plan.methods = Method::ALL
-            .into_iter()
+            .iter()
+            .copied()
             .filter(|m| args.method.contains(m))
             .collect();
         plan.reconstructions = Reconstruction::standard(&plan.methods);

@@ -1,16 +1,17 @@
 //! `flowtwin features`: the paper's Table I on a frame sequence — per method, features and skeleton
 //! pixels per frame, refining rate, error area and time per frame (mean ± standard deviation). The
-//! figures come from `flowtwin::eval::feature_table`, as `flowtwin eval`'s Table I.
+//! figures come from `flowtwin_eval::feature_table`, as `flowtwin eval`'s Table I.
 
+use flowtwin_core::choice::Choice;
 use std::path::PathBuf;
 
 use anyhow::Context;
 
-use flowtwin::eval::{feature_table, load_source};
-use flowtwin::frame::Roi;
-use flowtwin::geometry::calibration::Calibration;
-use flowtwin::image::stage::Method;
-use flowtwin::io::frames;
+use flowtwin_core::frame::Roi;
+use flowtwin_core::geometry::calibration::Calibration;
+use flowtwin_core::image::stage::Method;
+use flowtwin_eval::{feature_table, load_source};
+use flowtwin_io::frames;
 
 use super::options::{self, ImageArgs};
 
@@ -20,7 +21,7 @@ pub struct FeaturesArgs {
     #[arg(long)]
     pub frames: PathBuf,
     /// Feature detector(s) to compare; repeat the flag or separate by commas (default: all).
-    #[arg(long, value_enum, value_delimiter = ',')]
+    #[arg(long, value_parser = super::values::choice::<Method>(), value_delimiter = ',')]
     pub method: Vec<Method>,
     /// Calibration file (default: DIR/calibration.toml when present); gives the ROI and error areas in mm².
     #[arg(long)]

@@ -8,14 +8,12 @@ use anyhow::Context;
 
 use super::values;
 
-use flowtwin::geometry::calibration::Calibration;
-use flowtwin::geometry::cloud::PlanePoint;
-use flowtwin::geometry::measure::BeltProfile;
-use flowtwin::io::frames;
-use flowtwin::io::speed::{self, SpeedModel};
-use flowtwin::io::video::{VideoOptions, VideoStream};
-use flowtwin::io::{FrameSource, StreamSource};
-use flowtwin::sim::{self, Simulator};
+use flowtwin_core::geometry::calibration::Calibration;
+use flowtwin_core::geometry::cloud::PlanePoint;
+use flowtwin_core::geometry::measure::BeltProfile;
+use flowtwin_io::FrameSource;
+use flowtwin_io::recorded::{RecordedInput, Recording};
+use flowtwin_sim::Simulator;
 
 /// Where the frames come from: a simulated preset (the default), a frame-sequence directory or a video.
 #[derive(Debug, Clone, clap::Args)]
@@ -83,9 +81,6 @@ pub struct InputArgs {
     pub allow_outside_paths: bool,
 }
 
-/// Frames probed for the sequence's size and layout before giving up.
-const PROBE_TRIES: usize = 10;
-
 /// A resolved input.
 pub struct Input {
     pub source: Arc<dyn FrameSource>,
@@ -122,43 +117,37 @@ impl InputArgs {
         }
     }
 
-    /// The belt speed given on the command line, if any.
-    fn speed_model(&self) -> anyhow::Result<Option<(SpeedModel, Vec<String>)>> {
-        if let Some(path) = &self.speed_csv {
-            let (log, warnings) = speed::read_speed_csv(path)?;
-            return Ok(Some((SpeedModel::Log(log), warnings)));
-        }
-        match self.speed {
-            Some(v) => Ok(Some((SpeedModel::constant(v)?, Vec::new()))),
-            None => Ok(None),
+    /// The recorded input these options name (with `--video`, a video; else `--frames DIR`).
+    pub fn recorded(&self, recording: Recording) -> RecordedInput {
+        RecordedInput {
+            recording,
+            calibration: self.calib.clone(),
+            fps: self.fps,
+            speed_m_s: self.speed,
+            speed_csv: self.speed_csv.clone(),
+            video_size: self.video_size,
+            video_format: self.video_format.clone(),
+            ffmpeg: self.ffmpeg.clone(),
+            allow_outside_paths: self.allow_outside_paths,
         }
     }
 
-    /// The calibration of recorded input: `--calib`, else `DIR/calibration.toml`.
-    fn recorded_calibration(&self, dir: Option<&Path>) -> anyhow::Result<Calibration> {
-        let path = match (&self.calib, dir) {
-            (Some(p), _) => p.clone(),
-            (None, Some(d)) => d.join("calibration.toml"),
-            (None, None) => anyhow::bail!(
-                "--video {}: a calibration is needed: give --calib FILE (calibration.toml)",
-                self.video.as_deref().unwrap_or("")
-            ),
-        };
-        if self.calib.is_none() && !path.exists() {
-            anyhow::bail!(
-                "{}: no calibration (give --calib FILE or put calibration.toml there)",
-                path.display()
-            );
-        }
-        Ok(Calibration::load(&path)?)
-    }
-
-    fn calibration_path(&self, dir: Option<&Path>) -> String {
-        match (&self.calib, dir) {
-            (Some(p), _) => p.display().to_string(),
-            (None, Some(d)) => d.join("calibration.toml").display().to_string(),
-            (None, None) => "the calibration".into(),
-        }
+    fn resolve_recorded(
+        &self,
+        recording: Recording,
+        limit: Option<usize>,
+    ) -> anyhow::Result<Input> {
+        let opened = self.recorded(recording).open()?;
+        Ok(Input {
+            source: opened.source,
+            calibration: opened.calibration,
+            name: opened.name,
+            simulator: None,
+            warnings: opened.warnings,
+            limit,
+            files: opened.files,
+            dir: opened.dir,
+        })
     }
 
     fn resolve_video(&self, url: &str) -> anyhow::Result<Input> {
@@ -173,124 +162,7 @@ impl InputArgs {
             Some(Ok(n)) => Some(n),
             _ => None,
         };
-        let Some((speed, mut warnings)) = self.speed_model()? else {
-            anyhow::bail!(
-                "--video {url}: the belt speed is needed: give --speed M/S or --speed-csv FILE"
-            );
-        };
-        let calibration = self.recorded_calibration(None)?;
-        let mut opts = VideoOptions::new(url);
-        opts.size = self.video_size;
-        opts.fps = self.fps;
-        opts.format = self.video_format.clone();
-        opts.ffmpeg = self.ffmpeg.clone();
-        let stream = VideoStream::open(&opts, speed)?;
-        let (w, h) = stream.size();
-        anyhow::ensure!(
-            calibration.roi.fits(w, h),
-            "{}: the ROI {} lies outside the {w}x{h} frames of {url}",
-            self.calibration_path(None),
-            calibration.roi
-        );
-        let fps = stream.fps();
-        // A file's stem; a URL, device or filter graph is just "video".
-        let name = Some(Path::new(url))
-            .filter(|p| p.is_file())
-            .and_then(Path::file_stem)
-            .map(|n| n.to_string_lossy().into_owned())
-            .filter(|n| !n.is_empty())
-            .unwrap_or_else(|| "video".into());
-        if self.fps.is_none() {
-            warnings.push(format!(
-                "{url}: {w}x{h} at {fps:.3} frames/s (the stream's rate; frames are timed by their timestamps, give --fps to place frame k at k / fps instead)"
-            ))
-        }
-        let mut files: Vec<PathBuf> = self.calib.iter().chain(&self.speed_csv).cloned().collect();
-        if Path::new(url).is_file() {
-            files.push(PathBuf::from(url));
-        }
-        Ok(Input {
-            source: Arc::new(StreamSource::new(Box::new(stream), Some(fps))),
-            calibration,
-            name,
-            simulator: None,
-            warnings,
-            limit,
-            files,
-            dir: None,
-        })
-    }
-
-    fn resolve_dir(&self, dir: &Path) -> anyhow::Result<Input> {
-        let speed = self.speed_model()?;
-        let has_csv = dir.join(frames::FRAMES_CSV).is_file();
-        let mut warnings = Vec::new();
-        let mut list = if has_csv {
-            let opts = frames::ListOptions {
-                allow_outside_paths: self.allow_outside_paths,
-            };
-            let mut list = frames::read_frame_list_with(dir, opts)?;
-            if self.fps.is_some() {
-                warnings.push(format!(
-                    "--fps is not used: {} gives the timestamps",
-                    dir.join(frames::FRAMES_CSV).display()
-                ));
-            }
-            if let Some((model, w)) = &speed {
-                warnings.extend(w.iter().cloned());
-                frames::apply_speed(&mut list, model);
-            }
-            list
-        } else {
-            match (self.fps, &speed) {
-                (Some(fps), Some((model, w))) => {
-                    warnings.extend(w.iter().cloned());
-                    frames::frame_list_from_images(dir, fps, model)?
-                }
-                _ => {
-                    // The sequence's own error (no frames.csv), with what else would work.
-                    let e = frames::read_frame_list(dir)
-                        .err()
-                        .map_or_else(|| "no frames.csv".to_string(), |e| e.to_string());
-                    anyhow::bail!(
-                        "{e} (a directory of images without frames.csv needs --fps and --speed or --speed-csv)"
-                    );
-                }
-            }
-        };
-        warnings.splice(0..0, list.warnings.drain(..));
-        anyhow::ensure!(
-            !list.records.is_empty(),
-            "{}: frames.csv lists no frame",
-            dir.display()
-        );
-        let calibration = self.recorded_calibration(Some(dir))?;
-        warnings.extend(frames::probe_reference(&mut list, PROBE_TRIES));
-        if let Some(shape) = &list.reference {
-            anyhow::ensure!(
-                calibration.roi.fits(shape.width, shape.height),
-                "{}: the ROI {} lies outside the {}x{} frames of {}",
-                self.calibration_path(Some(dir)),
-                calibration.roi,
-                shape.width,
-                shape.height,
-                dir.display()
-            );
-        }
-        let name = dir
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_else(|| "frames".into());
-        Ok(Input {
-            source: Arc::new(list),
-            calibration,
-            name,
-            simulator: None,
-            warnings,
-            limit: None,
-            files: self.calib.iter().chain(&self.speed_csv).cloned().collect(),
-            dir: Some(dir.to_owned()),
-        })
+        self.resolve_recorded(Recording::Video(url.to_owned()), limit)
     }
 
     pub fn resolve(&self) -> anyhow::Result<Input> {
@@ -301,7 +173,7 @@ impl InputArgs {
             (self.preset.is_none() && self.scene.is_none()) || f.parse::<usize>().is_err()
         });
         if let Some(dir) = dir.filter(|d| d.parse::<usize>().is_err() || Path::new(d).is_dir()) {
-            return self.resolve_dir(Path::new(dir));
+            return self.resolve_recorded(Recording::Frames(PathBuf::from(dir)), None);
         }
         for (given, flag) in [
             (self.fps.is_some(), "--fps"),
@@ -327,8 +199,8 @@ impl InputArgs {
                 let preset = self
                     .preset
                     .clone()
-                    .unwrap_or_else(|| sim::DEFAULT_PRESET.to_string());
-                let config = sim::SceneConfig::preset(&preset)?;
+                    .unwrap_or_else(|| flowtwin_sim::DEFAULT_PRESET.to_string());
+                let config = flowtwin_sim::SceneConfig::preset(&preset)?;
                 (preset, config)
             }
         };

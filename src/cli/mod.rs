@@ -15,6 +15,7 @@ mod calibrate;
 mod eval;
 mod features;
 mod input;
+mod interrupt;
 mod options;
 mod run;
 mod serve;

@@ -2,13 +2,13 @@
 //! (`--method` and the paper's coefficients) and the geometry (`--zd`, `--cf`, the variants).
 //! The tuning knobs are in `--help` only; `-h` shows what a user sets.
 
-use flowtwin::geometry::interpolate::InterpolationMethod;
-use flowtwin::geometry::mesh::Triangulator;
-use flowtwin::geometry::reconstruct::GeometryParams;
-use flowtwin::image::stage::{CentreLine, ImageParams, LineChoice, LineSource, Method};
-use flowtwin::image::subpixel::CentreEstimator;
+use flowtwin_core::geometry::interpolate::InterpolationMethod;
+use flowtwin_core::geometry::mesh::Triangulator;
+use flowtwin_core::geometry::reconstruct::GeometryParams;
+use flowtwin_core::image::stage::{CentreLine, ImageParams, LineChoice, LineSource, Method};
+use flowtwin_core::image::subpixel::CentreEstimator;
 
-use flowtwin::viz::DEFAULT_GRPC_HISTORY;
+use flowtwin_viz::DEFAULT_GRPC_HISTORY;
 
 use super::values;
 
@@ -41,7 +41,7 @@ pub struct ImageArgs {
     /// The stripe centre across the stripe (subpixel and --centre-line gray): centroid (of every pixel
     /// of the stripe above --threshold) or half-max (of the stripe's core above half its height over
     /// the local background).
-    #[arg(long, value_enum, default_value_t = CentreEstimator::Centroid, hide_short_help = true)]
+    #[arg(long, value_parser = values::choice::<CentreEstimator>(), default_value_t = CentreEstimator::Centroid, hide_short_help = true)]
     pub centre_estimator: CentreEstimator,
     /// Stripe centres further than this many times the frame's centre noise (and 1 px) from their
     /// four neighbouring columns' median take that median (speckle grains, glints); 0 keeps them.
@@ -49,7 +49,7 @@ pub struct ImageArgs {
     pub outlier_factor: f64,
     /// The full-resolution line cross-sections and volume are measured on: skeleton (the paper's
     /// pixels), run (binary stripe midpoints) or gray (stripe centroids); `subpixel` uses its own.
-    #[arg(long, value_enum, default_value_t = CentreLine::Gray, hide_short_help = true)]
+    #[arg(long, value_parser = values::choice::<CentreLine>(), default_value_t = CentreLine::Gray, hide_short_help = true)]
     pub centre_line: CentreLine,
     /// Skeleton pieces smaller than this (px) lying above the line (dust, specks): removed before
     /// --line-choice topmost, counted for the dusty-frame warning with path (which passes over them);
@@ -74,12 +74,12 @@ pub struct ImageArgs {
     /// How the line is chosen among the thinned skeleton's pixels of each column: path (the best path
     /// through all of them: dust above the line and reflections in its gaps are excursions it does not
     /// take) or topmost (the paper: the topmost pixel of each column).
-    #[arg(long, value_enum, default_value_t = LineChoice::Path, hide_short_help = true)]
+    #[arg(long, value_parser = values::choice::<LineChoice>(), default_value_t = LineChoice::Path, hide_short_help = true)]
     pub line_choice: LineChoice,
     /// What subpixel chooses its line among before it reads the centres: stripe (the binary stripe's
     /// runs per column, no thinning; about twice as fast on a loaded frame; with --line-choice path) or
     /// skeleton (the thinned skeleton, as the paper's detectors; always with --line-choice topmost).
-    #[arg(long, value_enum, default_value_t = LineSource::Stripe, hide_short_help = true)]
+    #[arg(long, value_parser = values::choice::<LineSource>(), default_value_t = LineSource::Stripe, hide_short_help = true)]
     pub line_source: LineSource,
 }
 
@@ -118,7 +118,7 @@ pub struct DetectorArgs {
     /// (Algorithm 1 as published), paper-adjacent, harris, fast (the paper's baselines), simplify.
     ///
     /// Tare the empty belt with the same detector as the run.
-    #[arg(long, value_enum, default_value_t = Method::Subpixel)]
+    #[arg(long, value_parser = values::choice::<Method>(), default_value_t = Method::Subpixel)]
     pub method: Method,
     #[command(flatten)]
     pub image: ImageArgs,
@@ -141,10 +141,10 @@ pub struct GeometryArgs {
     #[arg(long, default_value_t = 10.0, allow_negative_numbers = true, value_parser = values::mm, hide_short_help = true)]
     pub cf: f64,
     /// Interpolation between rows (paper: eqs. 3–8; resampled: uniform stations, better triangles).
-    #[arg(long, value_enum, default_value_t = InterpolationMethod::Resampled)]
+    #[arg(long, value_parser = values::choice::<InterpolationMethod>(), default_value_t = InterpolationMethod::Resampled)]
     pub interpolation: InterpolationMethod,
     /// Triangulation (delaunay: all rows of a strip, as the paper; zipper: row pair by row pair).
-    #[arg(long, value_enum, default_value_t = Triangulator::Zipper)]
+    #[arg(long, value_parser = values::choice::<Triangulator>(), default_value_t = Triangulator::Zipper)]
     pub triangulation: Triangulator,
     /// Leave a hole in the surface where consecutive meshed rows are more than this many mm apart
     /// (lost frames, a gap in the stream) instead of interpolating across it; 0 joins every row, as

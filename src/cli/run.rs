@@ -1,25 +1,27 @@
 //! `flowtwin run`: the main job — input → reconstruction → outputs. With no input it runs the
 //! simulator's default preset.
 
+use flowtwin_core::choice::Choice;
 use std::io::Write;
 use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::Context;
 
-use flowtwin::geometry::calibration::Calibration;
-use flowtwin::geometry::measure::BeltProfile;
-use flowtwin::io::export::MetricsWriter;
-use flowtwin::io::mesh_file::MeshWriter;
-use flowtwin::io::output::{OutputFile, OutputKind, PlannedOutput, check_outputs};
-use flowtwin::pipeline::{self, Flow, FrameOutput, PipelineConfig, RunSummary};
-use flowtwin::sim::Simulator;
-use flowtwin::viz::{
-    DEFAULT_PART_MINUTES, ImageCodec, Interrupt, Layer, Layers, MeshDetail, Recorder,
-    RecorderOptions, SceneInfo, free_default_path,
+use flowtwin_core::geometry::calibration::Calibration;
+use flowtwin_core::geometry::measure::BeltProfile;
+use flowtwin_io::export::MetricsWriter;
+use flowtwin_io::mesh_file::MeshWriter;
+use flowtwin_io::output::{OutputFile, OutputKind, PlannedOutput, check_outputs};
+use flowtwin_pipeline::{Flow, FrameOutput, PipelineConfig, RunSummary};
+use flowtwin_sim::Simulator;
+use flowtwin_viz::{
+    DEFAULT_PART_MINUTES, ImageCodec, Layer, Layers, MeshDetail, Recorder, RecorderOptions,
+    SceneInfo, free_default_path,
 };
 
 use super::input::{Input, InputArgs};
+use super::interrupt::Interrupt;
 use super::options::{self, DetectorArgs, GeometryArgs, ServerArgs};
 use super::values;
 
@@ -132,14 +134,14 @@ pub struct RunArgs {
     #[arg(long, value_name = "N", value_parser = values::at_least_one, help_heading = "Viewer", hide_short_help = true)]
     pub debug_every: Option<usize>,
     /// How the ROI image is stored: jpeg, png (lossless) or raw.
-    #[arg(long, value_enum, value_name = "CODEC", default_value_t = ImageCodec::Jpeg, help_heading = "Viewer", hide_short_help = true)]
+    #[arg(long, value_parser = values::choice::<ImageCodec>(), value_name = "CODEC", default_value_t = ImageCodec::Jpeg, help_heading = "Viewer", hide_short_help = true)]
     pub image_codec: ImageCodec,
     /// JPEG quality of the ROI image, 1–100.
     #[arg(long, value_name = "Q", default_value_t = 75, value_parser = clap::value_parser!(u8).range(1..=100), help_heading = "Viewer", hide_short_help = true)]
     pub image_quality: u8,
     /// The mesh recorded: `rows` joins the measured rows (the interpolated ones blend them: the same
     /// surface, a fifth of the triangles at 6 m/s), `full` every meshed row.
-    #[arg(long, value_enum, value_name = "DETAIL", default_value_t = MeshDetail::Rows, help_heading = "Viewer", hide_short_help = true)]
+    #[arg(long, value_parser = values::choice::<MeshDetail>(), value_name = "DETAIL", default_value_t = MeshDetail::Rows, help_heading = "Viewer", hide_short_help = true)]
     pub mesh_detail: MeshDetail,
     /// Length of the conveyor from the scanner to the discharge (m): mesh chunks past it are cleared.
     #[arg(long, default_value_t = 10.0, value_parser = values::metres, help_heading = "Viewer", hide_short_help = true)]
@@ -147,9 +149,8 @@ pub struct RunArgs {
 }
 
 /// A value's name as its flag takes it (`subpixel`, `resampled`, …).
-fn value_name<T: clap::ValueEnum>(v: &T) -> String {
-    v.to_possible_value()
-        .map_or_else(String::new, |p| p.get_name().to_owned())
+fn value_name<T: Choice>(v: &T) -> String {
+    v.name().to_owned()
 }
 
 impl RunArgs {
@@ -261,8 +262,8 @@ fn tare_simulated_belt(
     stop: &std::sync::atomic::AtomicBool,
     quiet: bool,
 ) -> Option<BeltProfile> {
-    let step = flowtwin::tare::DEFAULT_STEP_MM;
-    let tared = flowtwin::sim::tare::tare_simulated(sim, config, step, stop);
+    let step = flowtwin_pipeline::tare::DEFAULT_STEP_MM;
+    let tared = flowtwin_sim::tare::tare_simulated(sim, config, step, stop);
     if stop.load(std::sync::atomic::Ordering::Relaxed) {
         // Interrupted during the tare: the caller says so.
         return None;
@@ -330,7 +331,7 @@ impl FrameFiles {
             m.write(&out.metrics).map_err(|e| {
                 anyhow::anyhow!(
                     "--metrics: cannot write: {}",
-                    flowtwin::io::output::describe(&e)
+                    flowtwin_io::output::describe(&e)
                 )
             })?;
         }
@@ -342,7 +343,7 @@ impl FrameFiles {
                     anyhow::anyhow!(
                         "{}: cannot write: {}",
                         w.get_ref().path().display(),
-                        flowtwin::io::output::describe(&e)
+                        flowtwin_io::output::describe(&e)
                     )
                 })?;
             }
@@ -355,7 +356,10 @@ impl FrameFiles {
 
     /// Finishes every file (the mesh with the surface still kept), renaming each into place. A file
     /// that fails is reported; the others are still finished.
-    fn finish(self, recon: &flowtwin::geometry::reconstruct::Reconstructor) -> anyhow::Result<()> {
+    fn finish(
+        self,
+        recon: &flowtwin_core::geometry::reconstruct::Reconstructor,
+    ) -> anyhow::Result<()> {
         let mut first: Option<anyhow::Error> = None;
         if let Some(m) = self.metrics
             && let Err(e) = m.finish()
@@ -540,7 +544,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<std::process::ExitCode> {
     let mut last_progress = Instant::now();
     let mut io_error: Option<anyhow::Error> = None;
     let mut fit = BeltFit::new(args.belt.as_deref());
-    let (summary, recon) = pipeline::run(
+    let (summary, recon) = flowtwin_pipeline::run(
         input.source.as_ref(),
         &config,
         interrupt.flag(),
@@ -650,7 +654,7 @@ fn print_summary(
     input: &Input,
     summary: &RunSummary,
     config: &PipelineConfig,
-    recorded: Option<&flowtwin::viz::RecordingSummary>,
+    recorded: Option<&flowtwin_viz::RecordingSummary>,
 ) -> anyhow::Result<()> {
     let fps = summary.frames as f64 / summary.wall_s.max(1e-9);
     let mut notes = String::new();

@@ -9,23 +9,25 @@ use std::time::Duration;
 
 use clap::Parser;
 
-use flowtwin::geometry::calibration::Calibration;
-use flowtwin::geometry::measure::BeltProfile;
-use flowtwin::pipeline::PipelineConfig;
-use flowtwin::service::config::{
+use flowtwin_core::geometry::calibration::Calibration;
+use flowtwin_core::geometry::measure::BeltProfile;
+use flowtwin_pipeline::PipelineConfig;
+use flowtwin_plant::config::{
     ConveyorSection, SiteConfig, SourceSpec, listen_addr, parse_opcua_endpoint,
 };
-use flowtwin::service::modbus::ModbusPlan;
-use flowtwin::service::mqtt::{MqttLink, MqttSettings};
-use flowtwin::service::opcua::OpcUaPlan;
-use flowtwin::service::speed::{SpeedCell, SpeedFromTopic};
-use flowtwin::service::{self, ConveyorPlan, OpenedSource, ServicePlan, SourceOpener};
-use flowtwin::sim::endless::EndlessSim;
-use flowtwin::viz::{Interrupt, RecorderOptions};
+use flowtwin_plant::modbus::ModbusPlan;
+use flowtwin_plant::mqtt::{MqttLink, MqttSettings};
+use flowtwin_plant::opcua::OpcUaPlan;
+use flowtwin_plant::speed::{SpeedCell, SpeedFromTopic};
+use flowtwin_plant::{ConveyorPlan, OpenedSource, ServicePlan, SourceOpener};
+use flowtwin_sim::endless::EndlessSim;
+use flowtwin_viz::RecorderOptions;
 
-use super::input::InputArgs;
+use super::interrupt::Interrupt;
+
 use super::options::{DetectorArgs, GeometryArgs, ServerArgs};
 use super::values;
+use flowtwin_io::recorded::{RecordedInput, Recording};
 
 const EXAMPLES: &str = "\
 Examples:
@@ -72,6 +74,9 @@ struct Defaults {
     geometry: GeometryArgs,
 }
 
+/// A conveyor's opened source, its pipeline settings and the remarks on it.
+type Opened = (Arc<dyn flowtwin_io::FrameSource>, PipelineConfig, Vec<String>);
+
 /// Opens one conveyor's source as its site file says.
 struct Opener {
     name: String,
@@ -105,45 +110,32 @@ impl Opener {
 
 impl SourceOpener for Opener {
     fn open(&self, stop: &AtomicBool) -> Result<OpenedSource, String> {
-        let (source, mut config, warnings): (Arc<dyn flowtwin::io::FrameSource>, _, _) = match &self
-            .spec
-        {
-            SourceSpec::Sim { preset, seed } => {
-                let sim = EndlessSim::new(preset, *seed).map_err(|e| e.to_string())?;
-                let mut config = self.base_config(sim.calibration().clone());
-                config.belt = self.belt()?;
-                if config.belt.is_none() {
-                    let mut tared = self.tared.lock().unwrap_or_else(|p| p.into_inner());
-                    if tared.is_none() {
-                        let first = sim.first_chunk().map_err(|e| e.to_string())?;
-                        let t = flowtwin::sim::tare::tare_simulated(
-                            &first,
-                            &config,
-                            flowtwin::tare::DEFAULT_STEP_MM,
-                            stop,
-                        )
-                        .map_err(|e| format!("cannot tare the simulated empty belt: {e}"))?;
-                        *tared = Some(t.belt);
+        let (source, mut config, warnings): (Arc<dyn flowtwin_io::FrameSource>, _, _) =
+            match &self.spec {
+                SourceSpec::Sim { preset, seed } => {
+                    let sim = EndlessSim::new(preset, *seed).map_err(|e| e.to_string())?;
+                    let mut config = self.base_config(sim.calibration().clone());
+                    config.belt = self.belt()?;
+                    if config.belt.is_none() {
+                        let mut tared = self.tared.lock().unwrap_or_else(|p| p.into_inner());
+                        if tared.is_none() {
+                            let first = sim.first_chunk().map_err(|e| e.to_string())?;
+                            let t = flowtwin_sim::tare::tare_simulated(
+                                &first,
+                                &config,
+                                flowtwin_pipeline::tare::DEFAULT_STEP_MM,
+                                stop,
+                            )
+                            .map_err(|e| format!("cannot tare the simulated empty belt: {e}"))?;
+                            *tared = Some(t.belt);
+                        }
+                        config.belt = tared.clone();
                     }
-                    config.belt = tared.clone();
+                    (Arc::new(sim), config, Vec::new())
                 }
-                (Arc::new(sim), config, Vec::new())
-            }
-            SourceSpec::Frames(_) | SourceSpec::Video(_) => {
-                let args = self.input_args();
-                let input = args.resolve().map_err(|e| format!("{e:#}"))?;
-                let mut config = self.base_config(input.calibration.clone());
-                config.belt = self.belt()?;
-                let mut warnings = input.warnings;
-                if config.belt.is_none() {
-                    warnings.push(format!(
-                            "no belt profile (belt = \"belt.toml\" from `flowtwin tare`): {} measures no cross-section",
-                            self.name
-                        ));
-                }
-                (input.source, config, warnings)
-            }
-        };
+                SourceSpec::Frames(dir) => self.open_recorded(Recording::Frames(dir.clone()))?,
+                SourceSpec::Video(url) => self.open_recorded(Recording::Video(url.clone()))?,
+            };
         let source = match &self.speed {
             Some(cell) => Arc::new(SpeedFromTopic::new(source, cell.clone())) as Arc<_>,
             None => source,
@@ -158,38 +150,42 @@ impl SourceOpener for Opener {
 }
 
 impl Opener {
-    fn input_args(&self) -> InputArgs {
+    /// Opens the conveyor's frames directory or video, with its pipeline settings and remarks.
+    fn open_recorded(
+        &self,
+        recording: Recording,
+    ) -> Result<Opened, String> {
+        let input = self.recorded(recording).open().map_err(|e| e.to_string())?;
+        let mut config = self.base_config(input.calibration.clone());
+        config.belt = self.belt()?;
+        let mut warnings = input.warnings;
+        if config.belt.is_none() {
+            warnings.push(format!(
+                "no belt profile (belt = \"belt.toml\" from `flowtwin tare`): {} measures no cross-section",
+                self.name
+            ));
+        }
+        Ok((input.source, config, warnings))
+    }
+
+    /// The conveyor's frames directory or video, as its site file names them.
+    fn recorded(&self, recording: Recording) -> RecordedInput {
         let c = &self.conveyor;
-        let mut args = InputArgs {
-            preset: None,
-            scene: None,
-            frames: None,
-            seed: 1,
-            calib: c.calibration.clone(),
-            video: None,
-            fps: c.fps,
-            speed: c.speed_m_s,
-            speed_csv: c.speed_csv.clone(),
-            video_size: None,
-            video_format: None,
-            ffmpeg: PathBuf::from("ffmpeg"),
-            allow_outside_paths: false,
-        };
+        let mut input = RecordedInput::new(recording);
+        input.calibration = c.calibration.clone();
+        input.fps = c.fps;
+        input.speed_m_s = c.speed_m_s;
+        input.speed_csv = c.speed_csv.clone();
         // A speed from a topic replaces the frames' own: any valid one opens the input.
         if self.speed.is_some() {
-            args.speed = Some(1.0);
+            input.speed_m_s = Some(1.0);
         }
-        match &self.spec {
-            SourceSpec::Frames(dir) => args.frames = Some(dir.display().to_string()),
-            SourceSpec::Video(v) => {
-                args.video = Some(v.clone());
-                if v.starts_with("/dev/video") {
-                    args.video_format = Some("v4l2".into());
-                }
-            }
-            SourceSpec::Sim { .. } => {}
+        if let Recording::Video(v) = &input.recording
+            && v.starts_with("/dev/video")
+        {
+            input.video_format = Some("v4l2".into());
         }
-        args
+        input
     }
 }
 
@@ -199,7 +195,7 @@ pub fn run(args: ServeArgs) -> anyhow::Result<std::process::ExitCode> {
         Interrupt::never()
     });
     let presets = |s: &SourceSpec| match s {
-        SourceSpec::Sim { preset, .. } => flowtwin::sim::SceneConfig::preset(preset)
+        SourceSpec::Sim { preset, .. } => flowtwin_sim::SceneConfig::preset(preset)
             .map(|_| ())
             .map_err(|e| e.to_string()),
         _ => Ok(()),
@@ -273,7 +269,7 @@ pub fn run(args: ServeArgs) -> anyhow::Result<std::process::ExitCode> {
                 site_file()
             );
         }
-        let hub = flowtwin::viz::ViewerHub::host(
+        let hub = flowtwin_viz::ViewerHub::host(
             args.server.bind,
             args.server.grpc_port,
             args.server.web(),
@@ -308,7 +304,7 @@ pub fn run(args: ServeArgs) -> anyhow::Result<std::process::ExitCode> {
         (_, false) => None,
         (Some(u), true) => Some(u.get_ref().clone()),
         (None, true) => {
-            let addr = flowtwin::service::broker::start_embedded(&site.mqtt.listen)?;
+            let addr = flowtwin_plant::broker::start_embedded(&site.mqtt.listen)?;
             log(&format!("embedded MQTT broker on {addr}"));
             Some(format!("mqtt://{addr}"))
         }
@@ -336,7 +332,10 @@ pub fn run(args: ServeArgs) -> anyhow::Result<std::process::ExitCode> {
                     username: site.mqtt.username.clone(),
                     password: site.mqtt.password.clone(),
                     ca_pem: ca_pem.clone(),
-                    will: Some((status.clone(), service::offline_status(chrono::Utc::now()))),
+                    will: Some((
+                        status.clone(),
+                        flowtwin_plant::offline_status(chrono::Utc::now()),
+                    )),
                     queue_limit: site.mqtt.queue_messages,
                     subscribe: c.speed_topic.iter().cloned().collect(),
                 };
@@ -424,7 +423,7 @@ pub fn run(args: ServeArgs) -> anyhow::Result<std::process::ExitCode> {
         opcua,
         modbus,
     };
-    let summary = service::run(plan, interrupt.flag(), &log).map_err(anyhow::Error::msg)?;
+    let summary = flowtwin_plant::run(plan, interrupt.flag(), &log).map_err(anyhow::Error::msg)?;
     drop(hub);
     if embedded {
         // The embedded broker ends with the process: give it a moment to hand the last messages

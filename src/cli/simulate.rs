@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 
-use flowtwin::sim::{self, ImageFormat, SceneConfig, Simulator};
+use flowtwin_sim::{ImageFormat, SceneConfig, Simulator};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum FormatArg {
@@ -21,7 +21,7 @@ pub struct SimulateArgs {
     pub out: PathBuf,
     /// Scene preset: low-speed, high-speed, empty-belt, harsh, realistic or realistic-slow
     /// (assets/presets/NAME.toml).
-    #[arg(long, default_value = sim::DEFAULT_PRESET, conflicts_with = "scene")]
+    #[arg(long, default_value = flowtwin_sim::DEFAULT_PRESET, conflicts_with = "scene")]
     pub preset: String,
     /// A scene file in the preset format instead of a preset.
     #[arg(long)]
@@ -62,7 +62,7 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
     };
     let n = sim.frame_count();
     let quiet = args.quiet;
-    sim::write_sequence(&sim, &args.out, format, |k| {
+    flowtwin_sim::write_sequence(&sim, &args.out, format, |k| {
         if !quiet && (k + 1) % 50 == 0 {
             eprintln!("flowtwin simulate: {} / {n} frames", k + 1);
         }

@@ -8,10 +8,10 @@ use anyhow::Context;
 
 use std::io::Write;
 
-use flowtwin::geometry::reconstruct::GeometryParams;
-use flowtwin::io::output::{OutputFile, OutputKind, PlannedOutput, check_outputs, describe};
-use flowtwin::pipeline::PipelineConfig;
-use flowtwin::tare::{self, tare_source};
+use flowtwin_core::geometry::reconstruct::GeometryParams;
+use flowtwin_io::output::{OutputFile, OutputKind, PlannedOutput, check_outputs, describe};
+use flowtwin_pipeline::PipelineConfig;
+use flowtwin_pipeline::tare::{self, tare_source};
 
 use super::input::InputArgs;
 use super::options::{self, DetectorArgs};

@@ -1,7 +1,59 @@
 //! Every option value is checked here, as clap parses it: the one place a bad value is refused, with
 //! one line naming the value and why (`main` puts the flag in front: `--zd -3: must be …`).
 
-use flowtwin::frame::Roi;
+use std::marker::PhantomData;
+
+use clap::builder::{PossibleValue, TypedValueParser};
+use clap::error::{ContextKind, ContextValue, ErrorKind};
+use flowtwin_core::choice::Choice;
+use flowtwin_core::frame::Roi;
+
+/// One of a [`Choice`]'s names (`--method`, `--line-choice`, …), listed with their help lines in
+/// `--help`.
+pub fn choice<T: Choice + Send + Sync>() -> ChoiceParser<T> {
+    ChoiceParser(PhantomData)
+}
+
+/// The value parser of [`choice`].
+#[derive(Debug, Clone, Copy)]
+pub struct ChoiceParser<T>(PhantomData<T>);
+
+impl<T: Choice + Send + Sync> TypedValueParser for ChoiceParser<T> {
+    type Value = T;
+
+    fn parse_ref(
+        &self,
+        cmd: &clap::Command,
+        arg: Option<&clap::Arg>,
+        value: &std::ffi::OsStr,
+    ) -> Result<T, clap::Error> {
+        let text = value.to_string_lossy();
+        T::from_name(&text).ok_or_else(|| {
+            let mut err = clap::Error::new(ErrorKind::InvalidValue).with_cmd(cmd);
+            if let Some(arg) = arg {
+                err.insert(
+                    ContextKind::InvalidArg,
+                    ContextValue::String(arg.to_string()),
+                );
+            }
+            err.insert(
+                ContextKind::InvalidValue,
+                ContextValue::String(text.into_owned()),
+            );
+            let names = T::ALL.iter().map(|v| v.name().to_owned()).collect();
+            err.insert(ContextKind::ValidValue, ContextValue::Strings(names));
+            err
+        })
+    }
+
+    fn possible_values(&self) -> Option<Box<dyn Iterator<Item = PossibleValue> + '_>> {
+        Some(Box::new(
+            T::ALL
+                .iter()
+                .map(|v| PossibleValue::new(v.name()).help(v.help())),
+        ))
+    }
+}
 
 /// A gray level, 0–255 (`--threshold`).
 pub fn gray_level(s: &str) -> Result<u8, String> {
@@ -150,7 +202,7 @@ pub fn roi(s: &str) -> Result<Roi, String> {
 
 /// `WIDTHxHEIGHT` (`--video-size`).
 pub fn frame_size(s: &str) -> Result<(u32, u32), String> {
-    flowtwin::io::video::parse_size(s).map_err(|e| e.to_string())
+    flowtwin_io::video::parse_size(s).map_err(|e| e.to_string())
 }
 
 #[cfg(test)]

@@ -54,7 +54,7 @@ impl Metrics {
         let header: Vec<&str> = lines.next().expect("a header").split(',').collect();
         assert_eq!(
             header.join(","),
-            flowtwin::io::export::METRICS_HEADER,
+            flowtwin_io::export::METRICS_HEADER,
             "the documented header"
         );
         assert_eq!(header.last(), Some(&"status"), "status is the last column");

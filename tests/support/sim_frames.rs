@@ -5,13 +5,13 @@
 
 use std::sync::Arc;
 
-use flowtwin::geometry::cloud::PlanePoint;
-use flowtwin::geometry::measure::BeltProfile;
-use flowtwin::geometry::reconstruct::GeometryParams;
-use flowtwin::image::preprocess::{RoiView, grayscale};
-use flowtwin::image::stage::{ImageParams, detect};
-use flowtwin::pipeline::{Detection, FrameOutput, GeometryStage, PipelineConfig};
-use flowtwin::sim::Simulator;
+use flowtwin_core::geometry::cloud::PlanePoint;
+use flowtwin_core::geometry::measure::BeltProfile;
+use flowtwin_core::geometry::reconstruct::GeometryParams;
+use flowtwin_core::image::preprocess::{RoiView, grayscale};
+use flowtwin_core::image::stage::{ImageParams, detect};
+use flowtwin_pipeline::{Detection, FrameOutput, GeometryStage, PipelineConfig};
+use flowtwin_sim::Simulator;
 
 pub struct SimDriver {
     pub sim: Arc<Simulator>,

@@ -1,0 +1,345 @@
+//! Modbus TCP (`[modbus]` in the site file): each conveyor's last period as registers a PLC polls.
+//!
+//! The register image is built from the [`Board`] on every request, so it holds what the MQTT
+//! message and the OPC UA variables of the same period hold. Read-only: function 04 (input
+//! registers) and 03 (holding registers) read the same image; every other function is refused
+//! with exception 01. Floats are IEEE-754 binary32, big-endian with the high word first (ABCD).
+//! The map is the table in docs/formats.md, "Modbus TCP".
+
+use std::net::SocketAddr;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use tokio_modbus::{ExceptionCode, Request, Response};
+use tokio_util::sync::CancellationToken;
+
+use super::alarms::Alarm;
+use super::board::{Board, Reading};
+
+/// `[modbus]`, checked.
+#[derive(Debug, Clone)]
+pub struct ModbusPlan {
+    pub listen: SocketAddr,
+}
+
+/// Register 0: the map's version; it changes when a register moves.
+pub const MAP_VERSION: u16 = 1;
+/// Conveyor k's block starts at `BLOCK_STRIDE * (k + 1)`.
+pub const BLOCK_STRIDE: u16 = 100;
+/// Registers of a block in use (the rest of the stride reads 0).
+pub const BLOCK_LEN: u16 = 30;
+/// The most registers one request may read (the Modbus limit for 03 and 04).
+pub const MAX_READ: u16 = 125;
+/// Conveyors a map holds (the block of the next would pass register 65535).
+pub const MAX_CONVEYORS: usize = 650;
+
+/// Offsets in a conveyor's block.
+pub mod offset {
+    /// One bit per alarm raised ([`super::alarm_bit`]).
+    pub const STATUS: u16 = 0;
+    /// 0 ok, 1 warning, 2 fault, 3 no period closed yet.
+    pub const STATE: u16 = 1;
+    /// Periods closed, wrapping at 65536.
+    pub const PERIOD: u16 = 2;
+    /// Frames in the period (65535 at most).
+    pub const FRAMES: u16 = 3;
+    /// The period's end: Unix time in ms, u64 over four registers, most significant first.
+    pub const END_MS: u16 = 4;
+    pub const VOLUME_FLOW: u16 = 8;
+    pub const MASS_FLOW: u16 = 10;
+    pub const CROSS_SECTION: u16 = 12;
+    pub const LOAD_OFFSET: u16 = 14;
+    pub const PEAK_HEIGHT: u16 = 16;
+    pub const BELT_SPEED: u16 = 18;
+    pub const SHIFT_TOTAL_T: u16 = 20;
+    pub const TOTAL_T: u16 = 22;
+    pub const SHIFT_TOTAL_M3: u16 = 24;
+    pub const TOTAL_M3: u16 = 26;
+    pub const PERIOD_S: u16 = 28;
+}
+
+/// The status word's bit of an alarm: its place in [`Alarm::ALL`].
+pub fn alarm_bit(alarm: Alarm) -> u16 {
+    let i = Alarm::ALL.iter().position(|a| *a == alarm).unwrap_or(15);
+    1 << i
+}
+
+fn put_f32(regs: &mut [u16], at: u16, v: f32) {
+    let b = v.to_bits();
+    regs[at as usize] = (b >> 16) as u16;
+    regs[at as usize + 1] = b as u16;
+}
+
+/// A conveyor's block (`BLOCK_LEN` registers) from its last period; before the first, state 3 and
+/// every float NaN.
+pub fn block(reading: Option<&Reading>) -> [u16; BLOCK_LEN as usize] {
+    let mut r = [0u16; BLOCK_LEN as usize];
+    let floats = [
+        offset::VOLUME_FLOW,
+        offset::MASS_FLOW,
+        offset::CROSS_SECTION,
+        offset::LOAD_OFFSET,
+        offset::PEAK_HEIGHT,
+        offset::BELT_SPEED,
+        offset::SHIFT_TOTAL_T,
+        offset::TOTAL_T,
+        offset::SHIFT_TOTAL_M3,
+        offset::TOTAL_M3,
+        offset::PERIOD_S,
+    ];
+    let Some(reading) = reading else {
+        r[offset::STATE as usize] = 3;
+        for at in floats {
+            put_f32(&mut r, at, f32::NAN);
+        }
+        return r;
+    };
+    let m = &reading.measurement;
+    r[offset::STATUS as usize] = reading.alarms.iter().fold(0, |w, a| w | alarm_bit(*a));
+    r[offset::STATE as usize] = match m.state {
+        "fault" => 2,
+        "warning" => 1,
+        _ => 0,
+    };
+    r[offset::PERIOD as usize] = reading.period as u16;
+    r[offset::FRAMES as usize] = m.frames.min(u16::MAX as usize) as u16;
+    let ms = reading.end.timestamp_millis().max(0) as u64;
+    for k in 0..4 {
+        r[offset::END_MS as usize + k] = (ms >> (48 - 16 * k)) as u16;
+    }
+    let values = [
+        m.volume_flow_m3_h,
+        m.mass_flow_t_h.unwrap_or(f64::NAN),
+        m.area_mm2,
+        m.load_offset_mm,
+        m.peak_height_mm,
+        m.belt_speed_m_s,
+        m.shift_total_t,
+        m.total_t,
+        m.shift_total_m3,
+        m.total_m3,
+        m.period_s,
+    ];
+    for (at, v) in floats.into_iter().zip(values) {
+        put_f32(&mut r, at, v as f32);
+    }
+    r
+}
+
+/// Registers `start .. start + count` of the whole image, or the exception a request for them
+/// gets: 03 for a count of 0 or above 125, 02 past the last conveyor's block.
+pub fn read(board: &Board, start: u16, count: u16) -> Result<Vec<u16>, ExceptionCode> {
+    if count == 0 || count > MAX_READ {
+        return Err(ExceptionCode::IllegalDataValue);
+    }
+    let n = board.len().min(MAX_CONVEYORS);
+    let end = start as usize + count as usize;
+    let size = BLOCK_STRIDE as usize * (n + 1);
+    if end > size {
+        return Err(ExceptionCode::IllegalDataAddress);
+    }
+    let mut out = Vec::with_capacity(count as usize);
+    let mut cached: Option<(usize, [u16; BLOCK_LEN as usize])> = None;
+    for a in start as usize..end {
+        let (blk, off) = (a / BLOCK_STRIDE as usize, a % BLOCK_STRIDE as usize);
+        let v = if blk == 0 {
+            match off {
+                0 => MAP_VERSION,
+                // The heartbeat: periods the service has closed, wrapping.
+                1 => (0..n)
+                    .filter_map(|k| board.latest(k).map(|r| r.period))
+                    .max()
+                    .unwrap_or(0) as u16,
+                2 => n as u16,
+                3 => BLOCK_STRIDE,
+                4 => BLOCK_STRIDE,
+                _ => 0,
+            }
+        } else if off < BLOCK_LEN as usize {
+            let k = blk - 1;
+            if cached.as_ref().is_none_or(|(c, _)| *c != k) {
+                cached = Some((k, block(board.latest(k).as_ref())));
+            }
+            cached.as_ref().map_or(0, |(_, b)| b[off])
+        } else {
+            0
+        };
+        out.push(v);
+    }
+    Ok(out)
+}
+
+/// One client's connection.
+struct Registers {
+    board: Arc<Board>,
+}
+
+impl tokio_modbus::server::Service for Registers {
+    type Request = Request<'static>;
+    type Response = Response;
+    type Exception = ExceptionCode;
+    type Future = std::future::Ready<Result<Response, ExceptionCode>>;
+
+    fn call(&self, req: Request<'static>) -> Self::Future {
+        std::future::ready(match req {
+            Request::ReadInputRegisters(a, n) => {
+                read(&self.board, a, n).map(Response::ReadInputRegisters)
+            }
+            Request::ReadHoldingRegisters(a, n) => {
+                read(&self.board, a, n).map(Response::ReadHoldingRegisters)
+            }
+            _ => Err(ExceptionCode::IllegalFunction),
+        })
+    }
+}
+
+/// Binds `[modbus] listen` and serves until `cancel`; returns the address it listens on.
+pub async fn start(
+    plan: &ModbusPlan,
+    board: Arc<Board>,
+    cancel: CancellationToken,
+) -> Result<SocketAddr, String> {
+    let listener = tokio::net::TcpListener::bind(plan.listen)
+        .await
+        .map_err(|e| format!("[modbus] listen = \"{}\": cannot listen: {e}", plan.listen))?;
+    let addr = listener.local_addr().map_err(|e| e.to_string())?;
+    let server = tokio_modbus::server::tcp::Server::new(listener);
+    let errors = Arc::new(AtomicU64::new(0));
+    tokio::spawn(async move {
+        loop {
+            let board2 = board.clone();
+            let new_service = move |stream, peer| {
+                let board = board2.clone();
+                async move {
+                    tokio_modbus::server::tcp::accept_tcp_connection(stream, peer, |_| {
+                        Ok(Some(Registers {
+                            board: board.clone(),
+                        }))
+                    })
+                }
+            };
+            let told = board.clone();
+            let errors = errors.clone();
+            // A client that sends what is not Modbus TCP loses its own connection only.
+            let on_error = move |e: std::io::Error| {
+                let n = errors.fetch_add(1, Ordering::Relaxed) + 1;
+                if n == 1 || n.is_multiple_of(1000) {
+                    told.tell(format!(
+                        "warning: Modbus: a client's request was not Modbus TCP ({e}); its connection was closed ({n} so far)"
+                    ));
+                }
+            };
+            tokio::select! {
+                _ = cancel.cancelled() => break,
+                r = server.serve(&new_service, on_error) => {
+                    // Only a failing accept (out of file descriptors) ends it: wait, then go on.
+                    if let Err(e) = r {
+                        board.tell(format!("warning: Modbus: cannot accept connections: {e}; again in 1 s"));
+                    }
+                    tokio::select! {
+                        _ = cancel.cancelled() => break,
+                        _ = tokio::time::sleep(std::time::Duration::from_secs(1)) => {}
+                    }
+                }
+            }
+        }
+    });
+    Ok(addr)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::Measurement;
+    use crate::totals::TotalsStore;
+    use std::sync::Mutex;
+
+    fn board_with(reading: Option<Reading>) -> (tempfile::TempDir, Board) {
+        let dir = tempfile::tempdir().expect("tmp");
+        let (store, _) = TotalsStore::open(dir.path(), "c1", &[]).expect("totals");
+        let board = Board::new(vec![("c1".into(), Arc::new(Mutex::new(store)))]);
+        if let Some(r) = reading {
+            board.post(0, r);
+        }
+        (dir, board)
+    }
+
+    fn reading() -> Reading {
+        let end = chrono::DateTime::parse_from_rfc3339("2026-12-16T10:00:01.500Z")
+            .expect("time")
+            .with_timezone(&chrono::Utc);
+        Reading {
+            measurement: Measurement {
+                time: "2026-12-16T10:00:01.500Z".into(),
+                period_s: 0.5,
+                frames: 30,
+                volume_flow_m3_h: 612.25,
+                mass_flow_t_h: Some(979.6),
+                area_mm2: 28_345.5,
+                load_offset_mm: -12.75,
+                peak_height_mm: 141.0,
+                belt_speed_m_s: 6.0,
+                total_m3: 1234.5,
+                total_t: 1975.2,
+                shift_total_m3: 12.5,
+                shift_total_t: 20.0,
+                state: "warning",
+            },
+            end,
+            alarms: vec![Alarm::FlowHigh, Alarm::BeltEmpty],
+            period: 65_537,
+        }
+    }
+
+    fn f32_at(regs: &[u16], at: u16) -> f32 {
+        f32::from_bits(((regs[at as usize] as u32) << 16) | regs[at as usize + 1] as u32)
+    }
+
+    #[test]
+    fn a_block_holds_the_period_in_big_endian_words() {
+        let b = block(Some(&reading()));
+        // 612.25 = 0x44191000: high word first.
+        assert_eq!(&b[offset::VOLUME_FLOW as usize..][..2], &[0x4419, 0x1000]);
+        assert_eq!(f32_at(&b, offset::LOAD_OFFSET), -12.75);
+        assert_eq!(f32_at(&b, offset::TOTAL_M3), 1234.5);
+        assert_eq!(f32_at(&b, offset::PERIOD_S), 0.5);
+        // flow_high is the 7th alarm, belt_empty the 6th: bits 6 and 5.
+        assert_eq!(b[offset::STATUS as usize], (1 << 6) | (1 << 5));
+        assert_eq!(b[offset::STATE as usize], 1);
+        assert_eq!(b[offset::PERIOD as usize], 1, "65537 wraps to 1");
+        assert_eq!(b[offset::FRAMES as usize], 30);
+        let ms: u64 = (0..4).fold(0, |acc, k| {
+            (acc << 16) | b[offset::END_MS as usize + k] as u64
+        });
+        assert_eq!(ms, 1_797_415_201_500);
+    }
+
+    #[test]
+    fn before_the_first_period_the_floats_are_nan_and_the_state_says_so() {
+        let b = block(None);
+        assert_eq!(b[offset::STATE as usize], 3);
+        assert!(f32_at(&b, offset::VOLUME_FLOW).is_nan());
+        let mut no_density = reading();
+        no_density.measurement.mass_flow_t_h = None;
+        assert!(f32_at(&block(Some(&no_density)), offset::MASS_FLOW).is_nan());
+    }
+
+    #[test]
+    fn reads_are_checked_against_the_limit_and_the_map() {
+        let (_dir, board) = board_with(Some(reading()));
+        let head = read(&board, 0, 5).expect("header");
+        assert_eq!(head, vec![MAP_VERSION, 65_537u64 as u16, 1, 100, 100]);
+        let all = read(&board, 100, 100).expect("the whole block");
+        assert_eq!(&all[..BLOCK_LEN as usize], &block(Some(&reading()))[..]);
+        assert!(all[BLOCK_LEN as usize..].iter().all(|r| *r == 0));
+        assert_eq!(read(&board, 0, 0), Err(ExceptionCode::IllegalDataValue));
+        assert_eq!(read(&board, 0, 126), Err(ExceptionCode::IllegalDataValue));
+        assert_eq!(read(&board, 0, 125).map(|r| r.len()), Ok(125));
+        assert_eq!(read(&board, 199, 1).map(|r| r.len()), Ok(1));
+        assert_eq!(read(&board, 199, 2), Err(ExceptionCode::IllegalDataAddress));
+        assert_eq!(
+            read(&board, 65_535, 1),
+            Err(ExceptionCode::IllegalDataAddress)
+        );
+    }
+}

@@ -1,0 +1,840 @@
+//! The scene description: belt, motion, material, camera, laser and image defects.
+//!
+//! Every field has a default taken from the paper (§V: 800 mm belt, gravel 10–20 mm, 1280×720 at
+//! 60 fps, ROI 850×500, 1.2 m/s); a preset file in `assets/presets/` only names what differs.
+
+use serde::{Deserialize, Serialize};
+
+use super::SimError;
+use flowtwin_core::frame::Roi;
+
+/// The preset files, embedded so they work from any working directory.
+pub const PRESETS: &[(&str, &str)] = &[
+    (
+        "low-speed",
+        include_str!("../../../assets/presets/low-speed.toml"),
+    ),
+    (
+        "high-speed",
+        include_str!("../../../assets/presets/high-speed.toml"),
+    ),
+    (
+        "empty-belt",
+        include_str!("../../../assets/presets/empty-belt.toml"),
+    ),
+    ("harsh", include_str!("../../../assets/presets/harsh.toml")),
+    (
+        "realistic",
+        include_str!("../../../assets/presets/realistic.toml"),
+    ),
+    (
+        "realistic-slow",
+        include_str!("../../../assets/presets/realistic-slow.toml"),
+    ),
+];
+
+/// The preset `flowtwin run` and `flowtwin simulate` use when none is named.
+pub const DEFAULT_PRESET: &str = "low-speed";
+
+/// A whole simulated scene.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SceneConfig {
+    /// A short name (the preset's), written into the ground truth.
+    pub name: String,
+    /// One line saying what the scene shows.
+    pub description: String,
+    /// Number of frames to render.
+    pub frames: usize,
+    pub belt: BeltConfig,
+    pub motion: MotionConfig,
+    pub material: MaterialConfig,
+    pub camera: CameraConfig,
+    pub laser: LaserConfig,
+    pub image: ImageConfig,
+    pub sensor: SensorConfig,
+}
+
+impl Default for SceneConfig {
+    fn default() -> Self {
+        SceneConfig {
+            name: "custom".into(),
+            description: String::new(),
+            frames: 300,
+            belt: BeltConfig::default(),
+            motion: MotionConfig::default(),
+            material: MaterialConfig::default(),
+            camera: CameraConfig::default(),
+            laser: LaserConfig::default(),
+            image: ImageConfig::default(),
+            sensor: SensorConfig::default(),
+        }
+    }
+}
+
+/// The belt's cross-section.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct BeltConfig {
+    /// Belt width in mm, measured along the belt surface (paper §V: 800 mm).
+    pub width_mm: f64,
+    /// Trough angle of the two wing rolls in degrees; 0 is a flat belt (the paper's).
+    pub trough_angle_deg: f64,
+    /// Length of the centre roll of a three-roll trough in mm (ignored on a flat belt).
+    pub centre_roll_mm: f64,
+}
+
+impl Default for BeltConfig {
+    fn default() -> Self {
+        BeltConfig {
+            width_mm: 800.0,
+            trough_angle_deg: 0.0,
+            centre_roll_mm: 315.0,
+        }
+    }
+}
+
+/// Belt speed over time and the frame clock.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MotionConfig {
+    /// Camera frame rate in frames per second (paper §V: 60).
+    pub fps: f64,
+    /// Constant belt speed in m/s when `speed_profile` is empty (paper §V-B: 1.2).
+    pub speed_m_s: f64,
+    /// Optional speed over time: `[[t_s, v_m_s], ...]`, piecewise linear, held constant outside
+    /// (ramps, stops and restarts).
+    pub speed_profile: Vec<[f64; 2]>,
+    /// Standard deviation of the jitter of the frame timestamps in s (timestamps stay increasing).
+    pub timestamp_jitter_s: f64,
+}
+
+impl Default for MotionConfig {
+    fn default() -> Self {
+        MotionConfig {
+            fps: 60.0,
+            speed_m_s: 1.2,
+            speed_profile: Vec::new(),
+            timestamp_jitter_s: 0.0,
+        }
+    }
+}
+
+/// The bulk material: its particles and where it lies on the belt (belt coordinate `z`, mm).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MaterialConfig {
+    /// Smallest particle size (diameter) in mm (paper §V: gravel 10–20 mm).
+    pub particle_min_mm: f64,
+    /// Largest particle size (diameter) in mm.
+    pub particle_max_mm: f64,
+    /// Vertical semi-axis of a particle over its horizontal semi-axis (1 = a sphere).
+    pub particle_flatness: f64,
+    /// Bulk density of the material in kg/m³ (gravel ≈ 1600), for kg ↔ volume.
+    pub bulk_density_kg_m3: f64,
+    /// Particles covering the surface of beds and heaps per (mean particle size)² of area; 0 = smooth.
+    pub surface_particles: f64,
+    /// Heaps (piles), each `count` times every `spacing_mm`.
+    pub heaps: Vec<HeapConfig>,
+    /// Continuous beds of material with a load in kg per metre.
+    pub beds: Vec<BedConfig>,
+    /// Loose particles lying singly on the bare belt, on a jittered lattice (they never touch).
+    pub scatter: Vec<ScatterConfig>,
+    /// Repeat all of the above every this many mm along the belt, forever (0: place it once). Each
+    /// repetition draws its own particles, heap jitter and load waves from the seed and its number;
+    /// the first is exactly the material without repetition. For scenes of any length (the soak).
+    pub repeat_mm: f64,
+}
+
+impl Default for MaterialConfig {
+    fn default() -> Self {
+        MaterialConfig {
+            particle_min_mm: 10.0,
+            particle_max_mm: 20.0,
+            particle_flatness: 0.7,
+            bulk_density_kg_m3: 1600.0,
+            surface_particles: 1.0,
+            heaps: Vec::new(),
+            beds: Vec::new(),
+            scatter: Vec::new(),
+            repeat_mm: 0.0,
+        }
+    }
+}
+
+/// A heap: the elliptic mound `y = h (1 - r²)^p`, `r² = (dx/a)² + (dz/c)²`, volume `π a c h / (p + 1)`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct HeapConfig {
+    /// Belt coordinate of the first heap's centre in mm.
+    pub z_mm: f64,
+    /// Across-belt position of the centre in mm (0 = centre line; off-centre loading ≠ 0).
+    pub x_mm: f64,
+    /// Mass of one heap in kg; sets its length along the belt.
+    pub mass_kg: f64,
+    /// Peak height above the belt in mm.
+    pub height_mm: f64,
+    /// Width across the belt in mm (2a).
+    pub width_mm: f64,
+    /// Shape exponent p (1 = paraboloid, larger = steeper flanks and a rounder top).
+    pub shape_exponent: f64,
+    /// How many such heaps.
+    pub count: usize,
+    /// Distance between consecutive heap centres in mm.
+    pub spacing_mm: f64,
+    /// Random across-belt offset of each heap, up to ± this in mm.
+    pub x_jitter_mm: f64,
+}
+
+impl Default for HeapConfig {
+    fn default() -> Self {
+        HeapConfig {
+            z_mm: 500.0,
+            x_mm: 0.0,
+            mass_kg: 20.0,
+            height_mm: 100.0,
+            width_mm: 450.0,
+            shape_exponent: 1.5,
+            count: 1,
+            spacing_mm: 1500.0,
+            x_jitter_mm: 0.0,
+        }
+    }
+}
+
+/// A continuous bed: a parabolic cross-section whose area is `load / density`, tapered at both ends.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct BedConfig {
+    /// Belt coordinate where the bed starts, mm.
+    pub start_mm: f64,
+    /// Length of the bed along the belt, mm (the ends taper over `taper_mm`).
+    pub length_mm: f64,
+    /// Load in kg per metre of belt.
+    pub load_kg_m: f64,
+    /// Width of the bed's footprint as a fraction of the belt width.
+    pub width_fraction: f64,
+    /// Across-belt offset of the bed's centre, mm (off-centre loading).
+    pub x_offset_mm: f64,
+    /// Relative amplitude of slow load variations along the belt (0 = uniform).
+    pub load_variation: f64,
+    /// Length over which the load ramps up at the start and down at the end, mm.
+    pub taper_mm: f64,
+}
+
+impl Default for BedConfig {
+    fn default() -> Self {
+        BedConfig {
+            start_mm: 200.0,
+            length_mm: 3000.0,
+            load_kg_m: 40.0,
+            width_fraction: 0.7,
+            x_offset_mm: 0.0,
+            load_variation: 0.2,
+            taper_mm: 300.0,
+        }
+    }
+}
+
+/// Loose particles on the bare belt, one per lattice cell so none overlap.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ScatterConfig {
+    /// Belt coordinate where the scatter starts, mm.
+    pub start_mm: f64,
+    /// Length along the belt, mm.
+    pub length_mm: f64,
+    /// Width across the belt, mm (centred on `x_offset_mm`).
+    pub width_mm: f64,
+    /// Across-belt offset of the centre, mm.
+    pub x_offset_mm: f64,
+    /// Lattice spacing, mm (at least the largest particle size).
+    pub spacing_mm: f64,
+    /// Probability that a lattice cell holds a particle.
+    pub fill: f64,
+}
+
+impl Default for ScatterConfig {
+    fn default() -> Self {
+        ScatterConfig {
+            start_mm: 100.0,
+            length_mm: 500.0,
+            width_mm: 500.0,
+            x_offset_mm: 0.0,
+            spacing_mm: 30.0,
+            fill: 0.5,
+        }
+    }
+}
+
+/// Which way the belt runs as seen from the camera.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum CameraSide {
+    /// The camera stands where the material goes: it sees material that has passed the line.
+    Downstream,
+    /// The camera stands where the material comes from: it sees material about to reach the line.
+    Upstream,
+}
+
+/// The pinhole camera and its pose.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CameraConfig {
+    /// Image width in pixels (paper §V: 1280).
+    pub width: u32,
+    /// Image height in pixels (paper §V: 720).
+    pub height: u32,
+    /// Focal length in pixels, horizontal.
+    pub fx: f64,
+    /// Focal length in pixels, vertical.
+    pub fy: f64,
+    /// Principal point, u.
+    pub cx: f64,
+    /// Principal point, v.
+    pub cy: f64,
+    /// OpenCV lens distortion `[k1, k2, p1, p2, k3]` (zeros: none).
+    pub dist: [f64; 5],
+    /// Height of the camera's centre above the belt, mm.
+    pub height_mm: f64,
+    /// Distance of the camera from the laser plane along the belt, mm (> 0).
+    pub distance_mm: f64,
+    /// Height on the laser plane the optical axis passes through, mm.
+    pub target_height_mm: f64,
+    /// Which side of the laser plane the camera stands on.
+    pub side: CameraSide,
+    /// The region of interest the image stage reads (paper §V: 850×500).
+    pub roi: Roi,
+}
+
+impl Default for CameraConfig {
+    fn default() -> Self {
+        CameraConfig {
+            width: 1280,
+            height: 720,
+            fx: 1100.0,
+            fy: 1100.0,
+            cx: 640.0,
+            cy: 360.0,
+            dist: [0.0; 5],
+            height_mm: 750.0,
+            distance_mm: 1100.0,
+            target_height_mm: 320.0,
+            side: CameraSide::Downstream,
+            roi: Roi::PAPER,
+        }
+    }
+}
+
+/// The line laser and the look of its stripe.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LaserConfig {
+    /// Height of the laser's exit window above the belt centre, mm (the sheet fans out from there).
+    pub height_mm: f64,
+    /// Standard deviation of the stripe's Gaussian cross-profile in pixels.
+    pub sigma_px: f64,
+    /// Peak stripe intensity before the colour and saturation (255 = just saturating green).
+    pub peak: f64,
+    /// The laser colour, linear RGB weights (green: 0.35, 1.0, 0.35).
+    pub colour: [f64; 3],
+    /// Speckle contrast: relative standard deviation of the per-pixel intensity (0 = none).
+    pub speckle: f64,
+    /// Relative variation of the surface reflectance along the line (0 = uniform).
+    pub reflectance_variation: f64,
+    /// Speckle grain: the correlation length of the speckle pattern in pixels (0 = every pixel
+    /// independent). Real speckle is a grain of a few pixels, set by the aperture: neighbouring rows
+    /// of the stripe brighten and darken together, which pulls a centroid off the centre.
+    pub speckle_grain_px: f64,
+    /// Mean number of specular glints per frame: short pieces of the line (wet material, a polished
+    /// stone) that mirror the laser into the camera, `glint_gain` times as bright.
+    pub glints_per_frame: f64,
+    /// A glint's brightness relative to the stripe.
+    pub glint_gain: f64,
+}
+
+impl Default for LaserConfig {
+    fn default() -> Self {
+        LaserConfig {
+            height_mm: 1200.0,
+            sigma_px: 1.6,
+            peak: 520.0,
+            colour: [0.35, 1.0, 0.35],
+            speckle: 0.2,
+            reflectance_variation: 0.15,
+            speckle_grain_px: 0.0,
+            glints_per_frame: 0.0,
+            glint_gain: 6.0,
+        }
+    }
+}
+
+/// Ambient light, sensor noise and the optical defects pruning and filtering exist for.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ImageConfig {
+    /// Ambient gray level of the dark scene (0–255).
+    pub ambient: f64,
+    /// Relative brightening of the ambient towards the image centre (lens vignetting inverted).
+    pub ambient_gradient: f64,
+    /// Standard deviation of the sensor noise per channel, gray levels.
+    pub noise_sigma: f64,
+    /// Fraction of pixels that are salt (255) or pepper (0).
+    pub salt_pepper: f64,
+    /// Mean number of lit dust motes per frame (small bright blobs anywhere).
+    pub dust_per_frame: f64,
+    /// Probability that a frame shows a secondary reflection below the line.
+    pub reflection_probability: f64,
+    /// How far below the line the reflection appears, pixels.
+    pub reflection_offset_px: f64,
+    /// Reflection intensity relative to the stripe.
+    pub reflection_strength: f64,
+    /// Number of precomputed noise fields cycled through (more = less repetition).
+    pub noise_fields: usize,
+    /// Sunlight through a gap in the housing: a broad bright patch, its peak in gray levels added to
+    /// the ambient (0 = none). Where it falls, the global threshold cuts a wider stripe.
+    pub sunlight: f64,
+    /// The sunlit patch's radius (its Gaussian σ), pixels.
+    pub sunlight_radius_px: f64,
+}
+
+impl Default for ImageConfig {
+    fn default() -> Self {
+        ImageConfig {
+            ambient: 16.0,
+            ambient_gradient: 0.3,
+            noise_sigma: 2.0,
+            salt_pepper: 0.0005,
+            dust_per_frame: 0.0,
+            reflection_probability: 0.0,
+            reflection_offset_px: 25.0,
+            reflection_strength: 0.4,
+            noise_fields: 3,
+            sunlight: 0.0,
+            sunlight_radius_px: 120.0,
+        }
+    }
+}
+
+/// The camera's sensor: exposure, readout and the noise of the light itself. All off by default
+/// (an ideal global-shutter sensor with an instant exposure); the `realistic` preset turns them on.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SensorConfig {
+    /// Exposure time, seconds: the belt moves on while the pixels integrate, so the stripe is the
+    /// mean of the profiles over `speed × exposure` of belt (motion blur; 0.5 ms at 6 m/s is 3 mm).
+    /// The exposure is centred on the frame's timestamp.
+    pub exposure_s: f64,
+    /// Rolling shutter: the delay between the exposures of consecutive rows, seconds (0 = global
+    /// shutter). Rows below the ROI's middle see the belt later, rows above earlier.
+    pub line_time_s: f64,
+    /// Shot noise: gray levels per photo-electron. The light's own Poisson noise has a standard
+    /// deviation of `sqrt(shot_noise × signal)` gray levels (0 = none); `image.noise_sigma` is the
+    /// read noise beside it.
+    pub shot_noise: f64,
+    /// Blooming: the fraction of the charge above a saturated pixel's full well that spills into the
+    /// next row, on either side (0 = clipping only). A bright stripe grows wider and flat-topped.
+    pub blooming: f64,
+}
+
+impl Default for SensorConfig {
+    fn default() -> Self {
+        SensorConfig {
+            exposure_s: 0.0,
+            line_time_s: 0.0,
+            shot_noise: 0.0,
+            blooming: 0.0,
+        }
+    }
+}
+
+impl SensorConfig {
+    /// Whether any sensor effect is on (otherwise frames render on the plain path).
+    pub fn any(&self) -> bool {
+        self.exposure_s > 0.0
+            || self.line_time_s > 0.0
+            || self.shot_noise > 0.0
+            || self.blooming > 0.0
+    }
+}
+
+impl SceneConfig {
+    /// The same conveyor on another day, without material: this scene's belt (flat or troughed), camera,
+    /// laser and image conditions with the `empty-belt` preset's frames and speed (what a tare records).
+    pub fn emptied(&self) -> Result<SceneConfig, SimError> {
+        let mut empty = SceneConfig::preset("empty-belt")?;
+        empty.belt = self.belt.clone();
+        empty.camera = self.camera.clone();
+        empty.laser = self.laser.clone();
+        empty.image = self.image.clone();
+        empty.sensor = self.sensor.clone();
+        Ok(empty)
+    }
+
+    /// Loads the named preset (`assets/presets/NAME.toml`, embedded in the binary).
+    pub fn preset(name: &str) -> Result<SceneConfig, SimError> {
+        let (_, text) =
+            PRESETS
+                .iter()
+                .find(|(n, _)| *n == name)
+                .ok_or_else(|| SimError::UnknownPreset {
+                    name: name.to_owned(),
+                    known: preset_names().join(", "),
+                })?;
+        SceneConfig::from_toml(text).map_err(|e| match e {
+            SimError::Parse(reason) => SimError::Parse(format!("preset {name}: {reason}")),
+            other => other,
+        })
+    }
+
+    /// Parses and validates a scene TOML (the preset format).
+    pub fn from_toml(text: &str) -> Result<SceneConfig, SimError> {
+        let cfg: SceneConfig = toml::from_str(text).map_err(|e| SimError::Parse(e.to_string()))?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// The scene as TOML (every field, defaults included).
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).unwrap_or_default()
+    }
+
+    /// Checks every value; the error names the field.
+    pub fn validate(&self) -> Result<(), SimError> {
+        fn bad(field: &str, why: impl std::fmt::Display) -> SimError {
+            SimError::Invalid {
+                field: field.to_owned(),
+                reason: why.to_string(),
+            }
+        }
+        let pos = |field: &str, v: f64| -> Result<(), SimError> {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(bad(field, format!("must be a positive number, got {v}")))
+            }
+        };
+        let nonneg = |field: &str, v: f64| -> Result<(), SimError> {
+            if v.is_finite() && v >= 0.0 {
+                Ok(())
+            } else {
+                Err(bad(field, format!("must be a number ≥ 0, got {v}")))
+            }
+        };
+        let finite = |field: &str, v: f64| -> Result<(), SimError> {
+            if v.is_finite() {
+                Ok(())
+            } else {
+                Err(bad(field, format!("must be finite, got {v}")))
+            }
+        };
+        let unit = |field: &str, v: f64| -> Result<(), SimError> {
+            if (0.0..=1.0).contains(&v) {
+                Ok(())
+            } else {
+                Err(bad(field, format!("must lie in [0, 1], got {v}")))
+            }
+        };
+        if self.frames == 0 {
+            return Err(bad("frames", "must be at least 1"));
+        }
+        if self.frames > MAX_FRAMES {
+            return Err(bad(
+                "frames",
+                format!(
+                    "must be at most {MAX_FRAMES} (46 hours at 60 fps), got {}",
+                    self.frames
+                ),
+            ));
+        }
+        let b = &self.belt;
+        pos("belt.width_mm", b.width_mm)?;
+        if !(0.0..60.0).contains(&b.trough_angle_deg) {
+            return Err(bad(
+                "belt.trough_angle_deg",
+                format!("must lie in [0, 60), got {}", b.trough_angle_deg),
+            ));
+        }
+        if b.trough_angle_deg > 0.0 {
+            pos("belt.centre_roll_mm", b.centre_roll_mm)?;
+            if b.centre_roll_mm >= b.width_mm {
+                return Err(bad(
+                    "belt.centre_roll_mm",
+                    format!("must be shorter than the belt width {}", b.width_mm),
+                ));
+            }
+        }
+        let m = &self.motion;
+        pos("motion.fps", m.fps)?;
+        nonneg("motion.speed_m_s", m.speed_m_s)?;
+        nonneg("motion.timestamp_jitter_s", m.timestamp_jitter_s)?;
+        if m.timestamp_jitter_s * 3.0 >= 0.5 / m.fps {
+            return Err(bad(
+                "motion.timestamp_jitter_s",
+                "must be well below half the frame interval (3σ < 0.5/fps)",
+            ));
+        }
+        let mut last_t = f64::NEG_INFINITY;
+        for (i, [t, v]) in m.speed_profile.iter().enumerate() {
+            finite(&format!("motion.speed_profile[{i}] time"), *t)?;
+            nonneg(&format!("motion.speed_profile[{i}] speed"), *v)?;
+            if *t <= last_t {
+                return Err(bad(
+                    &format!("motion.speed_profile[{i}]"),
+                    "times must increase",
+                ));
+            }
+            last_t = *t;
+        }
+        let mat = &self.material;
+        pos("material.particle_min_mm", mat.particle_min_mm)?;
+        pos("material.particle_max_mm", mat.particle_max_mm)?;
+        if mat.particle_max_mm < mat.particle_min_mm {
+            return Err(bad(
+                "material.particle_max_mm",
+                "must be at least particle_min_mm",
+            ));
+        }
+        pos("material.particle_flatness", mat.particle_flatness)?;
+        pos("material.bulk_density_kg_m3", mat.bulk_density_kg_m3)?;
+        nonneg("material.surface_particles", mat.surface_particles)?;
+        for (i, h) in mat.heaps.iter().enumerate() {
+            let f = |n: &str| format!("material.heaps[{i}].{n}");
+            finite(&f("z_mm"), h.z_mm)?;
+            finite(&f("x_mm"), h.x_mm)?;
+            pos(&f("mass_kg"), h.mass_kg)?;
+            pos(&f("height_mm"), h.height_mm)?;
+            pos(&f("width_mm"), h.width_mm)?;
+            pos(&f("shape_exponent"), h.shape_exponent)?;
+            if h.count == 0 {
+                return Err(bad(&f("count"), "must be at least 1"));
+            }
+            nonneg(&f("spacing_mm"), h.spacing_mm)?;
+            nonneg(&f("x_jitter_mm"), h.x_jitter_mm)?;
+        }
+        for (i, bd) in mat.beds.iter().enumerate() {
+            let f = |n: &str| format!("material.beds[{i}].{n}");
+            finite(&f("start_mm"), bd.start_mm)?;
+            pos(&f("length_mm"), bd.length_mm)?;
+            nonneg(&f("load_kg_m"), bd.load_kg_m)?;
+            pos(&f("width_fraction"), bd.width_fraction)?;
+            if bd.width_fraction > 1.2 {
+                return Err(bad(&f("width_fraction"), "must be at most 1.2"));
+            }
+            finite(&f("x_offset_mm"), bd.x_offset_mm)?;
+            unit(&f("load_variation"), bd.load_variation)?;
+            nonneg(&f("taper_mm"), bd.taper_mm)?;
+        }
+        for (i, s) in mat.scatter.iter().enumerate() {
+            let f = |n: &str| format!("material.scatter[{i}].{n}");
+            finite(&f("start_mm"), s.start_mm)?;
+            pos(&f("length_mm"), s.length_mm)?;
+            pos(&f("width_mm"), s.width_mm)?;
+            finite(&f("x_offset_mm"), s.x_offset_mm)?;
+            if !(s.spacing_mm.is_finite() && s.spacing_mm >= mat.particle_max_mm) {
+                return Err(bad(
+                    &f("spacing_mm"),
+                    format!(
+                        "must be at least material.particle_max_mm = {}",
+                        mat.particle_max_mm
+                    ),
+                ));
+            }
+            unit(&f("fill"), s.fill)?;
+        }
+        nonneg("material.repeat_mm", mat.repeat_mm)?;
+        if mat.repeat_mm > 0.0 {
+            if mat.repeat_mm < 100.0 {
+                return Err(bad(
+                    "material.repeat_mm",
+                    format!(
+                        "must be 0 (no repetition) or at least 100 mm, got {}",
+                        mat.repeat_mm
+                    ),
+                ));
+            }
+            let (lo, hi) = mat.z_extent();
+            if hi - lo > 16.0 * mat.repeat_mm {
+                return Err(bad(
+                    "material.repeat_mm",
+                    format!(
+                        "the material spans {:.0} mm of belt, more than 16 repetitions of {} mm would overlap",
+                        hi - lo,
+                        mat.repeat_mm
+                    ),
+                ));
+            }
+        }
+        let cells = mat.particle_estimate(self.belt.width_mm);
+        if cells > MAX_PARTICLES {
+            return Err(bad(
+                "material",
+                format!(
+                    "would place about {cells:.0} particles (at most {MAX_PARTICLES:.0}): fewer or shorter beds, heaps or scatter, or a lower surface_particles"
+                ),
+            ));
+        }
+        let c = &self.camera;
+        if c.width == 0 || c.height == 0 {
+            return Err(bad("camera.width/height", "the image must not be empty"));
+        }
+        pos("camera.fx", c.fx)?;
+        pos("camera.fy", c.fy)?;
+        finite("camera.cx", c.cx)?;
+        finite("camera.cy", c.cy)?;
+        for (i, d) in c.dist.iter().enumerate() {
+            finite(&format!("camera.dist[{i}]"), *d)?;
+        }
+        pos("camera.height_mm", c.height_mm)?;
+        pos("camera.distance_mm", c.distance_mm)?;
+        finite("camera.target_height_mm", c.target_height_mm)?;
+        if c.target_height_mm >= c.height_mm {
+            return Err(bad(
+                "camera.target_height_mm",
+                "must be below the camera (camera.height_mm)",
+            ));
+        }
+        if !c.roi.fits(c.width, c.height) {
+            return Err(bad(
+                "camera.roi",
+                format!(
+                    "the ROI {} does not lie inside the {}x{} frame",
+                    c.roi, c.width, c.height
+                ),
+            ));
+        }
+        let l = &self.laser;
+        pos("laser.height_mm", l.height_mm)?;
+        if !(l.sigma_px.is_finite() && (0.3..=20.0).contains(&l.sigma_px)) {
+            return Err(bad("laser.sigma_px", "must lie in [0.3, 20]"));
+        }
+        nonneg("laser.peak", l.peak)?;
+        for (i, v) in l.colour.iter().enumerate() {
+            nonneg(&format!("laser.colour[{i}]"), *v)?;
+        }
+        unit("laser.speckle", l.speckle)?;
+        unit("laser.reflectance_variation", l.reflectance_variation)?;
+        if !(l.speckle_grain_px.is_finite() && (0.0..=16.0).contains(&l.speckle_grain_px)) {
+            return Err(bad("laser.speckle_grain_px", "must lie in [0, 16]"));
+        }
+        if !(l.glints_per_frame.is_finite() && (0.0..=100.0).contains(&l.glints_per_frame)) {
+            return Err(bad("laser.glints_per_frame", "must lie in [0, 100]"));
+        }
+        nonneg("laser.glint_gain", l.glint_gain)?;
+        let im = &self.image;
+        if !(0.0..=255.0).contains(&im.ambient) {
+            return Err(bad("image.ambient", "must lie in [0, 255]"));
+        }
+        unit("image.ambient_gradient", im.ambient_gradient)?;
+        nonneg("image.noise_sigma", im.noise_sigma)?;
+        unit("image.salt_pepper", im.salt_pepper)?;
+        nonneg("image.dust_per_frame", im.dust_per_frame)?;
+        unit("image.reflection_probability", im.reflection_probability)?;
+        nonneg("image.reflection_offset_px", im.reflection_offset_px)?;
+        nonneg("image.reflection_strength", im.reflection_strength)?;
+        if im.noise_fields == 0 || im.noise_fields > 16 {
+            return Err(bad("image.noise_fields", "must lie in 1..=16"));
+        }
+        if !(0.0..=255.0).contains(&im.sunlight) {
+            return Err(bad("image.sunlight", "must lie in [0, 255]"));
+        }
+        pos("image.sunlight_radius_px", im.sunlight_radius_px)?;
+        let s = &self.sensor;
+        // The frame interval bounds exposure and readout: a sensor cannot integrate longer than it.
+        let interval = 1.0 / self.motion.fps;
+        if !(s.exposure_s.is_finite() && (0.0..=interval).contains(&s.exposure_s)) {
+            return Err(bad(
+                "sensor.exposure_s",
+                format!("must lie in [0, {interval:.4}] (the frame interval)"),
+            ));
+        }
+        let readout = s.line_time_s * f64::from(self.camera.height);
+        if !(s.line_time_s.is_finite() && s.line_time_s >= 0.0 && readout <= interval) {
+            return Err(bad(
+                "sensor.line_time_s",
+                format!(
+                    "must be ≥ 0, and its readout of the {} rows within the frame interval \
+                     ({interval:.4} s)",
+                    self.camera.height
+                ),
+            ));
+        }
+        if !(s.shot_noise.is_finite() && (0.0..=10.0).contains(&s.shot_noise)) {
+            return Err(bad("sensor.shot_noise", "must lie in [0, 10]"));
+        }
+        unit("sensor.blooming", s.blooming)?;
+        Ok(())
+    }
+
+    /// The same scene without any noise or defect: no sensor noise, shot noise, salt-and-pepper,
+    /// speckle, reflectance variation, glints, dust, reflections, ambient gradient, sunlight or
+    /// timestamp jitter (exposure, readout and blooming are the sensor's, not noise: they stay).
+    pub fn noise_free(mut self) -> SceneConfig {
+        self.image.noise_sigma = 0.0;
+        self.image.salt_pepper = 0.0;
+        self.image.dust_per_frame = 0.0;
+        self.image.reflection_probability = 0.0;
+        self.image.ambient_gradient = 0.0;
+        self.laser.speckle = 0.0;
+        self.laser.reflectance_variation = 0.0;
+        self.laser.glints_per_frame = 0.0;
+        self.image.sunlight = 0.0;
+        self.sensor.shot_noise = 0.0;
+        self.motion.timestamp_jitter_s = 0.0;
+        self
+    }
+}
+
+/// Most frames a scene may have (the frame clock is held in memory: 24 bytes a frame).
+pub const MAX_FRAMES: usize = 10_000_000;
+/// Most particles one placement of the material may hold (≈ 70 bytes each, and the time to place them).
+const MAX_PARTICLES: f64 = 20e6;
+
+impl MaterialConfig {
+    /// The belt coordinates the material (one repetition) covers, mm (`(0, 0)` without material).
+    pub fn z_extent(&self) -> (f64, f64) {
+        let mut ext: Option<(f64, f64)> = None;
+        let mut add = |a: f64, b: f64| {
+            ext = Some(ext.map_or((a, b), |(lo, hi)| (lo.min(a), hi.max(b))));
+        };
+        for b in &self.beds {
+            add(b.start_mm, b.start_mm + b.length_mm);
+        }
+        for h in &self.heaps {
+            let c = h.mass_kg / self.bulk_density_kg_m3 * 1e9 * (h.shape_exponent + 1.0)
+                / (std::f64::consts::PI * 0.5 * h.width_mm * h.height_mm);
+            add(h.z_mm - c, h.z_mm + h.count as f64 * h.spacing_mm + c);
+        }
+        for s in &self.scatter {
+            add(s.start_mm, s.start_mm + s.length_mm + s.spacing_mm);
+        }
+        ext.unwrap_or((0.0, 0.0))
+    }
+
+    /// About how many particles one placement of the material holds (surface sites and scatter
+    /// lattice cells), to refuse scenes that would not fit in memory.
+    pub fn particle_estimate(&self, belt_width_mm: f64) -> f64 {
+        let mean_d = 0.5 * (self.particle_min_mm + self.particle_max_mm);
+        let per_area = self.surface_particles / (mean_d * mean_d);
+        let mut n = 0.0;
+        for b in &self.beds {
+            n += per_area * b.length_mm * b.width_fraction * belt_width_mm;
+        }
+        for h in &self.heaps {
+            let c = h.mass_kg / self.bulk_density_kg_m3 * 1e9 * (h.shape_exponent + 1.0)
+                / (std::f64::consts::PI * 0.5 * h.width_mm * h.height_mm);
+            n += h.count as f64 * (1.0 + per_area * std::f64::consts::PI * 0.5 * h.width_mm * c);
+        }
+        for s in &self.scatter {
+            let cells = (s.length_mm / s.spacing_mm).floor().max(1.0)
+                * (s.width_mm / s.spacing_mm).floor().max(1.0);
+            n += cells;
+        }
+        if n.is_nan() { f64::INFINITY } else { n }
+    }
+}
+
+/// The names of the embedded presets.
+pub fn preset_names() -> Vec<&'static str> {
+    PRESETS.iter().map(|(n, _)| *n).collect()
+}
