@@ -6,9 +6,8 @@
 #[path = "../benches/support/soak.rs"]
 mod soak;
 
-mod support {
-    pub mod rrd;
-}
+#[path = "support/mod.rs"]
+mod support;
 
 /// Resident memory is the process's: the two soaks run one at a time, each after the heap the other
 /// freed has gone back to the system, so neither counts the other's.

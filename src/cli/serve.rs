@@ -75,7 +75,11 @@ struct Defaults {
 }
 
 /// A conveyor's opened source, its pipeline settings and the remarks on it.
-type Opened = (Arc<dyn flowtwin_io::FrameSource>, PipelineConfig, Vec<String>);
+type Opened = (
+    Arc<dyn flowtwin_io::FrameSource>,
+    PipelineConfig,
+    Vec<String>,
+);
 
 /// Opens one conveyor's source as its site file says.
 struct Opener {
@@ -151,10 +155,7 @@ impl SourceOpener for Opener {
 
 impl Opener {
     /// Opens the conveyor's frames directory or video, with its pipeline settings and remarks.
-    fn open_recorded(
-        &self,
-        recording: Recording,
-    ) -> Result<Opened, String> {
+    fn open_recorded(&self, recording: Recording) -> Result<Opened, String> {
         let input = self.recorded(recording).open().map_err(|e| e.to_string())?;
         let mut config = self.base_config(input.calibration.clone());
         config.belt = self.belt()?;

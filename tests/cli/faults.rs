@@ -3,16 +3,11 @@
 //! the console and in the recording's `log`), the frames processed after the fault (metrics rows) and
 //! that the outputs are readable (the `.rrd` decodes and is finalised, the CSV parses, the PLY is whole).
 
-mod support {
-    pub mod rrd;
-    pub mod runs;
-}
-
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use support::runs::{
+use crate::support::runs::{
     Metrics, RunOutputs, assert_warned, flowtwin, ply_counts, run_with_outputs, simulate, stderr,
     warnings,
 };
@@ -477,14 +472,14 @@ fn ctrl_c_leaves_complete_outputs() {
     let n = m.rows.len();
     assert!(n > 50, "{n} frames");
     assert!(err.contains(&format!("SIGINT after {n} frames")), "{err}");
-    assert!(support::rrd::has_footer(&rrd));
+    assert!(crate::support::rrd::has_footer(&rrd));
     for f in [&rrd, &metrics, &mesh] {
         assert!(
             !flowtwin_io::output::temp_path(f).exists(),
             "{f:?} left its temporary file"
         );
     }
-    let d = support::rrd::read(&rrd);
+    let d = crate::support::rrd::read(&rrd);
     assert_eq!(d.frames, (0..n as i64).collect());
     assert!(d.log_contains(&format!("SIGINT after {n} frames")));
     assert_eq!(m.frames(), (0..n).collect::<Vec<_>>());
@@ -523,7 +518,12 @@ fn live_viewer_going_away_mid_stream() {
         .expect("a free port")
         .port();
     let mut server = Command::new(std::env::current_exe().unwrap())
-        .args(["grpc_server_process", "--exact", "--ignored", "--nocapture"])
+        .args([
+            "faults::grpc_server_process",
+            "--exact",
+            "--ignored",
+            "--nocapture",
+        ])
         .env("FLOWTWIN_TEST_GRPC_PORT", port.to_string())
         .stdout(Stdio::null())
         .stderr(Stdio::null())
@@ -572,7 +572,7 @@ fn live_viewer_going_away_mid_stream() {
     let told = format!("live viewer at {url} went away");
     assert!(err.contains(&told), "{err}");
     assert!(err.contains(&format!("the recording to {} goes on", rrd.display())));
-    let d = support::rrd::read(&rrd);
+    let d = crate::support::rrd::read(&rrd);
     assert_eq!(d.frames, (0..1500).collect(), "every frame is in the file");
     assert!(d.log_contains(&told), "{:?}", d.log);
     assert_eq!(Metrics::read(&metrics).rows.len(), 1500);

@@ -2,19 +2,13 @@
 //! something, or to accept what it should refuse (outputs written in place, colliding outputs, inputs
 //! that hang or flood the run, clocks that jump, full disks, closed pipes), and checks what happens now.
 
-mod support {
-    pub mod net;
-    pub mod rrd;
-    pub mod runs;
-}
-
 use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
+use crate::support::runs::{Metrics, flowtwin, simulate, stderr};
 use flowtwin_io::output::temp_path;
-use support::runs::{Metrics, flowtwin, simulate, stderr};
 
 const FRAMES: usize = 30;
 
@@ -179,8 +173,8 @@ fn memory_holds_a_window_and_the_export_holds_the_whole_run() {
     ]);
     assert!(out.status.success(), "{}", stderr(&out));
     let (a, b) = (
-        support::runs::ply_counts(&mesh),
-        support::runs::ply_counts(&short),
+        crate::support::runs::ply_counts(&mesh),
+        crate::support::runs::ply_counts(&short),
     );
     assert_eq!(a, b, "the streamed export equals the one kept whole");
     assert_eq!(a.1 as u64, summary["triangles"].as_u64().unwrap());
@@ -208,7 +202,7 @@ fn a_killed_run_leaves_the_previous_recording_and_sighup_finishes_like_ctrl_c() 
     ]);
     assert!(out.status.success(), "{}", stderr(&out));
     let good = std::fs::read(&rrd).unwrap();
-    assert!(support::rrd::has_footer(&rrd));
+    assert!(crate::support::rrd::has_footer(&rrd));
     let mut child = long_run(&["--save", s(&rrd)]);
     wait_for_bytes(&mut child, &rrd, 100_000);
     signal(&child, "-KILL");
@@ -218,7 +212,7 @@ fn a_killed_run_leaves_the_previous_recording_and_sighup_finishes_like_ctrl_c() 
         good,
         "the previous recording is untouched"
     );
-    assert!(support::rrd::has_footer(&rrd));
+    assert!(crate::support::rrd::has_footer(&rrd));
     // The killed run's half-written file is left beside the path, for the next run to reuse.
     assert!(temp_path(&rrd).exists());
 
@@ -230,9 +224,9 @@ fn a_killed_run_leaves_the_previous_recording_and_sighup_finishes_like_ctrl_c() 
     let (code, err) = finish(child);
     assert_eq!(code, Some(129), "{err}");
     assert!(err.contains("SIGHUP after"), "{err}");
-    assert!(support::rrd::has_footer(&rrd));
+    assert!(crate::support::rrd::has_footer(&rrd));
     let n = Metrics::read(&metrics).rows.len();
-    assert_eq!(support::rrd::read(&rrd).frames.len(), n);
+    assert_eq!(crate::support::rrd::read(&rrd).frames.len(), n);
     assert!(!temp_path(&rrd).exists() && !temp_path(&metrics).exists());
 }
 
@@ -428,7 +422,7 @@ fn listening_on(port: u16) -> Option<String> {
 /// Row 8: `--serve` listens on this machine only unless told otherwise, and prints what it binds.
 #[test]
 fn serve_binds_this_machine_only() {
-    let port = support::net::free_port();
+    let port = crate::support::net::free_port();
     let mut child = spawn_run(
         "600",
         &[
@@ -666,7 +660,7 @@ fn two_runs_cannot_write_one_file() {
         signal(&c, "-INT");
         finish(c);
     }
-    assert!(support::rrd::has_footer(&rrd));
+    assert!(crate::support::rrd::has_footer(&rrd));
 }
 
 /// Row 13: a full disk stops the run with one clear line naming it, within seconds: the file
@@ -729,7 +723,10 @@ fn a_stdout_viewer_that_goes_away_does_not_stop_the_run() {
     let (code, err) = finish(child);
     assert_eq!(code, Some(0), "{err}");
     assert!(err.to_lowercase().contains("broken pipe"), "{err}");
-    assert!(support::rrd::has_footer(&rrd), "the recording is finished");
+    assert!(
+        crate::support::rrd::has_footer(&rrd),
+        "the recording is finished"
+    );
 }
 
 /// Row 14: a closed stdout is one line and a clean failure, not a panic.

@@ -3,17 +3,13 @@
 //! the MQTT messages of the same periods (the embedded broker, read by rumqttc). Bad clients (garbage
 //! bytes, unknown nodes, writes, oversized reads) get protocol errors while the others go on.
 
-mod support {
-    pub mod net;
-    pub mod opcua;
-}
-
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+use crate::support::net::{free_port, wait_for_port};
 use opcua::client::{ClientBuilder, DataChangeCallback, IdentityToken, Session};
 use opcua::crypto::SecurityPolicy;
 use opcua::types::{
@@ -23,7 +19,6 @@ use opcua::types::{
     StatusCode, TimestampsToReturn, Variant, WriteValue,
 };
 use rumqttc::{Client, Event, MqttOptions, Packet, QoS};
-use support::net::{free_port, wait_for_port};
 
 struct Ports {
     mqtt: u16,
@@ -228,7 +223,7 @@ fn ns_node(ns: u16, path: &str) -> NodeId {
 }
 
 async fn namespace_index(s: &Session) -> u16 {
-    support::opcua::namespace_index(s)
+    crate::support::opcua::namespace_index(s)
         .await
         .expect("flowtwin's namespace")
 }

@@ -2,18 +2,14 @@
 //! here on a free port; `.ci/run` installs it). A subscriber (rumqttc) records every message; the
 //! tests stop the broker mid-run, `kill -9` the service, and hand it bad site files.
 
-mod support {
-    pub mod net;
-}
-
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+use crate::support::net::{free_port, wait_for_port};
 use rumqttc::{Client, Event, MqttOptions, Packet, QoS};
-use support::net::{free_port, wait_for_port};
 
 fn flowtwin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_flowtwin"))

@@ -2,16 +2,11 @@
 
 use std::path::Path;
 
-mod support {
-    pub mod rrd;
-    pub mod runs;
-}
-
-use support::runs::flowtwin;
+use crate::support::runs::flowtwin;
 
 /// `flowtwin simulate` of `frames` PNG frames (seed 41).
 fn simulate(dir: &Path, preset: &str, frames: usize) {
-    support::runs::simulate(dir, preset, frames, "png");
+    crate::support::runs::simulate(dir, preset, frames, "png");
 }
 
 /// 12 frames (240 mm of belt at 1.2 m/s) across a 110 mm heap: the line is loaded in every frame.
@@ -44,7 +39,11 @@ fn features_prints_table_one_for_every_method() {
         "41",
         "-q",
     ]);
-    assert!(out.status.success(), "{}", support::runs::stderr(&out));
+    assert!(
+        out.status.success(),
+        "{}",
+        crate::support::runs::stderr(&out)
+    );
     let out = flowtwin(&["features", "--frames", frames.to_str().unwrap(), "--json"]);
     assert!(
         out.status.success(),
@@ -277,7 +276,11 @@ fn run_takes_a_scene_file() {
         "--no-save",
         "--json",
     ]);
-    assert!(out.status.success(), "{}", support::runs::stderr(&out));
+    assert!(
+        out.status.success(),
+        "{}",
+        crate::support::runs::stderr(&out)
+    );
     let json: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
     assert_eq!(json["frames"], 12);
     assert!(
@@ -289,6 +292,6 @@ fn run_takes_a_scene_file() {
     std::fs::write(&bad, "frames = \"twelve\"\n").expect("scene");
     let out = flowtwin(&["run", "--scene", bad.to_str().unwrap(), "--no-save"]);
     assert!(!out.status.success());
-    let err = support::runs::stderr(&out);
+    let err = crate::support::runs::stderr(&out);
     assert!(err.contains("bad.toml") && err.contains("frames"), "{err}");
 }

@@ -4,15 +4,12 @@
 //!
 //! The video tests need `ffmpeg` and `ffprobe` on PATH (`apt-get install -y ffmpeg`; `.ci/run` does it).
 
-mod support {
-    pub mod rrd;
-    pub mod runs;
-}
-
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use support::runs::{RunOutputs, assert_warned, flowtwin, run_with_outputs, simulate, stderr};
+use crate::support::runs::{
+    RunOutputs, assert_warned, flowtwin, run_with_outputs, simulate, stderr,
+};
 
 const FRAMES: usize = 30;
 

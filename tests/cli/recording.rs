@@ -1,14 +1,11 @@
 //! The Rerun recording: record simulated and synthetic frames to a `.rrd`, decode it with rerun's own
 //! decoder and check the entities, the `frame` timeline and the mesh triangles.
 
-mod support {
-    pub mod sim_frames;
-}
-
 use std::collections::{BTreeMap, BTreeSet};
 use std::io::BufReader;
 use std::path::Path;
 
+use crate::support::sim_frames::SimDriver;
 use flowtwin_core::geometry::cloud::PlanePoint;
 use flowtwin_core::geometry::mesh::MeshChunk;
 use flowtwin_core::image::features::PixelPoint;
@@ -19,7 +16,6 @@ use rerun::StoreKind;
 use rerun::archetypes::Mesh3D;
 use rerun::external::re_log_encoding::DecoderApp;
 use rerun::log::{Chunk, LogMsg};
-use support::sim_frames::SimDriver;
 
 /// What a decoded recording holds (recording store only, blueprint left out).
 #[derive(Debug, Default)]

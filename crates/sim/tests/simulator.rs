@@ -523,7 +523,7 @@ fn readme_pictures() {
     let k = 60;
     let frame = sim.frame(k);
     let img = rgb(&frame.roi_image);
-    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/readme");
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/readme");
     std::fs::create_dir_all(&dir).expect("mkdir");
     // The lower rows of the ROI hold the line; the rows above are only dark noise.
     let crop = ::image::imageops::crop_imm(img, 0, 330, img.width(), 170).to_image();

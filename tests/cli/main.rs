@@ -1,0 +1,15 @@
+//! The `flowtwin` commands end to end, one test binary: `calibrate`, `simulate`/`features`/`run`/`bench`
+//! (`cli`), `eval`, bad inputs and faults (`faults`, `hostile`, `inputs`), the recording (`recording`)
+//! and `tare`.
+
+#[path = "../support/mod.rs"]
+mod support;
+
+mod calibrate;
+mod cli;
+mod eval;
+mod faults;
+mod hostile;
+mod inputs;
+mod recording;
+mod tare;
