@@ -117,7 +117,11 @@ fn main() {
     opts.save = save.then(|| tmp.clone());
     let mut recorder = Recorder::new(&opts, &SceneInfo::from_calibration(&cal)).expect("recorder");
     let pconfig = PipelineConfig {
-        image: ImageParams::default(),
+        // Algorithm 1, as the figures in docs/benchmarks.md were measured.
+        image: ImageParams {
+            method: flowtwin_core::image::stage::Method::Paper,
+            ..ImageParams::default()
+        },
         geometry: GeometryParams::default(),
         calibration: cal,
         belt: None,

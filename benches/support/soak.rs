@@ -146,7 +146,11 @@ pub fn run(
     let mut geometry = GeometryParams::default();
     geometry.surface.keep_mm = Some(opts.keep_m * 1000.0);
     let config = PipelineConfig {
-        image: ImageParams::default(),
+        // Algorithm 1, as the figures in docs/benchmarks.md were measured.
+        image: ImageParams {
+            method: flowtwin_core::image::stage::Method::Paper,
+            ..ImageParams::default()
+        },
         geometry,
         calibration: sim.calibration().clone(),
         belt: Some(belt),

@@ -7,6 +7,7 @@
 
 use std::sync::OnceLock;
 
+use flowtwin_core::choice::Choice;
 use flowtwin_core::geometry::calibration::Calibration;
 use flowtwin_core::geometry::measure::BeltProfile;
 use flowtwin_core::geometry::reconstruct::GeometryParams;

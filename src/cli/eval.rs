@@ -12,6 +12,7 @@ use flowtwin_core::image::stage::Method;
 use flowtwin_eval::output;
 use flowtwin_eval::report::{self, Condition, Plan, Reconstruction};
 
+use super::options::GEOMETRY;
 use super::options::ImageArgs;
 use super::values;
 
@@ -39,10 +40,10 @@ pub struct EvalArgs {
     #[arg(long, value_parser = super::values::choice::<Method>(), value_delimiter = ',')]
     pub method: Vec<Method>,
     /// Interpolation: the largest distance (mm) between rows before rows are inserted (paper: z_d = 20).
-    #[arg(long, default_value_t = 20.0, allow_negative_numbers = true, value_parser = values::positive_mm)]
+    #[arg(long, default_value_t = GEOMETRY.interpolation.z_d, allow_negative_numbers = true, value_parser = values::positive_mm)]
     pub zd: f64,
     /// Interpolation: interpolated points closer than this (mm) are merged (paper: c_f = 10).
-    #[arg(long, default_value_t = 10.0, allow_negative_numbers = true, value_parser = values::mm)]
+    #[arg(long, default_value_t = GEOMETRY.interpolation.c_f, allow_negative_numbers = true, value_parser = values::mm)]
     pub cf: f64,
     /// Threads that render the scenes and tare the belt (default: the number of cores; timing uses one).
     #[arg(long, value_parser = values::at_least_one)]

@@ -10,7 +10,7 @@ use anyhow::Context;
 use flowtwin_core::frame::Roi;
 use flowtwin_core::geometry::calibration::Calibration;
 use flowtwin_core::image::stage::Method;
-use flowtwin_eval::{feature_table, load_source};
+use flowtwin_eval::{MethodRow, feature_table, load_source};
 use flowtwin_io::frames;
 
 use super::options::{self, ImageArgs};
@@ -86,6 +86,11 @@ pub fn run(args: FeaturesArgs) -> anyhow::Result<()> {
         args.frames.display(),
         set.len()
     );
+    print_table(&rows)
+}
+
+/// Table I as a Markdown table on stdout.
+fn print_table(rows: &[MethodRow]) -> anyhow::Result<()> {
     out!(
         "| {:<14} | {:>16} | {:>16} | {:>8} | {:>18} | {:>18} | {:>15} |",
         "method",
@@ -106,7 +111,7 @@ pub fn run(args: FeaturesArgs) -> anyhow::Result<()> {
         "",
         ""
     );
-    for r in &rows {
+    for r in rows {
         let mm = r
             .error_area_mm2
             .map(|s| format!("{s:.1}"))

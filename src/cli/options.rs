@@ -2,6 +2,8 @@
 //! (`--method` and the paper's coefficients) and the geometry (`--zd`, `--cf`, the variants).
 //! The tuning knobs are in `--help` only; `-h` shows what a user sets.
 
+use std::sync::LazyLock;
+
 use flowtwin_core::geometry::interpolate::InterpolationMethod;
 use flowtwin_core::geometry::mesh::Triangulator;
 use flowtwin_core::geometry::reconstruct::GeometryParams;
@@ -12,74 +14,78 @@ use flowtwin_viz::DEFAULT_GRPC_HISTORY;
 
 use super::values;
 
+/// The library's defaults, which are the command line's: one source for both.
+pub static IMAGE: LazyLock<ImageParams> = LazyLock::new(ImageParams::default);
+pub static GEOMETRY: LazyLock<GeometryParams> = LazyLock::new(GeometryParams::default);
+
 /// The image-stage options (`--threshold`, the paper's `--c2`, `--c31`, `--c32`, the project's knobs).
 #[derive(Debug, Clone, clap::Args)]
 #[command(next_help_heading = "Detector")]
 pub struct ImageArgs {
     /// Binarisation threshold (0–255): a pixel is laser when its gray value is above it (paper §III-A).
-    #[arg(long, default_value_t = 60, allow_negative_numbers = true, value_parser = values::gray_level)]
+    #[arg(long, default_value_t = IMAGE.preprocess.threshold, allow_negative_numbers = true, value_parser = values::gray_level)]
     pub threshold: u8,
     /// Algorithm 1, step 2: minimum Manhattan distance (px) between retained points (paper: 2).
-    #[arg(long, default_value_t = 2, allow_negative_numbers = true, value_parser = values::pixels, hide_short_help = true)]
+    #[arg(long, default_value_t = IMAGE.paper.c2, allow_negative_numbers = true, value_parser = values::pixels, hide_short_help = true)]
     pub c2: u32,
     /// Algorithm 1, step 3: collinearity tolerance (px) to the neighbours' line (paper: 0.5).
-    #[arg(long, default_value_t = 0.5, allow_negative_numbers = true, value_parser = values::non_negative, hide_short_help = true)]
+    #[arg(long, default_value_t = IMAGE.paper.c31, allow_negative_numbers = true, value_parser = values::non_negative, hide_short_help = true)]
     pub c31: f64,
     /// Algorithm 1, step 3: Manhattan distance (px) after which a point is always kept (paper: 30).
-    #[arg(long, default_value_t = 30, allow_negative_numbers = true, value_parser = values::pixels, hide_short_help = true)]
+    #[arg(long, default_value_t = IMAGE.paper.c32, allow_negative_numbers = true, value_parser = values::pixels, hide_short_help = true)]
     pub c32: u32,
     /// `simplify` method: the largest vertical distance (px) of the polyline from the skeleton.
-    #[arg(long, default_value_t = 1.5, allow_negative_numbers = true, value_parser = values::non_negative, hide_short_help = true)]
+    #[arg(long, default_value_t = IMAGE.simplify.epsilon, allow_negative_numbers = true, value_parser = values::non_negative, hide_short_help = true)]
     pub epsilon: f64,
     /// `subpixel` method: the largest vertical distance (px) of the polyline from the sub-pixel line.
-    #[arg(long, default_value_t = 0.5, allow_negative_numbers = true, value_parser = values::non_negative, hide_short_help = true)]
+    #[arg(long, default_value_t = IMAGE.subpixel.epsilon, allow_negative_numbers = true, value_parser = values::non_negative, hide_short_help = true)]
     pub subpixel_epsilon: f64,
     /// `subpixel` method: raise its bound to this many times the frame's measured centre noise, so a
     /// noisy stripe keeps the points its shape needs (0: the fixed --subpixel-epsilon).
-    #[arg(long, default_value_t = 3.0, allow_negative_numbers = true, value_parser = values::non_negative, hide_short_help = true)]
+    #[arg(long, default_value_t = IMAGE.subpixel.noise_factor, allow_negative_numbers = true, value_parser = values::non_negative, hide_short_help = true)]
     pub subpixel_noise_factor: f64,
     /// The stripe centre across the stripe (subpixel and --centre-line gray): centroid (of every pixel
     /// of the stripe above --threshold) or half-max (of the stripe's core above half its height over
     /// the local background).
-    #[arg(long, value_parser = values::choice::<CentreEstimator>(), default_value_t = CentreEstimator::Centroid, hide_short_help = true)]
+    #[arg(long, value_parser = values::choice::<CentreEstimator>(), default_value_t = IMAGE.subpixel.estimator, hide_short_help = true)]
     pub centre_estimator: CentreEstimator,
     /// Stripe centres further than this many times the frame's centre noise (and 1 px) from their
     /// four neighbouring columns' median take that median (speckle grains, glints); 0 keeps them.
-    #[arg(long, default_value_t = 5.0, allow_negative_numbers = true, value_parser = values::non_negative, hide_short_help = true)]
+    #[arg(long, default_value_t = IMAGE.subpixel.outlier_factor, allow_negative_numbers = true, value_parser = values::non_negative, hide_short_help = true)]
     pub outlier_factor: f64,
     /// The full-resolution line cross-sections and volume are measured on: skeleton (the paper's
     /// pixels), run (binary stripe midpoints) or gray (stripe centroids); `subpixel` uses its own.
-    #[arg(long, value_parser = values::choice::<CentreLine>(), default_value_t = CentreLine::Gray, hide_short_help = true)]
+    #[arg(long, value_parser = values::choice::<CentreLine>(), default_value_t = IMAGE.centre_line, hide_short_help = true)]
     pub centre_line: CentreLine,
     /// Skeleton pieces smaller than this (px) lying above the line (dust, specks): removed before
     /// --line-choice topmost, counted for the dusty-frame warning with path (which passes over them);
     /// 0 keeps everything, as the paper. Not used by subpixel on the stripe (--line-source), which
     /// counts what its path passed over.
-    #[arg(long, default_value_t = 6, hide_short_help = true)]
+    #[arg(long, default_value_t = IMAGE.min_component_px, hide_short_help = true)]
     pub min_component: usize,
     /// After pruning, judge pieces of the line this many columns long or shorter against the line
     /// around them, and replace or drop those further than --continuity-offset (dust, glints,
     /// reflections in a gap of the line); 0 keeps them, as the paper. After subpixel's path over the
     /// stripe, a piece runs on across the gaps the path steps over for free (a line in dashes).
-    #[arg(long, default_value_t = 12, hide_short_help = true)]
+    #[arg(long, default_value_t = IMAGE.continuity.max_piece_px, hide_short_help = true)]
     pub continuity_piece: usize,
     /// Rows (px) a judged piece may lie from the line around it; also the jump that splits the line
     /// into pieces (see --continuity-piece).
-    #[arg(long, default_value_t = 20, hide_short_help = true)]
+    #[arg(long, default_value_t = IMAGE.continuity.max_offset_px, hide_short_help = true)]
     pub continuity_offset: u16,
     /// Pieces up to this many columns are judged too, but only when they lie below the line (a
     /// reflection filling a gap of a faint line; see --continuity-piece).
-    #[arg(long, default_value_t = 24, hide_short_help = true)]
+    #[arg(long, default_value_t = IMAGE.continuity.max_sunk_piece_px, hide_short_help = true)]
     pub continuity_sunk_piece: usize,
     /// How the line is chosen among the thinned skeleton's pixels of each column: path (the best path
     /// through all of them: dust above the line and reflections in its gaps are excursions it does not
     /// take) or topmost (the paper: the topmost pixel of each column).
-    #[arg(long, value_parser = values::choice::<LineChoice>(), default_value_t = LineChoice::Path, hide_short_help = true)]
+    #[arg(long, value_parser = values::choice::<LineChoice>(), default_value_t = IMAGE.line_choice, hide_short_help = true)]
     pub line_choice: LineChoice,
     /// What subpixel chooses its line among before it reads the centres: stripe (the binary stripe's
-    /// runs per column, no thinning; about twice as fast on a loaded frame; with --line-choice path) or
+    /// runs per column, no thinning, the faster; with --line-choice path) or
     /// skeleton (the thinned skeleton, as the paper's detectors; always with --line-choice topmost).
-    #[arg(long, value_parser = values::choice::<LineSource>(), default_value_t = LineSource::Stripe, hide_short_help = true)]
+    #[arg(long, value_parser = values::choice::<LineSource>(), default_value_t = IMAGE.line_source, hide_short_help = true)]
     pub line_source: LineSource,
 }
 
@@ -118,7 +124,7 @@ pub struct DetectorArgs {
     /// (Algorithm 1 as published), paper-adjacent, harris, fast (the paper's baselines), simplify.
     ///
     /// Tare the empty belt with the same detector as the run.
-    #[arg(long, value_parser = values::choice::<Method>(), default_value_t = Method::Subpixel)]
+    #[arg(long, value_parser = values::choice::<Method>(), default_value_t = IMAGE.method)]
     pub method: Method,
     #[command(flatten)]
     pub image: ImageArgs,
@@ -135,21 +141,21 @@ impl DetectorArgs {
 #[command(next_help_heading = "Geometry")]
 pub struct GeometryArgs {
     /// Interpolation: the largest distance (mm) between rows before rows are inserted (paper: z_d = 20).
-    #[arg(long, default_value_t = 20.0, allow_negative_numbers = true, value_parser = values::positive_mm, hide_short_help = true)]
+    #[arg(long, default_value_t = GEOMETRY.interpolation.z_d, allow_negative_numbers = true, value_parser = values::positive_mm, hide_short_help = true)]
     pub zd: f64,
     /// Interpolation: interpolated points closer than this (mm) are merged (paper: c_f = 10).
-    #[arg(long, default_value_t = 10.0, allow_negative_numbers = true, value_parser = values::mm, hide_short_help = true)]
+    #[arg(long, default_value_t = GEOMETRY.interpolation.c_f, allow_negative_numbers = true, value_parser = values::mm, hide_short_help = true)]
     pub cf: f64,
     /// Interpolation between rows (paper: eqs. 3–8; resampled: uniform stations, better triangles).
-    #[arg(long, value_parser = values::choice::<InterpolationMethod>(), default_value_t = InterpolationMethod::Resampled)]
+    #[arg(long, value_parser = values::choice::<InterpolationMethod>(), default_value_t = GEOMETRY.interpolation.method)]
     pub interpolation: InterpolationMethod,
     /// Triangulation (delaunay: all rows of a strip, as the paper; zipper: row pair by row pair).
-    #[arg(long, value_parser = values::choice::<Triangulator>(), default_value_t = Triangulator::Zipper)]
+    #[arg(long, value_parser = values::choice::<Triangulator>(), default_value_t = GEOMETRY.surface.triangulator)]
     pub triangulation: Triangulator,
     /// Leave a hole in the surface where consecutive meshed rows are more than this many mm apart
     /// (lost frames, a gap in the stream) instead of interpolating across it; 0 joins every row, as
     /// the paper.
-    #[arg(long, default_value_t = 250.0, allow_negative_numbers = true, value_parser = values::mm, hide_short_help = true)]
+    #[arg(long, default_value_t = GEOMETRY.max_span_mm, allow_negative_numbers = true, value_parser = values::mm, hide_short_help = true)]
     pub max_span: f64,
     /// Keep only the latest N metres of surface in memory (default: all).
     #[arg(long, allow_negative_numbers = true, value_parser = values::metres, hide_short_help = true)]

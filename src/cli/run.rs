@@ -2,15 +2,12 @@
 //! simulator's default preset.
 
 use flowtwin_core::choice::Choice;
-use std::io::Write;
 use std::path::PathBuf;
 use std::time::Instant;
 
-use anyhow::Context;
-
 use flowtwin_core::geometry::calibration::Calibration;
 use flowtwin_core::geometry::measure::BeltProfile;
-use flowtwin_io::export::MetricsWriter;
+use flowtwin_io::export::{FeatureRow, FeaturesWriter, MetricsWriter};
 use flowtwin_io::mesh_file::MeshWriter;
 use flowtwin_io::output::{OutputFile, OutputKind, PlannedOutput, check_outputs};
 use flowtwin_pipeline::{Flow, FrameOutput, PipelineConfig, RunSummary};
@@ -24,6 +21,10 @@ use super::input::{Input, InputArgs};
 use super::interrupt::Interrupt;
 use super::options::{self, DetectorArgs, GeometryArgs, ServerArgs};
 use super::values;
+
+/// The recording's defaults, which are the command line's.
+static RECORDER: std::sync::LazyLock<RecorderOptions> =
+    std::sync::LazyLock::new(|| RecorderOptions::new("run"));
 
 const EXAMPLES: &str = "\
 Examples:
@@ -124,27 +125,27 @@ pub struct RunArgs {
     )]
     pub layers: Layers,
     /// Log the ROI image (and the binary one) on every N-th frame.
-    #[arg(long, default_value_t = 15, value_parser = values::at_least_one, help_heading = "Viewer", hide_short_help = true)]
+    #[arg(long, default_value_t = RECORDER.image_every, value_parser = values::at_least_one, help_heading = "Viewer", hide_short_help = true)]
     pub image_every: usize,
     /// Log the skeleton, feature points, polyline, profile, interpolated rows and pipeline timings
     /// of every N-th frame [default: --image-every; 1 with --layers all].
     ///
-    /// The sample keeps a recording small (a minute at 60 fps about 8 MB with the default layers)
-    /// and the live stream light; at the image cadence the camera overlays match their image.
+    /// The sample keeps a recording small and the live stream light (docs/benchmarks.md,
+    /// "Recording size"); at the image cadence the camera overlays match their image.
     #[arg(long, value_name = "N", value_parser = values::at_least_one, help_heading = "Viewer", hide_short_help = true)]
     pub debug_every: Option<usize>,
     /// How the ROI image is stored: jpeg, png (lossless) or raw.
-    #[arg(long, value_parser = values::choice::<ImageCodec>(), value_name = "CODEC", default_value_t = ImageCodec::Jpeg, help_heading = "Viewer", hide_short_help = true)]
+    #[arg(long, value_parser = values::choice::<ImageCodec>(), value_name = "CODEC", default_value_t = RECORDER.image_codec, help_heading = "Viewer", hide_short_help = true)]
     pub image_codec: ImageCodec,
     /// JPEG quality of the ROI image, 1–100.
-    #[arg(long, value_name = "Q", default_value_t = 75, value_parser = clap::value_parser!(u8).range(1..=100), help_heading = "Viewer", hide_short_help = true)]
+    #[arg(long, value_name = "Q", default_value_t = RECORDER.image_quality, value_parser = clap::value_parser!(u8).range(1..=100), help_heading = "Viewer", hide_short_help = true)]
     pub image_quality: u8,
     /// The mesh recorded: `rows` joins the measured rows (the interpolated ones blend them: the same
-    /// surface, a fifth of the triangles at 6 m/s), `full` every meshed row.
-    #[arg(long, value_parser = values::choice::<MeshDetail>(), value_name = "DETAIL", default_value_t = MeshDetail::Rows, help_heading = "Viewer", hide_short_help = true)]
+    /// surface with far fewer triangles), `full` every meshed row.
+    #[arg(long, value_parser = values::choice::<MeshDetail>(), value_name = "DETAIL", default_value_t = RECORDER.mesh_detail, help_heading = "Viewer", hide_short_help = true)]
     pub mesh_detail: MeshDetail,
     /// Length of the conveyor from the scanner to the discharge (m): mesh chunks past it are cleared.
-    #[arg(long, default_value_t = 10.0, value_parser = values::metres, help_heading = "Viewer", hide_short_help = true)]
+    #[arg(long, default_value_t = RECORDER.conveyor_length_mm / 1000.0, value_parser = values::metres, help_heading = "Viewer", hide_short_help = true)]
     pub conveyor_m: f64,
 }
 
@@ -294,7 +295,7 @@ fn tare_simulated_belt(
 /// path until it is whole.
 struct FrameFiles {
     metrics: Option<MetricsWriter<std::io::BufWriter<OutputFile>>>,
-    features: Option<std::io::BufWriter<OutputFile>>,
+    features: Option<FeaturesWriter>,
     mesh: Option<MeshWriter>,
 }
 
@@ -305,15 +306,11 @@ impl FrameFiles {
             .as_deref()
             .map(MetricsWriter::create)
             .transpose()?;
-        let features = match &args.features {
-            Some(p) => {
-                let mut w = std::io::BufWriter::new(OutputFile::create(p)?);
-                writeln!(w, "frame,u,v,x_mm,y_mm")
-                    .with_context(|| format!("{}: cannot write", p.display()))?;
-                Some(w)
-            }
-            None => None,
-        };
+        let features = args
+            .features
+            .as_deref()
+            .map(FeaturesWriter::create)
+            .transpose()?;
         let mesh = args
             .export_mesh
             .as_deref()
@@ -338,13 +335,13 @@ impl FrameFiles {
         if let Some(w) = self.features.as_mut() {
             for p in &out.features_px {
                 let (u, v) = (p.u as f64 + cal.roi.x as f64, p.v as f64 + cal.roi.y as f64);
-                let (x, y) = cal.pixel_to_plane(u, v).unwrap_or((f64::NAN, f64::NAN));
-                writeln!(w, "{},{u:.3},{v:.3},{x:.3},{y:.3}", out.index).map_err(|e| {
-                    anyhow::anyhow!(
-                        "{}: cannot write: {}",
-                        w.get_ref().path().display(),
-                        flowtwin_io::output::describe(&e)
-                    )
+                let (x_mm, y_mm) = cal.pixel_to_plane(u, v).unwrap_or((f64::NAN, f64::NAN));
+                w.write(&FeatureRow {
+                    frame: out.index,
+                    u,
+                    v,
+                    x_mm,
+                    y_mm,
                 })?;
             }
         }
@@ -366,14 +363,10 @@ impl FrameFiles {
         {
             first.get_or_insert(e.into());
         }
-        if let Some(w) = self.features {
-            let done = w
-                .into_inner()
-                .map_err(|e| anyhow::anyhow!("--features: cannot write: {}", e.error()))
-                .and_then(|f| Ok(f.commit()?));
-            if let Err(e) = done {
-                first.get_or_insert(e);
-            }
+        if let Some(w) = self.features
+            && let Err(e) = w.finish()
+        {
+            first.get_or_insert(e.into());
         }
         if let Some(mut m) = self.mesh {
             let done = m
@@ -532,55 +525,131 @@ pub fn run(args: RunArgs) -> anyhow::Result<std::process::ExitCode> {
     for w in &input.warnings {
         warn_outside(&mut recorder, 0, w);
     }
-    let mut files = FrameFiles::create(&args)?;
-
-    let total = input
-        .source
-        .frame_count()
-        .map(|n| input.limit.map_or(n, |l| l.min(n)))
-        .or(input.limit)
-        .map_or_else(|| "?".to_string(), |n| n.to_string());
-    let started = Instant::now();
-    let mut last_progress = Instant::now();
-    let mut io_error: Option<anyhow::Error> = None;
-    let mut fit = BeltFit::new(args.belt.as_deref());
-    let (summary, recon) = flowtwin_pipeline::run(
-        input.source.as_ref(),
-        &config,
-        interrupt.flag(),
-        |mut out| {
-            if let Some(belt) = &config.belt {
-                out.warnings.extend(fit.check(&out, belt));
-            }
-            for w in &out.warnings {
-                eprintln!("flowtwin run: warning: {w}");
-            }
-            if let Some(rec) = recorder.as_mut()
-                && let Err(e) = rec.log_frame(&out)
-            {
-                io_error = Some(anyhow::anyhow!("{e}"));
-                return Flow::Stop;
-            }
-            if let Err(e) = files.write(&out, &config.calibration) {
-                io_error = Some(e);
-                return Flow::Stop;
-            }
-            if !args.quiet && last_progress.elapsed().as_secs_f64() >= 1.0 {
-                last_progress = Instant::now();
-                let done = out.index + 1;
-                let fps = done as f64 / started.elapsed().as_secs_f64();
-                eprint!(
-                    "\rflowtwin run: frame {done}/{total}  {fps:.0} frames/s  {} features  volume {:.4} m³   ",
-                    out.features_px.len(),
-                    out.metrics.cumulative_volume_m3
-                );
-            }
-            Flow::Continue
-        },
-    )?;
+    let mut sink = Sink {
+        config: &config,
+        recorder,
+        files: FrameFiles::create(&args)?,
+        fit: BeltFit::new(args.belt.as_deref()),
+        progress: (!args.quiet).then(|| Progress::new(&input)),
+        io_error: None,
+    };
+    let (summary, recon) =
+        flowtwin_pipeline::run(input.source.as_ref(), &config, interrupt.flag(), |out| {
+            sink.frame(out)
+        })?;
     if !args.quiet {
         eprintln!();
     }
+    let ended = Ended {
+        summary,
+        recorder: sink.recorder,
+        files: sink.files,
+        io_error: sink.io_error,
+    };
+    finish_run(&args, &input, &config, &rec_opts, &interrupt, ended, &recon)
+}
+
+/// What the pipeline's sink does with each frame: its warnings to the console, the frame to the
+/// recording and the files, a progress line every second. The first failed write stops the run.
+struct Sink<'a> {
+    config: &'a PipelineConfig,
+    recorder: Option<Recorder>,
+    files: FrameFiles,
+    fit: BeltFit,
+    /// None with `--quiet`.
+    progress: Option<Progress>,
+    io_error: Option<anyhow::Error>,
+}
+
+impl Sink<'_> {
+    fn frame(&mut self, mut out: FrameOutput) -> Flow {
+        if let Some(belt) = &self.config.belt {
+            out.warnings.extend(self.fit.check(&out, belt));
+        }
+        for w in &out.warnings {
+            eprintln!("flowtwin run: warning: {w}");
+        }
+        if let Some(rec) = self.recorder.as_mut()
+            && let Err(e) = rec.log_frame(&out)
+        {
+            self.io_error = Some(anyhow::anyhow!("{e}"));
+            return Flow::Stop;
+        }
+        if let Err(e) = self.files.write(&out, &self.config.calibration) {
+            self.io_error = Some(e);
+            return Flow::Stop;
+        }
+        if let Some(p) = self.progress.as_mut() {
+            p.tell(&out);
+        }
+        Flow::Continue
+    }
+}
+
+/// The console's progress line, rewritten once a second.
+struct Progress {
+    started: Instant,
+    last: Instant,
+    /// The frames to come, `?` for a stream of unknown length.
+    total: String,
+}
+
+impl Progress {
+    fn new(input: &Input) -> Progress {
+        let total = input
+            .source
+            .frame_count()
+            .map(|n| input.limit.map_or(n, |l| l.min(n)))
+            .or(input.limit)
+            .map_or_else(|| "?".to_string(), |n| n.to_string());
+        Progress {
+            started: Instant::now(),
+            last: Instant::now(),
+            total,
+        }
+    }
+
+    fn tell(&mut self, out: &FrameOutput) {
+        if self.last.elapsed().as_secs_f64() < 1.0 {
+            return;
+        }
+        self.last = Instant::now();
+        let done = out.index + 1;
+        let fps = done as f64 / self.started.elapsed().as_secs_f64();
+        eprint!(
+            "\rflowtwin run: frame {done}/{}  {fps:.0} frames/s  {} features  volume {:.4} m³   ",
+            self.total,
+            out.features_px.len(),
+            out.metrics.cumulative_volume_m3
+        );
+    }
+}
+
+/// How the pipeline ended: its summary, the recording and files still open, the first failed write.
+struct Ended {
+    summary: RunSummary,
+    recorder: Option<Recorder>,
+    files: FrameFiles,
+    io_error: Option<anyhow::Error>,
+}
+
+/// Finishes every output whatever happened (the frames already processed are kept), serves on a
+/// finished served recording until Ctrl-C, and prints the summary.
+fn finish_run(
+    args: &RunArgs,
+    input: &Input,
+    config: &PipelineConfig,
+    rec_opts: &RecorderOptions,
+    interrupt: &Interrupt,
+    ended: Ended,
+    recon: &flowtwin_core::geometry::reconstruct::Reconstructor,
+) -> anyhow::Result<std::process::ExitCode> {
+    let Ended {
+        summary,
+        mut recorder,
+        files,
+        mut io_error,
+    } = ended;
     let last_frame = summary.frames.saturating_sub(1) as u64;
     for w in &summary.closing_warnings {
         warn_outside(&mut recorder, last_frame, w);
@@ -592,26 +661,16 @@ pub fn run(args: RunArgs) -> anyhow::Result<std::process::ExitCode> {
         );
         warn_outside(&mut recorder, last_frame, &w);
     }
-    // Whatever happened above, what was recorded is finished and kept.
-    let finished = files.finish(&recon);
+    let finished = files.finish(recon);
     let mut served_on = false;
     if let Some(rec) = recorder.as_mut()
         && rec_opts.serve
         && io_error.is_none()
         && interrupt.signal().is_none()
     {
-        // A served recording outlives its input: viewers that open it now still get all of it.
-        let file = rec.finish_file();
-        eprintln!(
-            "flowtwin run: input finished; still serving {} (Ctrl-C to stop)",
-            rec.live_urls().join(" and ")
-        );
-        while interrupt.signal().is_none() {
-            std::thread::sleep(std::time::Duration::from_millis(100));
-        }
         served_on = true;
-        if let Err(e) = file {
-            io_error = Some(anyhow::anyhow!("{e}"));
+        if let Err(e) = serve_on(rec, interrupt) {
+            io_error = Some(e);
         }
     }
     let recorded = recorder.map(|r| r.finish()).transpose();
@@ -634,13 +693,27 @@ pub fn run(args: RunArgs) -> anyhow::Result<std::process::ExitCode> {
     if args.json {
         out!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
-        print_summary(&input, &summary, &config, recorded.as_ref())?;
+        print_summary(input, &summary, config, recorded.as_ref())?;
     }
     if served_on {
         // Ctrl-C is how a served run that has finished its input is stopped.
         return Ok(std::process::ExitCode::SUCCESS);
     }
-    Ok(exit_status(&interrupt))
+    Ok(exit_status(interrupt))
+}
+
+/// A served recording outlives its input: viewers that open it now still get all of it. Its file is
+/// finished first; the servers stay up until a signal.
+fn serve_on(rec: &mut Recorder, interrupt: &Interrupt) -> anyhow::Result<()> {
+    let file = rec.finish_file();
+    eprintln!(
+        "flowtwin run: input finished; still serving {} (Ctrl-C to stop)",
+        rec.live_urls().join(" and ")
+    );
+    while interrupt.signal().is_none() {
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+    file.map_err(|e| anyhow::anyhow!("{e}"))
 }
 
 fn exit_status(interrupt: &Interrupt) -> std::process::ExitCode {

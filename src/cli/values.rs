@@ -214,7 +214,7 @@ mod tests {
         assert_eq!(gray_level("60"), Ok(60));
         assert!(gray_level("-5").unwrap_err().contains("0–255"));
         assert_eq!(pixels("0"), Ok(0));
-        assert!(pixels("1.5").is_err());
+        assert!(pixels("1.5").unwrap_err().contains("whole number"));
         assert_eq!(at_least_one("3"), Ok(3));
         assert!(at_least_one("0").unwrap_err().contains("at least 1"));
         assert!(
@@ -222,15 +222,18 @@ mod tests {
                 .unwrap_err()
                 .contains("positive number of mm")
         );
-        assert!(positive("inf").is_err() && positive("NaN").is_err());
+        assert!(positive("inf").unwrap_err().contains("positive"));
+        assert!(positive("NaN").unwrap_err().contains("positive"));
         assert_eq!(mm("0"), Ok(0.0));
         assert!(belt_speed("-2").unwrap_err().contains("backwards"));
-        assert!(belt_speed("300").is_err() && fps("1e308").is_err());
+        assert!(belt_speed("300").unwrap_err().contains("m/s"));
+        assert!(fps("1e308").unwrap_err().contains("frames"));
         assert_eq!(fps("60"), Ok(60.0));
         assert_eq!(range("0,150"), Ok((0.0, 150.0)));
-        assert!(range("5,5").is_err() && range("a,b").is_err());
+        assert!(range("5,5").unwrap_err().contains("LOW,HIGH"));
+        assert!(range("a,b").unwrap_err().contains("`a` is not a number"));
         assert_eq!(roi("215,150,850,500"), Ok(Roi::PAPER));
         assert!(roi("1,2,0,4").unwrap_err().contains("positive"));
-        assert!(roi("1,2,3").is_err());
+        assert!(roi("1,2,3").unwrap_err().contains("X,Y,WIDTH,HEIGHT"));
     }
 }

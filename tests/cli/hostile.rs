@@ -1,6 +1,8 @@
 //! A hostile user against the release binary: each test is one way a run used to lose or corrupt
-//! something, or to accept what it should refuse (outputs written in place, colliding outputs, inputs
-//! that hang or flood the run, clocks that jump, full disks, closed pipes), and checks what happens now.
+//! something, or to accept what it should refuse (inputs that hang or flood the run, clocks that
+//! jump, paths that leave the sequence, a server listening beyond this machine), and checks what
+//! happens now. The outputs' side (colliding, half-written, on a full disk, into closed pipes) is in
+//! `hostile_outputs`; both use the helpers here.
 
 use std::io::Read;
 use std::path::{Path, PathBuf};
@@ -10,21 +12,21 @@ use std::time::{Duration, Instant};
 use crate::support::runs::{Metrics, flowtwin, simulate, stderr};
 use flowtwin_io::output::temp_path;
 
-const FRAMES: usize = 30;
+pub(crate) const FRAMES: usize = 30;
 
 /// A high-speed scene of gray PGM frames in `root/name`.
-fn scene(root: &Path, name: &str) -> PathBuf {
+pub(crate) fn scene(root: &Path, name: &str) -> PathBuf {
     let dir = root.join(name);
     simulate(&dir, "high-speed", FRAMES, "pgm");
     dir
 }
 
-fn s(p: &Path) -> &str {
+pub(crate) fn s(p: &Path) -> &str {
     p.to_str().expect("a UTF-8 path")
 }
 
 /// `flowtwin run --frames DIR --no-save --metrics M EXTRA -q`.
-fn run_into(dir: &Path, metrics: &Path, extra: &[&str]) -> std::process::Output {
+pub(crate) fn run_into(dir: &Path, metrics: &Path, extra: &[&str]) -> std::process::Output {
     let mut args = vec![
         "run",
         "--frames",
@@ -39,12 +41,12 @@ fn run_into(dir: &Path, metrics: &Path, extra: &[&str]) -> std::process::Output 
 }
 
 /// A run of a simulated preset that lasts a few seconds (played at its capture rate).
-fn long_run(extra: &[&str]) -> Child {
+pub(crate) fn long_run(extra: &[&str]) -> Child {
     spawn_run("1200", &[&["--realtime", "-q"], extra].concat())
 }
 
 /// `flowtwin run --preset high-speed --frames FRAMES` with `extra`, its output piped.
-fn spawn_run(frames: &str, extra: &[&str]) -> Child {
+pub(crate) fn spawn_run(frames: &str, extra: &[&str]) -> Child {
     Command::new(env!("CARGO_BIN_EXE_flowtwin"))
         .args(["run", "--preset", "high-speed", "--frames", frames])
         .args(extra)
@@ -55,7 +57,7 @@ fn spawn_run(frames: &str, extra: &[&str]) -> Child {
 }
 
 /// Waits for `child` to end; kills it and gives `None` when it is still running after `limit`.
-fn wait_within(child: &mut Child, limit: Duration) -> Option<std::process::ExitStatus> {
+pub(crate) fn wait_within(child: &mut Child, limit: Duration) -> Option<std::process::ExitStatus> {
     let t = Instant::now();
     loop {
         if let Some(status) = child.try_wait().expect("status") {
@@ -71,7 +73,7 @@ fn wait_within(child: &mut Child, limit: Duration) -> Option<std::process::ExitS
 }
 
 /// Waits until `file` (being written beside its path) has grown, or the child ended.
-fn wait_for_bytes(child: &mut Child, file: &Path, bytes: u64) {
+pub(crate) fn wait_for_bytes(child: &mut Child, file: &Path, bytes: u64) {
     let t = Instant::now();
     let writing = temp_path(file);
     while std::fs::metadata(&writing).map_or(0, |m| m.len()) < bytes {
@@ -90,7 +92,7 @@ fn wait_for_bytes(child: &mut Child, file: &Path, bytes: u64) {
     }
 }
 
-fn signal(child: &Child, sig: &str) {
+pub(crate) fn signal(child: &Child, sig: &str) {
     let ok = Command::new("kill")
         .args([sig, &child.id().to_string()])
         .status()
@@ -98,7 +100,7 @@ fn signal(child: &Child, sig: &str) {
     assert!(ok.success());
 }
 
-fn finish(child: Child) -> (Option<i32>, String) {
+pub(crate) fn finish(child: Child) -> (Option<i32>, String) {
     let out = child.wait_with_output().expect("waits");
     (
         out.status.code(),
@@ -108,7 +110,10 @@ fn finish(child: Child) -> (Option<i32>, String) {
 
 /// Runs `cmd` to its end like `Command::output`, but kills it and fails the test when it is not done
 /// within `limit`: a run that hangs fails here rather than stalling the whole test suite.
-fn output_within(mut cmd: Command, limit: Duration) -> std::io::Result<std::process::Output> {
+pub(crate) fn output_within(
+    mut cmd: Command,
+    limit: Duration,
+) -> std::io::Result<std::process::Output> {
     let mut child = cmd.stdout(Stdio::piped()).stderr(Stdio::piped()).spawn()?;
     // Read both pipes while waiting, so a chatty child cannot block on a full pipe.
     let pipe = |r: Option<Box<dyn Read + Send>>| {
@@ -134,144 +139,6 @@ fn output_within(mut cmd: Command, limit: Duration) -> std::io::Result<std::proc
         stdout: out.join().unwrap_or_default(),
         stderr: err.join().unwrap_or_default(),
     })
-}
-
-/// Row 1: the surface and the recorder hold a window, so memory does not grow with the run. The
-/// surface kept for an export goes to the file as it leaves that window: the exported mesh holds the
-/// whole run all the same.
-#[test]
-fn memory_holds_a_window_and_the_export_holds_the_whole_run() {
-    let tmp = tempfile::tempdir().unwrap();
-    let (mesh, short) = (tmp.path().join("long.ply"), tmp.path().join("short.ply"));
-    // 60 m of belt, six times the conveyor's 10 m (the window), then a conveyor longer than the run.
-    let out = flowtwin(&[
-        "run",
-        "--preset",
-        "high-speed",
-        "--frames",
-        "600",
-        "--no-save",
-        "--export-mesh",
-        s(&mesh),
-        "--json",
-        "-q",
-    ]);
-    assert!(out.status.success(), "{}", stderr(&out));
-    let summary: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
-    let out = flowtwin(&[
-        "run",
-        "--preset",
-        "high-speed",
-        "--frames",
-        "600",
-        "--no-save",
-        "--export-mesh",
-        s(&short),
-        "--conveyor-m",
-        "100",
-        "-q",
-    ]);
-    assert!(out.status.success(), "{}", stderr(&out));
-    let (a, b) = (
-        crate::support::runs::ply_counts(&mesh),
-        crate::support::runs::ply_counts(&short),
-    );
-    assert_eq!(a, b, "the streamed export equals the one kept whole");
-    assert_eq!(a.1 as u64, summary["triangles"].as_u64().unwrap());
-    assert_eq!(
-        std::fs::read(&mesh).unwrap(),
-        std::fs::read(&short).unwrap()
-    );
-}
-
-/// Row 2: the recording is written beside its path: a killed run leaves the previous good file, and
-/// SIGHUP finishes every output as Ctrl-C does.
-#[test]
-fn a_killed_run_leaves_the_previous_recording_and_sighup_finishes_like_ctrl_c() {
-    let tmp = tempfile::tempdir().unwrap();
-    let rrd = tmp.path().join("k.rrd");
-    let out = flowtwin(&[
-        "run",
-        "--preset",
-        "high-speed",
-        "--frames",
-        "20",
-        "--save",
-        s(&rrd),
-        "-q",
-    ]);
-    assert!(out.status.success(), "{}", stderr(&out));
-    let good = std::fs::read(&rrd).unwrap();
-    assert!(crate::support::rrd::has_footer(&rrd));
-    let mut child = long_run(&["--save", s(&rrd)]);
-    wait_for_bytes(&mut child, &rrd, 100_000);
-    signal(&child, "-KILL");
-    finish(child);
-    assert_eq!(
-        std::fs::read(&rrd).unwrap(),
-        good,
-        "the previous recording is untouched"
-    );
-    assert!(crate::support::rrd::has_footer(&rrd));
-    // The killed run's half-written file is left beside the path, for the next run to reuse.
-    assert!(temp_path(&rrd).exists());
-
-    // SIGHUP: the outputs are finished, the status says which signal it was.
-    let metrics = tmp.path().join("k.csv");
-    let mut child = long_run(&["--save", s(&rrd), "--metrics", s(&metrics)]);
-    wait_for_bytes(&mut child, &metrics, 1_000);
-    signal(&child, "-HUP");
-    let (code, err) = finish(child);
-    assert_eq!(code, Some(129), "{err}");
-    assert!(err.contains("SIGHUP after"), "{err}");
-    assert!(crate::support::rrd::has_footer(&rrd));
-    let n = Metrics::read(&metrics).rows.len();
-    assert_eq!(crate::support::rrd::read(&rrd).frames.len(), n);
-    assert!(!temp_path(&rrd).exists() && !temp_path(&metrics).exists());
-}
-
-/// Row 3: outputs that collide with each other or with the input are refused before the first frame.
-#[test]
-fn colliding_outputs_are_refused_before_the_first_frame() {
-    let tmp = tempfile::tempdir().unwrap();
-    let dir = scene(tmp.path(), "seq");
-    let index = std::fs::read(dir.join("frames.csv")).unwrap();
-    let x = tmp.path().join("x.csv");
-    for (args, needle) in [
-        (
-            vec![
-                "--save",
-                s(&tmp.path().join("x.rrd")),
-                "--metrics",
-                s(&tmp.path().join("x.rrd")),
-            ],
-            "unknown extension",
-        ),
-        (
-            vec!["--metrics", s(&x), "--features", s(&x)],
-            "--metrics writes the same file",
-        ),
-        (
-            vec!["--metrics", s(&dir.join("frames.csv"))],
-            "inside the input",
-        ),
-        (vec!["--save", s(&dir.join("frame_00003.pgm"))], "--save"),
-        (vec!["--save", s(&dir.join("out.rrd"))], "inside the input"),
-    ] {
-        let mut all = vec!["run", "--frames", s(&dir)];
-        all.extend(args);
-        let out = flowtwin(&all);
-        let err = stderr(&out);
-        assert!(!out.status.success(), "{all:?} succeeded");
-        assert!(err.contains(needle), "{all:?}: {err}");
-        assert_eq!(err.trim().lines().count(), 1, "{err}");
-    }
-    assert_eq!(
-        std::fs::read(dir.join("frames.csv")).unwrap(),
-        index,
-        "the input is untouched"
-    );
-    assert!(dir.join("frame_00003.pgm").exists());
 }
 
 /// Row 4: a run in which no frame could be used fails, with a summary saying why.
@@ -502,56 +369,6 @@ fn devices_fifos_and_huge_files_are_not_read() {
     assert_eq!(metrics.status_of(10), "ok");
 }
 
-/// Row 10: a bad output is reported at once, before any frame is processed.
-#[test]
-fn bad_outputs_are_reported_before_any_frame() {
-    let tmp = tempfile::tempdir().unwrap();
-    let m = tmp.path().join("m.csv");
-    for (args, needle) in [
-        (vec!["--export-mesh", "x.stl"], "expected .ply or .obj"),
-        (
-            vec!["--export-mesh", "/no/such/dir/x.ply"],
-            "/no/such/dir does not exist",
-        ),
-    ] {
-        let t = Instant::now();
-        let mut all = vec![
-            "run",
-            "--preset",
-            "high-speed",
-            "--frames",
-            "3000",
-            "--metrics",
-            s(&m),
-        ];
-        all.extend(args);
-        let out = flowtwin(&all);
-        let err = stderr(&out);
-        assert!(
-            !out.status.success() && err.contains(needle),
-            "{all:?}: {err}"
-        );
-        assert!(
-            t.elapsed() < Duration::from_secs(5),
-            "reported after {:?}",
-            t.elapsed()
-        );
-        assert!(!m.exists(), "no frame was processed");
-    }
-    let out = flowtwin(&[
-        "tare",
-        "--preset",
-        "empty-belt",
-        "--out",
-        "/no/such/dir/belt.toml",
-    ]);
-    assert!(
-        !out.status.success() && stderr(&out).contains("does not exist"),
-        "{}",
-        stderr(&out)
-    );
-}
-
 /// Row 11: a belt profile narrower than the ROI and a tare of a loaded belt are warned about.
 #[test]
 fn narrow_belt_profiles_and_loaded_tares_are_warned_about() {
@@ -600,150 +417,6 @@ fn narrow_belt_profiles_and_loaded_tares_are_warned_about() {
         "{}",
         stderr(&out)
     );
-}
-
-/// Row 12: two runs cannot write one recording; the second run on a default name takes a free one.
-#[test]
-fn two_runs_cannot_write_one_file() {
-    let tmp = tempfile::tempdir().unwrap();
-    let rrd = tmp.path().join("one.rrd");
-    let mut first = long_run(&["--save", s(&rrd)]);
-    wait_for_bytes(&mut first, &rrd, 10_000);
-    let out = flowtwin(&[
-        "run",
-        "--preset",
-        "high-speed",
-        "--frames",
-        "5",
-        "--save",
-        s(&rrd),
-        "-q",
-    ]);
-    let err = stderr(&out);
-    assert!(
-        !out.status.success() && err.contains("another run is writing it"),
-        "{err}"
-    );
-    // The default name, busy: a free one beside it.
-    let mut second = Command::new(env!("CARGO_BIN_EXE_flowtwin"))
-        .current_dir(tmp.path())
-        .args([
-            "run",
-            "--preset",
-            "high-speed",
-            "--frames",
-            "600",
-            "--realtime",
-            "-q",
-        ])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    wait_for_bytes(
-        &mut second,
-        &tmp.path().join("recordings/high-speed.rrd"),
-        10_000,
-    );
-    let out = Command::new(env!("CARGO_BIN_EXE_flowtwin"))
-        .current_dir(tmp.path())
-        .args(["run", "--preset", "high-speed", "--frames", "5", "-q"])
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", stderr(&out));
-    assert!(
-        String::from_utf8_lossy(&out.stdout).contains("recordings/high-speed-2.rrd"),
-        "{}",
-        String::from_utf8_lossy(&out.stdout)
-    );
-    for c in [first, second] {
-        signal(&c, "-INT");
-        finish(c);
-    }
-    assert!(crate::support::rrd::has_footer(&rrd));
-}
-
-/// Row 13: a full disk stops the run with one clear line naming it, within seconds: the file
-/// writer's failure is read at the next frame, and a flush queued behind the failed write is answered
-/// (rerun's own file sink left it waiting forever, and the run hung in about one try in twelve on a
-/// loaded core).
-#[test]
-fn a_full_disk_is_named_and_stops_the_run() {
-    let tmp = tempfile::tempdir().unwrap();
-    let small = tmp.path().join("small");
-    std::fs::create_dir(&small).unwrap();
-    let bin = env!("CARGO_BIN_EXE_flowtwin");
-    let script = format!(
-        "mount -t tmpfs -o size=200k tmpfs {d} && exec {bin} run --preset high-speed --frames 3000 \
-         --save {d}/x.rrd --metrics {d}/m.csv -q",
-        d = s(&small)
-    );
-    let t = Instant::now();
-    let mut cmd = Command::new("unshare");
-    cmd.args(["-m", "sh", "-c", &script]);
-    let out = output_within(cmd, Duration::from_secs(120));
-    let Ok(out) = out else {
-        eprintln!("skipped: no unshare here");
-        return;
-    };
-    let err = stderr(&out);
-    if err.contains("mount:") || err.contains("unshare:") {
-        eprintln!("skipped: cannot mount a small file system here: {err}");
-        return;
-    }
-    assert!(!out.status.success(), "{err}");
-    assert!(err.contains("no space left on device"), "{err}");
-    assert_eq!(err.trim().lines().count(), 1, "{err}");
-    assert!(
-        t.elapsed() < Duration::from_secs(20),
-        "ran {:?} before stopping",
-        t.elapsed()
-    );
-}
-
-/// Row 13b: a viewer reading `--stdout` that goes away mid-stream is told about, and the run and its
-/// recording go on to the end (the stream's writer answers its flushes after the broken pipe).
-#[test]
-fn a_stdout_viewer_that_goes_away_does_not_stop_the_run() {
-    let tmp = tempfile::tempdir().unwrap();
-    let rrd = tmp.path().join("s.rrd");
-    let mut child = spawn_run("600", &["--stdout", "-q", "--save", s(&rrd)]);
-    // Read the stream's first bytes, as a viewer that then closes does.
-    let mut first = vec![0u8; 20_000];
-    child
-        .stdout
-        .take()
-        .expect("stdout")
-        .read_exact(&mut first)
-        .expect("the stream starts");
-    assert_eq!(&first[..4], b"RRF2", "an rrd stream on stdout");
-    if wait_within(&mut child, Duration::from_secs(120)).is_none() {
-        panic!("still running two minutes after its viewer went away");
-    }
-    let (code, err) = finish(child);
-    assert_eq!(code, Some(0), "{err}");
-    assert!(err.to_lowercase().contains("broken pipe"), "{err}");
-    assert!(
-        crate::support::rrd::has_footer(&rrd),
-        "the recording is finished"
-    );
-}
-
-/// Row 14: a closed stdout is one line and a clean failure, not a panic.
-#[test]
-fn a_closed_stdout_is_not_a_panic() {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_flowtwin"))
-        .args(["bench", "--preset", "high-speed", "--frames", "5", "--json"])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    // Read nothing and close the pipe, as `| head -c 0` does.
-    drop(child.stdout.take());
-    let (code, err) = finish(child);
-    assert_eq!(code, Some(1), "{err}");
-    assert!(!err.contains("panicked"), "{err}");
-    assert!(err.contains("broken pipe"), "{err}");
 }
 
 /// Row 15: `frames.csv` cannot make a run read files outside its directory, unless asked to.
@@ -810,22 +483,6 @@ fn a_bom_and_quoted_fields_are_read() {
     let cal = tmp.path().join("cal.toml");
     let out = flowtwin(&["calibrate", "--points", s(&points), "--out", s(&cal)]);
     assert!(out.status.success(), "{}", stderr(&out));
-}
-
-/// Row 17: a signal during start-up exits as one mid-run does.
-#[test]
-fn a_signal_at_start_up_exits_as_one_mid_run() {
-    let child = Command::new(env!("CARGO_BIN_EXE_flowtwin"))
-        .args(["run", "--preset", "harsh", "--no-save", "-q"])
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    std::thread::sleep(Duration::from_millis(150));
-    signal(&child, "-INT");
-    let (code, err) = finish(child);
-    assert_eq!(code, Some(130), "{err}");
-    assert!(err.contains("SIGINT"), "{err}");
 }
 
 /// Row 18: `calibrate` refuses a fit far from its own points and says how far, in mm and px.

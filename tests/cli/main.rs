@@ -10,6 +10,7 @@ mod cli;
 mod eval;
 mod faults;
 mod hostile;
+mod hostile_outputs;
 mod inputs;
 mod recording;
 mod tare;

@@ -380,9 +380,10 @@ fn simulated_run_matches_the_reconstruction() {
     assert!(triangles > 0);
     assert_eq!(summary.triangles, triangles);
     // At 6 m/s and 60 fps the measured rows are 100 mm apart and 4 interpolated rows lie between:
-    // the recording shows about a fifth of the triangles, on the same surface.
+    // the recording shows a fifth to a quarter of the triangles (the measured rows carry more points
+    // than the resampled ones), on the same surface.
     assert!(
-        triangles * 4 < full_triangles,
+        triangles * 10 < full_triangles * 3,
         "{triangles} of {full_triangles} triangles"
     );
     let rms = (sq / on.max(1) as f64).sqrt();
@@ -495,7 +496,10 @@ fn bad_sinks_fail_with_clear_messages() {
         image_every: 0,
         ..RecorderOptions::new("bad")
     };
-    assert!(Recorder::new(&opts, &SceneInfo::default()).is_err());
+    let err = Recorder::new(&opts, &SceneInfo::default())
+        .expect_err("image_every 0")
+        .to_string();
+    assert!(err.contains("--image-every"), "{err}");
 }
 
 #[test]

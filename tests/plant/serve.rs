@@ -2,209 +2,16 @@
 //! here on a free port; `.ci/run` installs it). A subscriber (rumqttc) records every message; the
 //! tests stop the broker mid-run, `kill -9` the service, and hand it bad site files.
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
-use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
+use crate::brokers::{Mosquitto, Subscriber, make_certificates};
 use crate::support::net::{free_port, wait_for_port};
-use rumqttc::{Client, Event, MqttOptions, Packet, QoS};
+use rumqttc::QoS;
 
 fn flowtwin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_flowtwin"))
-}
-
-/// A Mosquitto broker on a free port, its sessions persisted in `dir` (so a restart keeps the
-/// subscriber's session and the messages queued for it).
-struct Mosquitto {
-    child: Option<Child>,
-    port: u16,
-    conf: PathBuf,
-}
-
-impl Mosquitto {
-    fn start(dir: &Path) -> Mosquitto {
-        Mosquitto::start_with(dir, None)
-    }
-
-    /// With `user`: only that user (and password) may connect.
-    fn start_with(dir: &Path, user: Option<(&str, &str)>) -> Mosquitto {
-        let port = free_port();
-        let conf = dir.join("mosquitto.conf");
-        let mut f = std::fs::File::create(&conf).expect("conf");
-        let auth = match user {
-            Some((u, p)) => {
-                let file = dir.join("passwd");
-                let ok = Command::new("mosquitto_passwd")
-                    .arg("-b")
-                    .arg("-c")
-                    .arg(&file)
-                    .args([u, p])
-                    .status()
-                    .expect("mosquitto_passwd (Debian package `mosquitto`)");
-                assert!(ok.success());
-                format!("allow_anonymous false\npassword_file {}", file.display())
-            }
-            None => "allow_anonymous true".into(),
-        };
-        writeln!(
-            f,
-            "listener {port} 127.0.0.1\n{auth}\npersistence true\npersistence_location {}/\n\
-             max_queued_messages 100000\nautosave_interval 1",
-            dir.display()
-        )
-        .expect("write conf");
-        let mut m = Mosquitto {
-            child: None,
-            port,
-            conf,
-        };
-        m.restart();
-        m
-    }
-
-    /// A broker of a configuration written by the caller, listening on `port`.
-    fn with_conf(conf: PathBuf, port: u16) -> Mosquitto {
-        let mut m = Mosquitto {
-            child: None,
-            port,
-            conf,
-        };
-        m.restart();
-        m
-    }
-
-    fn restart(&mut self) {
-        let child = Command::new(mosquitto_program())
-            .arg("-c")
-            .arg(&self.conf)
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("mosquitto runs (Debian package `mosquitto`; .ci/run installs it)");
-        self.child = Some(child);
-        assert!(
-            wait_for_port(self.port, Duration::from_secs(5)),
-            "mosquitto did not listen on {}",
-            self.port
-        );
-    }
-
-    /// SIGTERM (it saves its sessions) and wait.
-    fn stop(&mut self) {
-        if let Some(mut c) = self.child.take() {
-            signal(&c, "TERM");
-            let _ = c.wait();
-        }
-    }
-}
-
-impl Drop for Mosquitto {
-    fn drop(&mut self) {
-        if let Some(mut c) = self.child.take() {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
-    }
-}
-
-fn mosquitto_program() -> PathBuf {
-    for p in ["/usr/sbin/mosquitto", "/usr/bin/mosquitto"] {
-        if Path::new(p).exists() {
-            return PathBuf::from(p);
-        }
-    }
-    PathBuf::from("mosquitto")
-}
-
-fn signal(child: &Child, sig: &str) {
-    let _ = Command::new("kill")
-        .arg(format!("-{sig}"))
-        .arg(child.id().to_string())
-        .status();
-}
-
-/// One message as the subscriber saw it.
-#[derive(Debug, Clone)]
-struct Seen {
-    topic: String,
-    json: serde_json::Value,
-}
-
-/// A subscriber to `flowtwin/#` with a persistent session, reconnecting on its own.
-struct Subscriber {
-    seen: Arc<Mutex<Vec<Seen>>>,
-    client: Client,
-}
-
-impl Subscriber {
-    fn start(port: u16, id: &str) -> Subscriber {
-        Subscriber::start_as(port, id, None)
-    }
-
-    fn start_as(port: u16, id: &str, user: Option<(&str, &str)>) -> Subscriber {
-        let mut o = MqttOptions::new(id, "127.0.0.1", port);
-        if let Some((u, p)) = user {
-            o.set_credentials(u, p);
-        }
-        o.set_clean_session(false);
-        o.set_keep_alive(Duration::from_secs(5));
-        let (client, mut conn) = Client::new(o, 100);
-        let seen = Arc::new(Mutex::new(Vec::new()));
-        let s = seen.clone();
-        let c = client.clone();
-        std::thread::spawn(move || {
-            loop {
-                match conn.recv() {
-                    Ok(Ok(Event::Incoming(Packet::ConnAck(_)))) => {
-                        let _ = c.subscribe("flowtwin/#", QoS::AtLeastOnce);
-                    }
-                    Ok(Ok(Event::Incoming(Packet::Publish(p)))) => {
-                        let json =
-                            serde_json::from_slice(&p.payload).unwrap_or(serde_json::Value::Null);
-                        s.lock().expect("seen").push(Seen {
-                            topic: p.topic.clone(),
-                            json,
-                        });
-                    }
-                    Ok(Ok(_)) => {}
-                    Ok(Err(_)) => std::thread::sleep(Duration::from_millis(100)),
-                    Err(_) => return,
-                }
-            }
-        });
-        Subscriber { seen, client }
-    }
-
-    fn seen(&self) -> Vec<Seen> {
-        self.seen.lock().expect("seen").clone()
-    }
-
-    fn of(&self, topic_end: &str) -> Vec<serde_json::Value> {
-        self.seen()
-            .into_iter()
-            .filter(|s| s.topic.ends_with(topic_end))
-            .map(|s| s.json)
-            .collect()
-    }
-
-    fn wait_until(&self, timeout: Duration, done: impl Fn(&[Seen]) -> bool) -> bool {
-        let until = Instant::now() + timeout;
-        while Instant::now() < until {
-            if done(&self.seen()) {
-                return true;
-            }
-            std::thread::sleep(Duration::from_millis(50));
-        }
-        false
-    }
-}
-
-impl Drop for Subscriber {
-    fn drop(&mut self) {
-        let _ = self.client.disconnect();
-    }
 }
 
 fn site_file(dir: &Path, mqtt: &str, conveyor: &str) -> PathBuf {
@@ -593,81 +400,6 @@ fn a_replayed_directory_takes_its_speed_from_a_topic_through_a_broker_with_a_pas
     assert!(stderr.contains("refused"), "{stderr}");
 }
 
-/// A certificate authority and a server certificate for 127.0.0.1 (openssl), in `dir`.
-fn make_certificates(dir: &Path) {
-    let run = |args: &[&str]| {
-        let out = Command::new("openssl")
-            .args(args)
-            .current_dir(dir)
-            .output()
-            .expect("openssl (Debian package `openssl`)");
-        assert!(
-            out.status.success(),
-            "openssl {args:?}: {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-    };
-    run(&[
-        "req",
-        "-x509",
-        "-newkey",
-        "rsa:2048",
-        "-nodes",
-        "-keyout",
-        "ca.key",
-        "-out",
-        "ca.pem",
-        "-days",
-        "2",
-        "-subj",
-        "/CN=flowtwin test CA",
-    ]);
-    run(&[
-        "req",
-        "-newkey",
-        "rsa:2048",
-        "-nodes",
-        "-keyout",
-        "server.key",
-        "-out",
-        "server.csr",
-        "-subj",
-        "/CN=127.0.0.1",
-    ]);
-    std::fs::write(
-        dir.join("ext.cnf"),
-        "subjectAltName=IP:127.0.0.1\nbasicConstraints=CA:FALSE\nextendedKeyUsage=serverAuth\n",
-    )
-    .expect("ext");
-    run(&[
-        "x509",
-        "-req",
-        "-in",
-        "server.csr",
-        "-CA",
-        "ca.pem",
-        "-CAkey",
-        "ca.key",
-        "-CAcreateserial",
-        "-out",
-        "server.pem",
-        "-days",
-        "2",
-        "-extfile",
-        "ext.cnf",
-    ]);
-    // Mosquitto started as root reads them as its own user: a throwaway key may be readable.
-    use std::os::unix::fs::PermissionsExt;
-    for (p, mode) in [
-        (dir.to_owned(), 0o755),
-        (dir.join("server.key"), 0o644),
-        (dir.join("server.pem"), 0o644),
-        (dir.join("ca.pem"), 0o644),
-    ] {
-        std::fs::set_permissions(&p, std::fs::Permissions::from_mode(mode)).expect("chmod");
-    }
-}
-
 #[test]
 fn measurements_go_over_tls_to_a_broker_whose_certificate_authority_is_configured() {
     let dir = tempfile::tempdir().expect("tmp");
@@ -870,4 +602,56 @@ fn bad_site_files_are_refused_with_file_line_and_key() {
             "want `{want}` in: {stderr}"
         );
     }
+}
+
+#[test]
+fn the_json_log_is_one_object_per_line_naming_level_and_conveyor() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let site = site_file(
+        dir.path(),
+        "enabled = false",
+        "source = \"sim:high-speed@5\"",
+    );
+    let out = flowtwin()
+        .args([
+            "serve",
+            "--log-format",
+            "json",
+            "--duration",
+            "2",
+            "--config",
+        ])
+        .arg(&site)
+        .output()
+        .expect("serve");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    let lines: Vec<serde_json::Value> = stderr
+        .lines()
+        .filter(|l| !l.trim().is_empty())
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("not JSON ({e}): {l}")))
+        .collect();
+    assert!(!lines.is_empty(), "no log lines");
+    for l in &lines {
+        assert!(
+            ["INFO", "WARN", "ERROR"].contains(&l["level"].as_str().unwrap_or("")),
+            "{l}"
+        );
+        assert!(
+            l["message"].is_string() && l["timestamp"].is_string(),
+            "{l}"
+        );
+    }
+    assert!(
+        lines.iter().any(|l| l["conveyor"].is_null()
+            && l["message"]
+                .as_str()
+                .is_some_and(|m| m.starts_with("site test"))),
+        "no site line: {stderr}"
+    );
+    // The conveyor's totals start afresh in the state directory: a line in its name.
+    assert!(
+        lines.iter().any(|l| l["conveyor"] == "c1"),
+        "no line of c1: {stderr}"
+    );
 }

@@ -43,9 +43,6 @@ use flowtwin_pipeline::{Flow, FrameOutput, PipelineConfig, PipelineError};
 use flowtwin_sim::tare::SimTareError;
 use flowtwin_sim::{SceneConfig, SimError, Simulator};
 
-/// The empty-belt recording of [`evaluate_preset`] uses the scene's seed plus this (another recording).
-pub use flowtwin_sim::tare::TARE_SEED_OFFSET;
-
 #[derive(Debug, thiserror::Error)]
 pub enum EvalError {
     #[error(transparent)]

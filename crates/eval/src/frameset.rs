@@ -46,38 +46,70 @@ pub fn load_source(
     limit: Option<usize>,
     workers: usize,
 ) -> FrameSet {
-    let mut set = FrameSet::default();
-    // Without a calibration a frame is read whole.
-    let view_of =
-        |frame: &Frame, r: Roi| roi.map_or(Roi::full(frame.width(), frame.height()), |_| r);
     let Some(len) = source.frame_count() else {
-        // A stream (a video, a camera): read in order on this thread.
-        let read =
-            flowtwin_pipeline::read_frames(source, roi.unwrap_or_default(), limit, |k, t, v, f| {
-                match f {
-                    Ok((frame, r)) => set.frames.push(LoadedFrame {
-                        index: k,
-                        roi: view_of(&frame, r),
-                        frame,
-                        timestamp_s: t,
-                        belt_speed_m_s: v,
-                    }),
-                    Err(e) => set.warnings.push(format!("frame {k}: {e}; left out")),
-                }
-                Flow::Continue
-            });
-        match read {
-            Ok(notes) => set.warnings.extend(notes),
-            Err(e) => set.warnings.push(e.to_string()),
-        }
-        set.origin = roi
-            .or_else(|| set.frames.first().map(|f| f.roi))
-            .unwrap_or_default();
-        return set;
+        return load_stream(source, roi, limit);
     };
     let n = limit.map_or(len, |l| l.min(len));
-    let workers = workers.clamp(1, n.max(1));
-    let load = |k: usize| -> Result<(LoadedFrame, Vec<String>), String> {
+    let mut set = FrameSet::default();
+    for (_, r) in load_in_parallel(source, roi, n, workers.clamp(1, n.max(1))) {
+        match r {
+            Ok((f, notes)) => {
+                set.warnings.extend(notes);
+                set.frames.push(f);
+            }
+            Err(e) => set.warnings.push(format!("{e}; left out")),
+        }
+    }
+    set.origin = roi
+        .or_else(|| source.crop())
+        .or_else(|| set.frames.first().map(|f| f.roi))
+        .unwrap_or_default();
+    set
+}
+
+/// The ROI a loaded frame is viewed through: the calibration's, or (without one) the whole frame.
+fn view_of(roi: Option<Roi>, frame: &Frame, loaded: Roi) -> Roi {
+    roi.map_or(Roi::full(frame.width(), frame.height()), |_| loaded)
+}
+
+/// A stream (a video, a camera), read in order on this thread.
+fn load_stream(source: &dyn FrameSource, roi: Option<Roi>, limit: Option<usize>) -> FrameSet {
+    let mut set = FrameSet::default();
+    let read =
+        flowtwin_pipeline::read_frames(source, roi.unwrap_or_default(), limit, |k, t, v, f| {
+            match f {
+                Ok((frame, r)) => set.frames.push(LoadedFrame {
+                    index: k,
+                    roi: view_of(roi, &frame, r),
+                    frame,
+                    timestamp_s: t,
+                    belt_speed_m_s: v,
+                }),
+                Err(e) => set.warnings.push(format!("frame {k}: {e}; left out")),
+            }
+            Flow::Continue
+        });
+    match read {
+        Ok(notes) => set.warnings.extend(notes),
+        Err(e) => set.warnings.push(e.to_string()),
+    }
+    set.origin = roi
+        .or_else(|| set.frames.first().map(|f| f.roi))
+        .unwrap_or_default();
+    set
+}
+
+/// A frame with its input's remarks, or why it could not be loaded.
+type Loaded = Result<(LoadedFrame, Vec<String>), String>;
+
+/// Frames `0..n` of a source of known length, strided over `workers` threads, back in capture order.
+fn load_in_parallel(
+    source: &dyn FrameSource,
+    roi: Option<Roi>,
+    n: usize,
+    workers: usize,
+) -> Vec<(usize, Loaded)> {
+    let load = |k: usize| -> Loaded {
         let (t, v) = source
             .meta(k)
             .ok_or_else(|| format!("frame {k}: not in the input"))?;
@@ -87,7 +119,7 @@ pub fn load_source(
         Ok((
             LoadedFrame {
                 index: k,
-                roi: view_of(&loaded.frame, loaded.roi),
+                roi: view_of(roi, &loaded.frame, loaded.roi),
                 frame: loaded.frame,
                 timestamp_s: t,
                 belt_speed_m_s: v,
@@ -95,8 +127,6 @@ pub fn load_source(
             loaded.remarks.into_iter().map(|r| r.message).collect(),
         ))
     };
-    // Strided over the workers, then merged back into capture order.
-    type Loaded = Result<(LoadedFrame, Vec<String>), String>;
     let mut results: Vec<(usize, Loaded)> = std::thread::scope(|scope| {
         let handles: Vec<_> = (0..workers)
             .map(|w| {
@@ -118,18 +148,5 @@ pub fn load_source(
             .collect()
     });
     results.sort_by_key(|(k, _)| *k);
-    for (_, r) in results {
-        match r {
-            Ok((f, notes)) => {
-                set.warnings.extend(notes);
-                set.frames.push(f);
-            }
-            Err(e) => set.warnings.push(format!("{e}; left out")),
-        }
-    }
-    set.origin = roi
-        .or_else(|| source.crop())
-        .or_else(|| set.frames.first().map(|f| f.roi))
-        .unwrap_or_default();
-    set
+    results
 }

@@ -12,22 +12,22 @@
 //!   the paper's published numbers ([`paper`]) beside; written by [`output`] as Markdown ([`markdown`]),
 //!   JSON, PNG histograms ([`plots`]) and a Rerun recording ([`record`]), with the [`machine`] it ran on.
 
-pub mod accuracy;
-pub mod bench;
-pub mod compare;
-pub mod features;
-pub mod frameset;
-pub mod machine;
+mod accuracy;
+mod bench;
+mod compare;
+mod features;
+mod frameset;
+mod machine;
 pub mod markdown;
-pub mod measure;
+mod measure;
 pub mod output;
-pub mod paper;
-pub mod plan;
-pub mod plots;
+mod paper;
+mod plan;
+mod plots;
 #[cfg(feature = "recording")]
-pub mod record;
+mod record;
 pub mod report;
-pub mod stats;
+mod stats;
 
 pub use accuracy::{
     Accumulator, AccuracyReport, BetweenRows, EvalError, EvalOptions, MeasuredRow, MeshHeight,

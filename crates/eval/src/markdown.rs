@@ -250,6 +250,38 @@ fn table23(w: &mut String, c: &ConditionResult, h: &str) {
          interpolated points | triangles | per frame: features | interpolated | triangles |"
     );
     let _ = writeln!(w, "|---|---|---|---|---|---|---|---|---|---|---|---|");
+    table23_rows(w, c);
+    let _ = writeln!(
+        w,
+        "\nThe paper's {} frames per video: {}; ours: {} frames per scene.",
+        cond.preset,
+        st(cond.paper_rows()[0].frames, 2),
+        c.frames_per_scene
+    );
+    if cond.paper_interpolates {
+        let rows: Vec<String> = c
+            .reconstructions
+            .iter()
+            .filter(|r| r.summary.interpolated_per_row > 0.0)
+            .map(|r| {
+                format!(
+                    "`{}` {:.1}",
+                    r.reconstruction.name, r.summary.interpolated_per_row
+                )
+            })
+            .collect();
+        let _ = writeln!(
+            w,
+            "Points per interpolated row: {} (the paper: 35.81 for its method, 29.40 for Harris).",
+            rows.join(", ")
+        );
+    }
+    let _ = writeln!(w);
+}
+
+/// Table II/III's rows: ours, then the paper's published ones.
+fn table23_rows(w: &mut String, c: &ConditionResult) {
+    let cond = &c.condition;
     for r in &c.reconstructions {
         let s = &r.summary;
         let _ = writeln!(
@@ -289,32 +321,6 @@ fn table23(w: &mut String, c: &ConditionResult, h: &str) {
             num(p.per_frame(p.triangles), 1),
         );
     }
-    let _ = writeln!(
-        w,
-        "\nThe paper's {} frames per video: {}; ours: {} frames per scene.",
-        cond.preset,
-        st(cond.paper_rows()[0].frames, 2),
-        c.frames_per_scene
-    );
-    if cond.paper_interpolates {
-        let rows: Vec<String> = c
-            .reconstructions
-            .iter()
-            .filter(|r| r.summary.interpolated_per_row > 0.0)
-            .map(|r| {
-                format!(
-                    "`{}` {:.1}",
-                    r.reconstruction.name, r.summary.interpolated_per_row
-                )
-            })
-            .collect();
-        let _ = writeln!(
-            w,
-            "Points per interpolated row: {} (the paper: 35.81 for its method, 29.40 for Harris).",
-            rows.join(", ")
-        );
-    }
-    let _ = writeln!(w);
 }
 
 fn bin_label(k: usize) -> String {
@@ -477,7 +483,8 @@ mod tests {
         assert!(!second.contains("one"));
         assert_eq!(second.matches("## Results").count(), 1);
         let broken = format!("{README_END}\n{README_BEGIN}\n");
-        assert!(rewrite_readme(&broken, "x").is_err());
+        let e = rewrite_readme(&broken, "x").expect_err("markers out of order");
+        assert!(e.contains("in this order"), "{e}");
     }
 
     #[test]

@@ -10,7 +10,6 @@
 use flowtwin_core::frame::Roi;
 use flowtwin_core::geometry::calibration::Calibration;
 use flowtwin_core::image::features::PixelPoint;
-use flowtwin_core::image::prune::Skeleton;
 
 /// Features per skeleton pixel (0 for an empty skeleton).
 pub fn refining_rate(features: usize, skeleton_px: usize) -> f64 {
@@ -113,17 +112,18 @@ pub fn error_area_mm2(
     })
 }
 
-/// The pruned skeleton as a line of points.
-pub fn skeleton_line(skeleton: &Skeleton) -> Vec<PixelPoint> {
-    skeleton
-        .pixels()
-        .map(|(u, v)| PixelPoint::new(u as f32, v as f32))
-        .collect()
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use flowtwin_core::image::prune::Skeleton;
+
+    /// The pruned skeleton as a line of points.
+    fn skeleton_line(skeleton: &Skeleton) -> Vec<PixelPoint> {
+        skeleton
+            .pixels()
+            .map(|(u, v)| PixelPoint::new(u as f32, v as f32))
+            .collect()
+    }
     use nalgebra::Matrix3;
 
     fn skel(rows: &[u16]) -> Vec<PixelPoint> {

@@ -7,7 +7,7 @@ use super::markdown::{self, Pictures};
 use super::plots::{self, Series};
 #[cfg(feature = "recording")]
 use super::record;
-use super::report::Report;
+use super::report::{ConditionResult, Report};
 use flowtwin_io::output::write_atomic;
 
 #[derive(Debug, thiserror::Error)]
@@ -59,84 +59,12 @@ pub fn write_all(
 
     let mut pictures = Pictures::default();
     for c in &report.conditions {
-        let mut series: Vec<Series> = c
-            .reconstructions
-            .iter()
-            .filter(|r| PLOTTED.contains(&r.reconstruction.name.as_str()))
-            .map(|r| Series {
-                name: r.reconstruction.name.clone(),
-                counts: r.summary.histogram.clone(),
-            })
-            .collect();
-        if series.is_empty() {
-            series = c
-                .reconstructions
-                .iter()
-                .map(|r| Series {
-                    name: r.reconstruction.name.clone(),
-                    counts: r.summary.histogram.clone(),
-                })
-                .collect();
+        if let Some(file) = write_histogram(c, dir)? {
+            pictures
+                .aspect_ratio
+                .push((c.condition.preset.to_string(), file.clone()));
+            written.files.push(dir.join(file));
         }
-        if series.is_empty() {
-            continue;
-        }
-        let cond = &c.condition;
-        let file = histogram_file(cond.preset);
-        let path = dir.join(&file);
-        let published: Vec<String> = cond
-            .paper_rows()
-            .iter()
-            .map(|p| {
-                format!(
-                    "{} {:.0}% below 2, {:.0}% above 5",
-                    if p.method == "paper" {
-                        "Algorithm 1"
-                    } else {
-                        "Harris"
-                    },
-                    100.0 * p.below_2,
-                    100.0 * p.above_5
-                )
-            })
-            .collect();
-        let ours: Vec<String> = c
-            .reconstructions
-            .iter()
-            .filter(|r| series.iter().any(|s| s.name == r.reconstruction.name))
-            .map(|r| {
-                format!(
-                    "{} {:.0}%/{:.0}%",
-                    r.reconstruction.name,
-                    100.0 * r.summary.below_2,
-                    100.0 * r.summary.above_5
-                )
-            })
-            .collect();
-        plots::aspect_ratio_png(
-            &path,
-            &format!(
-                "Fig. {}: triangle aspect ratios at {} m/s ({}, {} scene{})",
-                cond.figure,
-                cond.speed_m_s,
-                cond.preset,
-                c.seeds.len(),
-                if c.seeds.len() == 1 { "" } else { "s" }
-            ),
-            &[
-                format!("ours, below 2 / above 5: {}", ours.join(", ")),
-                format!(
-                    "published (the paper's Fig. {}): {}",
-                    cond.figure,
-                    published.join("; ")
-                ),
-            ],
-            &series,
-        )?;
-        pictures
-            .aspect_ratio
-            .push((cond.preset.to_string(), file.clone()));
-        written.files.push(path);
     }
 
     let md = markdown::render(report, 1, &pictures);
@@ -152,26 +80,117 @@ pub fn write_all(
     }
 
     if let Some(readme) = readme {
-        let text = std::fs::read_to_string(readme).map_err(|e| io(readme, e))?;
-        // Pictures relative to the Markdown file.
-        let base = readme.parent().unwrap_or(Path::new(""));
-        let rel = relative(dir, base);
-        let readme_pictures = Pictures {
-            aspect_ratio: match &rel {
-                Some(r) => pictures
-                    .aspect_ratio
-                    .iter()
-                    .map(|(p, f)| (p.clone(), r.join(f).display().to_string()))
-                    .collect(),
-                None => Vec::new(),
-            },
-        };
-        let block = markdown::render(report, 3, &readme_pictures);
-        let new = markdown::rewrite_readme(&text, &block).map_err(|e| io(readme, e))?;
-        write_atomic(readme, new.as_bytes()).map_err(|e| io(readme, e))?;
+        rewrite_results_block(report, dir, &pictures, readme)?;
         written.files.push(readme.to_path_buf());
     }
     Ok(written)
+}
+
+/// The series a condition's histogram draws: the plotted reconstructions, or every one when none of
+/// them ran.
+fn histogram_series(c: &ConditionResult) -> Vec<Series> {
+    let series = |all: bool| -> Vec<Series> {
+        c.reconstructions
+            .iter()
+            .filter(|r| all || PLOTTED.contains(&r.reconstruction.name.as_str()))
+            .map(|r| Series {
+                name: r.reconstruction.name.clone(),
+                counts: r.summary.histogram.clone(),
+            })
+            .collect()
+    };
+    let plotted = series(false);
+    if plotted.is_empty() {
+        series(true)
+    } else {
+        plotted
+    }
+}
+
+/// Writes a condition's aspect-ratio histogram (Figs. 9/11) beside the paper's published shares;
+/// gives its file name, or `None` when nothing was reconstructed.
+fn write_histogram(c: &ConditionResult, dir: &Path) -> Result<Option<String>, OutputError> {
+    let series = histogram_series(c);
+    if series.is_empty() {
+        return Ok(None);
+    }
+    let cond = &c.condition;
+    let file = histogram_file(cond.preset);
+    let published: Vec<String> = cond
+        .paper_rows()
+        .iter()
+        .map(|p| {
+            format!(
+                "{} {:.0}% below 2, {:.0}% above 5",
+                if p.method == "paper" {
+                    "Algorithm 1"
+                } else {
+                    "Harris"
+                },
+                100.0 * p.below_2,
+                100.0 * p.above_5
+            )
+        })
+        .collect();
+    let ours: Vec<String> = c
+        .reconstructions
+        .iter()
+        .filter(|r| series.iter().any(|s| s.name == r.reconstruction.name))
+        .map(|r| {
+            format!(
+                "{} {:.0}%/{:.0}%",
+                r.reconstruction.name,
+                100.0 * r.summary.below_2,
+                100.0 * r.summary.above_5
+            )
+        })
+        .collect();
+    plots::aspect_ratio_png(
+        &dir.join(&file),
+        &format!(
+            "Fig. {}: triangle aspect ratios at {} m/s ({}, {} scene{})",
+            cond.figure,
+            cond.speed_m_s,
+            cond.preset,
+            c.seeds.len(),
+            if c.seeds.len() == 1 { "" } else { "s" }
+        ),
+        &[
+            format!("ours, below 2 / above 5: {}", ours.join(", ")),
+            format!(
+                "published (the paper's Fig. {}): {}",
+                cond.figure,
+                published.join("; ")
+            ),
+        ],
+        &series,
+    )?;
+    Ok(Some(file))
+}
+
+/// Rewrites the results block between the markers of `readme`, its pictures relative to it.
+fn rewrite_results_block(
+    report: &Report,
+    dir: &Path,
+    pictures: &Pictures,
+    readme: &Path,
+) -> Result<(), OutputError> {
+    let text = std::fs::read_to_string(readme).map_err(|e| io(readme, e))?;
+    let base = readme.parent().unwrap_or(Path::new(""));
+    let readme_pictures = Pictures {
+        aspect_ratio: match relative(dir, base) {
+            Some(r) => pictures
+                .aspect_ratio
+                .iter()
+                .map(|(p, f)| (p.clone(), r.join(f).display().to_string()))
+                .collect(),
+            None => Vec::new(),
+        },
+    };
+    let block = markdown::render(report, 3, &readme_pictures);
+    let new = markdown::rewrite_readme(&text, &block).map_err(|e| io(readme, e))?;
+    write_atomic(readme, new.as_bytes()).map_err(|e| io(readme, e))?;
+    Ok(())
 }
 
 /// `dir` relative to `base` (both made absolute first), climbing out of `base` with `..` where

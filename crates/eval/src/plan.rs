@@ -325,7 +325,8 @@ mod tests {
     fn bad_plans_are_refused() {
         let mut p = Plan::quick();
         p.scenes = 0;
-        assert!(p.check().is_err());
+        let e = p.check().expect_err("no scene");
+        assert!(e.to_string().contains("--scenes 0"), "{e}");
         let mut p = Plan::quick();
         p.z_d_mm = -1.0;
         let e = p.check().expect_err("negative z_d");

@@ -12,7 +12,7 @@
 //!   ([`super::accuracy::tare_simulated`]).
 //!
 //! So the counts of the report are those of `flowtwin features` and `flowtwin bench` on the same frames,
-//! and its accuracy figures those of `tests/accuracy.rs`'s `evaluate`.
+//! and its accuracy figures those of the accuracy tests' `evaluate` (`crates/eval/tests/accuracy.rs`).
 
 use std::collections::HashMap;
 use std::sync::Arc;
@@ -23,7 +23,9 @@ pub use super::plan::{
     Condition, DEFAULT_SEED_BASE, GeometryKind, Plan, Reconstruction, ReportError,
 };
 
-use super::accuracy::{Accumulator, AccuracyReport, EvalError, tare_simulated};
+use super::accuracy::{
+    Accumulator, AccuracyReport, EvalError, SquaredError, VolumeError, tare_simulated,
+};
 use super::bench::{BenchError, BenchReport, bench_frames};
 use super::features::{MethodRow, feature_table};
 use super::frameset::load_source;
@@ -379,6 +381,77 @@ fn run_scene(plan: &Plan, condition: &Condition, seed: u64) -> Result<SceneOutco
     })
 }
 
+/// The mesh-quality figures pooled over the scenes: the aspect-ratio histogram, the triangle count
+/// and the shares below 2 and above 5 (weighted by each scene's triangles).
+struct PooledQuality {
+    histogram: Vec<usize>,
+    triangles: usize,
+    below_2: f64,
+    above_5: f64,
+}
+
+fn pool_quality(scenes: &[SceneResult]) -> PooledQuality {
+    let mut histogram = vec![0usize; HISTOGRAM_EDGES.len() - 1];
+    for s in scenes {
+        for (h, c) in histogram.iter_mut().zip(&s.histogram) {
+            *h += c;
+        }
+    }
+    let triangles: usize = scenes.iter().map(|s| s.accuracy.quality.triangles).sum();
+    let count = |share: &dyn Fn(&SceneResult) -> f64| -> f64 {
+        scenes
+            .iter()
+            .map(|s| (share(s) * s.accuracy.quality.triangles as f64).round())
+            .sum::<f64>()
+    };
+    let share = |c: f64| {
+        if triangles > 0 {
+            c / triangles as f64
+        } else {
+            0.0
+        }
+    };
+    PooledQuality {
+        histogram,
+        triangles,
+        below_2: share(count(&|s| s.accuracy.quality.below_2)),
+        above_5: share(count(&|s| s.accuracy.quality.above_5)),
+    }
+}
+
+/// The accuracy errors pooled over the scenes (squared errors summed, then one RMSE).
+#[derive(Default)]
+struct PooledErrors {
+    rows: SquaredError,
+    whole: SquaredError,
+    dense: SquaredError,
+    at_points: SquaredError,
+    between: SquaredError,
+    floor: SquaredError,
+}
+
+fn pool_errors(scenes: &[SceneResult]) -> PooledErrors {
+    let mut e = PooledErrors::default();
+    for s in scenes {
+        e.rows.merge(s.accuracy.rows);
+        e.whole.merge(s.accuracy.rows_whole_belt);
+        e.dense.merge(s.accuracy.dense_rows);
+        e.at_points.merge(s.accuracy.at_points);
+        e.between.merge(s.accuracy.between.mesh);
+        e.floor.merge(s.accuracy.between.floor);
+    }
+    e
+}
+
+/// Each scene's volume error (%) by `error`, the scenes without one left out.
+fn volume_errors(scenes: &[SceneResult], error: impl Fn(&VolumeError) -> f64) -> Vec<f64> {
+    scenes
+        .iter()
+        .filter_map(|s| s.accuracy.volume.as_ref().map(&error))
+        .filter(|v| v.is_finite())
+        .collect()
+}
+
 fn summarise(
     r: &Reconstruction,
     condition: &Condition,
@@ -394,47 +467,10 @@ fn summarise(
     let frames: usize = scenes.iter().map(|s| s.bench.frames).sum();
     let total = |f: &dyn Fn(&SceneResult) -> usize| scenes.iter().map(f).sum::<usize>() as f64;
     let frames_f = (frames.max(1)) as f64;
-    let mut histogram = vec![0usize; HISTOGRAM_EDGES.len() - 1];
-    for s in scenes {
-        for (h, c) in histogram.iter_mut().zip(&s.histogram) {
-            *h += c;
-        }
-    }
-    let n_tri: usize = scenes.iter().map(|s| s.accuracy.quality.triangles).sum();
-    let count = |share: &dyn Fn(&SceneResult) -> f64| -> f64 {
-        scenes
-            .iter()
-            .map(|s| (share(s) * s.accuracy.quality.triangles as f64).round())
-            .sum::<f64>()
-    };
-    let share = |c: f64| if n_tri > 0 { c / n_tri as f64 } else { 0.0 };
-    let below_2 = share(count(&|s| s.accuracy.quality.below_2));
-    let above_5 = share(count(&|s| s.accuracy.quality.above_5));
-    let mut rows = super::accuracy::SquaredError::default();
-    let mut whole = rows;
-    let mut dense = rows;
-    let mut at_points = rows;
-    let mut between = rows;
-    let mut floor = rows;
-    for s in scenes {
-        rows.merge(s.accuracy.rows);
-        whole.merge(s.accuracy.rows_whole_belt);
-        dense.merge(s.accuracy.dense_rows);
-        at_points.merge(s.accuracy.at_points);
-        between.merge(s.accuracy.between.mesh);
-        floor.merge(s.accuracy.between.floor);
-    }
-    let rmse = |e: super::accuracy::SquaredError| e.rmse().unwrap_or(f64::NAN);
-    let vol: Vec<f64> = scenes
-        .iter()
-        .filter_map(|s| s.accuracy.volume.map(|v| v.error_pct()))
-        .filter(|v| v.is_finite())
-        .collect();
-    let mesh_vol: Vec<f64> = scenes
-        .iter()
-        .filter_map(|s| s.accuracy.volume.map(|v| v.mesh_error_pct()))
-        .filter(|v| v.is_finite())
-        .collect();
+    let quality = pool_quality(scenes);
+    let errors = pool_errors(scenes);
+    let rmse = |e: SquaredError| e.rmse().unwrap_or(f64::NAN);
+    let vol = volume_errors(scenes, VolumeError::error_pct);
     let paper_time_ms = r.paper_time_ms(condition);
     let time_ms = Stat::of(&per_scene(&|s| s.bench.frame_mean_ms.mean));
     let time_median_ms = median(&pooled(&|s| &s.frame_ms));
@@ -464,25 +500,25 @@ fn summarise(
             0.0
         },
         triangles_per_frame: total(&|s| s.bench.triangles) / frames_f,
-        histogram,
-        triangles_total: n_tri,
-        below_2,
-        above_5,
+        histogram: quality.histogram,
+        triangles_total: quality.triangles,
+        below_2: quality.below_2,
+        above_5: quality.above_5,
         paper_time_ms,
         speedup: ratio(time_ms.mean),
         speedup_median: ratio(time_median_ms),
-        rows_rmse_mm: rmse(rows),
-        rows_whole_belt_rmse_mm: rmse(whole),
-        at_points_rmse_mm: rmse(at_points),
-        dense_rows_rmse_mm: rmse(dense),
-        between_rmse_mm: rmse(between),
-        floor_rmse_mm: rmse(floor),
-        between_ratio: match (between.rmse(), floor.rmse()) {
+        rows_rmse_mm: rmse(errors.rows),
+        rows_whole_belt_rmse_mm: rmse(errors.whole),
+        at_points_rmse_mm: rmse(errors.at_points),
+        dense_rows_rmse_mm: rmse(errors.dense),
+        between_rmse_mm: rmse(errors.between),
+        floor_rmse_mm: rmse(errors.floor),
+        between_ratio: match (errors.between.rmse(), errors.floor.rmse()) {
             (Some(b), Some(f)) if f > 0.0 => b / f,
             _ => f64::NAN,
         },
         volume_error_pct: Stat::of(&vol),
         volume_error_max_abs_pct: vol.iter().fold(0.0f64, |m, v| m.max(v.abs())),
-        mesh_volume_error_pct: Stat::of(&mesh_vol),
+        mesh_volume_error_pct: Stat::of(&volume_errors(scenes, VolumeError::mesh_error_pct)),
     }
 }

@@ -1,14 +1,15 @@
 //! The accuracy targets on simulated scenes nobody tuned on (fresh seeds, not 1–11), for the paper's
 //! features and the project's best (sub-pixel), with the default geometry. Each scene is tared first from a
 //! simulated empty belt with the same camera and method (as a user would), then measured above that belt.
-//! Every figure is printed (`cargo test --test accuracy -- --nocapture`).
+//! Every figure is printed (`cargo test --release -p flowtwin-eval --test accuracy -- --nocapture`).
 //!
-//! Algorithm 1 is tested in both readings of its step 2: `paper` (its literal wording) and `paper-adjacent`
-//! (the prose's "adjacent points").
+//! Algorithm 1 is tested in both readings of its step 2: `paper-adjacent` (the prose's "adjacent
+//! points") against the targets, `paper` (its literal wording) characterised: where it falls short and
+//! why ([`literal_reading`]).
 //!
-//! Targets: rows ≤ 1.0 mm RMSE (paper) / ≤ 0.5 mm (sub-pixel) over the loaded belt; the mesh between
-//! rows ≤ 1.2× the floor the row spacing sets; volume within 1% over the pass; triangles at 6 m/s ≥ 60% below
-//! aspect 2 and ≤ 5% above 5, at 1.2 m/s better than the paper's 23% and 25%.
+//! Targets: rows ≤ 1.0 mm RMSE (paper-adjacent) / ≤ 0.5 mm (sub-pixel) over the loaded belt; the mesh
+//! between rows ≤ 1.2× the floor the row spacing sets; volume within 1% over the pass; triangles at 6 m/s
+//! ≥ 60% below aspect 2 and ≤ 5% above 5, at 1.2 m/s better than the paper's 23% and 25%.
 
 use std::sync::OnceLock;
 
@@ -100,6 +101,42 @@ fn volume(preset: &str, method: Method) {
     );
 }
 
+/// Algorithm 1 in its literal wording, characterised. Step 2 drops every S1 point whose eq.-2 class
+/// equals the previous S1 point's, wherever that lies, so a monotone stretch of the one-pixel-wide
+/// skeleton keeps only its ends: the points it keeps lie on the line, but the straight segments between
+/// them leave the rows several mm off and the mesh between rows well above the floor the row spacing
+/// sets, where the prose's reading (`paper-adjacent`) of the same frames meets the goals. `--method
+/// paper` reproduces the paper, this behaviour included; a change that moves these figures is no longer
+/// Algorithm 1 as published.
+fn literal_reading(preset: &str) {
+    let paper = report(preset, Method::Paper);
+    let adjacent = report(preset, Method::PaperAdjacent);
+    let at_points = paper.at_points.rmse().unwrap_or(f64::NAN);
+    assert!(
+        at_points < 1.0,
+        "the points Algorithm 1 keeps are {at_points:.3} mm off: {}",
+        paper.summary()
+    );
+    assert!(
+        (3.0..8.0).contains(&paper.row_rmse_mm()),
+        "rows through the literal reading's segments {:.3} mm (characterised: 3-8 mm): {}",
+        paper.row_rmse_mm(),
+        paper.summary()
+    );
+    assert!(
+        paper.between_ratio() > 2.0,
+        "between rows {:.2}x the floor (characterised: above 2x): {}",
+        paper.between_ratio(),
+        paper.summary()
+    );
+    assert!(
+        adjacent.row_rmse_mm() < 1.0 && adjacent.row_rmse_mm() * 3.0 < paper.row_rmse_mm(),
+        "paper-adjacent {:.3} mm against the literal reading's {:.3} mm",
+        adjacent.row_rmse_mm(),
+        paper.row_rmse_mm()
+    );
+}
+
 fn quality(preset: &str, method: Method, min_below_2: f64, max_above_5: f64) {
     let r = report(preset, method);
     let q = r.quality;
@@ -118,20 +155,13 @@ fn quality(preset: &str, method: Method, min_below_2: f64, max_above_5: f64) {
 // 1.2 m/s, 20 mm between frames.
 
 #[test]
-#[ignore = "row RMSE 5.05 mm > 1.0 (seed 2026; 25 features/frame; the points themselves are 0.71 mm off): step 2 in its literal wording drops every S1 point of the previous one's eq.-2 class, so monotone stretches of the one-pixel-per-column skeleton become 100+ mm segments; `paper-adjacent` (the prose's reading) meets it"]
-fn low_speed_paper_rows() {
-    rows("low-speed", Method::Paper, 1.0);
+fn low_speed_paper_as_worded_keeps_the_points_but_not_the_segments() {
+    literal_reading("low-speed");
 }
 
 #[test]
 fn low_speed_subpixel_rows() {
     rows("low-speed", Method::Subpixel, 0.5);
-}
-
-#[test]
-#[ignore = "4.51 mm = 4.02x the floor 1.12 mm (seed 2026): the mesh passes through the literal reading of Algorithm 1, whose rows are 5.05 mm off; `paper-adjacent` meets it"]
-fn low_speed_paper_between_rows() {
-    between("low-speed", Method::Paper);
 }
 
 #[test]
@@ -185,20 +215,13 @@ fn low_speed_paper_adjacent_mesh_quality() {
 // 6 m/s, 100 mm between frames.
 
 #[test]
-#[ignore = "row RMSE 4.71 mm > 1.0 (seed 3031; 27 features/frame; the points themselves 0.72 mm off): step 2 in its literal wording leaves 100+ mm segments on the pruned skeleton; `paper-adjacent` meets it"]
-fn high_speed_paper_rows() {
-    rows("high-speed", Method::Paper, 1.0);
+fn high_speed_paper_as_worded_keeps_the_points_but_not_the_segments() {
+    literal_reading("high-speed");
 }
 
 #[test]
 fn high_speed_subpixel_rows() {
     rows("high-speed", Method::Subpixel, 0.5);
-}
-
-#[test]
-#[ignore = "4.37 mm = 2.59x the floor 1.68 mm (seed 3031): the mesh passes through the literal reading of Algorithm 1, whose rows are 4.71 mm off; `paper-adjacent` meets it"]
-fn high_speed_paper_between_rows() {
-    between("high-speed", Method::Paper);
 }
 
 #[test]

@@ -4,6 +4,9 @@
 use std::io::{self, BufWriter, Write};
 use std::path::Path;
 
+use flowtwin_core::table::{self, Fixed};
+use serde::Serialize;
+
 use super::output::{OutputError, OutputFile};
 
 /// The `--metrics` header (docs/formats.md): the measurement columns, then what became of the frame.
@@ -69,25 +72,67 @@ pub struct FrameMetrics {
     pub status: FrameStatus,
 }
 
-/// A number with `.1` digits after the point, in exponent notation beyond 1e12 (a timestamp of
-/// 1e300 s from a broken clock is 1e300 in the file, not 301 digits).
-struct Fixed(f64, usize);
+/// One `--metrics` line as written: a skipped frame's measurement fields empty.
+#[derive(Serialize)]
+struct MetricsRow<'a> {
+    frame: u64,
+    timestamp_s: Fixed,
+    z_mm: Fixed,
+    skeleton_px: Option<usize>,
+    features: Option<usize>,
+    interpolated: Option<usize>,
+    triangles: Option<usize>,
+    area_mm2: Option<Decimals<3>>,
+    volume_flow_m3_h: Option<Decimals<6>>,
+    cumulative_volume_m3: Decimals<9>,
+    image_stage_us: Option<Decimals<1>>,
+    geometry_stage_us: Option<Decimals<1>>,
+    status: &'a FrameStatus,
+}
 
-impl std::fmt::Display for Fixed {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        if self.0.abs() < 1e12 || !self.0.is_finite() {
-            write!(f, "{:.*}", self.1, self.0)
-        } else {
-            write!(f, "{:e}", self.0)
+impl<'a> MetricsRow<'a> {
+    fn of(m: &'a FrameMetrics) -> Self {
+        // A skipped frame measured nothing; where the belt is and the running total carry on. A
+        // timestamp is written as the input gave it, but never as hundreds of digits.
+        let measured = !m.status.is_skipped();
+        MetricsRow {
+            frame: m.frame,
+            timestamp_s: Fixed(m.timestamp_s, 6),
+            z_mm: Fixed(m.z_mm, 3),
+            skeleton_px: measured.then_some(m.skeleton_px),
+            features: measured.then_some(m.features),
+            interpolated: measured.then_some(m.interpolated),
+            triangles: measured.then_some(m.triangles),
+            area_mm2: measured.then_some(Decimals(m.area_mm2)),
+            volume_flow_m3_h: measured.then_some(Decimals(m.volume_flow_m3_h)),
+            cumulative_volume_m3: Decimals(m.cumulative_volume_m3),
+            image_stage_us: measured.then_some(Decimals(m.image_stage_us)),
+            geometry_stage_us: measured.then_some(Decimals(m.geometry_stage_us)),
+            status: &m.status,
         }
     }
 }
 
-/// Writes the `--metrics` CSV: the header, then one line per frame.
+impl Serialize for FrameStatus {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_str(self)
+    }
+}
+
+/// A number with `N` decimals as a CSV field.
+#[derive(Debug, Clone, Copy)]
+struct Decimals<const N: usize>(f64);
+
+impl<const N: usize> Serialize for Decimals<N> {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        table::decimals::<N, S>(&self.0, s)
+    }
+}
+
+/// Writes the `--metrics` CSV: the header (with the first row), then one line per frame.
 #[derive(Debug)]
 pub struct MetricsWriter<W: Write> {
-    w: W,
-    header_written: bool,
+    w: csv::Writer<W>,
 }
 
 impl MetricsWriter<BufWriter<OutputFile>> {
@@ -99,59 +144,91 @@ impl MetricsWriter<BufWriter<OutputFile>> {
 
     /// Flushes the rows and renames the file into place.
     pub fn finish(self) -> Result<u64, OutputError> {
-        let path = self.w.get_ref().path().to_owned();
-        let out = self.w.into_inner().map_err(|e| OutputError::Write {
-            path,
-            source: e.into_error(),
-        })?;
-        out.commit()
+        commit(self.w)
     }
 }
 
 impl<W: Write> MetricsWriter<W> {
     pub fn new(w: W) -> Self {
         MetricsWriter {
-            w,
-            header_written: false,
+            w: table::writer(w, true),
         }
     }
 
     pub fn write(&mut self, m: &FrameMetrics) -> io::Result<()> {
-        if !self.header_written {
-            writeln!(self.w, "{METRICS_HEADER}")?;
-            self.header_written = true;
-        }
-        // A skipped frame measured nothing: its fields are empty; where the belt is and the running
-        // total carry on.
-        let (f, total) = (m.frame, m.cumulative_volume_m3);
-        // A timestamp is written as the input gave it, but never as hundreds of digits.
-        let (t, z) = (Fixed(m.timestamp_s, 6), Fixed(m.z_mm, 3));
-        if m.status.is_skipped() {
-            writeln!(self.w, "{f},{t},{z},,,,,,,{total:.9},,,{}", m.status)
-        } else {
-            writeln!(
-                self.w,
-                "{f},{t},{z},{},{},{},{},{:.3},{:.6},{total:.9},{:.1},{:.1},{}",
-                m.skeleton_px,
-                m.features,
-                m.interpolated,
-                m.triangles,
-                m.area_mm2,
-                m.volume_flow_m3_h,
-                m.image_stage_us,
-                m.geometry_stage_us,
-                m.status
-            )
-        }
+        self.w.serialize(MetricsRow::of(m)).map_err(table::into_io)
     }
 
     pub fn flush(&mut self) -> io::Result<()> {
         self.w.flush()
     }
 
-    pub fn into_inner(self) -> W {
-        self.w
+    /// The inner writer, the rows flushed to it.
+    pub fn into_inner(self) -> io::Result<W> {
+        self.w.into_inner().map_err(|e| e.into_error())
     }
+}
+
+/// The `--features` header (docs/formats.md).
+const FEATURES_HEADER: &str = "frame,u,v,x_mm,y_mm";
+
+/// One `--features` row: a feature point, in full-frame pixels and on the laser plane.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct FeatureRow {
+    pub frame: u64,
+    #[serde(serialize_with = "table::decimals::<3, _>")]
+    pub u: f64,
+    #[serde(serialize_with = "table::decimals::<3, _>")]
+    pub v: f64,
+    #[serde(serialize_with = "table::decimals::<3, _>")]
+    pub x_mm: f64,
+    #[serde(serialize_with = "table::decimals::<3, _>")]
+    pub y_mm: f64,
+}
+
+/// Writes the `--features` CSV: the header at once (a run without a feature point still names its
+/// columns), then one line per point.
+#[derive(Debug)]
+pub struct FeaturesWriter {
+    w: csv::Writer<BufWriter<OutputFile>>,
+}
+
+impl FeaturesWriter {
+    pub fn create(path: &Path) -> Result<Self, OutputError> {
+        let mut w = table::writer(BufWriter::new(OutputFile::create(path)?), false);
+        w.write_record(FEATURES_HEADER.split(','))
+            .map_err(|e| write_error(&w, table::into_io(e)))?;
+        Ok(FeaturesWriter { w })
+    }
+
+    pub fn write(&mut self, row: &FeatureRow) -> Result<(), OutputError> {
+        let w = &mut self.w;
+        w.serialize(row)
+            .map_err(|e| write_error(w, table::into_io(e)))
+    }
+
+    /// Flushes the rows and renames the file into place.
+    pub fn finish(self) -> Result<u64, OutputError> {
+        commit(self.w)
+    }
+}
+
+fn write_error(w: &csv::Writer<BufWriter<OutputFile>>, source: io::Error) -> OutputError {
+    OutputError::Write {
+        path: w.get_ref().get_ref().path().to_owned(),
+        source,
+    }
+}
+
+/// Flushes a CSV file's rows and renames it into place.
+fn commit(w: csv::Writer<BufWriter<OutputFile>>) -> Result<u64, OutputError> {
+    let path = w.get_ref().get_ref().path().to_owned();
+    let out = w
+        .into_inner()
+        .map_err(|e| e.into_error())
+        .and_then(|b| b.into_inner().map_err(|e| e.into_error()))
+        .map_err(|source| OutputError::Write { path, source })?;
+    out.commit()
 }
 
 #[cfg(test)]
@@ -169,7 +246,7 @@ mod tests {
             ..Default::default()
         })
         .expect("write");
-        let text = String::from_utf8(w.into_inner()).expect("utf8");
+        let text = String::from_utf8(w.into_inner().expect("flushed")).expect("utf8");
         let mut lines = text.lines();
         assert_eq!(lines.next(), Some(METRICS_HEADER));
         let row: Vec<&str> = lines.next().expect("row").split(',').collect();
@@ -190,7 +267,7 @@ mod tests {
             ..Default::default()
         })
         .expect("write");
-        let text = String::from_utf8(w.into_inner()).expect("utf8");
+        let text = String::from_utf8(w.into_inner().expect("flushed")).expect("utf8");
         let row: Vec<&str> = text.lines().nth(1).expect("row").split(',').collect();
         assert_eq!(row.len(), METRICS_HEADER.split(',').count());
         assert_eq!(row[..3], ["7", "0.100000", "120.000"]);
@@ -200,5 +277,36 @@ mod tests {
             "{row:?}"
         );
         assert_eq!(row[12], "skipped: unreadable");
+    }
+
+    #[test]
+    fn features_csv_names_its_columns_even_without_a_point() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let (empty, two) = (dir.path().join("none.csv"), dir.path().join("two.csv"));
+        FeaturesWriter::create(&empty)
+            .and_then(FeaturesWriter::finish)
+            .expect("writes");
+        assert_eq!(
+            std::fs::read_to_string(&empty).expect("written"),
+            format!("{FEATURES_HEADER}\n")
+        );
+        let mut w = FeaturesWriter::create(&two).expect("creates");
+        for (frame, x_mm) in [(0, -399.8884), (4, f64::NAN)] {
+            let row = FeatureRow {
+                frame,
+                u: 301.0,
+                v: 612.6764,
+                x_mm,
+                y_mm: -0.0234,
+            };
+            w.write(&row).expect("writes");
+        }
+        w.finish().expect("finishes");
+        assert_eq!(
+            std::fs::read_to_string(&two).expect("written"),
+            format!(
+                "{FEATURES_HEADER}\n0,301.000,612.676,-399.888,-0.023\n4,301.000,612.676,NaN,-0.023\n"
+            )
+        );
     }
 }

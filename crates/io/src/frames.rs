@@ -3,11 +3,13 @@
 
 use std::path::{Path, PathBuf};
 
+use serde::{Deserialize, Serialize};
+
 use crate::source::{FrameFault, FrameSource, InputFault, SourceFrame};
 use flowtwin_core::frame::{Frame, Roi};
+use flowtwin_core::table::{self, Column, Header, Row, Rules, Table, decimals};
 
-pub const FRAMES_CSV: &str = "frames.csv";
-pub const CSV_HEADER: &str = "file,timestamp_s,belt_speed_m_s";
+pub(crate) const FRAMES_CSV: &str = "frames.csv";
 
 #[derive(Debug, thiserror::Error)]
 pub enum FramesError {
@@ -30,12 +32,28 @@ pub enum FramesError {
 }
 
 /// One row of `frames.csv`.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FrameRecord {
     /// The image, relative to the sequence directory.
+    #[serde(serialize_with = "display_path")]
     pub file: PathBuf,
+    #[serde(serialize_with = "decimals::<6, _>")]
     pub timestamp_s: f64,
+    #[serde(serialize_with = "decimals::<6, _>")]
     pub belt_speed_m_s: f64,
+}
+
+impl Row for FrameRecord {
+    const COLUMNS: &'static [Column] = &[
+        Column::text("file"),
+        Column::number("timestamp_s"),
+        Column::number("belt_speed_m_s"),
+    ];
+}
+
+/// A path as text, as `Path::display` shows it (a name that is not UTF-8 is written lossily).
+fn display_path<S: serde::Serializer>(p: &Path, s: S) -> Result<S::Ok, S::Error> {
+    s.collect_str(&p.display())
 }
 
 /// A parsed `frames.csv` (or a directory of images with constant timing): the good rows, one warning
@@ -64,7 +82,7 @@ pub struct ImageShape {
 
 impl ImageShape {
     /// The shape of a decoded frame (format unknown).
-    pub fn of_frame(frame: &Frame) -> ImageShape {
+    fn of_frame(frame: &Frame) -> ImageShape {
         ImageShape {
             width: frame.width(),
             height: frame.height(),
@@ -84,7 +102,7 @@ impl ImageShape {
 }
 
 /// `PNG`, `JPEG`, `PNM`, … for messages.
-pub fn format_name(f: ::image::ImageFormat) -> String {
+fn format_name(f: ::image::ImageFormat) -> String {
     use ::image::ImageFormat as F;
     match f {
         F::Png => "PNG".into(),
@@ -178,14 +196,14 @@ impl FrameSource for FrameList {
 
 /// What a frame list may refer to.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct ListOptions {
+pub(crate) struct ListOptions {
     /// Let `file` entries name images outside the sequence directory (absolute paths, `..`). Off by
     /// default: a sequence from elsewhere must not make the run read any file it names.
     pub allow_outside_paths: bool,
 }
 
 /// The largest `frames.csv` or other index read (bytes): far more than a day of frames.
-pub const MAX_INDEX_BYTES: u64 = 256 << 20;
+pub(crate) const MAX_INDEX_BYTES: u64 = 256 << 20;
 
 /// Reads `DIR/frames.csv`. A malformed row is skipped with a warning naming the file, line and reason;
 /// a missing file or a missing header is an error.
@@ -194,7 +212,10 @@ pub fn read_frame_list(dir: &Path) -> Result<FrameList, FramesError> {
 }
 
 /// [`read_frame_list`] with options.
-pub fn read_frame_list_with(dir: &Path, opts: ListOptions) -> Result<FrameList, FramesError> {
+pub(crate) fn read_frame_list_with(
+    dir: &Path,
+    opts: ListOptions,
+) -> Result<FrameList, FramesError> {
     let path = dir.join(FRAMES_CSV);
     let text = read_regular(&path, MAX_INDEX_BYTES).and_then(|bytes| {
         String::from_utf8(bytes).map_err(|_| FramesError::Format {
@@ -227,61 +248,26 @@ fn outside(file: &Path) -> Option<&'static str> {
 }
 
 /// [`parse_frame_list`] with options.
-pub fn parse_frame_list_with(
+fn parse_frame_list_with(
     dir: &Path,
     path: &Path,
     text: &str,
     opts: ListOptions,
 ) -> Result<FrameList, FramesError> {
-    let text = flowtwin_core::csv::strip_bom(text);
-    let mut lines = text
-        .lines()
-        .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty());
-    let Some((_, header)) = lines.next() else {
-        return Err(FramesError::Format {
-            path: path.to_owned(),
-            reason: "empty file, expected a header".into(),
-        });
+    let rules = Rules {
+        header: Header::Required,
+        comments: false,
     };
-    let columns = flowtwin_core::csv::fields(header);
-    let find = |name: &str| columns.iter().position(|c| c == name);
-    let (Some(i_file), Some(i_t), Some(i_v)) =
-        (find("file"), find("timestamp_s"), find("belt_speed_m_s"))
-    else {
-        return Err(FramesError::Format {
-            path: path.to_owned(),
-            reason: format!("header must name the columns {CSV_HEADER}, found `{header}`"),
-        });
-    };
+    let table = Table::<FrameRecord>::new(text, rules).map_err(|e| FramesError::Format {
+        path: path.to_owned(),
+        reason: e.to_string(),
+    })?;
     let mut list = FrameList {
         dir: dir.to_owned(),
         ..Default::default()
     };
     let mut seen_files = std::collections::HashSet::new();
-    for (index, line) in lines {
-        let fields = flowtwin_core::csv::fields(line);
-        let line_no = index + 1;
-        let field = |i: usize, name: &str| -> Result<&str, String> {
-            match fields.get(i) {
-                Some(s) if !s.is_empty() => Ok(s.as_str()),
-                _ => Err(format!("missing field `{name}`")),
-            }
-        };
-        let number = |i: usize, name: &str| -> Result<f64, String> {
-            let s = field(i, name)?;
-            match s.parse::<f64>() {
-                Ok(v) if v.is_finite() => Ok(v),
-                _ => Err(format!("field `{name}` is not a finite number: `{s}`")),
-            }
-        };
-        let row = (|| -> Result<FrameRecord, String> {
-            Ok(FrameRecord {
-                file: PathBuf::from(field(i_file, "file")?),
-                timestamp_s: number(i_t, "timestamp_s")?,
-                belt_speed_m_s: number(i_v, "belt_speed_m_s")?,
-            })
-        })();
+    for (line_no, row) in table {
         let row = row.and_then(|r| match outside(&r.file) {
             Some(why) if !opts.allow_outside_paths => Err(format!(
                 "`{}` is {why}; give --allow-outside-paths to read it",
@@ -308,10 +294,10 @@ pub fn parse_frame_list_with(
 }
 
 /// The extensions of the images a sequence may hold (lower case).
-pub const IMAGE_EXTENSIONS: [&str; 7] = ["png", "jpg", "jpeg", "bmp", "pgm", "ppm", "pnm"];
+const IMAGE_EXTENSIONS: [&str; 7] = ["png", "jpg", "jpeg", "bmp", "pgm", "ppm", "pnm"];
 
 /// Compares names as people number files: runs of digits by their value (`f2` before `f10`).
-pub fn natural_cmp(a: &str, b: &str) -> std::cmp::Ordering {
+fn natural_cmp(a: &str, b: &str) -> std::cmp::Ordering {
     let (mut a, mut b) = (a, b);
     loop {
         let (Some(ca), Some(cb)) = (a.chars().next(), b.chars().next()) else {
@@ -339,7 +325,7 @@ pub fn natural_cmp(a: &str, b: &str) -> std::cmp::Ordering {
 }
 
 /// The image files of `dir` (by extension), in natural order of their names.
-pub fn list_images(dir: &Path) -> Result<Vec<PathBuf>, FramesError> {
+fn list_images(dir: &Path) -> Result<Vec<PathBuf>, FramesError> {
     let entries = std::fs::read_dir(dir).map_err(|source| FramesError::Read {
         path: dir.to_owned(),
         source,
@@ -376,7 +362,7 @@ fn frame_number(name: &Path) -> Option<u64> {
 /// `fps` frames per second. When every name carries a distinct increasing frame number
 /// (`img_0007.png`), frame `n` is at `(n − n₀) / fps`, so a missing number is a gap in time; otherwise
 /// the k-th image is at `k / fps`. Speeds come from `speed` at those times.
-pub fn frame_list_from_images(
+pub(crate) fn frame_list_from_images(
     dir: &Path,
     fps: f64,
     speed: &crate::speed::SpeedModel,
@@ -425,7 +411,7 @@ pub fn frame_list_from_images(
 
 /// Replaces the listed belt speeds with `speed` at each frame's timestamp (a speed log overriding
 /// the one in `frames.csv`).
-pub fn apply_speed(list: &mut FrameList, speed: &crate::speed::SpeedModel) {
+pub(crate) fn apply_speed(list: &mut FrameList, speed: &crate::speed::SpeedModel) {
     let mut coverage = crate::speed::CoverageWarner::default();
     for (k, r) in list.records.iter_mut().enumerate() {
         let (v, note) = coverage.check(speed, k, r.timestamp_s);
@@ -435,7 +421,7 @@ pub fn apply_speed(list: &mut FrameList, speed: &crate::speed::SpeedModel) {
 }
 
 /// Reads an image's size, layout and format from its header (without decoding the pixels).
-pub fn probe_image(path: &Path) -> Result<ImageShape, FramesError> {
+fn probe_image(path: &Path) -> Result<ImageShape, FramesError> {
     use ::image::ImageDecoder;
     let decode_err = |reason: String| FramesError::Decode {
         path: path.to_owned(),
@@ -506,28 +492,25 @@ pub fn probe_reference(list: &mut FrameList, max_tries: usize) -> Vec<String> {
 }
 
 /// The images whose shapes vote for the sequence's size.
-pub const REFERENCE_VOTES: usize = 5;
+const REFERENCE_VOTES: usize = 5;
 
 /// The file format a decoded image's bytes are in.
-pub fn guess_format(bytes: &[u8]) -> Option<::image::ImageFormat> {
+fn guess_format(bytes: &[u8]) -> Option<::image::ImageFormat> {
     ::image::guess_format(bytes).ok()
 }
 
 /// Writes `DIR/frames.csv` for the given rows.
 pub fn write_frame_list(dir: &Path, records: &[FrameRecord]) -> Result<(), FramesError> {
     let path = dir.join(FRAMES_CSV);
-    let mut text = String::with_capacity(64 * (records.len() + 1));
-    text.push_str(CSV_HEADER);
-    text.push('\n');
-    for r in records {
-        text.push_str(&format!(
-            "{},{:.6},{:.6}\n",
-            r.file.display(),
-            r.timestamp_s,
-            r.belt_speed_m_s
-        ));
-    }
-    std::fs::write(&path, text).map_err(|source| FramesError::Write { path, source })
+    let mut w = table::writer(Vec::with_capacity(64 * (records.len() + 1)), false);
+    let written = w
+        .write_record(FrameRecord::COLUMNS.iter().map(|c| c.name))
+        .and_then(|()| records.iter().try_for_each(|r| w.serialize(r)));
+    let text = written
+        .map_err(table::into_io)
+        .and_then(|()| w.into_inner().map_err(|e| e.into_error()));
+    text.and_then(|text| std::fs::write(&path, text))
+        .map_err(|source| FramesError::Write { path, source })
 }
 
 /// Decodes one image (PNG, JPEG, BMP, PGM/PPM) into a gray or RGB frame.
@@ -536,16 +519,16 @@ pub fn load_frame(path: &Path) -> Result<Frame, FramesError> {
 }
 
 /// The largest image file read (bytes): a 1280×720 frame is 1–3 MB, a raw 8K one under 100 MB.
-pub const MAX_IMAGE_BYTES: u64 = 256 << 20;
+const MAX_IMAGE_BYTES: u64 = 256 << 20;
 /// The largest width or height an image may have (pixels): checked from its header, before the
 /// pixels are decoded.
-pub const MAX_IMAGE_SIDE: u32 = 16_384;
+const MAX_IMAGE_SIDE: u32 = 16_384;
 /// The most memory one decoded image may take (bytes).
 const MAX_DECODED_BYTES: u64 = 1 << 30;
 
 /// Reads a regular file of at most `max` bytes. A FIFO, a device, a directory or a larger file is
 /// refused before anything is read: a path from a sequence's index must not hang or flood the run.
-pub fn read_regular(path: &Path, max: u64) -> Result<Vec<u8>, FramesError> {
+pub(crate) fn read_regular(path: &Path, max: u64) -> Result<Vec<u8>, FramesError> {
     let read_err = |source| FramesError::Read {
         path: path.to_owned(),
         source,
@@ -596,7 +579,7 @@ fn check_regular(path: &Path, max: u64) -> Result<std::fs::Metadata, FramesError
 }
 
 /// Decodes one image and says which file format it was in.
-pub fn load_frame_and_format(
+fn load_frame_and_format(
     path: &Path,
 ) -> Result<(Frame, Option<::image::ImageFormat>), FramesError> {
     let bytes = read_regular(path, MAX_IMAGE_BYTES)?;
@@ -667,7 +650,8 @@ mod tests {
     #[test]
     fn a_file_listed_twice_is_skipped_the_second_time() {
         let text = "file,timestamp_s,belt_speed_m_s\na.png,0.0,1.2\na.png,0.1,1.2\n";
-        let list = parse_frame_list(Path::new("d"), Path::new("d/frames.csv"), text).unwrap();
+        let list =
+            parse_frame_list(Path::new("d"), Path::new("d/frames.csv"), text).expect("parses");
         assert_eq!(list.records.len(), 1);
         assert!(list.warnings[0].contains("frames.csv:3") && list.warnings[0].contains("again"));
     }
@@ -732,14 +716,42 @@ mod tests {
 
     #[test]
     fn a_missing_header_is_an_error() {
-        assert!(parse_frame_list(Path::new("."), Path::new("frames.csv"), "a.png,0,1\n").is_err());
-        assert!(parse_frame_list(Path::new("."), Path::new("frames.csv"), "").is_err());
+        let reason = |text| match parse_frame_list(Path::new("."), Path::new("frames.csv"), text) {
+            Err(FramesError::Format { reason, .. }) => reason,
+            other => panic!("{other:?}"),
+        };
+        assert_eq!(
+            reason("a.png,0,1\n"),
+            "header must name the columns file,timestamp_s,belt_speed_m_s, found `a.png,0,1`"
+        );
+        assert_eq!(
+            reason(" \n"),
+            "empty file, expected the header file,timestamp_s,belt_speed_m_s"
+        );
+    }
+
+    #[test]
+    fn a_bom_quotes_and_white_space_are_read_as_a_spreadsheet_writes_them() {
+        let text =
+            "\u{feff}\"file\", timestamp_s ,belt_speed_m_s,note\r\n\"a, 1.png\", 0.5 ,\"2\",x\r\n";
+        let list = parse_frame_list(Path::new("."), Path::new("frames.csv"), text).expect("parses");
+        assert_eq!(list.warnings, Vec::<String>::new());
+        assert_eq!(
+            list.records,
+            [FrameRecord {
+                file: "a, 1.png".into(),
+                timestamp_s: 0.5,
+                belt_speed_m_s: 2.0
+            }]
+        );
     }
 
     #[test]
     fn zero_byte_and_garbage_images_are_errors_not_panics() {
-        assert!(decode_frame(Path::new("x.png"), &[]).is_err());
-        assert!(decode_frame(Path::new("x.png"), b"not an image").is_err());
+        for bytes in [&b""[..], b"not an image"] {
+            let e = decode_frame(Path::new("x.png"), bytes);
+            assert!(matches!(e, Err(FramesError::Decode { .. })), "{e:?}");
+        }
     }
 
     #[test]
@@ -750,12 +762,24 @@ mod tests {
         let path = dir.path().join("f.png");
         save_frame(&path, &Frame::Rgb(img.clone())).expect("saves");
         assert_eq!(load_frame(&path).expect("loads"), Frame::Rgb(img));
-        let rec = vec![FrameRecord {
-            file: "f.png".into(),
-            timestamp_s: 0.25,
-            belt_speed_m_s: 1.2,
-        }];
+        let rec = vec![
+            FrameRecord {
+                file: "f.png".into(),
+                timestamp_s: 0.25,
+                belt_speed_m_s: 1.2,
+            },
+            FrameRecord {
+                file: "g, \"2\".png".into(),
+                timestamp_s: 0.5,
+                belt_speed_m_s: 1.2,
+            },
+        ];
         write_frame_list(dir.path(), &rec).expect("writes");
+        let text = std::fs::read_to_string(dir.path().join(FRAMES_CSV)).expect("written");
+        assert_eq!(
+            text,
+            "file,timestamp_s,belt_speed_m_s\nf.png,0.250000,1.200000\n\"g, \"\"2\"\".png\",0.500000,1.200000\n"
+        );
         assert_eq!(read_frame_list(dir.path()).expect("reads").records, rec);
     }
 }

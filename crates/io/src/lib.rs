@@ -1,7 +1,12 @@
 //! The program's files and inputs (docs/formats.md): frame sequences, videos and cameras through
-//! `ffmpeg`, belt-speed logs, and the files `run` writes ([`export`]: the metrics CSV, [`mesh_file`]: the
-//! surface), every one through [`output`] (written beside the path, renamed into place when whole);
-//! [`source::FrameSource`] is the face every input shows the pipeline.
+//! `ffmpeg`, belt-speed logs, and the files `run` writes ([`export`]: the metrics and features CSVs,
+//! [`mesh_file`]: the surface), every one through [`output`] (written beside the path, renamed into
+//! place when whole).
+//!
+//! Where to start: [`RecordedInput`] opens what a user names (a frame-sequence directory with its
+//! `frames.csv`, images with a rate, a video or camera) as a [`FrameSource`], the face every input
+//! shows the pipeline; [`read_frame_list`] reads a sequence directory alone, and [`MetricsWriter`]
+//! writes the per-frame `--metrics` CSV.
 
 pub mod export;
 pub mod frames;
@@ -12,6 +17,9 @@ pub mod source;
 pub mod speed;
 pub mod video;
 
+pub use export::{FrameMetrics, FrameStatus, MetricsWriter};
+pub use frames::{FrameList, FrameRecord, read_frame_list};
+pub use recorded::{RecordedInput, Recording};
 pub use source::{FrameFault, FrameSource, InputFault, SourceError, SourceFrame, StreamSource};
 
 use flowtwin_core::frame::Frame;

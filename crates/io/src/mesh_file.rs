@@ -23,7 +23,7 @@ pub enum ExportError {
 
 /// A mesh file format.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum MeshFormat {
+enum MeshFormat {
     /// Binary little-endian PLY: float x, y, z and uchar red, green, blue per vertex.
     Ply,
     /// Wavefront OBJ (`v x y z r g b` with colours in 0–1, 1-based faces).
@@ -32,7 +32,7 @@ pub enum MeshFormat {
 
 impl MeshFormat {
     /// From the extension of `path` (case-insensitive).
-    pub fn from_path(path: &Path) -> Option<Self> {
+    fn from_path(path: &Path) -> Option<Self> {
         let ext = path.extension()?.to_str()?.to_ascii_lowercase();
         match ext.as_str() {
             "ply" => Some(MeshFormat::Ply),
@@ -309,7 +309,10 @@ mod tests {
         assert!(text.contains("\nv 1 2 1 0.0275 0.0314 0.0353\n"), "{text}");
         assert!(text.trim_end().ends_with("f 1 4 3"), "{text}");
         assert!(MeshFormat::from_path(Path::new("a/b.PLY")) == Some(MeshFormat::Ply));
-        assert!(export_mesh(&dir.path().join("x.stl"), &quad()).is_err());
+        assert!(matches!(
+            export_mesh(&dir.path().join("x.stl"), &quad()),
+            Err(ExportError::UnknownFormat { .. })
+        ));
     }
 
     #[test]

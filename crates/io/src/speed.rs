@@ -3,7 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
-pub const SPEED_CSV_HEADER: &str = "timestamp_s,belt_speed_m_s";
+use flowtwin_core::table::{Column, Header, Row, Rules, Table};
 
 #[derive(Debug, thiserror::Error)]
 pub enum SpeedError {
@@ -123,52 +123,29 @@ pub fn read_speed_csv(path: &Path) -> Result<(SpeedLog, Vec<String>), SpeedError
 
 /// Parses a speed log's text; `path` names it in warnings and errors.
 pub fn parse_speed_csv(path: &Path, text: &str) -> Result<(SpeedLog, Vec<String>), SpeedError> {
-    let text = flowtwin_core::csv::strip_bom(text);
-    let mut lines = text
-        .lines()
-        .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty() && !l.trim_start().starts_with('#'));
-    let Some((_, header)) = lines.next() else {
-        return Err(SpeedError::Format {
-            path: path.to_owned(),
-            reason: format!("empty file, expected the header {SPEED_CSV_HEADER}"),
-        });
+    let rules = Rules {
+        header: Header::Required,
+        comments: true,
     };
-    let columns = flowtwin_core::csv::fields(header);
-    let find = |name: &str| columns.iter().position(|c| c == name);
-    let (Some(i_t), Some(i_v)) = (find("timestamp_s"), find("belt_speed_m_s")) else {
-        return Err(SpeedError::Format {
-            path: path.to_owned(),
-            reason: format!("header must name the columns {SPEED_CSV_HEADER}, found `{header}`"),
-        });
-    };
+    let table = Table::<SpeedRow>::new(text, rules).map_err(|e| SpeedError::Format {
+        path: path.to_owned(),
+        reason: e.to_string(),
+    })?;
     let mut samples: Vec<(f64, f64)> = Vec::new();
     let mut warnings = Vec::new();
-    for (index, line) in lines {
-        let fields = flowtwin_core::csv::fields(line);
-        let number = |i: usize, name: &str| -> Result<f64, String> {
-            match fields.get(i) {
-                Some(s) if !s.is_empty() => match s.parse::<f64>() {
-                    Ok(v) if v.is_finite() => Ok(v),
-                    _ => Err(format!("field `{name}` is not a finite number: `{s}`")),
-                },
-                _ => Err(format!("missing field `{name}`")),
-            }
-        };
-        let row = number(i_t, "timestamp_s").and_then(|t| Ok((t, number(i_v, "belt_speed_m_s")?)));
-        let row = row.and_then(|(t, v)| match samples.last() {
-            Some(&(prev, _)) if t <= prev => Err(format!(
-                "timestamp {t} s does not come after the previous row's {prev} s"
+    for (line, row) in table {
+        let row = row.and_then(|r| match samples.last() {
+            Some(&(prev, _)) if r.timestamp_s <= prev => Err(format!(
+                "timestamp {} s does not come after the previous row's {prev} s",
+                r.timestamp_s
             )),
-            _ => Ok((t, v)),
+            _ => Ok((r.timestamp_s, r.belt_speed_m_s)),
         });
         match row {
             Ok(s) => samples.push(s),
-            Err(reason) => warnings.push(format!(
-                "{}:{}: row skipped: {reason}",
-                path.display(),
-                index + 1
-            )),
+            Err(reason) => {
+                warnings.push(format!("{}:{line}: row skipped: {reason}", path.display()))
+            }
         }
     }
     if samples.is_empty() {
@@ -186,9 +163,23 @@ pub fn parse_speed_csv(path: &Path, text: &str) -> Result<(SpeedLog, Vec<String>
     Ok((SpeedLog::from_samples(path, samples)?, warnings))
 }
 
+/// A row of a speed log.
+#[derive(serde::Deserialize)]
+struct SpeedRow {
+    timestamp_s: f64,
+    belt_speed_m_s: f64,
+}
+
+impl Row for SpeedRow {
+    const COLUMNS: &'static [Column] = &[
+        Column::number("timestamp_s"),
+        Column::number("belt_speed_m_s"),
+    ];
+}
+
 /// Where a frame's belt speed comes from.
 #[derive(Debug, Clone, PartialEq)]
-pub enum SpeedModel {
+pub(crate) enum SpeedModel {
     Constant(f64),
     Log(SpeedLog),
 }
@@ -212,7 +203,7 @@ impl SpeedModel {
 
 /// Tells once when frame times leave the speed log's range (the end speeds are held there).
 #[derive(Debug, Clone, Default)]
-pub struct CoverageWarner {
+pub(crate) struct CoverageWarner {
     before: bool,
     after: bool,
 }
@@ -285,9 +276,25 @@ mod tests {
 
     #[test]
     fn no_usable_row_or_header_is_an_error() {
-        for text in ["", "t,v\n0,1\n", "timestamp_s,belt_speed_m_s\nx,1\n"] {
-            let e = parse_speed_csv(Path::new("s.csv"), text).unwrap_err();
-            assert!(e.to_string().starts_with("s.csv: "), "{e}");
+        for (text, reason) in [
+            (
+                "",
+                "empty file, expected the header timestamp_s,belt_speed_m_s",
+            ),
+            (
+                "# log\nt,v\n0,1\n",
+                "header must name the columns timestamp_s,belt_speed_m_s, found `t,v`",
+            ),
+            (
+                "timestamp_s,belt_speed_m_s\nx,1\n",
+                "no usable speed sample (first problem: s.csv:2: row skipped: `timestamp_s` = `x` is not a finite number)",
+            ),
+        ] {
+            let e = parse_speed_csv(Path::new("s.csv"), text);
+            assert!(
+                matches!(&e, Err(SpeedError::Format { reason: r, .. }) if r == reason),
+                "{e:?}"
+            );
         }
     }
 

@@ -158,7 +158,7 @@ pub enum VideoError {
 
 /// How to open a video.
 #[derive(Debug, Clone, PartialEq)]
-pub struct VideoOptions {
+pub(crate) struct VideoOptions {
     /// A file path or a URL ffmpeg understands (`rtsp://…`, `/dev/video0` with `format = v4l2`).
     pub input: String,
     /// Frame size; `None`: ask ffprobe.
@@ -208,7 +208,7 @@ pub fn parse_size(s: &str) -> Result<(u32, u32), VideoError> {
 
 /// What ffprobe says about the first video stream.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct VideoInfo {
+struct VideoInfo {
     pub width: u32,
     pub height: u32,
     /// Frames per second, when the stream states it.
@@ -224,7 +224,7 @@ fn parse_rate(s: &str) -> Option<f64> {
 }
 
 /// Asks ffprobe for the size and frame rate of the input's first video stream.
-pub fn probe(opts: &VideoOptions) -> Result<VideoInfo, VideoError> {
+fn probe(opts: &VideoOptions) -> Result<VideoInfo, VideoError> {
     let program = opts.ffprobe();
     let mut cmd = Command::new(&program);
     cmd.args(["-v", "error", "-select_streams", "v:0"]);
@@ -288,7 +288,7 @@ fn first_line(text: &str, default: &str) -> String {
 }
 
 /// The video as a [`FrameStream`]: an `ffmpeg` child process, its stdout read frame by frame.
-pub struct VideoStream {
+pub(crate) struct VideoStream {
     input: String,
     width: u32,
     height: u32,
@@ -323,95 +323,120 @@ impl std::fmt::Debug for VideoStream {
     }
 }
 
+/// The input's frame size and rate: as given, or probed where not; a given rate must be positive, the
+/// size usable, and some rate known.
+fn stream_info(opts: &VideoOptions) -> Result<(VideoInfo, f64), VideoError> {
+    if let Some(f) = opts.fps
+        && !(f.is_finite() && f > 0.0)
+    {
+        return Err(VideoError::BadFps(f));
+    }
+    let info = match (opts.size, opts.fps) {
+        (Some((w, h)), Some(fps)) => VideoInfo {
+            width: w,
+            height: h,
+            fps: Some(fps),
+        },
+        _ => {
+            let p = probe(opts)?;
+            VideoInfo {
+                width: opts.size.map_or(p.width, |s| s.0),
+                height: opts.size.map_or(p.height, |s| s.1),
+                fps: opts.fps.or(p.fps),
+            }
+        }
+    };
+    let Some(fps) = info.fps else {
+        return Err(VideoError::Invalid {
+            input: opts.input.clone(),
+            reason: "the stream states no frame rate: give --fps".into(),
+        });
+    };
+    if info.width == 0
+        || info.height == 0
+        || u64::from(info.width) * u64::from(info.height) > MAX_PIXELS
+    {
+        return Err(VideoError::Invalid {
+            input: opts.input.clone(),
+            reason: format!("unusable frame size {}x{}", info.width, info.height),
+        });
+    }
+    Ok((info, fps))
+}
+
+/// ffmpeg decoding the input's first video stream to raw gray frames of `info`'s size on its stdout;
+/// without a given rate, `showinfo` puts every frame's timestamp on its stderr.
+fn ffmpeg_command(opts: &VideoOptions, info: &VideoInfo) -> Command {
+    let mut cmd = Command::new(&opts.ffmpeg);
+    cmd.args([
+        "-hide_banner",
+        "-nostdin",
+        "-nostats",
+        "-loglevel",
+        "level+info",
+    ]);
+    if let Some(f) = &opts.format {
+        cmd.args(["-f", f]);
+    }
+    cmd.arg("-i").arg(&opts.input);
+    cmd.args(["-map", "0:v:0", "-fps_mode", "passthrough"]);
+    let timing = if opts.fps.is_none() { ",showinfo" } else { "" };
+    cmd.args([
+        "-vf",
+        &format!("scale={}:{}{timing}", info.width, info.height),
+    ]);
+    cmd.args(["-f", "rawvideo", "-pix_fmt", "gray", "-"]);
+    cmd.stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
+    cmd
+}
+
+/// A thread reading ffmpeg's stderr into `decoded`: the frames' timestamps and its messages, `done`
+/// at the end; every change is signalled on the condition variable.
+fn spawn_stderr_reader(
+    err: std::process::ChildStderr,
+    decoded: Arc<(Mutex<Decoded>, Condvar)>,
+) -> JoinHandle<()> {
+    std::thread::spawn(move || {
+        let (lock, ready) = &*decoded;
+        for line in BufReader::new(err).lines() {
+            let Ok(line) = line else { break };
+            let parsed = parse_stderr_line(&line);
+            if let Ok(mut d) = lock.lock() {
+                match parsed {
+                    StderrLine::Pts(n, t) => d.record(n, t),
+                    StderrLine::Message(m) => d.messages.push(m),
+                    StderrLine::Info => continue,
+                }
+                ready.notify_all();
+            }
+        }
+        if let Ok(mut d) = lock.lock() {
+            d.done = true;
+        }
+        ready.notify_all();
+    })
+}
+
 impl VideoStream {
     /// Starts ffmpeg (probing the size and rate first when they are not given) and reads the first
     /// frame: an input ffmpeg cannot read is an error here, not a stream of warnings.
     pub fn open(opts: &VideoOptions, speed: SpeedModel) -> Result<VideoStream, VideoError> {
-        if let Some(f) = opts.fps
-            && !(f.is_finite() && f > 0.0)
-        {
-            return Err(VideoError::BadFps(f));
-        }
-        let info = match (opts.size, opts.fps) {
-            (Some((w, h)), Some(fps)) => VideoInfo {
-                width: w,
-                height: h,
-                fps: Some(fps),
-            },
-            _ => {
-                let p = probe(opts)?;
-                VideoInfo {
-                    width: opts.size.map_or(p.width, |s| s.0),
-                    height: opts.size.map_or(p.height, |s| s.1),
-                    fps: opts.fps.or(p.fps),
-                }
-            }
-        };
-        let Some(fps) = info.fps else {
-            return Err(VideoError::Invalid {
-                input: opts.input.clone(),
-                reason: "the stream states no frame rate: give --fps".into(),
-            });
-        };
-        if info.width == 0
-            || info.height == 0
-            || u64::from(info.width) * u64::from(info.height) > MAX_PIXELS
-        {
-            return Err(VideoError::Invalid {
-                input: opts.input.clone(),
-                reason: format!("unusable frame size {}x{}", info.width, info.height),
-            });
-        }
-        let mut cmd = Command::new(&opts.ffmpeg);
-        cmd.args([
-            "-hide_banner",
-            "-nostdin",
-            "-nostats",
-            "-loglevel",
-            "level+info",
-        ]);
-        if let Some(f) = &opts.format {
-            cmd.args(["-f", f]);
-        }
-        cmd.arg("-i").arg(&opts.input);
-        cmd.args(["-map", "0:v:0", "-fps_mode", "passthrough"]);
-        let timing = if opts.fps.is_none() { ",showinfo" } else { "" };
-        cmd.args([
-            "-vf",
-            &format!("scale={}:{}{timing}", info.width, info.height),
-        ]);
-        cmd.args(["-f", "rawvideo", "-pix_fmt", "gray", "-"]);
-        cmd.stdin(Stdio::null())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped());
-        let mut child = cmd.spawn().map_err(|source| VideoError::Spawn {
-            program: opts.ffmpeg.display().to_string(),
-            source,
-        })?;
+        let (info, fps) = stream_info(opts)?;
+        let mut child =
+            ffmpeg_command(opts, &info)
+                .spawn()
+                .map_err(|source| VideoError::Spawn {
+                    program: opts.ffmpeg.display().to_string(),
+                    source,
+                })?;
         let stdout = child.stdout.take();
         let decoded = Arc::new((Mutex::new(Decoded::default()), Condvar::new()));
-        let stderr_thread = child.stderr.take().map(|err| {
-            let decoded = decoded.clone();
-            std::thread::spawn(move || {
-                let (lock, ready) = &*decoded;
-                for line in BufReader::new(err).lines() {
-                    let Ok(line) = line else { break };
-                    let parsed = parse_stderr_line(&line);
-                    if let Ok(mut d) = lock.lock() {
-                        match parsed {
-                            StderrLine::Pts(n, t) => d.record(n, t),
-                            StderrLine::Message(m) => d.messages.push(m),
-                            StderrLine::Info => continue,
-                        }
-                        ready.notify_all();
-                    }
-                }
-                if let Ok(mut d) = lock.lock() {
-                    d.done = true;
-                }
-                ready.notify_all();
-            })
-        });
+        let stderr_thread = child
+            .stderr
+            .take()
+            .map(|err| spawn_stderr_reader(err, decoded.clone()));
         let mut stream = VideoStream {
             input: opts.input.clone(),
             width: info.width,
@@ -716,7 +741,10 @@ mod tests {
         assert_eq!(parse_size("1280x720").unwrap(), (1280, 720));
         assert_eq!(parse_size(" 64X48 ").unwrap(), (64, 48));
         for bad in ["1280", "0x720", "ax7", "1280x", "100000x100000"] {
-            assert!(parse_size(bad).is_err(), "{bad}");
+            assert!(
+                matches!(parse_size(bad), Err(VideoError::BadSize(s)) if s == bad),
+                "{bad}"
+            );
         }
         assert_eq!(parse_rate("60/1"), Some(60.0));
         assert!((parse_rate("30000/1001").unwrap() - 29.97).abs() < 0.01);

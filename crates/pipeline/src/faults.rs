@@ -11,7 +11,7 @@ use flowtwin_io::export::FrameStatus;
 
 /// The kinds of fault (and of notable state) a frame can have.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
-pub enum Kind {
+pub(crate) enum Kind {
     /// The image could not be read or decoded (missing, zero-byte, truncated, garbage).
     Unreadable,
     /// The image has another size than the sequence's frames.
@@ -80,7 +80,7 @@ impl From<InputFault> for Kind {
 /// What a frame's faults make of it (the `status` column of `--metrics`): skipped before refused, refused
 /// before an image without a line; faults that leave the frame measured (a gap, dust, another layout)
 /// leave it `ok`.
-pub fn frame_status(faults: &[(Kind, String)]) -> FrameStatus {
+pub(crate) fn frame_status(faults: &[(Kind, String)]) -> FrameStatus {
     let status = |kind: Kind| match kind {
         Kind::Unreadable => Some((0, FrameStatus::Skipped("unreadable"))),
         Kind::OtherSize => Some((0, FrameStatus::Skipped("other size"))),
@@ -103,7 +103,7 @@ pub fn frame_status(faults: &[(Kind, String)]) -> FrameStatus {
 }
 
 /// Frames of an episode told in full before the rest are only counted.
-pub const TOLD_PER_EPISODE: usize = 3;
+const TOLD_PER_EPISODE: usize = 3;
 
 #[derive(Debug, Clone)]
 struct Episode {
@@ -114,7 +114,7 @@ struct Episode {
 
 /// Open episodes by kind. Feed every frame's faults, in frame order, to [`Episodes::frame`].
 #[derive(Debug, Default)]
-pub struct Episodes {
+pub(crate) struct Episodes {
     open: BTreeMap<Kind, Episode>,
 }
 
@@ -186,7 +186,7 @@ fn summary(kind: Kind, e: &Episode) -> Option<String> {
 /// the timestamps start over (a video's presentation time reset, a camera's clock set) the frames
 /// after the jump are taken on the new base once [`RESYNC_FRAMES`] of them agree (warned once).
 #[derive(Debug, Clone, Default)]
-pub struct TimeCheck {
+pub(crate) struct TimeCheck {
     /// The last timestamp the belt travel accepted (on the corrected base).
     last_t: Option<f64>,
     /// The last finite timestamp of any frame on the corrected base (gaps are judged from it: a frame
@@ -207,18 +207,18 @@ pub struct TimeCheck {
 }
 
 /// A gap: more than this many nominal frame intervals between two frames.
-pub const GAP_FACTOR: f64 = 1.5;
+const GAP_FACTOR: f64 = 1.5;
 /// Intervals needed before a gap can be judged when no frame rate is stated.
 const MIN_INTERVALS: usize = 4;
 const RECENT: usize = 15;
 /// A timestamp this far (s) past the previous one is a jump of the clock, not a pause of the camera.
-pub const MAX_FORWARD_S: f64 = 600.0;
+const MAX_FORWARD_S: f64 = 600.0;
 /// Frames on a new time base that must agree before the time goes on from them.
-pub const RESYNC_FRAMES: usize = 3;
+const RESYNC_FRAMES: usize = 3;
 
 /// What the time check found.
 #[derive(Debug, Clone, Default)]
-pub struct TimeVerdict {
+pub(crate) struct TimeVerdict {
     pub faults: Vec<(Kind, String)>,
     /// The frame gets no rows: the belt travel must not see it.
     pub rejected: bool,
@@ -289,64 +289,11 @@ impl TimeCheck {
         }
         if let Some(prev) = self.last_t {
             let dt = t - prev;
-            if !(0.0..=MAX_FORWARD_S).contains(&dt) {
-                // Perhaps the clock jumped: the next frames tell.
-                self.candidate = Some((k, raw_t, raw_t, 1));
-                self.refused += 1;
-                let what = if dt < 0.0 {
-                    format!("is {:.6} s before the previous frame's {prev} s", -dt)
-                } else {
-                    format!(
-                        "is {dt:.0} s after the previous frame's {prev} s (a jump of the clock?)"
-                    )
-                };
-                out.faults.push((
-                    Kind::TimeBackwards,
-                    format!("frame {k}: timestamp {raw_t} s {what}: no rows added"),
-                ));
-                out.rejected = true;
+            if self.refuse_interval(k, raw_t, prev, dt, &mut out) {
                 return out;
             }
-            if dt == 0.0 {
-                out.faults.push((
-                    Kind::TimeRepeated,
-                    format!(
-                        "frame {k}: timestamp {raw_t} s repeats the previous frame's: no belt travel, no row"
-                    ),
-                ));
-                // Its true time is unknown: the next interval may hold it.
-                self.refused += 1;
-                out.rejected = true;
-                return out;
-            }
-            let gap_dt = seen_dt.filter(|d| *d > 0.0).unwrap_or(dt);
-            let allowed = (1 + self.refused) as f64;
-            if let Some(nom) = self.nominal()
-                && gap_dt > GAP_FACTOR * nom * allowed
-            {
-                let dt = gap_dt;
-                let missing = ((dt / nom).round() as i64 - 1).max(1);
-                out.faults.push((
-                    Kind::Gap,
-                    format!(
-                        "frame {k}: a gap of {dt:.4} s since the previous frame ({:.1} frame intervals, about {missing} frame{} missing): \
-                         the belt moved {:.0} mm",
-                        dt / nom,
-                        if missing == 1 { "" } else { "s" },
-                        1000.0 * v * dt
-                    ),
-                ));
-            }
-            if self.nominal_s.is_none() {
-                // Gaps do not teach the interval: only intervals near the current estimate do.
-                let typical = self.nominal().is_none_or(|n| dt <= GAP_FACTOR * n);
-                if typical {
-                    if self.recent.len() == RECENT {
-                        self.recent.remove(0);
-                    }
-                    self.recent.push(dt);
-                }
-            }
+            self.note_gap(k, v, seen_dt.filter(|d| *d > 0.0).unwrap_or(dt), &mut out);
+            self.learn_interval(dt);
         }
         self.refused = 0;
         if v == 0.0 {
@@ -359,6 +306,84 @@ impl TimeCheck {
         }
         self.last_t = Some(t);
         out
+    }
+
+    /// Refuses an interval `dt` from the previous frame's time `prev` that goes back, jumps far ahead
+    /// (perhaps the clock: the next frames tell) or is 0 (`true`, the fault in `out`).
+    fn refuse_interval(
+        &mut self,
+        k: usize,
+        raw_t: f64,
+        prev: f64,
+        dt: f64,
+        out: &mut TimeVerdict,
+    ) -> bool {
+        if !(0.0..=MAX_FORWARD_S).contains(&dt) {
+            self.candidate = Some((k, raw_t, raw_t, 1));
+            self.refused += 1;
+            let what = if dt < 0.0 {
+                format!("is {:.6} s before the previous frame's {prev} s", -dt)
+            } else {
+                format!("is {dt:.0} s after the previous frame's {prev} s (a jump of the clock?)")
+            };
+            out.faults.push((
+                Kind::TimeBackwards,
+                format!("frame {k}: timestamp {raw_t} s {what}: no rows added"),
+            ));
+            out.rejected = true;
+            return true;
+        }
+        if dt == 0.0 {
+            out.faults.push((
+                Kind::TimeRepeated,
+                format!(
+                    "frame {k}: timestamp {raw_t} s repeats the previous frame's: no belt travel, no row"
+                ),
+            ));
+            // Its true time is unknown: the next interval may hold it.
+            self.refused += 1;
+            out.rejected = true;
+            return true;
+        }
+        false
+    }
+
+    /// A gap of `dt` s since the previous frame seen, longer than the nominal interval allows (the
+    /// refused frames since the last accepted one each allow one more interval), as a fault in `out`.
+    fn note_gap(&self, k: usize, v: f64, dt: f64, out: &mut TimeVerdict) {
+        let allowed = (1 + self.refused) as f64;
+        let Some(nom) = self.nominal() else {
+            return;
+        };
+        if dt <= GAP_FACTOR * nom * allowed {
+            return;
+        }
+        let missing = ((dt / nom).round() as i64 - 1).max(1);
+        out.faults.push((
+            Kind::Gap,
+            format!(
+                "frame {k}: a gap of {dt:.4} s since the previous frame ({:.1} frame intervals, about {missing} frame{} missing): \
+                 the belt moved {:.0} mm",
+                dt / nom,
+                if missing == 1 { "" } else { "s" },
+                1000.0 * v * dt
+            ),
+        ));
+    }
+
+    /// Learns the frame interval from `dt` while no interval is given: gaps do not teach it, only
+    /// intervals near the current estimate do.
+    fn learn_interval(&mut self, dt: f64) {
+        if self.nominal_s.is_some() {
+            return;
+        }
+        let typical = self.nominal().is_none_or(|n| dt <= GAP_FACTOR * n);
+        if typical {
+            if self.recent.len() == RECENT {
+                self.recent.remove(0);
+            }
+            self.recent.push(dt);
+        }
     }
 
     /// After a jump: a frame that continues the old base ends the suspicion (the jump was one odd
@@ -415,12 +440,12 @@ impl TimeCheck {
 
 /// Rows and columns between the samples of [`bright_share`].
 const SAMPLE_STEP: usize = 4;
-/// A frame with more than this share of its ROI above the threshold is saturated: a laser stripe
-/// covers ~1–2 % of the ROI, dust and reflections a few per cent more.
-pub const SATURATED_SHARE: f64 = 0.25;
+/// A frame with more than this share of its ROI above the threshold is saturated: far more than a
+/// laser stripe with dust and reflections lights (docs/method.md, "Preprocessing").
+pub(crate) const SATURATED_SHARE: f64 = 0.25;
 
 /// The share of the ROI's pixels whose gray value is above `threshold`, on a sparse grid.
-pub fn bright_share(view: &RoiView, threshold: u8) -> f64 {
+pub(crate) fn bright_share(view: &RoiView, threshold: u8) -> f64 {
     let (w, h, c) = (view.width(), view.height(), view.channels());
     let (mut bright, mut total) = (0usize, 0usize);
     for y in (0..h).step_by(SAMPLE_STEP) {
@@ -448,14 +473,14 @@ const SPECK_MAX_WIDTH: usize = 16;
 const SPECK_MIN_RISE: i32 = 8;
 /// Rows between neighbouring columns of one continuous piece of line.
 const CONTINUOUS_PX: i32 = 2;
-/// Specks in one frame from which the frame is called dusty (the `harsh` preset, 6 motes a frame, has
-/// 2–5 on most frames and 8 or more on 2 % of them; 30 motes a frame give 7–25).
-pub const DUSTY_SPECKS: usize = 8;
+/// Specks in one frame from which the frame is called dusty: above what a few motes a frame leave on
+/// most frames, below what a dusty optic leaves (docs/method.md, "The small-piece filter").
+pub(crate) const DUSTY_SPECKS: usize = 8;
 
 /// Counts the bright specks pruning took for the laser line: short pieces of the pruned skeleton that
 /// lie well above the line on both sides (pruning keeps the topmost pixel of each column, so a dust
 /// mote above the stripe replaces the stripe in the columns it covers).
-pub fn dust_specks(skeleton: &Skeleton) -> usize {
+pub(crate) fn dust_specks(skeleton: &Skeleton) -> usize {
     // Pieces: maximal runs of columns, each row within CONTINUOUS_PX of the previous column's.
     let mut pieces: Vec<(usize, usize)> = Vec::new(); // [start, end) columns
     let rows = skeleton.rows();

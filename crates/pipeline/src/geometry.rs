@@ -153,23 +153,7 @@ impl GeometryStage {
         // Projected once: the row the reconstruction meshes and the profile the outputs show.
         let profile = project_pixels(cal, &pixel_coords(&det.features.features), PixelOrigin::Roi);
         let mut warnings = Vec::new();
-        // A frame refused for its time or speed never reaches the belt travel.
-        let refused = matches!(status, FrameStatus::Rejected(_));
-        let pushed = (!refused).then(|| self.recon.push(t, v, profile.clone()));
-        let geo = match pushed {
-            Some(Ok(g)) => {
-                warnings.extend(self.hole_warning(k, &g));
-                Some(g)
-            }
-            Some(Err(e)) => {
-                warnings.push(format!("frame {k}: {e}; no rows added"));
-                if status == FrameStatus::Ok {
-                    status = FrameStatus::Rejected("refused by the belt travel");
-                }
-                None
-            }
-            None => None,
-        };
+        let geo = self.place((k, t, v), &profile, &mut status, &mut warnings);
         let z_mm = geo.as_ref().map_or(self.recon.travel().z_mm(), |g| g.z_mm);
         let dense_profile = project_pixels(
             cal,
@@ -185,10 +169,9 @@ impl GeometryStage {
         // cross-section is joined to the last one's across it.
         let sample = if status.is_skipped() || matches!(status, FrameStatus::Rejected(_)) {
             self.flow.current()
-        } else if geo.is_some() {
-            self.flow.push(z_mm, area, v)
         } else {
-            self.flow.push(z_mm, 0.0, 0.0)
+            let (area, v) = if geo.is_some() { (area, v) } else { (0.0, 0.0) };
+            self.flow.push(z_mm, area, v)
         };
         let geometry_us = started.elapsed().as_secs_f64() * 1e6;
         let (interpolated, strip) = geo.map_or_else(Default::default, |g| {
@@ -235,6 +218,34 @@ impl GeometryStage {
             metrics,
             warnings,
             captured: None,
+        }
+    }
+
+    /// Frame `k`'s row (time `t` s, belt at `v` m/s) pushed into the reconstruction, unless the frame's
+    /// time or speed was refused
+    /// (it never reaches the belt travel); a row the belt travel refuses rejects the frame.
+    fn place(
+        &mut self,
+        (k, t, v): (usize, f64, f64),
+        profile: &[PlanePoint],
+        status: &mut FrameStatus,
+        warnings: &mut Vec<String>,
+    ) -> Option<FrameGeometry> {
+        if matches!(status, FrameStatus::Rejected(_)) {
+            return None;
+        }
+        match self.recon.push(t, v, profile.to_vec()) {
+            Ok(g) => {
+                warnings.extend(self.hole_warning(k, &g));
+                Some(g)
+            }
+            Err(e) => {
+                warnings.push(format!("frame {k}: {e}; no rows added"));
+                if *status == FrameStatus::Ok {
+                    *status = FrameStatus::Rejected("refused by the belt travel");
+                }
+                None
+            }
         }
     }
 

@@ -56,7 +56,7 @@ fn noise_area_mm2(belt: &BeltProfile, profiles: &[Vec<PlanePoint>]) -> f64 {
 
 /// Profiles that differ by more than this (mm, the 95th percentile of the points' standard
 /// deviations) were not of an empty belt: material passed, or the belt moved.
-pub const LOADED_SPREAD_MM: f64 = 3.0;
+const LOADED_SPREAD_MM: f64 = 3.0;
 
 /// Runs `source` (an empty belt) through the pipeline with `config` (its belt is ignored) and averages the
 /// frames' full-resolution lines on the grid `x = k · step_mm`.

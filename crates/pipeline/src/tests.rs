@@ -9,7 +9,7 @@ use nalgebra::Matrix3;
 use super::*;
 use flowtwin_core::frame::{Frame, Roi};
 use flowtwin_io::export::FrameStatus;
-use flowtwin_io::{FrameFault, FrameStream, SourceFrame, StreamFrame, StreamSource};
+use flowtwin_io::{FrameFault, FrameSource, FrameStream, SourceFrame, StreamFrame, StreamSource};
 
 const W: u32 = 120;
 const H: u32 = 60;

@@ -116,7 +116,6 @@ pub struct AlarmBoard {
     limits: Limits,
     settings: AlarmSettings,
     states: [Debounce; 11],
-    details: [String; 11],
 }
 
 impl AlarmBoard {
@@ -125,7 +124,6 @@ impl AlarmBoard {
             limits,
             settings,
             states: [Debounce::default(); 11],
-            details: Default::default(),
         }
     }
 
@@ -147,186 +145,49 @@ impl AlarmBoard {
         frame_age_s: Option<f64>,
         volume_flow_m3_h: f64,
     ) -> Vec<AlarmEvent> {
-        let l = self.limits;
-        let h = self.settings.hysteresis;
-        let lost = frame_age_s.is_none_or(|a| a > self.settings.camera_timeout_s);
-        let mut verdicts: Vec<(Alarm, Verdict, String)> = vec![(
-            Alarm::CameraLost,
-            if lost { Verdict::Raise } else { Verdict::Clear },
-            match frame_age_s {
-                Some(a) => format!("no frame for {a:.1} s"),
-                None => "no frame yet".into(),
-            },
-        )];
+        let mut verdicts = vec![camera_verdict(frame_age_s, self.settings.camera_timeout_s)];
         // The frame-based alarms keep their state while no frames come.
         if stats.frames > 0 {
-            let n = stats.frames as f64;
-            let share = |k: usize| k as f64 / n;
-            let running = stats.belt_speed_m_s >= l.stopped_speed_m_s;
-            let loaded = stats.measured > 0 && stats.area_mm2 >= l.empty_area_mm2;
-            let by = |raise: bool, clear: bool| {
-                if raise {
-                    Verdict::Raise
-                } else if clear {
-                    Verdict::Clear
-                } else {
-                    Verdict::Hold
-                }
-            };
-            verdicts.push((
-                Alarm::NoLaserLine,
-                by(share(stats.no_line) > 0.5, share(stats.no_line) < 0.2),
-                format!(
-                    "{:.0} % of the frames without a line",
-                    100.0 * share(stats.no_line)
-                ),
-            ));
-            verdicts.push((
-                Alarm::OverExposure,
-                by(share(stats.saturated) > 0.2, share(stats.saturated) < 0.05),
-                format!(
-                    "{:.0} % of the frames over-exposed",
-                    100.0 * share(stats.saturated)
-                ),
-            ));
-            if let Some(c) = stats.line_coverage {
-                verdicts.push((
-                    Alarm::DustyOptics,
-                    by(c < l.line_coverage_low, c > l.line_coverage_low + h),
-                    format!(
-                        "the line covers {:.0} % of the belt (limit {:.0} %)",
-                        100.0 * c,
-                        100.0 * l.line_coverage_low
-                    ),
-                ));
-            }
-            let v = stats.belt_speed_m_s;
-            verdicts.push((
-                Alarm::BeltStopped,
-                by(v < l.stopped_speed_m_s, v > l.stopped_speed_m_s * (1.0 + h)),
-                format!("belt speed {v:.3} m/s"),
-            ));
+            let h = self.settings.hysteresis;
+            verdicts.extend(frame_verdicts(stats, &self.limits, h));
             if stats.measured > 0 {
-                let a = stats.area_mm2;
-                verdicts.push((
-                    Alarm::BeltEmpty,
-                    by(
-                        running && a < l.empty_area_mm2,
-                        a > l.empty_area_mm2 * (1.0 + h),
-                    ),
-                    format!("cross-section {a:.0} mm²"),
-                ));
-            }
-            let high = |value: f64, limit: Option<f64>, what: &str, unit: &str| {
-                limit.map(|lim| {
-                    (
-                        by(value > lim, value < lim * (1.0 - h)),
-                        format!("{what} {value:.1} {unit}, limit {lim:.1} {unit}"),
-                    )
-                })
-            };
-            if stats.measured > 0 {
-                for (alarm, hit) in [
-                    (
-                        Alarm::FlowHigh,
-                        high(
-                            volume_flow_m3_h,
-                            l.volume_flow_high_m3_h,
-                            "volume flow",
-                            "m³/h",
-                        ),
-                    ),
-                    (
-                        Alarm::PeakHeightHigh,
-                        high(
-                            stats.peak_height_mm,
-                            l.peak_height_high_mm,
-                            "peak height",
-                            "mm",
-                        ),
-                    ),
-                    (
-                        Alarm::LoadOffCentre,
-                        high(
-                            if loaded {
-                                stats.load_offset_mm.abs()
-                            } else {
-                                0.0
-                            },
-                            l.load_offset_abs_mm,
-                            "load offset",
-                            "mm",
-                        ),
-                    ),
-                    (
-                        Alarm::LumpOversize,
-                        high(stats.lump_height_mm, l.lump_height_mm, "lump", "mm"),
-                    ),
-                ] {
-                    if let Some((verdict, detail)) = hit {
-                        verdicts.push((alarm, verdict, detail));
-                    }
-                }
-                if let Some(lim) = l.volume_flow_low_m3_h {
-                    let f = volume_flow_m3_h;
-                    // A stopped belt is its own alarm, not a low flow.
-                    let verdict = if !running {
-                        Verdict::Clear
-                    } else {
-                        by(f < lim, f > lim * (1.0 + h))
-                    };
-                    verdicts.push((
-                        Alarm::FlowLow,
-                        verdict,
-                        format!("volume flow {f:.1} m³/h, limit {lim:.1} m³/h"),
-                    ));
-                }
+                verdicts.extend(load_verdicts(stats, &self.limits, h, volume_flow_m3_h));
             }
         }
-        let min = self.settings.min_duration_s;
-        let mut events = Vec::new();
-        for (alarm, verdict, detail) in verdicts {
-            let d = &mut self.states[alarm as usize];
-            let flips = match verdict {
-                Verdict::Raise => !d.raised,
-                Verdict::Clear => d.raised,
-                Verdict::Hold => {
-                    d.pending_since = None;
-                    continue;
-                }
-            };
-            if !flips {
-                d.pending_since = None;
-                continue;
-            }
-            let since = *d.pending_since.get_or_insert(now_s);
-            if now_s - since >= min - 1e-9 {
-                d.raised = !d.raised;
-                d.pending_since = None;
-                self.details[alarm as usize] = detail.clone();
-                events.push(AlarmEvent {
-                    alarm,
-                    raised: d.raised,
-                    detail,
-                });
-            }
-        }
-        events
+        verdicts
+            .into_iter()
+            .filter_map(|(alarm, verdict, detail)| self.debounce(now_s, alarm, verdict, detail))
+            .collect()
     }
 
-    /// Raises or clears an alarm at once (the service's own judgement, e.g. a source that cannot be
-    /// opened), when it is not in that state already.
-    pub fn force(&mut self, alarm: Alarm, raised: bool, detail: &str) -> Option<AlarmEvent> {
+    /// Flips an alarm once its verdict has held for the minimum duration.
+    fn debounce(
+        &mut self,
+        now_s: f64,
+        alarm: Alarm,
+        verdict: Verdict,
+        detail: String,
+    ) -> Option<AlarmEvent> {
         let d = &mut self.states[alarm as usize];
-        if d.raised == raised {
+        let flips = match verdict {
+            Verdict::Raise => !d.raised,
+            Verdict::Clear => d.raised,
+            Verdict::Hold => false,
+        };
+        if !flips {
+            d.pending_since = None;
             return None;
         }
-        d.raised = raised;
+        let since = *d.pending_since.get_or_insert(now_s);
+        if now_s - since < self.settings.min_duration_s - 1e-9 {
+            return None;
+        }
+        d.raised = !d.raised;
         d.pending_since = None;
         Some(AlarmEvent {
             alarm,
-            raised,
-            detail: detail.to_owned(),
+            raised: d.raised,
+            detail,
         })
     }
 
@@ -336,8 +197,149 @@ impl AlarmBoard {
     }
 }
 
+/// One alarm's verdict on a period, with the figure it was judged on.
+type Judged = (Alarm, Verdict, String);
+
+/// `Raise` when `raise` holds, `Clear` when `clear` does, else `Hold`.
+fn verdict(raise: bool, clear: bool) -> Verdict {
+    if raise {
+        Verdict::Raise
+    } else if clear {
+        Verdict::Clear
+    } else {
+        Verdict::Hold
+    }
+}
+
+/// No frame for longer than the timeout: the camera is lost.
+fn camera_verdict(frame_age_s: Option<f64>, timeout_s: f64) -> Judged {
+    let lost = frame_age_s.is_none_or(|a| a > timeout_s);
+    (
+        Alarm::CameraLost,
+        if lost { Verdict::Raise } else { Verdict::Clear },
+        match frame_age_s {
+            Some(a) => format!("no frame for {a:.1} s"),
+            None => "no frame yet".into(),
+        },
+    )
+}
+
+/// The alarms on the frames themselves: the line, the exposure, the optics, the belt's speed and load.
+fn frame_verdicts(stats: &PeriodStats, l: &Limits, h: f64) -> Vec<Judged> {
+    let share = |k: usize| k as f64 / stats.frames as f64;
+    let (no_line, saturated) = (share(stats.no_line), share(stats.saturated));
+    let v = stats.belt_speed_m_s;
+    let mut out = vec![
+        (
+            Alarm::NoLaserLine,
+            verdict(no_line > 0.5, no_line < 0.2),
+            format!("{:.0} % of the frames without a line", 100.0 * no_line),
+        ),
+        (
+            Alarm::OverExposure,
+            verdict(saturated > 0.2, saturated < 0.05),
+            format!("{:.0} % of the frames over-exposed", 100.0 * saturated),
+        ),
+    ];
+    if let Some(c) = stats.line_coverage {
+        out.push((
+            Alarm::DustyOptics,
+            verdict(c < l.line_coverage_low, c > l.line_coverage_low + h),
+            format!(
+                "the line covers {:.0} % of the belt (limit {:.0} %)",
+                100.0 * c,
+                100.0 * l.line_coverage_low
+            ),
+        ));
+    }
+    out.push((
+        Alarm::BeltStopped,
+        verdict(v < l.stopped_speed_m_s, v > l.stopped_speed_m_s * (1.0 + h)),
+        format!("belt speed {v:.3} m/s"),
+    ));
+    if stats.measured > 0 {
+        let a = stats.area_mm2;
+        out.push((
+            Alarm::BeltEmpty,
+            verdict(
+                v >= l.stopped_speed_m_s && a < l.empty_area_mm2,
+                a > l.empty_area_mm2 * (1.0 + h),
+            ),
+            format!("cross-section {a:.0} mm²"),
+        ));
+    }
+    out
+}
+
+/// The limits on the load (flow, peak height, offset, lumps), on periods with measured frames.
+fn load_verdicts(stats: &PeriodStats, l: &Limits, h: f64, flow: f64) -> Vec<Judged> {
+    let running = stats.belt_speed_m_s >= l.stopped_speed_m_s;
+    // An empty belt has no load to be off centre.
+    let offset = if stats.area_mm2 >= l.empty_area_mm2 {
+        stats.load_offset_mm.abs()
+    } else {
+        0.0
+    };
+    let high = |alarm: Alarm, value: f64, limit: Option<f64>, what: &str, unit: &str| {
+        limit.map(|lim| {
+            (
+                alarm,
+                verdict(value > lim, value < lim * (1.0 - h)),
+                format!("{what} {value:.1} {unit}, limit {lim:.1} {unit}"),
+            )
+        })
+    };
+    let mut out: Vec<Judged> = [
+        high(
+            Alarm::FlowHigh,
+            flow,
+            l.volume_flow_high_m3_h,
+            "volume flow",
+            "m³/h",
+        ),
+        high(
+            Alarm::PeakHeightHigh,
+            stats.peak_height_mm,
+            l.peak_height_high_mm,
+            "peak height",
+            "mm",
+        ),
+        high(
+            Alarm::LoadOffCentre,
+            offset,
+            l.load_offset_abs_mm,
+            "load offset",
+            "mm",
+        ),
+        high(
+            Alarm::LumpOversize,
+            stats.lump_height_mm,
+            l.lump_height_mm,
+            "lump",
+            "mm",
+        ),
+    ]
+    .into_iter()
+    .flatten()
+    .collect();
+    if let Some(lim) = l.volume_flow_low_m3_h {
+        out.push((
+            Alarm::FlowLow,
+            // A stopped belt is its own alarm, not a low flow.
+            if running {
+                verdict(flow < lim, flow > lim * (1.0 + h))
+            } else {
+                Verdict::Clear
+            },
+            format!("volume flow {flow:.1} m³/h, limit {lim:.1} m³/h"),
+        ));
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
+
     use super::*;
 
     fn running(area: f64) -> PeriodStats {

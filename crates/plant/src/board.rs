@@ -1,15 +1,14 @@
 //! The measurement record every transport reads: each conveyor's last closed period, its alarms and
-//! its totaliser. The service's clock posts a [`Reading`] when it closes a period (the same
+//! its totaliser. A conveyor's task posts a [`Reading`] when it closes a period (the same
 //! [`Measurement`] it publishes over MQTT); the OPC UA and Modbus servers read it from here, so the
 //! three transports carry one set of numbers.
 
-use std::sync::{Arc, Mutex};
-
 use chrono::{DateTime, Utc};
+use tokio::sync::{mpsc, watch};
 
-use super::Measurement;
-use super::alarms::Alarm;
-use super::totals::{Totals, TotalsStore};
+use crate::Measurement;
+use crate::alarms::Alarm;
+use crate::totals::{Totaliser, Totals, TotalsError};
 
 /// One conveyor's last closed period.
 #[derive(Debug, Clone, PartialEq)]
@@ -23,46 +22,50 @@ pub struct Reading {
     pub period: u64,
 }
 
+/// A totaliser reset that could not be done.
+#[derive(Debug, thiserror::Error)]
+pub enum ResetError {
+    #[error("no conveyor {0}")]
+    NoConveyor(usize),
+    #[error(transparent)]
+    Totals(#[from] TotalsError),
+}
+
+#[derive(Debug)]
 struct Slot {
     name: String,
-    latest: Mutex<Option<Reading>>,
-    totals: Arc<Mutex<TotalsStore>>,
-    /// Who reset the totaliser since the clock last looked (for its log and event).
-    resets: Mutex<Vec<String>>,
+    latest: watch::Sender<Option<Reading>>,
+    totaliser: Totaliser,
+    /// Who reset the totaliser, for the conveyor's task (its log line and event).
+    resets: mpsc::UnboundedSender<String>,
 }
 
 /// The record of every conveyor of the service, in the site file's order.
+#[derive(Debug, Default)]
 pub struct Board {
     slots: Vec<Slot>,
-    /// Bumped on every post: the OPC UA server waits on it.
-    changed: tokio::sync::watch::Sender<u64>,
-    /// Lines for the service's log from the servers' tasks (the clock writes them out).
-    notes: Mutex<Vec<String>>,
-}
-
-/// Lines held for the log at most; beyond it they are counted, not kept.
-const NOTES_HELD: usize = 256;
-
-fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
-    m.lock().unwrap_or_else(|p| p.into_inner())
 }
 
 impl Board {
-    /// A board for these conveyors (name, totals).
-    pub fn new(conveyors: Vec<(String, Arc<Mutex<TotalsStore>>)>) -> Board {
-        Board {
-            slots: conveyors
-                .into_iter()
-                .map(|(name, totals)| Slot {
-                    name,
-                    latest: Mutex::new(None),
-                    totals,
-                    resets: Mutex::new(Vec::new()),
-                })
-                .collect(),
-            changed: tokio::sync::watch::channel(0).0,
-            notes: Mutex::new(Vec::new()),
-        }
+    pub fn new() -> Board {
+        Board::default()
+    }
+
+    /// Adds a conveyor; returns its index and where the resets of its totaliser are told (who asked
+    /// for each).
+    pub fn add(
+        &mut self,
+        name: &str,
+        totaliser: Totaliser,
+    ) -> (usize, mpsc::UnboundedReceiver<String>) {
+        let (resets, told) = mpsc::unbounded_channel();
+        self.slots.push(Slot {
+            name: name.to_owned(),
+            latest: watch::Sender::new(None),
+            totaliser,
+            resets,
+        });
+        (self.slots.len() - 1, told)
     }
 
     pub fn len(&self) -> usize {
@@ -81,56 +84,57 @@ impl Board {
     pub fn latest(&self, conveyor: usize) -> Option<Reading> {
         self.slots
             .get(conveyor)
-            .and_then(|s| lock(&s.latest).clone())
+            .and_then(|s| s.latest.borrow().clone())
     }
 
     /// Posts a closed period.
     pub fn post(&self, conveyor: usize, reading: Reading) {
         if let Some(s) = self.slots.get(conveyor) {
-            *lock(&s.latest) = Some(reading);
-            self.changed.send_modify(|n| *n = n.wrapping_add(1));
+            s.latest.send_replace(Some(reading));
         }
     }
 
-    /// Wakes on every post.
-    pub fn subscribe(&self) -> tokio::sync::watch::Receiver<u64> {
-        self.changed.subscribe()
+    /// The conveyor's periods as they are posted (none for a conveyor the board does not hold).
+    pub fn watch(&self, conveyor: usize) -> Option<watch::Receiver<Option<Reading>>> {
+        self.slots.get(conveyor).map(|s| s.latest.subscribe())
     }
 
     /// Resets the conveyor's shift totaliser and writes the totals file before returning, so a
     /// reset that was acknowledged survives a restart. `by` says who asked (for the log).
-    pub fn reset_totalizer(&self, conveyor: usize, by: &str) -> Result<Totals, String> {
+    pub fn reset_totalizer(&self, conveyor: usize, by: &str) -> Result<Totals, ResetError> {
         let s = self
             .slots
             .get(conveyor)
-            .ok_or_else(|| format!("no conveyor {conveyor}"))?;
-        let mut totals = lock(&s.totals);
-        totals.reset_shift();
-        totals.save().map_err(|e| e.to_string())?;
-        lock(&s.resets).push(by.to_owned());
-        Ok(totals.totals.clone())
+            .ok_or(ResetError::NoConveyor(conveyor))?;
+        let totals = s.totaliser.reset_shift()?;
+        // A conveyor whose task has ended (the service stops) has no one left to tell.
+        let _ = s.resets.send(by.to_owned());
+        Ok(totals)
     }
+}
 
-    /// A line for the service's log (a refused client, a server error).
-    pub fn tell(&self, line: String) {
-        let mut notes = lock(&self.notes);
-        if notes.len() < NOTES_HELD {
-            notes.push(line);
-        } else if notes.len() == NOTES_HELD {
-            notes.push("… more lines like these were left out".into());
-        }
-    }
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::totals::TotalsStore;
 
-    /// The log lines since the last call.
-    pub fn take_notes(&self) -> Vec<String> {
-        std::mem::take(&mut *lock(&self.notes))
-    }
-
-    /// The resets since the last call (who asked for each).
-    pub fn take_resets(&self, conveyor: usize) -> Vec<String> {
-        self.slots
-            .get(conveyor)
-            .map(|s| std::mem::take(&mut *lock(&s.resets)))
-            .unwrap_or_default()
+    #[test]
+    fn a_reset_is_written_and_told_to_the_conveyor() {
+        let dir = tempfile::tempdir().expect("tmp");
+        let (store, _) = TotalsStore::open(dir.path(), "c1", &[]).expect("totals");
+        let totaliser = Totaliser::new(store);
+        totaliser.add(3.0, 4.8);
+        let mut board = Board::new();
+        let (i, mut told) = board.add("c1", totaliser.clone());
+        let after = board.reset_totalizer(i, "an OPC UA user").expect("reset");
+        assert_eq!((after.shift_total_t, after.total_t), (0.0, 4.8));
+        assert_eq!(told.try_recv().ok().as_deref(), Some("an OPC UA user"));
+        assert!(matches!(
+            board.reset_totalizer(7, "x"),
+            Err(ResetError::NoConveyor(7))
+        ));
+        assert_eq!(board.latest(i), None);
+        let watched = board.watch(i).expect("c1");
+        assert!(!watched.has_changed().expect("open"));
     }
 }

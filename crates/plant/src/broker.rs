@@ -7,6 +7,8 @@ use std::net::SocketAddr;
 
 use rumqttd::{Broker, Config, ConnectionSettings, RouterConfig, ServerSettings};
 
+use crate::log::Log;
+
 #[derive(Debug, thiserror::Error)]
 pub enum BrokerError {
     #[error("the embedded MQTT broker: `{0}` is not an address (HOST:PORT)")]
@@ -22,8 +24,9 @@ pub enum BrokerError {
     Start(String),
 }
 
-/// Starts a broker listening on `listen` (MQTT 3.1.1) in its own threads, for the life of the process.
-pub fn start_embedded(listen: &str) -> Result<SocketAddr, BrokerError> {
+/// Starts a broker listening on `listen` (MQTT 3.1.1) in its own threads, for the life of the process;
+/// `log` hears of its end.
+pub fn start_embedded(listen: &str, log: Log) -> Result<SocketAddr, BrokerError> {
     let addr: SocketAddr = listen
         .parse()
         .map_err(|_| BrokerError::Address(listen.to_owned()))?;
@@ -68,7 +71,7 @@ pub fn start_embedded(listen: &str) -> Result<SocketAddr, BrokerError> {
         .name("mqtt-broker".into())
         .spawn(move || {
             if let Err(e) = broker.start() {
-                eprintln!("flowtwin serve: the embedded MQTT broker stopped: {e}");
+                log.info(format_args!("the embedded MQTT broker stopped: {e}"));
             }
         })
         .map_err(|e| BrokerError::Start(e.to_string()))?;

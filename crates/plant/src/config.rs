@@ -1,6 +1,10 @@
 //! The site file (`flowtwin serve --config site.toml`): the site, its broker, its shifts and its
 //! conveyors. Every key is known (a misspelt one is an error naming its line), every value checked
-//! before anything starts; the layout is in docs/formats.md, "The plant service".
+//! before anything starts ([`check`]); the layout is in docs/formats.md, "The plant service".
+
+mod check;
+#[cfg(test)]
+mod tests;
 
 use std::path::{Path, PathBuf};
 
@@ -158,28 +162,56 @@ fn default_modbus_listen() -> Spanned<String> {
     Spanned::new(0..0, "127.0.0.1:5020".into())
 }
 
+/// A `HOST:PORT` a server cannot listen on.
+#[derive(Debug, thiserror::Error)]
+pub enum ListenError {
+    #[error("not an address to listen on ({0})")]
+    Resolve(std::io::Error),
+    #[error("the host has no address")]
+    NoAddress,
+}
+
+/// An `[opcua] endpoint` that is not `opc.tcp://HOST:PORT`.
+#[derive(Debug, thiserror::Error)]
+pub enum EndpointError {
+    #[error("`{0}`: opc.tcp://HOST:PORT")]
+    Scheme(String),
+    #[error("`{0}`: opc.tcp://HOST:PORT (the port is missing)")]
+    NoPort(String),
+    #[error("`{0}`: the port must be a number up to 65535")]
+    Port(String),
+    #[error("`{endpoint}`: {reason}")]
+    Listen {
+        endpoint: String,
+        reason: ListenError,
+    },
+}
+
 /// `opc.tcp://HOST:PORT[/]`: the host the URLs carry and the address to listen on.
-pub fn parse_opcua_endpoint(s: &str) -> Result<(String, std::net::SocketAddr), String> {
+pub fn parse_opcua_endpoint(s: &str) -> Result<(String, std::net::SocketAddr), EndpointError> {
     let rest = s
         .strip_prefix("opc.tcp://")
-        .ok_or_else(|| format!("`{s}`: opc.tcp://HOST:PORT"))?;
+        .ok_or_else(|| EndpointError::Scheme(s.to_owned()))?;
     let rest = rest.strip_suffix('/').unwrap_or(rest);
     let (host, port) = rest
         .rsplit_once(':')
-        .ok_or_else(|| format!("`{s}`: opc.tcp://HOST:PORT (the port is missing)"))?;
+        .ok_or_else(|| EndpointError::NoPort(s.to_owned()))?;
     port.parse::<u16>()
-        .map_err(|_| format!("`{s}`: the port must be a number up to 65535"))?;
-    let addr = listen_addr(rest).map_err(|e| format!("`{s}`: {e}"))?;
+        .map_err(|_| EndpointError::Port(s.to_owned()))?;
+    let addr = listen_addr(rest).map_err(|reason| EndpointError::Listen {
+        endpoint: s.to_owned(),
+        reason,
+    })?;
     Ok((host.trim_matches(['[', ']']).to_owned(), addr))
 }
 
 /// `HOST:PORT` resolved to the address a server binds.
-pub fn listen_addr(s: &str) -> Result<std::net::SocketAddr, String> {
+pub fn listen_addr(s: &str) -> Result<std::net::SocketAddr, ListenError> {
     use std::net::ToSocketAddrs;
     s.to_socket_addrs()
-        .map_err(|e| format!("not an address to listen on ({e})"))?
+        .map_err(ListenError::Resolve)?
         .next()
-        .ok_or_else(|| "the host has no address".to_owned())
+        .ok_or(ListenError::NoAddress)
 }
 
 /// `[rerun]`: stream each conveyor's twin to a Rerun viewer or gRPC server.
@@ -330,19 +362,30 @@ pub enum SourceSpec {
     Video(String),
 }
 
+/// A source string that names nothing.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum SourceSpecError {
+    #[error("`{0}`: the seed after @ must be an integer")]
+    Seed(String),
+    #[error("`{0}`: name a preset after sim:")]
+    NoPreset(String),
+    #[error("empty")]
+    Empty,
+}
+
 impl SourceSpec {
-    pub fn parse(s: &str) -> Result<SourceSpec, String> {
+    pub fn parse(s: &str) -> Result<SourceSpec, SourceSpecError> {
         if let Some(rest) = s.strip_prefix("sim:") {
             let (preset, seed) = match rest.split_once('@') {
                 Some((p, seed)) => (
                     p,
                     seed.parse::<u64>()
-                        .map_err(|_| format!("`{s}`: the seed after @ must be an integer"))?,
+                        .map_err(|_| SourceSpecError::Seed(s.to_owned()))?,
                 ),
                 None => (rest, 1),
             };
             if preset.is_empty() {
-                return Err(format!("`{s}`: name a preset after sim:"));
+                return Err(SourceSpecError::NoPreset(s.to_owned()));
             }
             return Ok(SourceSpec::Sim {
                 preset: preset.to_owned(),
@@ -350,7 +393,7 @@ impl SourceSpec {
             });
         }
         if s.trim().is_empty() {
-            return Err("empty".into());
+            return Err(SourceSpecError::Empty);
         }
         if Path::new(s).is_dir() {
             return Ok(SourceSpec::Frames(PathBuf::from(s)));
@@ -365,11 +408,6 @@ impl SourceSpec {
             _ => false,
         }
     }
-}
-
-/// The line (1-based) of byte `offset` in `text`.
-fn line_of(text: &str, offset: usize) -> usize {
-    text[..offset.min(text.len())].matches('\n').count() + 1
 }
 
 impl SiteConfig {
@@ -391,277 +429,6 @@ impl SiteConfig {
             reason: format!("cannot read: {e}"),
         })?;
         SiteConfig::parse(&text, path, check_source)
-    }
-
-    /// Parses and checks a site file's text (`path` for messages; relative paths in it are taken
-    /// from its directory).
-    pub fn parse(
-        text: &str,
-        path: &Path,
-        check_source: &SourceCheck,
-    ) -> Result<SiteConfig, ConfigError> {
-        let err = |line: Option<usize>, key: &str, reason: String| ConfigError {
-            path: path.to_owned(),
-            line,
-            key: key.to_owned(),
-            reason,
-        };
-        let mut cfg: SiteConfig = toml::from_str(text).map_err(|e| {
-            let line = e.span().map(|s| line_of(text, s.start));
-            let reason = e.message().to_owned();
-            let key = unknown_key(&reason).unwrap_or_else(|| "syntax".into());
-            err(line, &key, reason)
-        })?;
-        let line = |s: &std::ops::Range<usize>| Some(line_of(text, s.start));
-        let name = cfg.site.name.get_ref();
-        if !valid_name(name) {
-            return Err(err(
-                line(&cfg.site.name.span()),
-                "site.name",
-                format!("`{name}`: letters, digits, `-` and `_` only (it is part of MQTT topics)"),
-            ));
-        }
-        let m = &cfg.mqtt;
-        if !(m.publish_every_s.is_finite() && (0.05..=3600.0).contains(&m.publish_every_s)) {
-            return Err(err(
-                None,
-                "mqtt.publish_every_s",
-                format!("{}: between 0.05 and 3600 s", m.publish_every_s),
-            ));
-        }
-        if m.topic_prefix.contains(['#', '+']) || m.topic_prefix.is_empty() {
-            return Err(err(
-                None,
-                "mqtt.topic_prefix",
-                format!(
-                    "`{}`: a topic level without # or +, not empty",
-                    m.topic_prefix
-                ),
-            ));
-        }
-        if let Some(url) = &m.url {
-            let u = url.get_ref();
-            if !["mqtt://", "mqtts://", "tcp://", "ssl://"]
-                .iter()
-                .any(|p| u.starts_with(p))
-            {
-                return Err(err(
-                    line(&url.span()),
-                    "mqtt.url",
-                    format!("`{u}`: mqtt://HOST:PORT or mqtts://HOST:PORT"),
-                ));
-            }
-        }
-        if m.username.is_some() != m.password.is_some() {
-            return Err(err(
-                None,
-                "mqtt.username",
-                "username and password go together".into(),
-            ));
-        }
-        if m.queue_messages == 0 {
-            return Err(err(None, "mqtt.queue_messages", "at least 1".into()));
-        }
-        if let Some(o) = &cfg.opcua {
-            let at = line(&o.endpoint.span()).filter(|_| !o.endpoint.span().is_empty());
-            parse_opcua_endpoint(o.endpoint.get_ref()).map_err(|r| err(at, "opcua.endpoint", r))?;
-            let mut names: Vec<&str> = Vec::new();
-            for u in &o.user {
-                let n = u.name.get_ref().as_str();
-                let at = line(&u.name.span());
-                if n.is_empty() || n.chars().any(char::is_control) {
-                    return Err(err(at, "opcua.user.name", format!("`{n}`: a name")));
-                }
-                if names.contains(&n) {
-                    return Err(err(at, "opcua.user.name", format!("`{n}` is named twice")));
-                }
-                names.push(n);
-                if u.password.chars().count() < 8 {
-                    return Err(err(
-                        at,
-                        "opcua.user.password",
-                        format!("`{n}`'s password: at least 8 characters"),
-                    ));
-                }
-            }
-            if !(1..=10_000).contains(&o.max_sessions) {
-                return Err(err(
-                    None,
-                    "opcua.max_sessions",
-                    format!("{}: 1 to 10000", o.max_sessions),
-                ));
-            }
-        }
-        if let Some(m) = &cfg.modbus {
-            let at = line(&m.listen.span()).filter(|_| !m.listen.span().is_empty());
-            listen_addr(m.listen.get_ref()).map_err(|r| {
-                err(
-                    at,
-                    "modbus.listen",
-                    format!("`{}`: {r}", m.listen.get_ref()),
-                )
-            })?;
-            if cfg.conveyor.len() > crate::modbus::MAX_CONVEYORS {
-                return Err(err(
-                    None,
-                    "modbus",
-                    format!(
-                        "{} conveyors: the register map holds {} at most",
-                        cfg.conveyor.len(),
-                        crate::modbus::MAX_CONVEYORS
-                    ),
-                ));
-            }
-        }
-        let a = &cfg.alarms;
-        for (key, v, lo, hi) in [
-            ("alarms.min_duration_s", a.min_duration_s, 0.0, 3600.0),
-            ("alarms.hysteresis", a.hysteresis, 0.0, 0.5),
-            ("alarms.camera_timeout_s", a.camera_timeout_s, 0.1, 3600.0),
-        ] {
-            if !(v.is_finite() && (lo..=hi).contains(&v)) {
-                return Err(err(None, key, format!("{v}: between {lo} and {hi}")));
-            }
-        }
-        for s in &cfg.shift {
-            if parse_hhmm(s.start.get_ref()).is_none() {
-                return Err(err(
-                    line(&s.start.span()),
-                    "shift.start",
-                    format!("`{}`: a time of day as HH:MM", s.start.get_ref()),
-                ));
-            }
-        }
-        if cfg.conveyor.is_empty() {
-            return Err(err(
-                None,
-                "conveyor",
-                "no [[conveyor]]: name at least one".into(),
-            ));
-        }
-        let base = path.parent().unwrap_or(Path::new(""));
-        let mut seen: Vec<&str> = Vec::new();
-        for c in &cfg.conveyor {
-            let name = c.name.get_ref().as_str();
-            let at = line(&c.name.span());
-            if !valid_name(name) {
-                return Err(err(
-                    at,
-                    "conveyor.name",
-                    format!("`{name}`: letters, digits, `-` and `_` only"),
-                ));
-            }
-            if seen.contains(&name) {
-                return Err(err(
-                    at,
-                    "conveyor.name",
-                    format!("`{name}` names two conveyors"),
-                ));
-            }
-            seen.push(name);
-            let key = |k: &str| format!("conveyor `{name}`: {k}");
-            let spec = SourceSpec::parse(c.source.get_ref())
-                .map_err(|r| err(line(&c.source.span()), &key("source"), r))?;
-            check_source(&spec).map_err(|r| err(line(&c.source.span()), &key("source"), r))?;
-            if !matches!(spec, SourceSpec::Sim { .. }) && c.calibration.is_none() {
-                return Err(err(
-                    at,
-                    &key("calibration"),
-                    "a recorded or live source needs its calibration file".into(),
-                ));
-            }
-            let speeds = [
-                c.speed_m_s.is_some(),
-                c.speed_csv.is_some(),
-                c.speed_topic.is_some(),
-            ];
-            if speeds.iter().filter(|s| **s).count() > 1 {
-                return Err(err(
-                    at,
-                    &key("speed_m_s"),
-                    "give one of speed_m_s, speed_csv, speed_topic".into(),
-                ));
-            }
-            if let Some(t) = &c.speed_topic
-                && (t.is_empty() || t.contains(['#', '+']))
-            {
-                return Err(err(
-                    at,
-                    &key("speed_topic"),
-                    format!("`{t}`: one topic, no wildcards"),
-                ));
-            }
-            let positive = |k: &str, v: Option<f64>| -> Result<(), ConfigError> {
-                match v {
-                    Some(x) if !(x.is_finite() && x > 0.0) => {
-                        Err(err(at, &key(k), format!("{x}: must be a positive number")))
-                    }
-                    _ => Ok(()),
-                }
-            };
-            positive("density_t_m3", c.density_t_m3)?;
-            positive("speed_m_s", c.speed_m_s)?;
-            positive("fps", c.fps)?;
-            positive("conveyor_m", Some(c.conveyor_m))?;
-            if c.workers == 0 || c.workers > 64 {
-                return Err(err(at, &key("workers"), format!("{}: 1 to 64", c.workers)));
-            }
-            let l = &c.limits;
-            for (k, v) in [
-                ("limits.volume_flow_high_m3_h", l.volume_flow_high_m3_h),
-                ("limits.volume_flow_low_m3_h", l.volume_flow_low_m3_h),
-                ("limits.peak_height_high_mm", l.peak_height_high_mm),
-                ("limits.load_offset_abs_mm", l.load_offset_abs_mm),
-                ("limits.lump_height_mm", l.lump_height_mm),
-                ("limits.empty_area_mm2", Some(l.empty_area_mm2)),
-                ("limits.stopped_speed_m_s", Some(l.stopped_speed_m_s)),
-            ] {
-                positive(k, v)?;
-            }
-            if !(l.line_coverage_low.is_finite() && (0.0..=1.0).contains(&l.line_coverage_low)) {
-                return Err(err(
-                    at,
-                    &key("limits.line_coverage_low"),
-                    format!("{}: between 0 and 1", l.line_coverage_low),
-                ));
-            }
-            if let (Some(lo), Some(hi)) = (l.volume_flow_low_m3_h, l.volume_flow_high_m3_h)
-                && lo >= hi
-            {
-                return Err(err(
-                    at,
-                    &key("limits.volume_flow_low_m3_h"),
-                    format!("{lo} is not below volume_flow_high_m3_h = {hi}"),
-                ));
-            }
-        }
-        // Paths in the file are taken from its directory, as a user reading it would.
-        let resolve = |p: &mut PathBuf| {
-            if p.is_relative() {
-                *p = base.join(&*p);
-            }
-        };
-        resolve(&mut cfg.site.state_dir);
-        if let Some(ca) = cfg.mqtt.ca_file.as_mut() {
-            resolve(ca);
-        }
-        if let Some(pki) = cfg.opcua.as_mut().and_then(|o| o.pki_dir.as_mut()) {
-            resolve(pki);
-        }
-        for c in &mut cfg.conveyor {
-            for p in [&mut c.calibration, &mut c.belt, &mut c.speed_csv]
-                .into_iter()
-                .flatten()
-            {
-                resolve(p);
-            }
-            let src = c.source.get_ref();
-            if !src.starts_with("sim:") && !src.contains("://") && Path::new(src).is_relative() {
-                let span = c.source.span();
-                c.source = Spanned::new(span, base.join(src).display().to_string());
-            }
-        }
-        Ok(cfg)
     }
 
     /// The MQTT topic of a conveyor's `what` (`measurements`, `status`, `events`).
@@ -686,6 +453,7 @@ impl SiteConfig {
     }
 }
 
+/// A name that may be a topic level: letters, digits, `-` and `_`.
 fn valid_name(s: &str) -> bool {
     !s.is_empty()
         && s.len() <= 64
@@ -698,188 +466,4 @@ pub fn parse_hhmm(s: &str) -> Option<(u32, u32)> {
     let (h, m) = s.split_once(':')?;
     let (h, m) = (h.parse::<u32>().ok()?, m.parse::<u32>().ok()?);
     (h < 24 && m < 60 && s.len() == 5).then_some((h, m))
-}
-
-/// The key of serde's "unknown field `x`" message.
-fn unknown_key(message: &str) -> Option<String> {
-    let rest = message.strip_prefix("unknown field `")?;
-    Some(rest.split('`').next()?.to_owned())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn parse(text: &str) -> Result<SiteConfig, ConfigError> {
-        let presets = |s: &SourceSpec| match s {
-            SourceSpec::Sim { preset, .. } => flowtwin_sim::SceneConfig::preset(preset)
-                .map(|_| ())
-                .map_err(|e| e.to_string()),
-            _ => Ok(()),
-        };
-        SiteConfig::parse(text, Path::new("/plant/site.toml"), &presets)
-    }
-
-    const GOOD: &str = r#"[site]
-name = "quarry-a"
-state_dir = "state"
-
-[mqtt]
-url = "mqtt://127.0.0.1:1883"
-publish_every_s = 0.5
-
-[[shift]]
-start = "14:00"
-[[shift]]
-start = "06:00"
-
-[[conveyor]]
-name = "c1"
-source = "sim:high-speed@7"
-density_t_m3 = 1.6
-[conveyor.limits]
-volume_flow_high_m3_h = 900.0
-
-[[conveyor]]
-name = "c2"
-source = "sim:low-speed"
-"#;
-
-    #[test]
-    fn a_good_site_file_is_read_with_its_defaults_and_paths() {
-        let c = parse(GOOD).expect("good");
-        assert_eq!(c.site.name.get_ref(), "quarry-a");
-        assert_eq!(c.site.state_dir, PathBuf::from("/plant/state"));
-        assert_eq!(c.conveyor.len(), 2);
-        assert_eq!(c.conveyor[0].limits.volume_flow_high_m3_h, Some(900.0));
-        let l = c.conveyor[1].limits;
-        assert_eq!(
-            (l.empty_area_mm2, l.stopped_speed_m_s, l.line_coverage_low),
-            (1000.0, 0.05, 0.6)
-        );
-        assert_eq!(l.volume_flow_high_m3_h, None);
-        assert_eq!(
-            SourceSpec::parse(c.conveyor[0].source.get_ref()),
-            Ok(SourceSpec::Sim {
-                preset: "high-speed".into(),
-                seed: 7
-            })
-        );
-        assert_eq!(c.shift_starts(), vec![(6, 0), (14, 0)]);
-        assert_eq!(c.topic("c1", "status"), "flowtwin/quarry-a/c1/status");
-        assert_eq!(c.mqtt.publish_every_s, 0.5);
-        assert!(SiteConfig::demo().conveyor.len() == 1);
-    }
-
-    #[test]
-    fn bad_site_files_name_the_line_and_the_key() {
-        let conveyor = "[[conveyor]]\nname = \"c1\"\nsource = \"sim:high-speed\"\n";
-        let opcua_port = format!(
-            "[site]\nname = \"a\"\n[opcua]\nendpoint = \"opc.tcp://127.0.0.1\"\n{conveyor}"
-        );
-        let opcua_user = format!(
-            "[site]\nname = \"a\"\n[opcua]\n[[opcua.user]]\nname = \"op\"\npassword = \"short\"\n{conveyor}"
-        );
-        let modbus = format!("[site]\nname = \"a\"\n[modbus]\nlisten = \"127.0.0.1\"\n{conveyor}");
-        let cases: [(&str, &str, Option<usize>, &str); 10] = [
-            (
-                &opcua_port,
-                "opcua.endpoint",
-                Some(4),
-                "the port is missing",
-            ),
-            (&opcua_user, "opcua.user.password", Some(5), "at least 8"),
-            (&modbus, "modbus.listen", Some(4), "not an address"),
-            (
-                "[site]\nname = \"a\"\nstat_dir = \"x\"\n",
-                "stat_dir",
-                Some(3),
-                "unknown field",
-            ),
-            (
-                "[site]\nname = \"a\"\n",
-                "conveyor",
-                None,
-                "no [[conveyor]]",
-            ),
-            (
-                "[site]\nname = \"a\"\n[[conveyor]]\nname = \"c1\"\nsource = \"sim:high-speed\"\n[[conveyor]]\nname = \"c1\"\nsource = \"sim:low-speed\"\n",
-                "conveyor.name",
-                Some(7),
-                "names two conveyors",
-            ),
-            (
-                "[site]\nname = \"a\"\n[[conveyor]]\nname = \"c1\"\nsource = \"sim:nowhere\"\n",
-                "conveyor `c1`: source",
-                Some(5),
-                "nowhere",
-            ),
-            (
-                "[site]\nname = \"a\"\n[[conveyor]]\nname = \"c1\"\nsource = \"cam.mkv\"\n",
-                "conveyor `c1`: calibration",
-                Some(4),
-                "calibration",
-            ),
-            (
-                "[site]\nname = \"a\"\n[[conveyor]]\nname = \"c1\"\nsource = \"sim:high-speed\"\n[conveyor.limits]\nvolume_flow_high_m3_h = -5\n",
-                "conveyor `c1`: limits.volume_flow_high_m3_h",
-                Some(4),
-                "positive",
-            ),
-            (
-                "[site]\nname = \"a\"\n[[shift]]\nstart = \"25:00\"\n[[conveyor]]\nname = \"c1\"\nsource = \"sim:high-speed\"\n",
-                "shift.start",
-                Some(4),
-                "HH:MM",
-            ),
-        ];
-        for (text, key, line, reason) in cases {
-            let e = parse(text).expect_err(text);
-            assert_eq!(e.key, key, "{e}");
-            assert_eq!(e.line, line, "{e}");
-            assert!(e.reason.contains(reason), "{e}");
-            assert!(e.to_string().starts_with("/plant/site.toml"), "{e}");
-        }
-    }
-
-    #[test]
-    fn opc_ua_endpoints_give_the_url_host_and_the_address_to_bind() {
-        let (host, addr) = parse_opcua_endpoint("opc.tcp://127.0.0.1:4841/").expect("endpoint");
-        assert_eq!(
-            (host.as_str(), addr.to_string().as_str()),
-            ("127.0.0.1", "127.0.0.1:4841")
-        );
-        let (host, addr) = parse_opcua_endpoint("opc.tcp://0.0.0.0:4840").expect("endpoint");
-        assert_eq!(host, "0.0.0.0");
-        assert!(addr.ip().is_unspecified());
-        for bad in [
-            "tcp://127.0.0.1:4840",
-            "opc.tcp://127.0.0.1",
-            "opc.tcp://127.0.0.1:99999",
-        ] {
-            assert!(parse_opcua_endpoint(bad).is_err(), "{bad}");
-        }
-        let c = parse(&format!("{GOOD}\n[opcua]\n[modbus]\n")).expect("defaults");
-        let o = c.opcua.expect("[opcua]");
-        assert_eq!(o.endpoint.get_ref(), "opc.tcp://127.0.0.1:4840");
-        assert_eq!(
-            (o.trust_client_certs, o.max_sessions, o.user.len()),
-            (false, 100, 0)
-        );
-        assert_eq!(
-            c.modbus.expect("[modbus]").listen.get_ref(),
-            "127.0.0.1:5020"
-        );
-    }
-
-    #[test]
-    fn shift_times_and_live_sources() {
-        assert_eq!(parse_hhmm("06:30"), Some((6, 30)));
-        assert_eq!(parse_hhmm("6:30"), None);
-        assert_eq!(parse_hhmm("06:60"), None);
-        assert!(SourceSpec::parse("rtsp://cam/1").expect("url").is_live());
-        assert!(SourceSpec::parse("/dev/video0").expect("dev").is_live());
-        assert!(!SourceSpec::parse("belt.mkv").expect("file").is_live());
-        assert!(SourceSpec::parse("sim:high-speed@x").is_err());
-    }
 }

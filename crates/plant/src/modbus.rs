@@ -9,18 +9,33 @@
 use std::net::SocketAddr;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Duration;
 
+use tokio::task::JoinSet;
 use tokio_modbus::{ExceptionCode, Request, Response};
 use tokio_util::sync::CancellationToken;
 
-use super::alarms::Alarm;
-use super::board::{Board, Reading};
+use crate::board::{Board, Reading};
+use crate::log::Log;
 
 /// `[modbus]`, checked.
 #[derive(Debug, Clone)]
 pub struct ModbusPlan {
     pub listen: SocketAddr,
 }
+
+/// Why the Modbus server cannot start.
+#[derive(Debug, thiserror::Error)]
+#[error("[modbus] listen = \"{addr}\": cannot listen: {source}")]
+pub struct ModbusError {
+    pub addr: SocketAddr,
+    pub source: std::io::Error,
+}
+
+/// The wait after a failing accept (out of file descriptors) before the next.
+const ACCEPT_RETRY: Duration = Duration::from_secs(1);
+/// Of many refused requests, one in this many is told.
+const TELL_EVERY: u64 = 1000;
 
 /// Register 0: the map's version; it changes when a register moves.
 pub const MAP_VERSION: u16 = 1;
@@ -35,7 +50,7 @@ pub const MAX_CONVEYORS: usize = 650;
 
 /// Offsets in a conveyor's block.
 pub mod offset {
-    /// One bit per alarm raised ([`super::alarm_bit`]).
+    /// One bit per alarm raised ([`crate::alarms::Alarm::bit`]).
     pub const STATUS: u16 = 0;
     /// 0 ok, 1 warning, 2 fault, 3 no period closed yet.
     pub const STATE: u16 = 1;
@@ -56,12 +71,6 @@ pub mod offset {
     pub const SHIFT_TOTAL_M3: u16 = 24;
     pub const TOTAL_M3: u16 = 26;
     pub const PERIOD_S: u16 = 28;
-}
-
-/// The status word's bit of an alarm: its place in [`Alarm::ALL`].
-pub fn alarm_bit(alarm: Alarm) -> u16 {
-    let i = Alarm::ALL.iter().position(|a| *a == alarm).unwrap_or(15);
-    1 << i
 }
 
 fn put_f32(regs: &mut [u16], at: u16, v: f32) {
@@ -95,7 +104,7 @@ pub fn block(reading: Option<&Reading>) -> [u16; BLOCK_LEN as usize] {
         return r;
     };
     let m = &reading.measurement;
-    r[offset::STATUS as usize] = reading.alarms.iter().fold(0, |w, a| w | alarm_bit(*a));
+    r[offset::STATUS as usize] = reading.alarms.iter().fold(0, |w, a| w | a.bit());
     r[offset::STATE as usize] = match m.state {
         "fault" => 2,
         "warning" => 1,
@@ -193,73 +202,90 @@ impl tokio_modbus::server::Service for Registers {
     }
 }
 
-/// Binds `[modbus] listen` and serves until `cancel`; returns the address it listens on.
+/// Binds `[modbus] listen` and serves until `shutdown`, its task in `tasks`; returns the address it
+/// listens on.
 pub async fn start(
     plan: &ModbusPlan,
     board: Arc<Board>,
-    cancel: CancellationToken,
-) -> Result<SocketAddr, String> {
+    log: Log,
+    shutdown: CancellationToken,
+    tasks: &mut JoinSet<()>,
+) -> Result<SocketAddr, ModbusError> {
+    let failed = |source| ModbusError {
+        addr: plan.listen,
+        source,
+    };
     let listener = tokio::net::TcpListener::bind(plan.listen)
         .await
-        .map_err(|e| format!("[modbus] listen = \"{}\": cannot listen: {e}", plan.listen))?;
-    let addr = listener.local_addr().map_err(|e| e.to_string())?;
+        .map_err(failed)?;
+    let addr = listener.local_addr().map_err(failed)?;
     let server = tokio_modbus::server::tcp::Server::new(listener);
-    let errors = Arc::new(AtomicU64::new(0));
-    tokio::spawn(async move {
-        loop {
-            let board2 = board.clone();
-            let new_service = move |stream, peer| {
-                let board = board2.clone();
-                async move {
-                    tokio_modbus::server::tcp::accept_tcp_connection(stream, peer, |_| {
-                        Ok(Some(Registers {
-                            board: board.clone(),
-                        }))
-                    })
-                }
-            };
-            let told = board.clone();
-            let errors = errors.clone();
-            // A client that sends what is not Modbus TCP loses its own connection only.
-            let on_error = move |e: std::io::Error| {
-                let n = errors.fetch_add(1, Ordering::Relaxed) + 1;
-                if n == 1 || n.is_multiple_of(1000) {
-                    told.tell(format!(
-                        "warning: Modbus: a client's request was not Modbus TCP ({e}); its connection was closed ({n} so far)"
+    tasks.spawn(serve(server, board, log, shutdown));
+    Ok(addr)
+}
+
+/// Accepts clients until `shutdown`, each served on a task of its own (ended with the accepting).
+async fn serve(
+    server: tokio_modbus::server::tcp::Server,
+    board: Arc<Board>,
+    log: Log,
+    shutdown: CancellationToken,
+) {
+    let new_service = |stream, peer| {
+        let board = board.clone();
+        async move {
+            tokio_modbus::server::tcp::accept_tcp_connection(stream, peer, |_| {
+                Ok(Some(Registers {
+                    board: board.clone(),
+                }))
+            })
+        }
+    };
+    let refused = Arc::new(AtomicU64::new(0));
+    let told = log.clone();
+    // A client that sends what is not Modbus TCP loses its own connection only.
+    let on_error = move |e: std::io::Error| {
+        let n = refused.fetch_add(1, Ordering::Relaxed) + 1;
+        if n == 1 || n.is_multiple_of(TELL_EVERY) {
+            told.warn(format_args!(
+                "Modbus: a client's request was not Modbus TCP ({e}); its connection was closed ({n} so far)"
+            ));
+        }
+    };
+    loop {
+        tokio::select! {
+            _ = shutdown.cancelled() => return,
+            r = server.serve(&new_service, on_error.clone()) => {
+                // Only a failing accept ends it: wait, then go on.
+                if let Err(e) = r {
+                    log.warn(format_args!(
+                        "Modbus: cannot accept connections: {e}; again in {} s",
+                        ACCEPT_RETRY.as_secs()
                     ));
-                }
-            };
-            tokio::select! {
-                _ = cancel.cancelled() => break,
-                r = server.serve(&new_service, on_error) => {
-                    // Only a failing accept (out of file descriptors) ends it: wait, then go on.
-                    if let Err(e) = r {
-                        board.tell(format!("warning: Modbus: cannot accept connections: {e}; again in 1 s"));
-                    }
-                    tokio::select! {
-                        _ = cancel.cancelled() => break,
-                        _ = tokio::time::sleep(std::time::Duration::from_secs(1)) => {}
-                    }
                 }
             }
         }
-    });
-    Ok(addr)
+        tokio::select! {
+            _ = shutdown.cancelled() => return,
+            _ = tokio::time::sleep(ACCEPT_RETRY) => {}
+        }
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::Measurement;
-    use crate::totals::TotalsStore;
-    use std::sync::Mutex;
+    use crate::alarms::Alarm;
+    use crate::totals::{Totaliser, TotalsStore};
 
     fn board_with(reading: Option<Reading>) -> (tempfile::TempDir, Board) {
         let dir = tempfile::tempdir().expect("tmp");
         let (store, _) = TotalsStore::open(dir.path(), "c1", &[]).expect("totals");
-        let board = Board::new(vec![("c1".into(), Arc::new(Mutex::new(store)))]);
+        let mut board = Board::new();
+        let (i, _) = board.add("c1", Totaliser::new(store));
         if let Some(r) = reading {
-            board.post(0, r);
+            board.post(i, r);
         }
         (dir, board)
     }

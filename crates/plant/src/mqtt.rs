@@ -2,22 +2,36 @@
 //! will), every message QoS 1 and held until the broker acknowledged it. While the broker is away the
 //! messages wait in a bounded queue (store and forward) and go out in order once it is back; a
 //! message the broker never acknowledged is sent again (MQTT's at-least-once).
+//!
+//! Two tasks: one drives rumqttc's event loop and nothing else (a connection, TLS included, is never
+//! cut short), and the link's own, which owns the queue and hands the client what may go out.
+//! [`MqttLink`] is the handle: publish from anywhere, [`MqttLink::close`] flushes and disconnects.
 
 use std::collections::VecDeque;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
-use crossbeam_channel::{Receiver, Sender, TryRecvError};
 use rumqttc::{
-    Client, ConnectionError, Event, LastWill, MqttOptions, Outgoing, Packet, QoS, RecvTimeoutError,
+    AsyncClient, ConnectionError, Event, EventLoop, LastWill, MqttOptions, Outgoing, Packet, QoS,
     TlsConfiguration, Transport,
 };
+use tokio::sync::mpsc;
+use tokio::task::JoinHandle;
+use tokio::time::Instant;
+
+use crate::backoff::Backoff;
+use crate::log::Log;
 
 /// Messages in flight (sent, not yet acknowledged) at most.
 const MAX_INFLIGHT: usize = 64;
-/// The longest wait between two connection attempts.
-const MAX_BACKOFF: Duration = Duration::from_secs(5);
+/// The waits after a failed connection: 200 ms, doubling up to 5 s (a broker restarting comes back
+/// within seconds).
+const RECONNECT: Backoff = Backoff::new(Duration::from_millis(200), Duration::from_secs(5));
+/// How long the disconnect may take to go out.
+const DISCONNECT_WAIT: Duration = Duration::from_millis(300);
+/// The flush allowed when the handle is dropped without [`MqttLink::close`].
+const DROPPED_FLUSH: Duration = Duration::from_secs(2);
 
 /// Where and how to connect.
 #[derive(Debug, Clone)]
@@ -57,22 +71,8 @@ pub struct LinkStats {
     pub reconnects: AtomicU64,
 }
 
-/// A message received on a subscribed topic.
+/// A message received on a subscribed topic: (topic, payload).
 pub type Incoming = (String, Vec<u8>);
-
-/// The link's handle: publish from any thread; [`MqttLink::close`] flushes and disconnects.
-pub struct MqttLink {
-    tx: Sender<Command>,
-    thread: Option<std::thread::JoinHandle<()>>,
-    pub stats: Arc<LinkStats>,
-    name: String,
-}
-
-enum Command {
-    Publish(Message),
-    /// Publish these last, wait up to the deadline for every acknowledgement, disconnect.
-    Close(Vec<Message>, Instant),
-}
 
 #[derive(Debug, thiserror::Error)]
 pub enum MqttError {
@@ -80,37 +80,63 @@ pub enum MqttError {
     Url { url: String, reason: String },
 }
 
+/// The link's handle.
+#[derive(Debug)]
+pub struct MqttLink {
+    commands: mpsc::UnboundedSender<Command>,
+    task: JoinHandle<()>,
+    pub stats: Arc<LinkStats>,
+    url: String,
+}
+
+#[derive(Debug)]
+enum Command {
+    Publish(Message),
+    /// Publish these last, wait up to the deadline for every acknowledgement, disconnect.
+    Close(Vec<Message>, Instant),
+}
+
 impl MqttLink {
-    /// Starts the link's thread; it connects (and reconnects) on its own. `log` gets one line per
-    /// connection change; `incoming` the messages of the subscribed topics.
+    /// Starts the link's tasks on the current runtime; they connect (and reconnect) on their own.
+    /// `log` gets one line per connection change; `incoming` the messages of the subscribed topics.
     pub fn start(
         settings: MqttSettings,
-        log: impl Fn(&str) + Send + 'static,
-        incoming: Option<Sender<Incoming>>,
+        log: Log,
+        incoming: Option<mpsc::Sender<Incoming>>,
     ) -> Result<MqttLink, MqttError> {
         let opts = options(&settings)?;
-        let (client, connection) = Client::new(opts, MAX_INFLIGHT * 2);
-        let (tx, rx) = crossbeam_channel::unbounded();
+        let (client, eventloop) = AsyncClient::new(opts, MAX_INFLIGHT * 2);
+        let (events_tx, events) = mpsc::channel(MAX_INFLIGHT);
+        let driver = tokio::spawn(drive(eventloop, events_tx));
+        let (commands, inbox) = mpsc::unbounded_channel();
         let stats = Arc::new(LinkStats::default());
-        let st = stats.clone();
-        let name = settings.url.clone();
-        let thread = std::thread::Builder::new()
-            .name("mqtt".into())
-            .spawn(move || run(settings, client, connection, rx, st, log, incoming))
-            .map_err(|e| MqttError::Url {
-                url: name.clone(),
-                reason: format!("cannot start its thread: {e}"),
-            })?;
+        let url = settings.url.clone();
+        let link = Link {
+            settings,
+            client,
+            stats: stats.clone(),
+            log,
+            incoming,
+            queue: VecDeque::new(),
+            inflight: VecDeque::new(),
+            connected: false,
+            ever_connected: false,
+            told_down: false,
+            told_full: false,
+            closing: None,
+        };
+        let task = tokio::spawn(link.run(inbox, events, driver));
         Ok(MqttLink {
-            tx,
-            thread: Some(thread),
+            commands,
+            task,
             stats,
-            name,
+            url,
         })
     }
 
     pub fn publish(&self, topic: String, payload: String, retain: bool) {
-        let _ = self.tx.send(Command::Publish(Message {
+        // After the link's task ended (only at the stop) there is no broker left to tell.
+        let _ = self.commands.send(Command::Publish(Message {
             topic,
             payload,
             retain,
@@ -119,19 +145,21 @@ impl MqttLink {
 
     /// Publishes `last` (e.g. `offline`), waits until the broker acknowledged everything or
     /// `timeout` passed, and disconnects. Returns the messages never acknowledged.
-    pub fn close(mut self, last: Vec<Message>, timeout: Duration) -> u64 {
-        let _ = self.tx.send(Command::Close(last, Instant::now() + timeout));
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
-        }
+    pub async fn close(self, last: Vec<Message>, timeout: Duration) -> u64 {
+        let _ = self
+            .commands
+            .send(Command::Close(last, Instant::now() + timeout));
+        // A task that panicked leaves its count as it was.
+        let _ = self.task.await;
         self.stats.queued.load(Ordering::Relaxed) as u64
     }
 
     pub fn url(&self) -> &str {
-        &self.name
+        &self.url
     }
 }
 
+/// `mqtt://`, `tcp://`, `mqtts://` or `ssl://` `HOST[:PORT]` as the client's options.
 fn options(s: &MqttSettings) -> Result<MqttOptions, MqttError> {
     let bad = |reason: String| MqttError::Url {
         url: s.url.clone(),
@@ -153,18 +181,25 @@ fn options(s: &MqttSettings) -> Result<MqttOptions, MqttError> {
         return Err(bad("not mqtt://HOST:PORT nor mqtts://HOST:PORT".into()));
     };
     let rest = rest.trim_end_matches('/');
-    let (host, port) = match rest.rsplit_once(':') {
-        Some((h, p)) => (
-            h,
-            p.parse::<u16>()
-                .map_err(|_| bad(format!("port `{p}` is not a number")))?,
-        ),
-        None => (rest, if tls { 8883 } else { 1883 }),
+    // `[v6]:port` keeps its colons inside the brackets.
+    let (host, port) = match rest.strip_prefix('[').and_then(|r| r.split_once(']')) {
+        Some((h, "")) => (h, None),
+        Some((h, after)) => (h, Some(after.strip_prefix(':').unwrap_or(after))),
+        None => match rest.rsplit_once(':') {
+            Some((h, p)) => (h, Some(p)),
+            None => (rest, None),
+        },
+    };
+    let port = match port {
+        Some(p) => p
+            .parse::<u16>()
+            .map_err(|_| bad(format!("port `{p}` is not a number")))?,
+        None if tls => 8883,
+        None => 1883,
     };
     if host.is_empty() {
         return Err(bad("no host".into()));
     }
-    let host = host.trim_start_matches('[').trim_end_matches(']');
     let mut o = MqttOptions::new(s.client_id.clone(), host, port);
     o.set_keep_alive(Duration::from_secs(5));
     // Our own queue resends what the broker did not acknowledge; no session state is kept there.
@@ -194,160 +229,225 @@ fn options(s: &MqttSettings) -> Result<MqttOptions, MqttError> {
     Ok(o)
 }
 
+/// Polls the event loop for ever, handing each event to the link; after a failure it waits before
+/// the next attempt ([`RECONNECT`]), from the first wait again once connected. Ends when the link stops listening.
+async fn drive(mut eventloop: EventLoop, events: mpsc::Sender<Result<Event, ConnectionError>>) {
+    let mut backoff = RECONNECT;
+    loop {
+        let polled = eventloop.poll().await;
+        let failed = polled.is_err();
+        if matches!(polled, Ok(Event::Incoming(Packet::ConnAck(_)))) {
+            backoff.reset();
+        }
+        if events.send(polled).await.is_err() {
+            return;
+        }
+        if failed {
+            tokio::time::sleep(backoff.next_wait()).await;
+        }
+    }
+}
+
+/// A message handed to the client; without a packet id it was not written out yet.
+#[derive(Debug)]
 struct Sent {
     msg: Message,
     pkid: Option<u16>,
 }
 
-fn run(
+/// The link's own task.
+struct Link {
     settings: MqttSettings,
-    client: Client,
-    mut connection: rumqttc::Connection,
-    rx: Receiver<Command>,
+    client: AsyncClient,
     stats: Arc<LinkStats>,
-    log: impl Fn(&str),
-    incoming: Option<Sender<Incoming>>,
-) {
-    let mut queue: VecDeque<Message> = VecDeque::new();
-    // Handed to the client, in order: those without a packet id yet were not written out.
-    let mut inflight: VecDeque<Sent> = VecDeque::new();
-    let mut connected = false;
-    let mut ever_connected = false;
-    let mut backoff = Duration::from_millis(200);
-    let mut closing: Option<Instant> = None;
-    let mut drop_told = false;
-    loop {
-        // Take what the conveyor published.
+    log: Log,
+    incoming: Option<mpsc::Sender<Incoming>>,
+    /// Waiting to be handed to the client, oldest first.
+    queue: VecDeque<Message>,
+    /// Handed to the client, in order.
+    inflight: VecDeque<Sent>,
+    connected: bool,
+    ever_connected: bool,
+    /// The broker's absence was told since the last connection.
+    told_down: bool,
+    /// Dropping the oldest was told since the last connection.
+    told_full: bool,
+    /// Closing: give up on what is unacknowledged at this time.
+    closing: Option<Instant>,
+}
+
+impl Link {
+    async fn run(
+        mut self,
+        mut commands: mpsc::UnboundedReceiver<Command>,
+        mut events: mpsc::Receiver<Result<Event, ConnectionError>>,
+        driver: JoinHandle<()>,
+    ) {
+        let mut handle_gone = false;
         loop {
-            match rx.try_recv() {
-                Ok(Command::Publish(m)) => queue.push_back(m),
-                Ok(Command::Close(last, deadline)) => {
-                    queue.extend(last);
-                    closing = Some(deadline);
-                }
-                Err(TryRecvError::Empty) => break,
-                Err(TryRecvError::Disconnected) => {
-                    closing.get_or_insert_with(|| Instant::now() + Duration::from_secs(2));
+            self.trim();
+            if self.connected {
+                self.hand_out();
+            }
+            self.stats
+                .queued
+                .store(self.queue.len() + self.inflight.len(), Ordering::Relaxed);
+            if let Some(deadline) = self.closing
+                && (self.all_acknowledged() || Instant::now() >= deadline)
+            {
+                break;
+            }
+            let deadline = self.closing;
+            tokio::select! {
+                command = commands.recv(), if !handle_gone => match command {
+                    Some(Command::Publish(m)) => self.queue.push_back(m),
+                    Some(Command::Close(last, deadline)) => {
+                        self.queue.extend(last);
+                        self.closing = Some(deadline);
+                    }
+                    None => {
+                        handle_gone = true;
+                        self.closing.get_or_insert_with(|| Instant::now() + DROPPED_FLUSH);
+                    }
+                },
+                event = events.recv() => match event {
+                    Some(Ok(e)) => self.on_event(e),
+                    Some(Err(e)) => self.on_failure(&e),
+                    None => break,
+                },
+                _ = tokio::time::sleep_until(deadline.unwrap_or_else(Instant::now)), if deadline.is_some() => {}
+            }
+        }
+        self.disconnect(&mut events).await;
+        driver.abort();
+    }
+
+    fn all_acknowledged(&self) -> bool {
+        self.connected && self.queue.is_empty() && self.inflight.is_empty()
+    }
+
+    /// Drops the oldest messages beyond the queue's limit, saying so once per outage.
+    fn trim(&mut self) {
+        while self.queue.len() + self.inflight.len() > self.settings.queue_limit {
+            if self.queue.pop_front().is_none() {
+                break;
+            }
+            self.stats.dropped.fetch_add(1, Ordering::Relaxed);
+            if !self.told_full {
+                self.told_full = true;
+                self.log.info(format_args!(
+                    "MQTT {}: the broker is away and {} messages wait: the oldest are dropped",
+                    self.settings.url, self.settings.queue_limit
+                ));
+            }
+        }
+    }
+
+    /// Hands the client the next messages, up to [`MAX_INFLIGHT`] unacknowledged.
+    fn hand_out(&mut self) {
+        while self.inflight.len() < MAX_INFLIGHT {
+            let Some(m) = self.queue.pop_front() else {
+                break;
+            };
+            match self.client.try_publish(
+                m.topic.clone(),
+                QoS::AtLeastOnce,
+                m.retain,
+                m.payload.clone(),
+            ) {
+                Ok(()) => self.inflight.push_back(Sent { msg: m, pkid: None }),
+                Err(_) => {
+                    // The client's own queue is full: the message waits its turn.
+                    self.queue.push_front(m);
                     break;
                 }
             }
         }
-        while queue.len() + inflight.len() > settings.queue_limit {
-            queue.pop_front();
-            stats.dropped.fetch_add(1, Ordering::Relaxed);
-            if !drop_told {
-                drop_told = true;
-                log(&format!(
-                    "MQTT {}: the broker is away and {} messages wait: the oldest are dropped",
-                    settings.url, settings.queue_limit
-                ));
-            }
-        }
-        if connected {
-            while inflight.len() < MAX_INFLIGHT {
-                let Some(m) = queue.pop_front() else { break };
-                match client.try_publish(
-                    m.topic.clone(),
-                    QoS::AtLeastOnce,
-                    m.retain,
-                    m.payload.clone(),
-                ) {
-                    Ok(()) => inflight.push_back(Sent { msg: m, pkid: None }),
-                    Err(_) => {
-                        queue.push_front(m);
-                        break;
-                    }
-                }
-            }
-        }
-        stats
-            .queued
-            .store(queue.len() + inflight.len(), Ordering::Relaxed);
-        if let Some(deadline) = closing
-            && ((connected && queue.is_empty() && inflight.is_empty())
-                || Instant::now() >= deadline)
-        {
-            let _ = client.try_disconnect();
-            // Let the disconnect go out.
-            let until = Instant::now() + Duration::from_millis(300);
-            while Instant::now() < until {
-                match connection.recv_timeout(Duration::from_millis(50)) {
-                    Ok(Ok(Event::Outgoing(Outgoing::Disconnect)))
-                    | Ok(Err(_))
-                    | Err(RecvTimeoutError::Disconnected) => break,
-                    _ => {}
-                }
-            }
-            return;
-        }
-        // Connecting (TLS included) must not be cut short; connected, the queue is looked at often.
-        let wait = if connected {
-            Duration::from_millis(20)
-        } else {
-            Duration::from_secs(3)
-        };
-        match connection.recv_timeout(wait) {
-            Ok(Ok(Event::Incoming(Packet::ConnAck(_)))) => {
-                connected = true;
-                stats.connected.store(true, Ordering::Relaxed);
-                backoff = Duration::from_millis(200);
-                if ever_connected {
-                    stats.reconnects.fetch_add(1, Ordering::Relaxed);
-                    log(&format!(
-                        "MQTT {}: connected again; {} messages to send",
-                        settings.url,
-                        queue.len()
-                    ));
-                } else {
-                    log(&format!("MQTT {}: connected", settings.url));
-                }
-                ever_connected = true;
-                drop_told = false;
-                for t in &settings.subscribe {
-                    let _ = client.try_subscribe(t.clone(), QoS::AtLeastOnce);
-                }
-            }
-            Ok(Ok(Event::Outgoing(Outgoing::Publish(pkid)))) => {
-                if let Some(s) = inflight.iter_mut().find(|s| s.pkid.is_none()) {
+    }
+
+    fn on_event(&mut self, event: Event) {
+        match event {
+            Event::Incoming(Packet::ConnAck(_)) => self.on_connected(),
+            Event::Outgoing(Outgoing::Publish(pkid)) => {
+                if let Some(s) = self.inflight.iter_mut().find(|s| s.pkid.is_none()) {
                     s.pkid = Some(pkid);
-                    stats.sent.fetch_add(1, Ordering::Relaxed);
+                    self.stats.sent.fetch_add(1, Ordering::Relaxed);
                 }
             }
-            Ok(Ok(Event::Incoming(Packet::PubAck(ack)))) => {
-                if let Some(i) = inflight.iter().position(|s| s.pkid == Some(ack.pkid)) {
-                    inflight.remove(i);
-                    stats.acked.fetch_add(1, Ordering::Relaxed);
+            Event::Incoming(Packet::PubAck(ack)) => {
+                if let Some(i) = self.inflight.iter().position(|s| s.pkid == Some(ack.pkid)) {
+                    self.inflight.remove(i);
+                    self.stats.acked.fetch_add(1, Ordering::Relaxed);
                 }
             }
-            Ok(Ok(Event::Incoming(Packet::Publish(p)))) => {
-                if let Some(tx) = &incoming {
+            Event::Incoming(Packet::Publish(p)) => {
+                if let Some(tx) = &self.incoming {
+                    // A reader that lags loses a value, not the link: the next one follows.
                     let _ = tx.try_send((p.topic.clone(), p.payload.to_vec()));
                 }
             }
-            Ok(Ok(_)) | Err(RecvTimeoutError::Timeout) => {}
-            Ok(Err(e)) => {
-                if connected || !ever_connected && backoff == Duration::from_millis(200) {
-                    log(&format!(
-                        "MQTT {}: {}; retrying, {} messages held",
-                        settings.url,
-                        describe(&e),
-                        queue.len() + inflight.len()
-                    ));
-                }
-                connected = false;
-                stats.connected.store(false, Ordering::Relaxed);
-                // Everything not acknowledged goes again, in order, before the rest.
-                while let Some(s) = inflight.pop_back() {
-                    queue.push_front(s.msg);
-                }
-                if closing.is_some_and(|d| Instant::now() >= d) {
-                    return;
-                }
-                std::thread::sleep(backoff);
-                backoff = (backoff * 2).min(MAX_BACKOFF);
-            }
-            Err(RecvTimeoutError::Disconnected) => return,
+            _ => {}
         }
+    }
+
+    fn on_connected(&mut self) {
+        self.connected = true;
+        self.stats.connected.store(true, Ordering::Relaxed);
+        if self.ever_connected {
+            self.stats.reconnects.fetch_add(1, Ordering::Relaxed);
+            self.log.info(format_args!(
+                "MQTT {}: connected again; {} messages to send",
+                self.settings.url,
+                self.queue.len()
+            ));
+        } else {
+            self.log
+                .info(format_args!("MQTT {}: connected", self.settings.url));
+        }
+        self.ever_connected = true;
+        self.told_down = false;
+        self.told_full = false;
+        for t in &self.settings.subscribe {
+            // Refused only when the client's queue is full, which a fresh connection's is not.
+            let _ = self.client.try_subscribe(t.clone(), QoS::AtLeastOnce);
+        }
+    }
+
+    /// The connection failed or was lost: everything not acknowledged goes again, in order, before
+    /// the rest.
+    fn on_failure(&mut self, e: &ConnectionError) {
+        if !self.told_down {
+            self.told_down = true;
+            self.log.info(format_args!(
+                "MQTT {}: {}; retrying, {} messages held",
+                self.settings.url,
+                describe(e),
+                self.queue.len() + self.inflight.len()
+            ));
+        }
+        self.connected = false;
+        self.stats.connected.store(false, Ordering::Relaxed);
+        while let Some(s) = self.inflight.pop_back() {
+            self.queue.push_front(s.msg);
+        }
+    }
+
+    /// Sends the disconnect and lets it go out.
+    async fn disconnect(&mut self, events: &mut mpsc::Receiver<Result<Event, ConnectionError>>) {
+        if !self.connected {
+            return;
+        }
+        if self.client.try_disconnect().is_err() {
+            return;
+        }
+        let _ = tokio::time::timeout(DISCONNECT_WAIT, async {
+            while let Some(e) = events.recv().await {
+                if matches!(e, Ok(Event::Outgoing(Outgoing::Disconnect)) | Err(_)) {
+                    break;
+                }
+            }
+        })
+        .await;
     }
 }
 
@@ -356,5 +456,71 @@ fn describe(e: &ConnectionError) -> String {
         ConnectionError::Io(io) => format!("connection: {io}"),
         ConnectionError::ConnectionRefused(code) => format!("the broker refused us: {code:?}"),
         other => other.to_string(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn settings(url: &str) -> MqttSettings {
+        MqttSettings {
+            url: url.into(),
+            client_id: "t".into(),
+            username: None,
+            password: None,
+            ca_pem: None,
+            will: None,
+            queue_limit: 3,
+            subscribe: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn broker_urls_give_the_host_port_and_transport() {
+        let o = options(&settings("mqtt://broker.plant:1884/")).expect("url");
+        assert_eq!(o.broker_address(), ("broker.plant".to_owned(), 1884));
+        assert!(matches!(o.transport(), Transport::Tcp));
+        let o = options(&settings("mqtts://[::1]")).expect("url");
+        assert_eq!(o.broker_address(), ("::1".to_owned(), 8883));
+        assert!(matches!(o.transport(), Transport::Tls(_)));
+        let o = options(&settings("tcp://[::1]:1885")).expect("url");
+        assert_eq!(o.broker_address(), ("::1".to_owned(), 1885));
+        for (url, why) in [
+            ("http://x:1883", "not mqtt://"),
+            ("mqtt://x:port", "port `port`"),
+            ("mqtt://[::1]x", "port `x`"),
+            ("mqtt://:1883", "no host"),
+        ] {
+            let Err(MqttError::Url { reason, .. }) = options(&settings(url)) else {
+                panic!("{url} taken");
+            };
+            assert!(reason.contains(why), "{url}: {reason}");
+        }
+    }
+
+    #[tokio::test(flavor = "current_thread")]
+    async fn without_a_broker_the_oldest_go_and_the_rest_are_counted_unsent() {
+        // A port nothing listens on: the broker stays away for the whole test.
+        let port = std::net::TcpListener::bind("127.0.0.1:0")
+            .and_then(|l| l.local_addr())
+            .expect("a free port")
+            .port();
+        let (_guard, said) = crate::log::capture();
+        let log = Log::site();
+        let link = MqttLink::start(settings(&format!("mqtt://127.0.0.1:{port}")), log, None)
+            .expect("link");
+        for k in 0..5 {
+            link.publish("t/m".into(), k.to_string(), false);
+        }
+        let stats = link.stats.clone();
+        let unsent = link.close(Vec::new(), Duration::from_millis(300)).await;
+        assert_eq!(unsent, 3, "the queue holds its limit");
+        assert_eq!(stats.dropped.load(Ordering::Relaxed), 2);
+        let lines = said.lock().expect("log").clone();
+        assert!(
+            lines.iter().any(|l| l.contains("the oldest are dropped")),
+            "{lines:?}"
+        );
     }
 }

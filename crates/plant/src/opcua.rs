@@ -18,22 +18,29 @@ use std::sync::Arc;
 
 use async_trait::async_trait;
 use opcua::crypto::SecurityPolicy;
-use opcua::server::address_space::{AccessLevel, MethodBuilder, ObjectBuilder, VariableBuilder};
+use opcua::server::address_space::{
+    AccessLevel, AddressSpace, MethodBuilder, ObjectBuilder, VariableBuilder,
+};
 use opcua::server::authenticator::{
     AuthManager, CoreServerPermissions, DefaultAuthenticator, Password, UserToken,
 };
 use opcua::server::diagnostics::NamespaceMetadata;
 use opcua::server::node_manager::memory::{SimpleNodeManager, simple_node_manager};
-use opcua::server::{ANONYMOUS_USER_TOKEN_ID, ServerBuilder, ServerEndpoint, ServerUserToken};
+use opcua::server::{
+    ANONYMOUS_USER_TOKEN_ID, ServerBuilder, ServerEndpoint, ServerUserToken, SubscriptionCache,
+};
 use opcua::types::{
     DataTypeId, DataValue, DateTime, EUInformation, Error, ExtensionObject, LocalizedText,
     MessageSecurityMode, NodeId, ObjectId, ObjectTypeId, StatusCode, UAString, UserTokenPolicy,
     VariableTypeId, Variant,
 };
+use tokio::sync::watch;
+use tokio::task::JoinSet;
 use tokio_util::sync::CancellationToken;
 
-use super::alarms::Alarm;
-use super::board::{Board, Reading};
+use crate::alarms::Alarm;
+use crate::board::{Board, Reading};
+use crate::log::Log;
 
 /// The namespace of every flowtwin node.
 pub const NAMESPACE: &str = "urn:flowtwin";
@@ -120,6 +127,15 @@ pub const VARIABLES: [Quantity; 10] = [
     },
 ];
 
+/// The name an endpoint listening on every address puts in its URLs and certificate: this machine's
+/// host name (`localhost` when it has none).
+pub fn this_host() -> String {
+    opcua::crypto::X509Data::computer_hostnames()
+        .into_iter()
+        .next()
+        .unwrap_or_else(|| "localhost".into())
+}
+
 /// The unitId of a UNECE common code (OPC UA Part 8: its ASCII bytes, big-endian).
 pub fn unece_unit_id(code: &str) -> i32 {
     code.bytes().fold(0i32, |id, b| (id << 8) | b as i32)
@@ -193,19 +209,95 @@ impl AuthManager for SiteAuth {
     }
 }
 
-/// Builds the server, binds `[opcua] endpoint` and serves until `cancel`; returns the endpoint URL.
+/// Why the OPC UA server cannot start.
+#[derive(Debug, thiserror::Error)]
+pub enum OpcUaError {
+    #[error("[opcua] endpoint: cannot listen on {addr}: {source}")]
+    Listen {
+        addr: SocketAddr,
+        source: std::io::Error,
+    },
+    #[error("[opcua]: the server cannot be built ({reason}); its certificate is kept in {}", pki_dir.display())]
+    Build { reason: String, pki_dir: PathBuf },
+    #[error("[opcua]: the server has no node manager of flowtwin's")]
+    NoNodeManager,
+    #[error("[opcua]: the namespace was not registered")]
+    NoNamespace,
+}
+
+/// Builds the server, binds `[opcua] endpoint` and serves until `shutdown`, its tasks in `tasks`;
+/// returns the endpoint URL.
 pub async fn start(
     plan: &OpcUaPlan,
     board: Arc<Board>,
-    cancel: CancellationToken,
-    log: &(dyn Fn(&str) + Sync),
-) -> Result<String, String> {
+    log: Log,
+    shutdown: CancellationToken,
+    tasks: &mut JoinSet<()>,
+) -> Result<String, OpcUaError> {
+    let listen = |source| OpcUaError::Listen {
+        addr: plan.listen,
+        source,
+    };
     let listener = tokio::net::TcpListener::bind(plan.listen)
         .await
-        .map_err(|e| format!("[opcua] endpoint: cannot listen on {}: {e}", plan.listen))?;
-    let port = listener.local_addr().map_err(|e| e.to_string())?.port();
+        .map_err(listen)?;
+    let port = listener.local_addr().map_err(listen)?.port();
     let url = format!("opc.tcp://{}:{port}/", plan.host);
+    let (server, handle) = builder(plan, port, &url)
+        .token(shutdown.clone())
+        .build()
+        .map_err(|reason| OpcUaError::Build {
+            reason,
+            pki_dir: plan.pki_dir.clone(),
+        })?;
+    warn_of_certificate_end(&plan.pki_dir, &log);
+    protect_private_key(&plan.pki_dir, &log);
+    let nm = handle
+        .node_managers()
+        .get_of_type::<SimpleNodeManager>()
+        .ok_or(OpcUaError::NoNodeManager)?;
+    let ns = handle
+        .get_namespace_index(NAMESPACE)
+        .ok_or(OpcUaError::NoNamespace)?;
+    let names: Vec<String> = (0..board.len()).map(|i| board.name(i).to_owned()).collect();
+    build_address_space(&nm, ns, &names);
+    let subscriptions = handle.subscriptions().clone();
+    // Until the first period every value waits for its data.
+    let waiting = names.iter().flat_map(|n| value_nodes(ns, n)).map(|id| {
+        let v = DataValue {
+            value: None,
+            status: Some(StatusCode::BadWaitingForInitialData),
+            source_timestamp: Some(DateTime::now()),
+            server_timestamp: Some(DateTime::now()),
+            ..Default::default()
+        };
+        (id, v)
+    });
+    set_values(&nm, &subscriptions, waiting.collect(), &log);
+    for (i, name) in names.into_iter().enumerate() {
+        add_reset_method(&nm, ns, &board, i, log.of(&name));
+        if let Some(periods) = board.watch(i) {
+            let (nm, subscriptions) = (nm.clone(), subscriptions.clone());
+            let (log, stop) = (log.clone(), shutdown.clone());
+            tasks.spawn(async move {
+                tokio::select! {
+                    _ = stop.cancelled() => {}
+                    _ = follow(periods, ns, name, nm, subscriptions, log) => {}
+                }
+            });
+        }
+    }
+    tasks.spawn(async move {
+        if let Err(e) = server.run_with(listener).await {
+            log.warn(format_args!("OPC UA: the server stopped: {e}"));
+        }
+    });
+    Ok(url)
+}
 
+/// The server as `[opcua]` has it: two endpoints on `port` (`None` for anonymous reading,
+/// Basic256Sha256 for the users too), flowtwin's namespace, the site's access rules.
+fn builder(plan: &OpcUaPlan, port: u16, url: &str) -> ServerBuilder {
     let user_ids: Vec<String> = plan
         .users
         .iter()
@@ -218,14 +310,13 @@ pub async fn start(
     let anonymous: Vec<&str> = vec![ANONYMOUS_USER_TOKEN_ID];
     let mut secure: Vec<&str> = vec![ANONYMOUS_USER_TOKEN_ID];
     secure.extend(user_ids.iter().map(String::as_str));
-
     let mut builder = ServerBuilder::new()
         .application_name(format!("flowtwin {}", plan.site))
         .application_uri(format!("urn:flowtwin:{}", plan.site))
         .product_uri("urn:flowtwin")
         .host(plan.host.clone())
         .port(port)
-        .discovery_urls(vec![url.clone()])
+        .discovery_urls(vec![url.to_owned()])
         .pki_dir(plan.pki_dir.clone())
         .create_sample_keypair(true)
         .trust_client_certs(plan.trust_client_certs)
@@ -263,123 +354,76 @@ pub async fn start(
     for (id, token) in users {
         builder = builder.add_user_token(id, token);
     }
-    let (server, handle) = builder.build().map_err(|e| {
-        format!(
-            "[opcua]: the server cannot be built ({e}); its certificate is kept in {}",
-            plan.pki_dir.display()
-        )
-    })?;
-    warn_of_certificate_end(&plan.pki_dir, log);
-    protect_private_key(&plan.pki_dir, log);
-    let nm = handle
-        .node_managers()
-        .get_of_type::<SimpleNodeManager>()
-        .ok_or("[opcua]: the server has no node manager of flowtwin's")?;
-    let ns = handle
-        .get_namespace_index(NAMESPACE)
-        .ok_or("[opcua]: the namespace was not registered")?;
+    builder
+}
 
-    let names: Vec<String> = (0..board.len()).map(|i| board.name(i).to_owned()).collect();
-    build_address_space(&nm, ns, &names);
-    for (i, name) in names.iter().enumerate() {
-        let board = board.clone();
-        let who = name.clone();
-        nm.inner().add_method_callback(
-            NodeId::new(ns, node_path(name, "ResetTotalizer")),
-            move |_args| match board.reset_totalizer(i, "an OPC UA user") {
-                Ok(_) => Ok(Vec::new()),
-                Err(e) => {
-                    board.tell(format!(
-                        "{who}: warning: ResetTotalizer: the totals were not written: {e}"
-                    ));
-                    Err(StatusCode::BadInternalError)
-                }
-            },
-        );
-    }
-    // Until the first period every value waits for its data.
-    let subscriptions = handle.subscriptions().clone();
-    let waiting: Vec<(NodeId, DataValue)> = names
-        .iter()
-        .flat_map(|n| value_nodes(ns, n))
-        .map(|id| {
-            (
-                id,
-                DataValue {
-                    value: None,
-                    status: Some(StatusCode::BadWaitingForInitialData),
-                    source_timestamp: Some(DateTime::now()),
-                    server_timestamp: Some(DateTime::now()),
-                    ..Default::default()
-                },
-            )
-        })
-        .collect();
-    let _ = nm.set_values(
-        &subscriptions,
-        waiting.iter().map(|(id, v)| (id, None, v.clone())),
+/// `ResetTotalizer` of conveyor `i`: resets its shift totaliser and writes it before answering.
+fn add_reset_method(nm: &SimpleNodeManager, ns: u16, board: &Arc<Board>, i: usize, log: Log) {
+    let board = board.clone();
+    nm.inner().add_method_callback(
+        NodeId::new(ns, node_path(board.name(i), "ResetTotalizer")),
+        move |_args| match board.reset_totalizer(i, "an OPC UA user") {
+            Ok(_) => Ok(Vec::new()),
+            Err(e) => {
+                log.warn(format_args!(
+                    "ResetTotalizer: the totals were not written: {e}"
+                ));
+                Err(StatusCode::BadInternalError)
+            }
+        },
     );
+}
 
-    let stop = cancel.clone();
-    let told = board.clone();
-    tokio::spawn(async move {
-        let mut changed = board.subscribe();
-        let mut seen = vec![0u64; names.len()];
-        loop {
-            tokio::select! {
-                _ = stop.cancelled() => break,
-                r = changed.changed() => if r.is_err() { break },
-            }
-            let mut values = Vec::new();
-            for (i, name) in names.iter().enumerate() {
-                if let Some(r) = board.latest(i)
-                    && r.period != seen[i]
-                {
-                    seen[i] = r.period;
-                    values.extend(reading_values(ns, name, &r));
-                }
-            }
-            if let Err(e) = nm.set_values(
-                &subscriptions,
-                values.iter().map(|(id, v)| (id, None, v.clone())),
-            ) {
-                board.tell(format!("warning: OPC UA: the values were not set: {e}"));
-            }
+/// Sets a conveyor's variables from each period it closes, for as long as the board posts them.
+async fn follow(
+    mut periods: watch::Receiver<Option<Reading>>,
+    ns: u16,
+    conveyor: String,
+    nm: Arc<SimpleNodeManager>,
+    subscriptions: Arc<SubscriptionCache>,
+    log: Log,
+) {
+    while periods.changed().await.is_ok() {
+        let reading = periods.borrow_and_update().clone();
+        if let Some(r) = reading {
+            set_values(&nm, &subscriptions, reading_values(ns, &conveyor, &r), &log);
         }
-    });
-    tokio::spawn(async move {
-        let stopping = handle.clone();
-        let guard = tokio::spawn(async move {
-            cancel.cancelled().await;
-            stopping.cancel();
-        });
-        if let Err(e) = server.run_with(listener).await {
-            told.tell(format!("warning: OPC UA: the server stopped: {e}"));
-        }
-        guard.abort();
-    });
-    Ok(url)
+    }
+}
+
+fn set_values(
+    nm: &SimpleNodeManager,
+    subscriptions: &SubscriptionCache,
+    values: Vec<(NodeId, DataValue)>,
+    log: &Log,
+) {
+    if let Err(e) = nm.set_values(
+        subscriptions,
+        values.iter().map(|(id, v)| (id, None, v.clone())),
+    ) {
+        log.warn(format_args!("OPC UA: the values were not set: {e}"));
+    }
 }
 
 /// The server's certificate is made for a year: a service that runs longer is told at each start
 /// within 30 days of its end (and after it), with how to make a new one.
-fn warn_of_certificate_end(pki_dir: &std::path::Path, log: &(dyn Fn(&str) + Sync)) {
+fn warn_of_certificate_end(pki_dir: &std::path::Path, log: &Log) {
     let cert = pki_dir.join("own/cert.der");
     let Some(until) = std::fs::read(&cert)
         .ok()
         .and_then(|der| opcua::crypto::X509::from_der(&der).ok())
         .and_then(|x| x.not_after().ok())
     else {
-        log(&format!(
-            "warning: OPC UA: {}: no readable certificate; the Basic256Sha256 endpoint will refuse clients",
+        log.warn(format!(
+            "OPC UA: {}: no readable certificate; the Basic256Sha256 endpoint will refuse clients",
             cert.display()
         ));
         return;
     };
     let left = until - chrono::Utc::now();
     if left < chrono::Duration::days(30) {
-        log(&format!(
-            "warning: OPC UA: the server's certificate {} {} {}; remove it and {} and restart to make a \
+        log.warn(format!(
+            "OPC UA: the server's certificate {} {} {}; remove it and {} and restart to make a \
              new one (clients then trust the new one)",
             cert.display(),
             if left < chrono::Duration::zero() {
@@ -394,7 +438,7 @@ fn warn_of_certificate_end(pki_dir: &std::path::Path, log: &(dyn Fn(&str) + Sync
 }
 
 /// The server's private key is for this user alone (async-opcua writes it with the default mode).
-fn protect_private_key(pki_dir: &std::path::Path, log: &(dyn Fn(&str) + Sync)) {
+fn protect_private_key(pki_dir: &std::path::Path, log: &Log) {
     #[cfg(unix)]
     {
         use std::os::unix::fs::PermissionsExt;
@@ -403,8 +447,8 @@ fn protect_private_key(pki_dir: &std::path::Path, log: &(dyn Fn(&str) + Sync)) {
             (pki_dir.join("private/private.pem"), 0o600),
         ] {
             if let Err(e) = std::fs::set_permissions(&path, std::fs::Permissions::from_mode(mode)) {
-                log(&format!(
-                    "warning: OPC UA: {}: cannot make it private: {e}",
+                log.warn(format!(
+                    "OPC UA: {}: cannot make it private: {e}",
                     path.display()
                 ));
             }
@@ -472,7 +516,6 @@ fn reading_values(ns: u16, conveyor: &str, r: &Reading) -> Vec<(NodeId, DataValu
 fn build_address_space(nm: &SimpleNodeManager, ns: u16, conveyors: &[String]) {
     let space = nm.address_space();
     let mut space = space.write();
-    let read_only = AccessLevel::CURRENT_READ;
     let root = NodeId::new(ns, "Conveyors");
     space.add_folder(
         &root,
@@ -481,75 +524,87 @@ fn build_address_space(nm: &SimpleNodeManager, ns: u16, conveyors: &[String]) {
         &NodeId::from(ObjectId::ObjectsFolder),
     );
     for name in conveyors {
-        let conveyor = NodeId::new(ns, node_path(name, ""));
-        ObjectBuilder::new(&conveyor, name.as_str(), name.as_str())
-            .organized_by(root.clone())
-            .has_type_definition(ObjectTypeId::BaseObjectType)
-            .insert(&mut *space);
-        for q in &VARIABLES {
-            let id = NodeId::new(ns, node_path(name, q.name));
-            VariableBuilder::new(&id, q.name, q.name)
-                .data_type(DataTypeId::Double)
-                .value(Variant::Double(0.0))
-                .access_level(read_only)
-                .user_access_level(read_only)
-                .component_of(conveyor.clone())
-                .has_type_definition(VariableTypeId::BaseDataVariableType)
-                .insert(&mut *space);
-            let eu = EUInformation {
-                namespace_uri: UAString::from("http://www.opcfoundation.org/UA/units/un/cefact"),
-                unit_id: unece_unit_id(q.unit.0),
-                display_name: LocalizedText::new("", q.unit.1),
-                description: LocalizedText::new("", q.unit.0),
-            };
-            VariableBuilder::new(
-                &NodeId::new(ns, format!("{}/EngineeringUnits", node_path(name, q.name))),
-                "EngineeringUnits",
-                "EngineeringUnits",
-            )
-            .data_type(DataTypeId::EUInformation)
-            .value(Variant::ExtensionObject(ExtensionObject::from_message(eu)))
-            .access_level(read_only)
-            .user_access_level(read_only)
-            .property_of(id.clone())
-            .has_type_definition(VariableTypeId::PropertyType)
-            .insert(&mut *space);
-        }
-        let state = NodeId::new(ns, node_path(name, "State"));
-        VariableBuilder::new(&state, "State", "State")
-            .data_type(DataTypeId::String)
-            .value(Variant::String(UAString::from("")))
-            .access_level(read_only)
-            .user_access_level(read_only)
-            .component_of(conveyor.clone())
-            .has_type_definition(VariableTypeId::BaseDataVariableType)
-            .insert(&mut *space);
-        let alarms = NodeId::new(ns, node_path(name, "Alarms"));
-        ObjectBuilder::new(&alarms, "Alarms", "Alarms")
-            .is_folder()
-            .component_of(conveyor.clone())
-            .insert(&mut *space);
-        for a in Alarm::ALL {
-            let id = NodeId::new(ns, node_path(name, &alarm_leaf(a)));
-            VariableBuilder::new(&id, a.name(), a.name())
-                .data_type(DataTypeId::Boolean)
-                .value(Variant::Boolean(false))
-                .access_level(read_only)
-                .user_access_level(read_only)
-                .component_of(alarms.clone())
-                .has_type_definition(VariableTypeId::BaseDataVariableType)
-                .insert(&mut *space);
-        }
-        MethodBuilder::new(
-            &NodeId::new(ns, node_path(name, "ResetTotalizer")),
-            "ResetTotalizer",
-            "ResetTotalizer",
-        )
-        .component_of(conveyor.clone())
-        .executable(true)
-        .user_executable(true)
-        .insert(&mut *space);
+        add_conveyor(&mut space, ns, &root, name);
     }
+}
+
+/// `Conveyors/<name>/`: its quantities, `State`, `Alarms/` and `ResetTotalizer`.
+fn add_conveyor(space: &mut AddressSpace, ns: u16, root: &NodeId, name: &str) {
+    let read_only = AccessLevel::CURRENT_READ;
+    let conveyor = NodeId::new(ns, node_path(name, ""));
+    ObjectBuilder::new(&conveyor, name, name)
+        .organized_by(root.clone())
+        .has_type_definition(ObjectTypeId::BaseObjectType)
+        .insert(space);
+    for q in &VARIABLES {
+        add_quantity(space, ns, &conveyor, name, q);
+    }
+    let state = NodeId::new(ns, node_path(name, "State"));
+    VariableBuilder::new(&state, "State", "State")
+        .data_type(DataTypeId::String)
+        .value(Variant::String(UAString::from("")))
+        .access_level(read_only)
+        .user_access_level(read_only)
+        .component_of(conveyor.clone())
+        .has_type_definition(VariableTypeId::BaseDataVariableType)
+        .insert(space);
+    let alarms = NodeId::new(ns, node_path(name, "Alarms"));
+    ObjectBuilder::new(&alarms, "Alarms", "Alarms")
+        .is_folder()
+        .component_of(conveyor.clone())
+        .insert(space);
+    for a in Alarm::ALL {
+        let id = NodeId::new(ns, node_path(name, &alarm_leaf(a)));
+        VariableBuilder::new(&id, a.name(), a.name())
+            .data_type(DataTypeId::Boolean)
+            .value(Variant::Boolean(false))
+            .access_level(read_only)
+            .user_access_level(read_only)
+            .component_of(alarms.clone())
+            .has_type_definition(VariableTypeId::BaseDataVariableType)
+            .insert(space);
+    }
+    MethodBuilder::new(
+        &NodeId::new(ns, node_path(name, "ResetTotalizer")),
+        "ResetTotalizer",
+        "ResetTotalizer",
+    )
+    .component_of(conveyor)
+    .executable(true)
+    .user_executable(true)
+    .insert(space);
+}
+
+/// A numeric variable with its `EngineeringUnits` property.
+fn add_quantity(space: &mut AddressSpace, ns: u16, conveyor: &NodeId, name: &str, q: &Quantity) {
+    let read_only = AccessLevel::CURRENT_READ;
+    let id = NodeId::new(ns, node_path(name, q.name));
+    VariableBuilder::new(&id, q.name, q.name)
+        .data_type(DataTypeId::Double)
+        .value(Variant::Double(0.0))
+        .access_level(read_only)
+        .user_access_level(read_only)
+        .component_of(conveyor.clone())
+        .has_type_definition(VariableTypeId::BaseDataVariableType)
+        .insert(space);
+    let eu = EUInformation {
+        namespace_uri: UAString::from("http://www.opcfoundation.org/UA/units/un/cefact"),
+        unit_id: unece_unit_id(q.unit.0),
+        display_name: LocalizedText::new("", q.unit.1),
+        description: LocalizedText::new("", q.unit.0),
+    };
+    VariableBuilder::new(
+        &NodeId::new(ns, format!("{}/EngineeringUnits", node_path(name, q.name))),
+        "EngineeringUnits",
+        "EngineeringUnits",
+    )
+    .data_type(DataTypeId::EUInformation)
+    .value(Variant::ExtensionObject(ExtensionObject::from_message(eu)))
+    .access_level(read_only)
+    .user_access_level(read_only)
+    .property_of(id)
+    .has_type_definition(VariableTypeId::PropertyType)
+    .insert(space);
 }
 
 #[cfg(test)]
@@ -582,8 +637,8 @@ mod tests {
     #[test]
     fn a_certificate_near_its_end_is_announced_at_the_start() {
         let dir = tempfile::tempdir().expect("tmp");
-        let said = std::sync::Mutex::new(Vec::<String>::new());
-        let log = |l: &str| said.lock().expect("log").push(l.to_owned());
+        let (_guard, said) = crate::log::capture();
+        let log = Log::site();
         certificate(dir.path(), 365);
         warn_of_certificate_end(dir.path(), &log);
         assert!(said.lock().expect("log").is_empty(), "{:?}", said.lock());

@@ -1,6 +1,10 @@
 //! A conveyor's frames summed up over one publish period: what a belt scale or volume scanner reports
 //! (volume and mass flow, cross-section, load position, peak height, belt speed) and what the alarms
 //! are judged on (how many frames had no line, were over-exposed, how much of the belt the line covered).
+//!
+//! Two stages: on the pipeline's thread each frame is reduced to its [`FrameFigures`] ([`FrameReducer`]),
+//! which the conveyor's task sums into the open period ([`PeriodAccumulator`]) until the clock takes
+//! its [`PeriodStats`].
 
 use flowtwin_core::geometry::measure::BeltProfile;
 use flowtwin_io::export::FrameStatus;
@@ -8,6 +12,108 @@ use flowtwin_pipeline::FrameOutput;
 
 /// Half-width (mm) of the neighbourhood a lump's height is measured against.
 const LUMP_WINDOW_MM: f64 = 250.0;
+/// Gaps in the line wider than this (mm) do not count as covered.
+const COVERAGE_GAP_MM: f64 = 20.0;
+
+/// What a frame's status counts towards.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum FrameKind {
+    #[default]
+    Measured,
+    NoLine,
+    Saturated,
+    Skipped,
+    Stopped,
+    /// Its time or speed was refused.
+    Rejected,
+}
+
+impl From<&FrameStatus> for FrameKind {
+    fn from(s: &FrameStatus) -> FrameKind {
+        match s {
+            FrameStatus::Ok => FrameKind::Measured,
+            FrameStatus::NoLine => FrameKind::NoLine,
+            FrameStatus::Saturated => FrameKind::Saturated,
+            FrameStatus::Skipped(_) => FrameKind::Skipped,
+            FrameStatus::Stopped => FrameKind::Stopped,
+            FrameStatus::Rejected(_) => FrameKind::Rejected,
+        }
+    }
+}
+
+/// A frame's cross-section above the empty belt.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Section {
+    pub area_mm2: f64,
+    pub centre_offset_mm: f64,
+    pub peak_height_mm: f64,
+}
+
+/// One frame, reduced to what its period sums.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct FrameFigures {
+    pub kind: FrameKind,
+    /// Material that passed the scanner since the run's previous frame (m³).
+    pub volume_m3: f64,
+    pub belt_speed_m_s: f64,
+    pub section: Option<Section>,
+    /// The share of the belt's width the line covers (0–1), with a belt profile and a line.
+    pub line_coverage: Option<f64>,
+    /// The highest lump over the material around it (mm), with a belt profile and a line.
+    pub lump_height_mm: Option<f64>,
+}
+
+/// Reduces one pipeline run's frames to their figures. A run counts its volume from its own start: a
+/// new run (a reconnect, a replay from its beginning) takes a new reducer.
+#[derive(Debug, Clone, Default)]
+pub struct FrameReducer {
+    belt: Option<BeltProfile>,
+    /// The cumulative volume of the run's previous frame.
+    last_cumulative: Option<f64>,
+}
+
+impl FrameReducer {
+    /// `belt`: the empty belt, for the line's coverage and lumps.
+    pub fn new(belt: Option<BeltProfile>) -> FrameReducer {
+        FrameReducer {
+            belt,
+            last_cumulative: None,
+        }
+    }
+
+    pub fn reduce(&mut self, out: &FrameOutput) -> FrameFigures {
+        let cum = out.metrics.cumulative_volume_m3;
+        let mut volume_m3 = 0.0;
+        if !out.metrics.status.is_skipped() {
+            volume_m3 = match self.last_cumulative {
+                Some(prev) if cum >= prev => cum - prev,
+                Some(_) => 0.0,
+                None => cum,
+            };
+            self.last_cumulative = Some(cum);
+        }
+        let mut figures = FrameFigures {
+            kind: FrameKind::from(&out.metrics.status),
+            volume_m3,
+            belt_speed_m_s: out.belt_speed_m_s,
+            section: out.cross_section.as_ref().map(|cs| Section {
+                area_mm2: cs.area_mm2,
+                centre_offset_mm: cs.centre_offset_mm,
+                peak_height_mm: cs.peak_height_mm,
+            }),
+            ..FrameFigures::default()
+        };
+        if let Some(belt) = &self.belt
+            && let (Some(first), Some(last)) = (belt.points().first(), belt.points().last())
+            && !out.dense_profile.is_empty()
+        {
+            let width = (last.x - first.x).max(1.0);
+            figures.line_coverage = Some((line_width_mm(out, first.x, last.x) / width).min(1.0));
+            figures.lump_height_mm = Some(lump_height_mm(out, belt));
+        }
+        figures
+    }
+}
 
 /// Sums over the frames of the open period.
 #[derive(Debug, Clone, Default)]
@@ -26,10 +132,6 @@ pub struct PeriodAccumulator {
     coverage_sum: f64,
     coverage_n: usize,
     lump_mm: f64,
-    /// The cumulative volume of the pipeline's previous frame (its run's own count).
-    last_cumulative: Option<f64>,
-    /// Volume not yet added to the totals ([`PeriodAccumulator::bank`]).
-    unbanked_m3: f64,
 }
 
 /// One period's figures (the frames that reached the conveyor in it).
@@ -58,97 +160,66 @@ pub struct PeriodStats {
 }
 
 impl PeriodAccumulator {
-    /// A new pipeline run starts (a reconnect, a replay from its start): its cumulative volume
-    /// starts again from 0.
-    pub fn restart(&mut self) {
-        self.last_cumulative = None;
-    }
-
-    /// Adds a frame; `belt`: the empty belt, for the line's coverage and lumps.
-    pub fn add(&mut self, out: &FrameOutput, belt: Option<&BeltProfile>) {
+    pub fn add(&mut self, f: &FrameFigures) {
         self.frames += 1;
-        let cum = out.metrics.cumulative_volume_m3;
-        if !out.metrics.status.is_skipped() {
-            let dv = match self.last_cumulative {
-                Some(prev) if cum >= prev => cum - prev,
-                Some(_) => 0.0,
-                None => cum,
-            };
-            self.volume_m3 += dv;
-            self.unbanked_m3 += dv;
-            self.last_cumulative = Some(cum);
+        self.volume_m3 += f.volume_m3;
+        self.speed_sum += f.belt_speed_m_s;
+        match f.kind {
+            FrameKind::NoLine => self.no_line += 1,
+            FrameKind::Saturated => self.saturated += 1,
+            FrameKind::Skipped => self.skipped += 1,
+            FrameKind::Stopped => self.stopped += 1,
+            FrameKind::Measured | FrameKind::Rejected => {}
         }
-        self.speed_sum += out.belt_speed_m_s;
-        match out.metrics.status {
-            FrameStatus::NoLine => self.no_line += 1,
-            FrameStatus::Saturated => self.saturated += 1,
-            FrameStatus::Skipped(_) => self.skipped += 1,
-            FrameStatus::Stopped => self.stopped += 1,
-            _ => {}
-        }
-        if let Some(cs) = &out.cross_section {
+        if let Some(cs) = &f.section {
             self.measured += 1;
             self.area_sum += cs.area_mm2;
             self.offset_weighted += cs.area_mm2 * cs.centre_offset_mm;
             self.peak_mm = self.peak_mm.max(cs.peak_height_mm);
         }
-        if let Some(belt) = belt
-            && let (Some(first), Some(last)) = (belt.points().first(), belt.points().last())
-            && !out.dense_profile.is_empty()
-        {
-            let width = (last.x - first.x).max(1.0);
-            self.coverage_sum += (line_width_mm(out, first.x, last.x) / width).min(1.0);
+        if let Some(c) = f.line_coverage {
+            self.coverage_sum += c;
             self.coverage_n += 1;
-            self.lump_mm = self.lump_mm.max(lump_height_mm(out, belt));
+        }
+        if let Some(l) = f.lump_height_mm {
+            self.lump_mm = self.lump_mm.max(l);
         }
     }
 
-    /// The volume that passed since the last call, for the totals (which are kept up to date within a
-    /// long period).
-    pub fn bank(&mut self) -> f64 {
-        std::mem::take(&mut self.unbanked_m3)
-    }
-
-    /// The period's figures; the sums start again (the volume count goes on).
+    /// The period's figures; the sums start again.
     pub fn take(&mut self) -> PeriodStats {
-        let n = self.frames.max(1) as f64;
-        let stats = PeriodStats {
-            frames: self.frames,
-            measured: self.measured,
-            no_line: self.no_line,
-            saturated: self.saturated,
-            skipped: self.skipped,
-            stopped: self.stopped,
-            volume_m3: self.volume_m3,
-            area_mm2: self.area_sum / self.measured.max(1) as f64,
-            load_offset_mm: if self.area_sum > 0.0 {
-                self.offset_weighted / self.area_sum
+        let acc = std::mem::take(self);
+        let n = acc.frames.max(1) as f64;
+        PeriodStats {
+            frames: acc.frames,
+            measured: acc.measured,
+            no_line: acc.no_line,
+            saturated: acc.saturated,
+            skipped: acc.skipped,
+            stopped: acc.stopped,
+            volume_m3: acc.volume_m3,
+            area_mm2: acc.area_sum / acc.measured.max(1) as f64,
+            load_offset_mm: if acc.area_sum > 0.0 {
+                acc.offset_weighted / acc.area_sum
             } else {
                 0.0
             },
-            peak_height_mm: self.peak_mm,
-            belt_speed_m_s: self.speed_sum / n,
-            line_coverage: (self.coverage_n > 0)
-                .then(|| self.coverage_sum / self.coverage_n as f64),
-            lump_height_mm: self.lump_mm,
-        };
-        *self = PeriodAccumulator {
-            last_cumulative: self.last_cumulative,
-            unbanked_m3: self.unbanked_m3,
-            ..PeriodAccumulator::default()
-        };
-        stats
+            peak_height_mm: acc.peak_mm,
+            belt_speed_m_s: acc.speed_sum / n,
+            line_coverage: (acc.coverage_n > 0).then(|| acc.coverage_sum / acc.coverage_n as f64),
+            lump_height_mm: acc.lump_mm,
+        }
     }
 }
 
-/// The width (mm) of the belt's span `[x0, x1]` the line covers: its points, gaps wider than 20 mm
-/// left out.
+/// The width (mm) of the belt's span `[x0, x1]` the line covers: its points, gaps wider than
+/// [`COVERAGE_GAP_MM`] left out.
 fn line_width_mm(out: &FrameOutput, x0: f64, x1: f64) -> f64 {
     let mut covered = 0.0;
     for w in out.dense_profile.windows(2) {
         let (a, b) = (w[0].x.clamp(x0, x1), w[1].x.clamp(x0, x1));
         let dx = b - a;
-        if dx > 0.0 && dx <= 20.0 {
+        if dx > 0.0 && dx <= COVERAGE_GAP_MM {
             covered += dx;
         }
     }
@@ -205,10 +276,15 @@ mod tests {
 
     #[test]
     fn a_period_sums_volume_and_weighs_the_offset_by_area() {
+        let mut run = FrameReducer::new(None);
         let mut acc = PeriodAccumulator::default();
-        acc.add(&frame(0.0, 100.0, 10.0, 50.0, FrameStatus::Ok), None);
-        acc.add(&frame(0.5, 300.0, -10.0, 80.0, FrameStatus::Ok), None);
-        acc.add(&frame(0.5, 0.0, 0.0, 0.0, FrameStatus::NoLine), None);
+        for f in [
+            frame(0.0, 100.0, 10.0, 50.0, FrameStatus::Ok),
+            frame(0.5, 300.0, -10.0, 80.0, FrameStatus::Ok),
+            frame(0.5, 0.0, 0.0, 0.0, FrameStatus::NoLine),
+        ] {
+            acc.add(&run.reduce(&f));
+        }
         let s = acc.take();
         assert_eq!((s.frames, s.measured, s.no_line), (3, 2, 1));
         assert!((s.volume_m3 - 0.5).abs() < 1e-12);
@@ -216,14 +292,16 @@ mod tests {
         // (100·10 + 300·(−10)) / 400 = −5
         assert!((s.load_offset_mm + 5.0).abs() < 1e-9);
         assert_eq!(s.peak_height_mm, 80.0);
-        assert!((acc.bank() - 0.5).abs() < 1e-12);
-        assert_eq!(acc.bank(), 0.0);
         assert!((s.belt_speed_m_s - 2.0).abs() < 1e-12);
-        // The count goes on in the next period; a restarted pipeline counts from its own 0.
-        acc.add(&frame(0.75, 100.0, 0.0, 10.0, FrameStatus::Ok), None);
-        assert!((acc.take().volume_m3 - 0.25).abs() < 1e-12);
-        acc.restart();
-        acc.add(&frame(0.1, 100.0, 0.0, 10.0, FrameStatus::Ok), None);
+        // The count goes on in the next period; a skipped frame's volume is unknown, not 0.
+        acc.add(&run.reduce(&frame(9.0, 0.0, 0.0, 0.0, FrameStatus::Skipped("x"))));
+        acc.add(&run.reduce(&frame(0.75, 100.0, 0.0, 10.0, FrameStatus::Ok)));
+        let s = acc.take();
+        assert!((s.volume_m3 - 0.25).abs() < 1e-12, "{s:?}");
+        assert_eq!(s.skipped, 1);
+        // A new run counts from its own 0.
+        let mut rerun = FrameReducer::new(None);
+        acc.add(&rerun.reduce(&frame(0.1, 100.0, 0.0, 10.0, FrameStatus::Ok)));
         assert!((acc.take().volume_m3 - 0.1).abs() < 1e-12);
         assert_eq!(acc.take().frames, 0);
     }
@@ -248,8 +326,13 @@ mod tests {
         let expected = 60.0 - 60.0 * 11.0 / 251.0;
         assert!((lump - expected).abs() < 0.5, "{lump} vs {expected}");
         let mut acc = PeriodAccumulator::default();
-        acc.add(&out, Some(&belt));
+        acc.add(&FrameReducer::new(Some(belt)).reduce(&out));
         let s = acc.take();
         assert!((s.line_coverage.expect("line") - 0.8).abs() < 0.01);
+        assert!((s.lump_height_mm - expected).abs() < 0.5);
+        // Without a belt profile neither can be judged.
+        let mut acc = PeriodAccumulator::default();
+        acc.add(&FrameReducer::new(None).reduce(&out));
+        assert_eq!(acc.take().line_coverage, None);
     }
 }

@@ -8,6 +8,22 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use flowtwin_core::frame::Roi;
 use flowtwin_io::{FrameFault, FrameSource, FrameStream, SourceError, SourceFrame, StreamFrame};
 
+/// A payload that is not a belt speed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SpeedError {
+    #[error("not UTF-8 text")]
+    NotText,
+    #[error("`{0}`: not a number nor JSON")]
+    NotANumber(String),
+    #[error("JSON without speed_m_s, belt_speed_m_s or value")]
+    NoSpeed,
+    #[error("{0} m/s: not a belt speed (0 to 30 m/s)")]
+    OutOfRange(f64),
+}
+
+/// The fastest belt speed (m/s) a payload may carry.
+const MAX_SPEED_M_S: f64 = 30.0;
+
 /// The latest belt speed (m/s) a topic carried, shared between the MQTT link and the source.
 #[derive(Debug, Clone)]
 pub struct SpeedCell(Arc<AtomicU64>);
@@ -25,25 +41,23 @@ impl SpeedCell {
 
     /// Takes a payload: a number (`2.5`) or JSON with `speed_m_s`, `belt_speed_m_s` or `value`.
     /// Returns the speed taken, or why not.
-    pub fn set_from_payload(&self, payload: &[u8]) -> Result<f64, String> {
-        let text = std::str::from_utf8(payload).map_err(|_| "not UTF-8 text".to_string())?;
+    pub fn set_from_payload(&self, payload: &[u8]) -> Result<f64, SpeedError> {
+        let text = std::str::from_utf8(payload).map_err(|_| SpeedError::NotText)?;
         let v = match text.trim().parse::<f64>() {
             Ok(v) => v,
             Err(_) => {
                 let json: serde_json::Value = serde_json::from_str(text).map_err(|_| {
-                    format!(
-                        "`{}`: not a number nor JSON",
-                        text.chars().take(40).collect::<String>()
-                    )
+                    // Enough of it to recognise, not a whole payload in the log.
+                    SpeedError::NotANumber(text.chars().take(40).collect())
                 })?;
                 ["speed_m_s", "belt_speed_m_s", "value"]
                     .iter()
                     .find_map(|k| json.get(k).and_then(serde_json::Value::as_f64))
-                    .ok_or_else(|| "JSON without speed_m_s, belt_speed_m_s or value".to_string())?
+                    .ok_or(SpeedError::NoSpeed)?
             }
         };
-        if !(v.is_finite() && (0.0..=30.0).contains(&v)) {
-            return Err(format!("{v} m/s: not a belt speed (0 to 30 m/s)"));
+        if !(v.is_finite() && (0.0..=MAX_SPEED_M_S).contains(&v)) {
+            return Err(SpeedError::OutOfRange(v));
         }
         self.0.store(v.to_bits(), Ordering::Relaxed);
         Ok(v)
@@ -122,9 +136,16 @@ mod tests {
         assert_eq!(c.set_from_payload(b" 2.5\n"), Ok(2.5));
         assert_eq!(c.set_from_payload(br#"{"speed_m_s": 3.25}"#), Ok(3.25));
         assert_eq!(c.set_from_payload(br#"{"value": 0}"#), Ok(0.0));
-        assert!(c.set_from_payload(b"fast").is_err());
-        assert!(c.set_from_payload(b"-1").is_err());
-        assert!(c.set_from_payload(br#"{"speed": 1}"#).is_err());
+        assert_eq!(
+            c.set_from_payload(b"fast"),
+            Err(SpeedError::NotANumber("fast".into()))
+        );
+        assert_eq!(c.set_from_payload(b"-1"), Err(SpeedError::OutOfRange(-1.0)));
+        assert_eq!(
+            c.set_from_payload(br#"{"speed": 1}"#),
+            Err(SpeedError::NoSpeed)
+        );
+        assert_eq!(c.set_from_payload(&[0xff, 0x31]), Err(SpeedError::NotText));
         assert_eq!(c.get(), 0.0);
     }
 }

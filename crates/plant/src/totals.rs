@@ -2,8 +2,13 @@
 //! in `STATE_DIR/<conveyor>.totals.json`, written beside and renamed into place (fsynced) every few
 //! seconds and on stop, resumed on start. A file that cannot be read is moved aside
 //! (`….corrupt-<time>`) and reported, never silently taken as zero.
+//!
+//! [`TotalsStore`] is the file and its figures; [`Totaliser`] shares one between the conveyor's task
+//! (which adds the material), the clock's periods (which read it) and the OPC UA server (whose
+//! `ResetTotalizer` resets it).
 
 use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex, MutexGuard};
 
 use chrono::{DateTime, Local, NaiveTime, TimeZone, Utc};
 use serde::{Deserialize, Serialize};
@@ -188,11 +193,87 @@ impl TotalsStore {
 
     /// Writes the file (beside, fsynced, renamed into place).
     pub fn save(&mut self) -> Result<(), TotalsError> {
-        self.totals.updated = rfc3339(Utc::now());
-        let mut text = serde_json::to_string_pretty(&self.totals).unwrap_or_default();
-        text.push('\n');
+        let text = self.stamp();
         write_atomic(&self.path, text.as_bytes())?;
         Ok(())
+    }
+
+    /// The file's text now, stamped with the time.
+    fn stamp(&mut self) -> String {
+        self.totals.updated = rfc3339(Utc::now());
+        // Strings and finite numbers (`add` takes no other): serde_json cannot fail on them.
+        let mut text = serde_json::to_string_pretty(&self.totals).unwrap_or_default();
+        text.push('\n');
+        text
+    }
+}
+
+/// One conveyor's [`TotalsStore`], shared. Each write of the file is whole and the files land in the
+/// order their figures were taken, so a reset that was acknowledged is never overwritten by older
+/// figures.
+#[derive(Debug, Clone)]
+pub struct Totaliser(Arc<Shared>);
+
+#[derive(Debug)]
+struct Shared {
+    store: Mutex<TotalsStore>,
+    /// Held from taking the figures to the file's rename: one writer at a time.
+    file: Mutex<()>,
+}
+
+fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    // A panic elsewhere while holding it leaves figures that are still whole numbers.
+    m.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+impl Totaliser {
+    pub fn new(store: TotalsStore) -> Totaliser {
+        Totaliser(Arc::new(Shared {
+            store: Mutex::new(store),
+            file: Mutex::new(()),
+        }))
+    }
+
+    /// Adds material (m³, t).
+    pub fn add(&self, m3: f64, t: f64) {
+        lock(&self.0.store).add(m3, t);
+    }
+
+    /// The figures now.
+    pub fn totals(&self) -> Totals {
+        lock(&self.0.store).totals.clone()
+    }
+
+    pub fn path(&self) -> PathBuf {
+        lock(&self.0.store).path.clone()
+    }
+
+    /// [`TotalsStore::roll_shift`].
+    pub fn roll_shift(&self, now: DateTime<Utc>) -> bool {
+        lock(&self.0.store).roll_shift(now)
+    }
+
+    /// Writes the file; the figures may go on changing while it is written.
+    pub fn save(&self) -> Result<(), TotalsError> {
+        self.write(|_| {}).map(|_| ())
+    }
+
+    /// Resets the shift totaliser and writes the file before returning: a reset that was
+    /// acknowledged survives a restart.
+    pub fn reset_shift(&self) -> Result<Totals, TotalsError> {
+        self.write(TotalsStore::reset_shift)
+    }
+
+    fn write(&self, change: impl FnOnce(&mut TotalsStore)) -> Result<Totals, TotalsError> {
+        let _file = lock(&self.0.file);
+        let (path, text, totals) = {
+            let mut store = lock(&self.0.store);
+            change(&mut store);
+            let text = store.stamp();
+            (store.path.clone(), text, store.totals.clone())
+        };
+        write_atomic(&path, text.as_bytes())?;
+        Ok(totals)
     }
 }
 
@@ -275,6 +356,27 @@ mod tests {
         std::fs::copy(other.path(), dir.path().join("c3.totals.json")).expect("copy");
         let (_, r4) = TotalsStore::open(dir.path(), "c3", &[]).expect("c3");
         assert!(matches!(r4, Resumed::SetAside { .. }), "{r4:?}");
+    }
+
+    #[test]
+    fn a_shared_reset_is_on_disk_when_it_returns_and_later_material_follows() {
+        let dir = tempfile::tempdir().expect("tmp");
+        let (store, _) = TotalsStore::open(dir.path(), "c1", &[]).expect("open");
+        let shared = Totaliser::new(store);
+        let other = shared.clone();
+        shared.add(2.0, 3.2);
+        let after = other.reset_shift().expect("reset");
+        assert_eq!((after.shift_total_m3, after.total_m3), (0.0, 2.0));
+        let on_disk: Totals =
+            serde_json::from_slice(&std::fs::read(shared.path()).expect("file")).expect("json");
+        assert_eq!((on_disk.shift_total_m3, on_disk.total_m3), (0.0, 2.0));
+        shared.add(0.5, 0.8);
+        shared.save().expect("save");
+        let (resumed, _) = TotalsStore::open(dir.path(), "c1", &[]).expect("reopen");
+        assert_eq!(
+            (resumed.totals.shift_total_m3, resumed.totals.total_m3),
+            (0.5, 2.5)
+        );
     }
 
     #[test]

@@ -466,12 +466,6 @@ impl HeightField {
         .height_at(x, z)
     }
 
-    /// Max material thickness (above the empty belt) over belt coordinates `[z_a, z_b]` (whole block
-    /// rows), mm.
-    pub fn max_between(&self, z_a: f64, z_b: f64) -> f64 {
-        self.view(z_a, z_b).max_between(z_a, z_b)
-    }
-
     /// Volume above the empty belt between belt coordinates `z_a` and `z_b`, mm³ (exact for the
     /// bilinear surface along z, trapezoid across).
     pub fn volume_between(&self, z_a: f64, z_b: f64) -> f64 {
@@ -526,11 +520,6 @@ impl HeightField {
         acc + GRID_MM * (a0 * t + 0.5 * (a1 - a0) * t * t)
     }
 
-    /// z range covered by the grid.
-    pub fn z_range(&self) -> (f64, f64) {
-        (self.z0, self.z0 + (self.nz - 1) as f64 * GRID_MM)
-    }
-
     /// Repetition 0's particles (surface particles and scatter), in belt coordinates: all of them
     /// when the material does not repeat.
     pub fn particles(&self) -> &[Particle] {
@@ -540,11 +529,6 @@ impl HeightField {
     /// Repetition 0's heaps, in belt coordinates.
     pub fn heaps(&self) -> &[PlacedHeap] {
         &self.first.layout.heaps
-    }
-
-    /// Whether the material repeats along the belt (`material.repeat_mm > 0`).
-    pub fn repeats(&self) -> bool {
-        self.material.repeats()
     }
 }
 
@@ -642,10 +626,6 @@ impl FieldView<'_> {
         Some(self.with_tile(t, |tile| {
             f64::from(tile.block_max[(bz - t * per_tile) * g.nbx + bx])
         }))
-    }
-
-    pub fn belt(&self) -> &BeltProfile {
-        &self.field.belt
     }
 
     /// The highest surface point over the tiles held (a bound for the stretch they cover), mm.

@@ -461,7 +461,6 @@ impl Material {
     /// repetition that reaches them), partly embedded, then the scatter on the bare belt.
     /// `reuse`: a period no longer needed, whose vectors are filled again (no allocation).
     pub fn period(&self, p: u64, reuse: Option<Period>) -> Period {
-        let mat = &self.cfg;
         let (sites, mut particles, mut particle_nodes) = match reuse {
             Some(old) => (Some(old.layout.sites), old.particles, old.particle_nodes),
             None => (None, Vec::new(), Vec::new()),
@@ -481,12 +480,34 @@ impl Material {
         }
         let surfaces: Vec<&Layout> = std::iter::once(&layout).chain(near.iter()).collect();
         let seed = period_seed(self.seed, p);
-        let belt = self.belt;
+        particles.reserve(layout.sites.len());
+        self.surface_particles(&surfaces, &layout.sites, seed, &mut particles);
+        self.scatter_particles(p, seed, &mut particles);
+        particle_nodes.extend(particles.iter().map(|p| {
+            let r = p.a.max(p.b);
+            self.bbox(p.x, p.z, r, r)
+        }));
+        Period {
+            layout,
+            particles,
+            particle_nodes,
+        }
+    }
+
+    /// A particle on each surface site, partly embedded in the beds-and-heaps surface under it and
+    /// tilted with its slope; none where the layer is too thin to hold one.
+    fn surface_particles(
+        &self,
+        surfaces: &[&Layout],
+        sites: &[(f64, f64)],
+        seed: u64,
+        particles: &mut Vec<Particle>,
+    ) {
+        let mat = &self.cfg;
         let (dmin, dmax) = (mat.particle_min_mm, mat.particle_max_mm);
         let mut rng = Rng::stream(seed, 0x5CE4E, 0);
-        particles.reserve(layout.sites.len());
-        let at = |x: f64, z: f64| self.macro_at(&surfaces, x, z);
-        for &(x, z) in &layout.sites {
+        let at = |x: f64, z: f64| self.macro_at(surfaces, x, z);
+        for &(x, z) in sites {
             let d = rng.range(dmin, dmax.max(dmin + 1e-9));
             let a = 0.5 * d * rng.range(0.8, 1.2);
             let b = 0.5 * d * rng.range(0.8, 1.2);
@@ -494,7 +515,7 @@ impl Material {
             let angle = rng.f64() * std::f64::consts::PI;
             let embed = rng.range(0.25, 0.65);
             let base = at(x, z);
-            if base.is_nan() || base - belt.y(x) < 0.5 * c {
+            if base.is_nan() || base - self.belt.y(x) < 0.5 * c {
                 continue; // off the grid, or too thin a layer to hold a particle
             }
             let slope = |d1: f64, d2: f64, dx: f64, dz: f64| -> f64 {
@@ -517,6 +538,13 @@ impl Material {
                 tilt_z: slope(-3.0, 3.0, 0.0, 1.0),
             });
         }
+    }
+
+    /// Repetition `p`'s scatter: particles on the bare belt in a jittered grid, `fill` of the cells
+    /// taken.
+    fn scatter_particles(&self, p: u64, seed: u64, particles: &mut Vec<Particle>) {
+        let mat = &self.cfg;
+        let (dmin, dmax) = (mat.particle_min_mm, mat.particle_max_mm);
         let offset = self.offset(p);
         for (si, sc) in mat.scatter.iter().enumerate() {
             let mut srng = Rng::stream(seed, 0x5CA7, si as u64);
@@ -529,6 +557,7 @@ impl Material {
             let ncz = (sc.length_mm / sc.spacing_mm).floor().max(1.0) as usize;
             for iz in 0..ncz {
                 for ix in 0..ncx {
+                    // Every cell draws the same numbers, taken or not, so the pattern is the seed's.
                     let fill = srng.f64();
                     let d = srng.range(dmin, dmax.max(dmin + 1e-9));
                     let a = 0.5 * d * srng.range(0.85, 1.0);
@@ -547,7 +576,7 @@ impl Material {
                     let z = start + (iz as f64 + 0.5) * sc.spacing_mm + jz;
                     particles.push(Particle {
                         x,
-                        y: belt.y(x),
+                        y: self.belt.y(x),
                         z,
                         a,
                         b,
@@ -558,15 +587,6 @@ impl Material {
                     });
                 }
             }
-        }
-        particle_nodes.extend(particles.iter().map(|p| {
-            let r = p.a.max(p.b);
-            self.bbox(p.x, p.z, r, r)
-        }));
-        Period {
-            layout,
-            particles,
-            particle_nodes,
         }
     }
 

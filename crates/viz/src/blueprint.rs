@@ -52,16 +52,6 @@ impl Eye {
     }
 }
 
-/// The layout of a recording with the given layers: the views of layers that are not logged are left out.
-pub fn default_blueprint(layers: Layers) -> Blueprint {
-    blueprint_under(layers, "")
-}
-
-/// The same layout for a recording whose entities are all under `prefix` (empty: none).
-pub fn blueprint_under(layers: Layers, prefix: &str) -> Blueprint {
-    layout_under(layers, prefix).0
-}
-
 /// A blueprint as the messages that carry it, built once and sent to every stream of a recording (each
 /// part of a long file, the live view): rerun builds a blueprint's messages on a memory stream of its
 /// own that is never freed, so building them once per part would leak a stream (two threads) a part.
@@ -220,13 +210,13 @@ fn panels(blueprint: Blueprint) -> Blueprint {
         )
 }
 
-/// The layout and the blueprint path of its 3-D view.
+/// The layout and the blueprint path of its 3-D view: the camera's ROI (when a camera layer is
+/// logged) beside the twin, the series and the warnings below.
 fn layout_under(layers: Layers, prefix: &str) -> (Blueprint, EntityPath) {
     let at = |path: &str| match prefix {
         "" => path.to_owned(),
         p => format!("{p}/{path}"),
     };
-    let metric = |path: &str| format!("/{}", at(path));
     let camera_layers = [
         Layer::Roi,
         Layer::Binary,
@@ -262,50 +252,7 @@ fn layout_under(layers: Layers, prefix: &str) -> (Blueprint, EntityPath) {
 
     let mut bottom: Vec<ContainerLike> = Vec::new();
     if layers.contains(Layer::Metrics) {
-        bottom.push(
-            TimeSeriesView::new("Flow")
-                .with_origin(at("metrics"))
-                .with_contents([
-                    metric(paths::METRIC_VOLUME_FLOW),
-                    metric(paths::METRIC_MASS_FLOW),
-                ])
-                .into(),
-        );
-        bottom.push(
-            TimeSeriesView::new("Cross-section")
-                .with_origin(at("metrics"))
-                .with_contents([
-                    metric(paths::METRIC_AREA),
-                    metric(paths::METRIC_PEAK_HEIGHT),
-                    metric(paths::METRIC_LOAD_OFFSET),
-                ])
-                .into(),
-        );
-        bottom.push(
-            Tabs::new([
-                TimeSeriesView::new("Stage timings (µs)")
-                    .with_origin(at("metrics"))
-                    .with_contents([
-                        metric(paths::METRIC_IMAGE_US),
-                        metric(paths::METRIC_GEOMETRY_US),
-                    ])
-                    .into(),
-                TimeSeriesView::new("Counts")
-                    .with_origin(at("metrics"))
-                    .with_contents([
-                        metric(paths::METRIC_SKELETON),
-                        metric(paths::METRIC_FEATURES),
-                        metric(paths::METRIC_INTERPOLATED),
-                        metric(paths::METRIC_TRIANGLES),
-                    ])
-                    .into(),
-                TimeSeriesView::new("Volume")
-                    .with_origin(at("metrics"))
-                    .with_contents([metric(paths::METRIC_CUMULATIVE)])
-                    .into(),
-            ])
-            .into(),
-        );
+        bottom.extend(metric_views(&at));
     }
     if layers.contains(Layer::Log) {
         bottom.push(
@@ -329,4 +276,46 @@ fn layout_under(layers: Layers, prefix: &str) -> (Blueprint, EntityPath) {
 
     let blueprint = panels(Blueprint::new(root));
     (blueprint, twin_path)
+}
+
+/// The time-series views of the metrics: flow, cross-section, and a tab of timings, counts and
+/// volume. `at` puts a path under the layout's prefix.
+fn metric_views(at: &dyn Fn(&str) -> String) -> [ContainerLike; 3] {
+    let series = |name: &str, metrics: &[&str]| -> ContainerLike {
+        TimeSeriesView::new(name)
+            .with_origin(at("metrics"))
+            .with_contents(metrics.iter().map(|m| format!("/{}", at(m))))
+            .into()
+    };
+    [
+        series(
+            "Flow",
+            &[paths::METRIC_VOLUME_FLOW, paths::METRIC_MASS_FLOW],
+        ),
+        series(
+            "Cross-section",
+            &[
+                paths::METRIC_AREA,
+                paths::METRIC_PEAK_HEIGHT,
+                paths::METRIC_LOAD_OFFSET,
+            ],
+        ),
+        Tabs::new([
+            series(
+                "Stage timings (µs)",
+                &[paths::METRIC_IMAGE_US, paths::METRIC_GEOMETRY_US],
+            ),
+            series(
+                "Counts",
+                &[
+                    paths::METRIC_SKELETON,
+                    paths::METRIC_FEATURES,
+                    paths::METRIC_INTERPOLATED,
+                    paths::METRIC_TRIANGLES,
+                ],
+            ),
+            series("Volume", &[paths::METRIC_CUMULATIVE]),
+        ])
+        .into(),
+    ]
 }

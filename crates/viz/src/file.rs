@@ -26,9 +26,8 @@ const FLUSH_EVERY_S: f64 = 10.0;
 
 /// The file's batching: chunks of up to 10 s or 8 MiB (a live view wants every frame at once, a file
 /// does not), so the footer's manifest stays small. rerun keeps that manifest in memory until the file
-/// is finished, as a table of a row per chunk and a column per (timeline, component): about 4.5 KB a
-/// chunk for this recording's entities, ~60 MB for 10 minutes of 200 ms chunks, ~5 MB for a 5-minute
-/// part with these.
+/// is finished, as a table of a row per chunk and a column per (timeline, component), so short
+/// chunks over hours would hold tens of megabytes (docs/benchmarks.md).
 const FILE_BATCHING: rerun::log::ChunkBatcherConfig = rerun::log::ChunkBatcherConfig {
     flush_tick: Duration::from_secs(10),
     flush_num_bytes: 8 << 20,

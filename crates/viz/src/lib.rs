@@ -38,14 +38,14 @@
 //! fills, debug layers are decimated, then dropped, never the mesh, metrics or warnings, and
 //! [`Recorder::log_frame`] never waits for a viewer.
 
-pub mod blueprint;
+mod blueprint;
 mod chunks;
 mod conveyor;
 mod file;
 mod frame;
 mod grpc;
 mod items;
-pub mod layers;
+mod layers;
 mod live;
 mod options;
 pub mod paths;

@@ -14,8 +14,9 @@ use super::paths::entity;
 use super::{Layout, VizError, quiet, stream_builder};
 
 /// The live stream's batching: a chunk per entity every 50 ms (3 frames at 60 fps). Rerun's
-/// low-latency setting (8 ms, a chunk per entity per frame) sent 2.3× the bytes for the 6 m/s
-/// conveyor, mostly the chunks' own schemas, more than a software-rendered browser viewer takes in.
+/// low-latency setting (a chunk per entity per frame) sends each chunk's schema with every frame,
+/// several times the bytes, more than a software-rendered browser viewer takes in
+/// (docs/benchmarks.md has the figures).
 const LIVE_BATCHING: rerun::log::ChunkBatcherConfig = rerun::log::ChunkBatcherConfig {
     flush_tick: Duration::from_millis(50),
     max_bytes_in_flight: LIVE_BYTES_IN_FLIGHT,

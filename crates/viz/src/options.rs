@@ -8,8 +8,8 @@ use flowtwin_core::frame::Roi;
 use flowtwin_core::geometry::calibration::Calibration;
 use flowtwin_core::geometry::mesh::{Colormap, SurfaceParams};
 
-/// The gRPC server's history by default: about 15 minutes of the 6 m/s live view at 60 fps
-/// (0.59 MB/s).
+/// The gRPC server's history by default: a quarter of an hour of the fast conveyor's live view
+/// (docs/benchmarks.md, "Recording size").
 pub const DEFAULT_GRPC_HISTORY: &str = "512MiB";
 
 /// Minutes of capture time in one part of a long recording (see [`RecorderOptions::part_minutes`]).
@@ -19,7 +19,8 @@ pub const DEFAULT_PART_MINUTES: f64 = 5.0;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum MeshDetail {
     /// The measured rows only: the interpolated rows between two frames blend them, so leaving them
-    /// out keeps the surface and cuts the triangles fivefold at 6 m/s (the recording's bulk).
+    /// out keeps the surface and cuts the triangles several-fold at high belt speeds (the
+    /// recording's bulk; docs/formats.md, `--mesh-detail`).
     #[default]
     Rows,
     /// Every row the surface was meshed from, the interpolated ones included.
@@ -34,8 +35,7 @@ flowtwin_core::choice!(MeshDetail {
 /// How the ROI image is stored (`--image-codec`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum ImageCodec {
-    /// JPEG at `--image-quality`: a simulated high-speed ROI is 5.7 KB at 80 (PNG 6.1 KB, raw with
-    /// LZ4 8.2 KB).
+    /// JPEG at `--image-quality`: the smallest of the three on a laser-line ROI (docs/benchmarks.md).
     #[default]
     Jpeg,
     /// Lossless PNG.
@@ -105,8 +105,8 @@ pub struct RecorderOptions {
     /// Scanner to discharge (mm): mesh chunks further than this past the scanner are cleared.
     pub conveyor_length_mm: f64,
     /// Per-frame mesh strips merged into one chunk entity (≥ 1). A strip waits for its chunk: at 60 fps
-    /// 3 frames keep the oldest strip within ~63 ms (median; 95 ms worst) of its capture at the viewer,
-    /// with the live stream's 50 ms batches (`benches/live_latency.rs`).
+    /// a few frames keep the oldest strip close to its capture at the viewer, with the live stream's
+    /// batches (`benches/live_latency.rs`, docs/benchmarks.md).
     pub mesh_chunk_frames: usize,
     /// The same for the saved file, whose chunks need no hurry: fewer, larger chunks keep the file's
     /// footer (a few KB per chunk, held in memory until the part is finished) small.

@@ -43,6 +43,26 @@ impl std::fmt::Debug for Recorder {
     }
 }
 
+/// What every sink gets once: the conveyor's drawing, the metrics' series (under the layout's
+/// prefix) and the recording's properties.
+fn static_items(
+    opts: &RecorderOptions,
+    scene: &SceneInfo,
+    layout: &super::Layout,
+) -> Vec<crate::items::Item> {
+    let mut statics = conveyor::drawing(scene, opts.conveyor_length_mm);
+    if opts.layers.contains(Layer::Metrics) {
+        // Under a prefix (the plant's conveyors in one chart) its last part names the series.
+        let who = layout.prefix.rsplit('/').next().unwrap_or("");
+        statics.extend(frame::metric_series(who));
+    }
+    for item in &mut statics {
+        prefix_path(&layout.prefix, &mut item.path);
+    }
+    statics.extend(frame::properties(&opts.properties));
+    statics
+}
+
 impl Recorder {
     /// Opens the sinks (creating the `.rrd`'s directory), sends the blueprint and the static drawing.
     pub fn new(opts: &RecorderOptions, scene: &SceneInfo) -> Result<Recorder, VizError> {
@@ -55,13 +75,12 @@ impl Recorder {
                 opts.conveyor_length_mm
             )));
         }
-        let nanos = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map_or(0, |d| d.as_nanos());
-        let recording_id = opts
-            .recording_id
-            .clone()
-            .unwrap_or_else(|| format!("{}-{nanos:x}-{:x}", opts.name, std::process::id()));
+        let recording_id = opts.recording_id.clone().unwrap_or_else(|| {
+            let nanos = std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0, |d| d.as_nanos());
+            format!("{}-{nanos:x}-{:x}", opts.name, std::process::id())
+        });
         let layout = super::Layout::new(
             opts.layers,
             opts.entity_prefix.trim_matches('/').to_owned(),
@@ -72,16 +91,7 @@ impl Recorder {
                 opts.conveyor_length_mm,
             )),
         );
-        let mut statics = conveyor::drawing(scene, opts.conveyor_length_mm);
-        if opts.layers.contains(Layer::Metrics) {
-            // Under a prefix (the plant's conveyors in one chart) its last part names the series.
-            let who = layout.prefix.rsplit('/').next().unwrap_or("");
-            statics.extend(frame::metric_series(who));
-        }
-        for item in &mut statics {
-            prefix_path(&layout.prefix, &mut item.path);
-        }
-        statics.extend(frame::properties(&opts.properties));
+        let statics = static_items(opts, scene, &layout);
         let part_s = opts.part_minutes.map(|m| m * 60.0);
         let file = opts
             .save

@@ -8,6 +8,7 @@ use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::frame::Roi;
+use crate::table::{Column, Header, Row, Rules, Table, TableError};
 
 #[derive(Debug, thiserror::Error)]
 pub enum CalibrationError {
@@ -95,11 +96,10 @@ impl CameraModel {
 /// after the frame's timestamp, so at belt speed `s` it sees the belt `s · (v − timestamp_row) ·
 /// line_time_s` further along than the frame's row. A global shutter has none.
 ///
-/// At 6 m/s and 2 µs a row, the line's points on a 110 mm heap and on the belt beside it are a few mm
-/// of belt apart. The surface is rough at that scale (along the belt its height changes by 0.29 mm RMS
-/// per mm on the simulated beds), so no height correction from the rows 100 mm before can move a point
-/// to the frame's row: the reconstruction places each point where it was seen instead
-/// ([`Calibration::belt_offset_mm`]).
+/// At high belt speeds the line's points on a heap and on the belt beside it are millimetres of belt
+/// apart. The surface is rough at that scale, so no height correction from the row before can move a
+/// point to the frame's row: the reconstruction places each point where it was seen instead
+/// ([`Calibration::belt_offset_mm`]; docs/method.md, "flowtwin's detectors", the rolling shutter).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Readout {
     /// Seconds between the exposure starts of two successive sensor rows.
@@ -313,7 +313,7 @@ pub struct HomographyFit {
 /// both point sets are moved to their centroid and scaled to a mean distance √2, the 2n × 9 system is
 /// solved by SVD (the right singular vector of the smallest singular value), and the normalisation
 /// is undone. Needs ≥ 4 finite correspondences that are not all collinear.
-pub fn fit_homography(
+fn fit_homography(
     pixels: &[(f64, f64)],
     plane: &[(f64, f64)],
 ) -> Result<HomographyFit, CalibrationError> {
@@ -340,51 +340,7 @@ pub fn fit_homography(
     }
     let t_pix = normalizing_transform(pixels, "pixel")?;
     let t_plane = normalizing_transform(plane, "plane")?;
-    // Zero rows pad the system to 9 × 9 for n = 4, so that the SVD yields the full right null space.
-    let rows = (2 * n).max(9);
-    let mut a = nalgebra::DMatrix::<f64>::zeros(rows, 9);
-    for (i, (&p, &q)) in pixels.iter().zip(plane).enumerate() {
-        let (x, y) = apply_affine(&t_pix, p);
-        let (xp, yp) = apply_affine(&t_plane, q);
-        let r = 2 * i;
-        for (c, v) in [-x, -y, -1.0, 0.0, 0.0, 0.0, xp * x, xp * y, xp]
-            .into_iter()
-            .enumerate()
-        {
-            a[(r, c)] = v;
-        }
-        for (c, v) in [0.0, 0.0, 0.0, -x, -y, -1.0, yp * x, yp * y, yp]
-            .into_iter()
-            .enumerate()
-        {
-            a[(r + 1, c)] = v;
-        }
-    }
-    let svd = a.svd(false, true);
-    let v_t = svd
-        .v_t
-        .ok_or_else(|| CalibrationError::Degenerate("the SVD did not converge".into()))?;
-    let mut order: Vec<usize> = (0..svd.singular_values.len()).collect();
-    order.sort_by(|&i, &j| svd.singular_values[i].total_cmp(&svd.singular_values[j]));
-    let (s_min2, s_max) = (
-        svd.singular_values[order[1]],
-        svd.singular_values[order[order.len() - 1]],
-    );
-    // A second (near-)zero singular value: the points do not pin down a single homography.
-    if s_min2.is_nan() || s_min2 <= 1e-10 * s_max {
-        return Err(CalibrationError::Degenerate(
-            "the correspondences do not determine a homography (too many collinear points?)".into(),
-        ));
-    }
-    let h = v_t.row(order[0]);
-    let hn = Matrix3::new(h[0], h[1], h[2], h[3], h[4], h[5], h[6], h[7], h[8]);
-    let norm = hn.norm();
-    let det = hn.determinant();
-    if det.is_nan() || det.abs() <= 1e-10 * norm.powi(3) {
-        return Err(CalibrationError::Degenerate(
-            "the fitted homography is singular (are three of four points collinear?)".into(),
-        ));
-    }
+    let hn = null_homography(dlt_system(pixels, plane, &t_pix, &t_plane))?;
     let t_plane_inv = t_plane
         .try_inverse()
         .ok_or_else(|| CalibrationError::Degenerate("plane points coincide".into()))?;
@@ -410,6 +366,67 @@ pub fn fit_homography(
         rms_mm: (sum2 / n as f64).sqrt(),
         max_mm: max,
     })
+}
+
+/// The DLT's 2n × 9 system `A h = 0` of the normalised correspondences (two rows a point).
+fn dlt_system(
+    pixels: &[(f64, f64)],
+    plane: &[(f64, f64)],
+    t_pix: &Matrix3<f64>,
+    t_plane: &Matrix3<f64>,
+) -> nalgebra::DMatrix<f64> {
+    // Zero rows pad the system to 9 × 9 for n = 4, so that the SVD yields the full right null space.
+    let rows = (2 * pixels.len()).max(9);
+    let mut a = nalgebra::DMatrix::<f64>::zeros(rows, 9);
+    for (i, (&p, &q)) in pixels.iter().zip(plane).enumerate() {
+        let (x, y) = apply_affine(t_pix, p);
+        let (xp, yp) = apply_affine(t_plane, q);
+        let r = 2 * i;
+        for (c, v) in [-x, -y, -1.0, 0.0, 0.0, 0.0, xp * x, xp * y, xp]
+            .into_iter()
+            .enumerate()
+        {
+            a[(r, c)] = v;
+        }
+        for (c, v) in [0.0, 0.0, 0.0, -x, -y, -1.0, yp * x, yp * y, yp]
+            .into_iter()
+            .enumerate()
+        {
+            a[(r + 1, c)] = v;
+        }
+    }
+    a
+}
+
+/// The homography spanning the system's null space: the right singular vector of the smallest
+/// singular value, when that alone is (near) zero and the matrix it makes is not singular.
+fn null_homography(a: nalgebra::DMatrix<f64>) -> Result<Matrix3<f64>, CalibrationError> {
+    let svd = a.svd(false, true);
+    let v_t = svd
+        .v_t
+        .ok_or_else(|| CalibrationError::Degenerate("the SVD did not converge".into()))?;
+    let mut order: Vec<usize> = (0..svd.singular_values.len()).collect();
+    order.sort_by(|&i, &j| svd.singular_values[i].total_cmp(&svd.singular_values[j]));
+    let (s_min2, s_max) = (
+        svd.singular_values[order[1]],
+        svd.singular_values[order[order.len() - 1]],
+    );
+    // A second (near-)zero singular value: the points do not pin down a single homography.
+    if s_min2.is_nan() || s_min2 <= 1e-10 * s_max {
+        return Err(CalibrationError::Degenerate(
+            "the correspondences do not determine a homography (too many collinear points?)".into(),
+        ));
+    }
+    let h = v_t.row(order[0]);
+    let hn = Matrix3::new(h[0], h[1], h[2], h[3], h[4], h[5], h[6], h[7], h[8]);
+    let norm = hn.norm();
+    let det = hn.determinant();
+    if det.is_nan() || det.abs() <= 1e-10 * norm.powi(3) {
+        return Err(CalibrationError::Degenerate(
+            "the fitted homography is singular (are three of four points collinear?)".into(),
+        ));
+    }
+    Ok(hn)
 }
 
 /// Hartley's similarity: centroid to the origin, mean distance √2; an error for coincident or collinear sets.
@@ -497,54 +514,47 @@ pub fn read_correspondences(path: &Path) -> Result<Vec<Correspondence>, Calibrat
 /// Parses correspondences, one per line. A header naming the columns `u`, `v`, `x_mm`, `y_mm` (any order,
 /// more columns allowed) is optional; without one the first four columns are taken in that order. Blank lines
 /// and lines starting with `#` are skipped. Errors name `path` and the 1-based line.
-pub fn parse_correspondences(
-    text: &str,
-    path: &Path,
-) -> Result<Vec<Correspondence>, CalibrationError> {
-    let err = |line: usize, reason: String| CalibrationError::Points {
+fn parse_correspondences(text: &str, path: &Path) -> Result<Vec<Correspondence>, CalibrationError> {
+    let err = |line: u64, reason: String| CalibrationError::Points {
         path: path.to_owned(),
-        line,
+        line: line as usize,
         reason,
     };
-    let mut columns: Option<[usize; 4]> = None;
-    let mut out = Vec::new();
-    for (i, raw) in crate::csv::strip_bom(text).lines().enumerate() {
-        let line = i + 1;
-        let trimmed = raw.trim();
-        if trimmed.is_empty() || trimmed.starts_with('#') {
-            continue;
-        }
-        let fields = crate::csv::fields(trimmed);
-        if columns.is_none() && out.is_empty() && fields.iter().any(|f| f.parse::<f64>().is_err()) {
-            let find = |name: &str| {
-                fields
-                    .iter()
-                    .position(|f| f.eq_ignore_ascii_case(name))
-                    .ok_or_else(|| err(line, format!("the header has no column `{name}`")))
-            };
-            columns = Some([find("u")?, find("v")?, find("x_mm")?, find("y_mm")?]);
-            continue;
-        }
-        let cols = columns.unwrap_or([0, 1, 2, 3]);
-        let mut vals = [0.0; 4];
-        for (k, &c) in cols.iter().enumerate() {
-            let name = ["u", "v", "x_mm", "y_mm"][k];
-            let f = fields
-                .get(c)
-                .ok_or_else(|| err(line, format!("missing column `{name}`")))?;
-            vals[k] = f
-                .parse::<f64>()
-                .ok()
-                .filter(|v| v.is_finite())
-                .ok_or_else(|| err(line, format!("`{name}` = `{f}` is not a finite number")))?;
-        }
-        columns.get_or_insert(cols);
-        out.push(Correspondence {
-            pixel: (vals[0], vals[1]),
-            plane: (vals[2], vals[3]),
-        });
-    }
-    Ok(out)
+    let rules = Rules {
+        header: Header::Optional,
+        comments: true,
+    };
+    let table = Table::<PointRow>::new(text, rules).map_err(|e| match e {
+        TableError::Columns { line, .. } => err(line, e.to_string()),
+        TableError::Empty { .. } => err(1, e.to_string()),
+    })?;
+    table
+        .map(|(line, row)| {
+            let r = row.map_err(|reason| err(line, reason))?;
+            Ok(Correspondence {
+                pixel: (r.u, r.v),
+                plane: (r.x_mm, r.y_mm),
+            })
+        })
+        .collect()
+}
+
+/// A row of the `calibrate --points` CSV.
+#[derive(Deserialize)]
+struct PointRow {
+    u: f64,
+    v: f64,
+    x_mm: f64,
+    y_mm: f64,
+}
+
+impl Row for PointRow {
+    const COLUMNS: &'static [Column] = &[
+        Column::number("u"),
+        Column::number("v"),
+        Column::number("x_mm"),
+        Column::number("y_mm"),
+    ];
 }
 
 #[cfg(test)]
@@ -646,10 +656,16 @@ mod tests {
         // Three of four collinear: no homography maps them onto a proper quadrilateral.
         let three = [(0.0, 0.0), (10.0, 0.0), (20.0, 0.0), (0.0, 10.0)];
         let quad = [(0.0, 0.0), (10.0, 0.0), (10.0, 10.0), (0.0, 10.0)];
-        assert!(fit_homography(&three, &quad).is_err());
+        assert!(matches!(
+            fit_homography(&three, &quad),
+            Err(CalibrationError::Degenerate(_))
+        ));
         let mut bad = pix.clone();
         bad[2].0 = f64::NAN;
-        assert!(fit_homography(&bad, &plane).is_err());
+        assert!(matches!(
+            fit_homography(&bad, &plane),
+            Err(CalibrationError::Invalid(reason)) if reason.contains("non-finite")
+        ));
     }
 
     proptest::proptest! {
@@ -690,7 +706,14 @@ mod tests {
             "pts.csv:3: `x_mm` = `abc` is not a finite number"
         );
         let err = parse_correspondences("1,2,3\n", path).unwrap_err();
-        assert!(err.to_string().starts_with("pts.csv:1:"), "{err}");
+        assert_eq!(err.to_string(), "pts.csv:1: missing field `y_mm`");
+        // A header in any case, with a column missing.
+        let err = parse_correspondences("# points\nU,V,X_MM\n1,2,3\n", path).unwrap_err();
+        assert!(
+            matches!(&err, CalibrationError::Points { line: 2, reason, .. }
+                if reason == "header must name the columns u,v,x_mm,y_mm, found `U,V,X_MM`"),
+            "{err}"
+        );
     }
 
     #[test]
@@ -715,9 +738,15 @@ mod tests {
     #[test]
     fn singular_and_non_finite_homographies_are_rejected() {
         let singular = Matrix3::new(1.0, 2.0, 3.0, 2.0, 4.0, 6.0, 0.0, 0.0, 1.0);
-        assert!(Calibration::new(singular, Roi::PAPER, None).is_err());
+        assert!(matches!(
+            Calibration::new(singular, Roi::PAPER, None),
+            Err(CalibrationError::Invalid(reason)) if reason.contains("singular")
+        ));
         let nan = Matrix3::new(f64::NAN, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0);
-        assert!(Calibration::new(nan, Roi::PAPER, None).is_err());
+        assert!(matches!(
+            Calibration::new(nan, Roi::PAPER, None),
+            Err(CalibrationError::Invalid(reason)) if reason.contains("non-finite")
+        ));
     }
 
     #[test]

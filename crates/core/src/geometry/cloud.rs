@@ -120,9 +120,9 @@ pub struct Row {
 }
 
 /// Points closer than this in `x` are one point: the mesh is a height field over `(x, z)`, and its
-/// vertices are `f32` (≈ 3e-5 mm apart at 400 mm), so two points a few µm apart would make a triangle
-/// whose orientation rounding decides (a proptest found 4.5e-6 mm). A pixel is ~1 mm.
-pub const X_EPSILON_MM: f64 = 1e-3;
+/// vertices are `f32`, so two points far closer than `f32` resolves at the belt's width would make a
+/// triangle whose orientation rounding decides; a pixel is three orders of magnitude wider.
+const X_EPSILON_MM: f64 = 1e-3;
 
 impl Row {
     /// A row from points in any order: non-finite points dropped, sorted by `x`, and of points with the
@@ -166,30 +166,6 @@ pub fn polyline_y_at(points: &[PlanePoint], x: f64) -> Option<f64> {
     Some(a.y + t * (b.y - a.y))
 }
 
-/// One frame's measurement: its row of feature points and, optionally, the dense full-resolution
-/// profile (e.g. one point per skeleton column) that areas and volumes are computed from.
-#[derive(Debug, Clone, PartialEq, Default)]
-pub struct Profile {
-    pub row: Row,
-    pub dense: Option<Vec<PlanePoint>>,
-}
-
-impl Profile {
-    /// Projects a frame's feature pixels (and its dense profile, if any) at belt position `z_mm`.
-    pub fn from_pixels(
-        cal: &Calibration,
-        z_mm: f64,
-        features: &[(f64, f64)],
-        dense: Option<&[(f64, f64)]>,
-        origin: PixelOrigin,
-    ) -> Profile {
-        Profile {
-            row: Row::new(z_mm, project_pixels(cal, features, origin)),
-            dense: dense.map(|d| Row::new(z_mm, project_pixels(cal, d, origin)).points),
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -209,8 +185,14 @@ mod tests {
             travel.advance(10.0, 1.0),
             Err(CloudError::TimeReversed { frame: 3, .. })
         ));
-        assert!(travel.advance(11.0, f64::NAN).is_err());
-        assert!(travel.advance(11.0, -1.0).is_err());
+        assert!(matches!(
+            travel.advance(11.0, f64::NAN),
+            Err(CloudError::NonFinite { .. })
+        ));
+        assert!(matches!(
+            travel.advance(11.0, -1.0),
+            Err(CloudError::NegativeSpeed { .. })
+        ));
         assert_eq!(travel.frames(), 3);
     }
 

@@ -1,5 +1,6 @@
-//! Rows between frames (§IV-B). At 6 m/s and 60 fps consecutive rows are 100 mm apart while the feature
-//! points of a row are ~15 mm apart, so the paper fills the gap with interpolated rows before meshing.
+//! Rows between frames (§IV-B). At the paper's highest belt speed consecutive rows lie several times
+//! further apart than the feature points of a row, so the paper fills the gap with interpolated rows
+//! before meshing (docs/method.md, "Interpolation").
 //!
 //! Two methods, selected by [`InterpolationParams::method`]:
 //! - [`InterpolationMethod::Paper`]: the iterative-filtering interpolation, eqs. (3)–(8) with both filters;
@@ -74,7 +75,7 @@ impl InterpolationParams {
 }
 
 /// More planes than this between two frames (a timestamp jump) are not interpolated.
-pub const MAX_PLANES: usize = 10_000;
+const MAX_PLANES: usize = 10_000;
 
 /// Weight sums within this of 1 count as 1: `w_{c,i} + (1 − w_{c,i})` may round below 1.
 const WEIGHT_EPS: f64 = 1e-9;
@@ -95,14 +96,14 @@ pub fn plane_count(z_p: f64, z_c: f64, z_d: f64) -> usize {
 }
 
 /// Eq. (4): `z_i = z_p + i (z_c − z_p) / (n_z + 1)`.
-pub fn plane_z(z_p: f64, z_c: f64, n_z: usize, i: usize) -> f64 {
+fn plane_z(z_p: f64, z_c: f64, n_z: usize, i: usize) -> f64 {
     z_p + i as f64 * (z_c - z_p) / (n_z as f64 + 1.0)
 }
 
 /// Eq. (5): the weight of the current row for plane `i`, `w_{c,i} = 1 / (n_z − i + 2)`; the previous
 /// plane's weight is `w_{i−1,i} = 1 − w_{c,i}` (eq. (6), whose `w_{1,i}` is a typo for `w_{c,i}`).
 /// The weights put plane `i` at its z between plane `i − 1` and the current row.
-pub fn weight_current(n_z: usize, i: usize) -> f64 {
+fn weight_current(n_z: usize, i: usize) -> f64 {
     1.0 / (n_z as f64 - i as f64 + 2.0)
 }
 
@@ -111,7 +112,7 @@ pub fn weight_current(n_z: usize, i: usize) -> f64 {
 /// pair `j, j + 1` gives the point `(w_j p_j + w_{j+1} p_{j+1}) / (w_j + w_{j+1})`, unless
 /// `w_j + w_{j+1} < 1` (two points of `cur` while `w_c < ½`: poorly supported), which is dropped.
 /// Appends to `out`, sorted by x.
-pub fn interpolation_step(
+fn interpolation_step(
     last: &[PlanePoint],
     cur: &[PlanePoint],
     w_c: f64,
@@ -144,7 +145,7 @@ pub fn interpolation_step(
 
 /// The distance filter: in one pass along the row, a point closer than `c_f` to the last kept point
 /// replaces it by their midpoint (so a cluster collapses step by step into one point).
-pub fn merge_close(points: &mut Vec<PlanePoint>, c_f: f64) {
+fn merge_close(points: &mut Vec<PlanePoint>, c_f: f64) {
     let mut kept = 0;
     for r in 0..points.len() {
         let p = points[r];
@@ -161,7 +162,7 @@ pub fn merge_close(points: &mut Vec<PlanePoint>, c_f: f64) {
 /// The paper's interpolation between the previous row `prev` (`P_p = P_0`) and the current row `cur`
 /// (`P_c`): `n_z` planes (eq. 3) at `z_i` (eq. 4), each from the one before and `P_c` by eqs. (5)–(8) with
 /// the weight filter, then the distance filter with `c_f`. Returns the planes in increasing z.
-pub fn interpolate_paper(prev: &Row, cur: &Row, params: &InterpolationParams) -> Vec<Row> {
+fn interpolate_paper(prev: &Row, cur: &Row, params: &InterpolationParams) -> Vec<Row> {
     let n_z = plane_count(prev.z_mm, cur.z_mm, params.z_d);
     let mut rows: Vec<Row> = Vec::with_capacity(n_z);
     for i in 1..=n_z {
@@ -213,7 +214,7 @@ pub fn blend(prev: &[PlanePoint], cur: &[PlanePoint], t: f64, out: &mut Vec<Plan
 /// shifted by `phase · spacing` (0 or ½ to stagger consecutive rows). Both ends are kept; stations within
 /// 0.4 spacing of an end are dropped; each vertex turning by more than `corner_deg` moves its nearest
 /// station onto itself. Appends to `out`.
-pub fn resample(
+fn resample(
     points: &[PlanePoint],
     spacing: f64,
     phase: f64,
@@ -224,39 +225,115 @@ pub fn resample(
         out.extend_from_slice(points);
         return;
     }
-    let mut arc = Vec::with_capacity(points.len());
-    let mut total = 0.0;
-    arc.push(0.0);
-    for w in points.windows(2) {
-        total += w[0].distance(w[1]);
-        arc.push(total);
-    }
-    // Arc length at x = 0 (clamped into the row), so the stations of neighbouring rows line up there.
-    let k0 = points.partition_point(|p| p.x <= 0.0);
-    let anchor = if k0 == 0 {
-        0.0
-    } else if k0 == points.len() {
-        total
-    } else {
-        let (a, b) = (points[k0 - 1], points[k0]);
-        arc[k0 - 1] + (arc[k0] - arc[k0 - 1]) * (0.0 - a.x) / (b.x - a.x)
+    let arc = ArcLength::of(points);
+    let grid = StationGrid {
+        anchor: arc.at_x_zero(points),
+        spacing,
+        phase,
     };
-    let margin = 0.4 * spacing;
-    let k_first = ((margin - anchor) / spacing - phase).ceil() as i64;
-    let mut stations: Vec<(f64, bool)> = Vec::with_capacity((total / spacing) as usize + 3);
-    stations.push((0.0, true));
-    let mut k = k_first;
-    loop {
-        let a = anchor + (k as f64 + phase) * spacing;
-        if a > total - margin {
-            break;
-        }
-        stations.push((a, false));
-        k += 1;
+    let (mut stations, k_first) = grid.stations(arc.total);
+    if corner_deg < 180.0 && stations.len() > 2 {
+        grid.snap_corners(points, &arc.at, k_first, corner_deg, &mut stations);
     }
-    stations.push((total, true));
-    let interior = stations.len() - 2;
-    if corner_deg < 180.0 && interior > 0 {
+    let kept = spaced_out(&stations, 0.25 * spacing);
+    let mut seg = 0;
+    let n_kept = kept.len();
+    for (idx, &(a, _)) in kept.iter().enumerate() {
+        // The ends exactly: the next strip shares this row's first and last points.
+        if idx == 0 || idx == n_kept - 1 {
+            out.push(points[if idx == 0 { 0 } else { points.len() - 1 }]);
+            continue;
+        }
+        while seg + 2 < arc.at.len() && arc.at[seg + 1] < a {
+            seg += 1;
+        }
+        let (p, q) = (points[seg], points[seg + 1]);
+        let len = arc.at[seg + 1] - arc.at[seg];
+        let t = if len > 0.0 {
+            ((a - arc.at[seg]) / len).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        out.push(PlanePoint::new(
+            p.x + t * (q.x - p.x),
+            p.y + t * (q.y - p.y),
+        ));
+    }
+}
+
+/// The arc length of a polyline at each of its vertices, and in all.
+struct ArcLength {
+    at: Vec<f64>,
+    total: f64,
+}
+
+impl ArcLength {
+    fn of(points: &[PlanePoint]) -> ArcLength {
+        let mut at = Vec::with_capacity(points.len());
+        let mut total = 0.0;
+        at.push(0.0);
+        for w in points.windows(2) {
+            total += w[0].distance(w[1]);
+            at.push(total);
+        }
+        ArcLength { at, total }
+    }
+
+    /// The arc length at x = 0 (clamped into the row), so the stations of neighbouring rows line up
+    /// there.
+    fn at_x_zero(&self, points: &[PlanePoint]) -> f64 {
+        let k0 = points.partition_point(|p| p.x <= 0.0);
+        if k0 == 0 {
+            0.0
+        } else if k0 == points.len() {
+            self.total
+        } else {
+            let (a, b) = (points[k0 - 1], points[k0]);
+            self.at[k0 - 1] + (self.at[k0] - self.at[k0 - 1]) * (0.0 - a.x) / (b.x - a.x)
+        }
+    }
+}
+
+/// Stations `spacing` apart in arc length from `anchor`, shifted by `phase · spacing`.
+struct StationGrid {
+    anchor: f64,
+    spacing: f64,
+    phase: f64,
+}
+
+impl StationGrid {
+    /// Both ends and the grid's stations between them, each as `(arc length, fixed)`, stations within
+    /// 0.4 spacing of an end dropped; and the grid index of the first interior station.
+    fn stations(&self, total: f64) -> (Vec<(f64, bool)>, i64) {
+        let margin = 0.4 * self.spacing;
+        let k_first = ((margin - self.anchor) / self.spacing - self.phase).ceil() as i64;
+        let mut stations: Vec<(f64, bool)> =
+            Vec::with_capacity((total / self.spacing) as usize + 3);
+        stations.push((0.0, true));
+        let mut k = k_first;
+        loop {
+            let a = self.anchor + (k as f64 + self.phase) * self.spacing;
+            if a > total - margin {
+                break;
+            }
+            stations.push((a, false));
+            k += 1;
+        }
+        stations.push((total, true));
+        (stations, k_first)
+    }
+
+    /// Moves onto each vertex turning by more than `corner_deg` its nearest interior station, when
+    /// that lies within half a spacing and is not moved yet.
+    fn snap_corners(
+        &self,
+        points: &[PlanePoint],
+        arc: &[f64],
+        k_first: i64,
+        corner_deg: f64,
+        stations: &mut [(f64, bool)],
+    ) {
+        let interior = stations.len() - 2;
         let cos_max = corner_deg.to_radians().cos();
         for v in 1..points.len() - 1 {
             let (a, b, c) = (points[v - 1], points[v], points[v + 1]);
@@ -265,18 +342,22 @@ pub fn resample(
             if norm <= 0.0 || (ux * wx + uy * wy) / norm > cos_max {
                 continue;
             }
-            let nearest = ((arc[v] - anchor) / spacing - phase).round() as i64 - k_first;
+            let nearest =
+                ((arc[v] - self.anchor) / self.spacing - self.phase).round() as i64 - k_first;
             if nearest < 0 || nearest >= interior as i64 {
                 continue;
             }
             let s = &mut stations[nearest as usize + 1];
-            if !s.1 && (s.0 - arc[v]).abs() <= 0.5 * spacing {
+            if !s.1 && (s.0 - arc[v]).abs() <= 0.5 * self.spacing {
                 *s = (arc[v], true);
             }
         }
     }
-    // Snapping may bring two stations close; keep them at least a quarter spacing apart.
-    let min_gap = 0.25 * spacing;
+}
+
+/// The stations at least `min_gap` apart (snapping may bring two close): of two too close, a snapped
+/// one replaces a grid one, and the last end replaces whatever precedes it.
+fn spaced_out(stations: &[(f64, bool)], min_gap: f64) -> Vec<(f64, bool)> {
     let mut kept: Vec<(f64, bool)> = Vec::with_capacity(stations.len());
     for (idx, &(a, snapped)) in stations.iter().enumerate() {
         let is_end = idx == stations.len() - 1;
@@ -290,34 +371,12 @@ pub fn resample(
             _ => kept.push((a, snapped)),
         }
     }
-    let mut seg = 0;
-    let n_kept = kept.len();
-    for (idx, &(a, _)) in kept.iter().enumerate() {
-        // The ends exactly: the next strip shares this row's first and last points.
-        if idx == 0 || idx == n_kept - 1 {
-            out.push(points[if idx == 0 { 0 } else { points.len() - 1 }]);
-            continue;
-        }
-        while seg + 2 < arc.len() && arc[seg + 1] < a {
-            seg += 1;
-        }
-        let (p, q) = (points[seg], points[seg + 1]);
-        let len = arc[seg + 1] - arc[seg];
-        let t = if len > 0.0 {
-            ((a - arc[seg]) / len).clamp(0.0, 1.0)
-        } else {
-            0.0
-        };
-        out.push(PlanePoint::new(
-            p.x + t * (q.x - p.x),
-            p.y + t * (q.y - p.y),
-        ));
-    }
+    kept
 }
 
 /// The row without points closer than `min_gap` (Euclidean) to the last kept one; both ends are kept
 /// (the last point replaces a kept point too close to it). A subset of the measured points, none moved.
-pub fn thin_close(row: &Row, min_gap: f64) -> Row {
+fn thin_close(row: &Row, min_gap: f64) -> Row {
     let mut points: Vec<PlanePoint> = Vec::with_capacity(row.len());
     let n = row.points.len();
     for (i, &p) in row.points.iter().enumerate() {
@@ -342,7 +401,7 @@ pub fn thin_close(row: &Row, min_gap: f64) -> Row {
 /// The row with extra points on every segment longer than `max_len`, evenly spaced along it. The
 /// new points lie on the measured polyline, so the row's shape is unchanged; they only give the
 /// triangles next to a long straight stretch (a flat belt edge) the row spacing's proportions.
-pub fn subdivide(row: &Row, max_len: f64) -> Row {
+fn subdivide(row: &Row, max_len: f64) -> Row {
     if max_len.is_nan() || max_len <= 0.0 || row.points.len() < 2 {
         return row.clone();
     }
@@ -374,7 +433,7 @@ pub struct StripRows {
 }
 
 impl StripRows {
-    pub fn interpolated_points(&self) -> usize {
+    pub(crate) fn interpolated_points(&self) -> usize {
         self.interpolated.iter().map(Row::len).sum()
     }
 

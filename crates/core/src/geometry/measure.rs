@@ -34,8 +34,8 @@ struct BeltFile {
 
 /// A cross-section below this many standard deviations of the empty belt's noise is taken for an
 /// empty belt: without the floor, noise above the belt adds up frame after frame over an empty belt,
-/// while noise below it is clipped (a 3 mm² creep on every frame of an empty 800 mm belt).
-pub const NOISE_FLOOR_SIGMAS: f64 = 3.0;
+/// while noise below it is clipped (docs/method.md, "The tare").
+const NOISE_FLOOR_SIGMAS: f64 = 3.0;
 
 /// The empty belt's cross-section on the laser plane: `y(x)` piecewise linear through points of strictly
 /// increasing `x`, held constant beyond the ends.
@@ -85,7 +85,7 @@ impl BeltProfile {
     }
 
     /// Cross-sections at or below this (mm²) are taken for an empty belt.
-    pub fn noise_floor_mm2(&self) -> f64 {
+    fn noise_floor_mm2(&self) -> f64 {
         NOISE_FLOOR_SIGMAS * self.noise_area_mm2
     }
 
@@ -611,10 +611,10 @@ mod tests {
         // The noise goes into belt.toml and comes back.
         let back = BeltProfile::from_toml(&belt.to_toml()).unwrap();
         assert_eq!(back, belt);
-        assert!(
-            BeltProfile::from_toml("x_mm = [0.0, 1.0]\ny_mm = [0.0, 0.0]\nnoise_area_mm2 = -1.0\n")
-                .is_err()
-        );
+        assert!(matches!(
+            BeltProfile::from_toml("x_mm = [0.0, 1.0]\ny_mm = [0.0, 0.0]\nnoise_area_mm2 = -1.0\n"),
+            Err(MeasureError::Invalid(reason)) if reason.contains("noise_area_mm2")
+        ));
         let plain = BeltProfile::from_toml("x_mm = [0.0, 1.0]\ny_mm = [0.0, 0.0]\n").unwrap();
         assert_eq!(plain.noise_floor_mm2(), 0.0);
     }
@@ -629,8 +629,14 @@ mod tests {
         assert!((belt.y_at(-390.0) - 2.0).abs() < 1e-12);
         let back = BeltProfile::from_toml(&belt.to_toml()).expect("parses");
         assert_eq!(back, belt);
-        assert!(BeltProfile::from_toml("x_mm = [0.0]\ny_mm = [1.0]").is_err());
-        assert!(BeltProfile::from_toml("x_mm = [0.0, 1.0]\ny_mm = [1.0]").is_err());
-        assert!(tare(std::iter::empty(), 10.0).is_err());
+        for text in [
+            "x_mm = [0.0]\ny_mm = [1.0]",
+            "x_mm = [0.0, 1.0]\ny_mm = [1.0]",
+        ] {
+            let e = BeltProfile::from_toml(text);
+            assert!(matches!(e, Err(MeasureError::Invalid(_))), "{e:?}");
+        }
+        let none = tare(std::iter::empty(), 10.0);
+        assert!(matches!(none, Err(MeasureError::Invalid(_))), "{none:?}");
     }
 }

@@ -2,7 +2,8 @@
 //! triangulated in the plan view `(x, z)` and appended to the [`Surface`]. Two triangulators:
 //! [`Triangulator::Delaunay`] (spade, all rows of the strip at once, the paper's) and
 //! [`Triangulator::Zipper`] (the default: the Delaunay triangulation of each pair of consecutive rows, in
-//! linear time; on resampled heap strips 99.4% of its triangles are those of spade's, and it is ~20× faster).
+//! linear time; on resampled heap strips nearly all its triangles are spade's, at a fraction of the time:
+//! docs/method.md, "Meshing").
 //!
 //! Strips share their boundary rows. With the zipper every row's polyline is an edge chain of the mesh.
 //! With Delaunay: the rows of a strip each have one z, and every other point of the strip lies strictly on
@@ -14,7 +15,7 @@ use std::collections::VecDeque;
 
 use spade::{DelaunayTriangulation, HasPosition, Point2, Triangulation};
 
-use crate::geometry::cloud::Row;
+use crate::geometry::cloud::{PlanePoint, Row};
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum MeshError {
@@ -155,7 +156,7 @@ impl HasPosition for PlanVertex {
 
 /// Delaunay triangulation of rows in the plan view `(x, z)`. Returns triangles as indices into the rows'
 /// points concatenated in order, wound counter-clockwise seen from +y (i.e. clockwise in `(x, z)`).
-pub fn triangulate_rows<'a>(
+pub(crate) fn triangulate_rows<'a>(
     rows: impl IntoIterator<Item = &'a Row>,
     out: &mut Vec<[u32; 3]>,
 ) -> Result<(), MeshError> {
@@ -190,7 +191,7 @@ pub fn triangulate_rows<'a>(
 /// rows). Linear time, every row's polyline is an edge chain of the mesh, and no slivers along the convex
 /// hull; the strip as a whole is not globally Delaunay where a row is much sparser than its neighbours.
 /// Indices and winding as in [`triangulate_rows`].
-pub fn zip_rows<'a>(
+pub(crate) fn zip_rows<'a>(
     rows: impl IntoIterator<Item = &'a Row>,
     out: &mut Vec<[u32; 3]>,
 ) -> Result<(), MeshError> {
@@ -321,6 +322,29 @@ impl SurfacePiece {
     }
 }
 
+/// Rows that may be appended after a row at `prev_z`: z increasing, every coordinate finite.
+fn check_rows(rows: &[&Row], mut prev_z: Option<f64>) -> Result<(), MeshError> {
+    for r in rows {
+        if let Some(p) = prev_z
+            && (r.z_mm.is_nan() || r.z_mm <= p)
+        {
+            return Err(MeshError::NotIncreasing {
+                z_mm: r.z_mm,
+                prev_mm: p,
+            });
+        }
+        if r.points
+            .iter()
+            .any(|q| !q.x.is_finite() || !q.y.is_finite())
+            || !r.z_mm.is_finite()
+        {
+            return Err(MeshError::NonFinite { z_mm: r.z_mm });
+        }
+        prev_z = Some(r.z_mm);
+    }
+    Ok(())
+}
+
 impl Surface {
     pub fn new(params: SurfaceParams) -> Self {
         Surface {
@@ -345,68 +369,89 @@ impl Surface {
     /// [`Surface::append`] with each new vertex placed `offset(point)` mm along the belt from its row
     /// (where a rolling shutter saw it). The strip is triangulated on the rows' own z, so offsets well
     /// below the row spacing move vertices without changing the topology: both grow with the belt
-    /// speed, and a 500-row readout at 2 µs a row is 6 % of a frame's travel at 60 fps.
-    pub fn append_placed<'a>(
+    /// speed, and a sensor's readout is a small part of a frame's interval.
+    pub(crate) fn append_placed<'a>(
         &mut self,
         rows: impl IntoIterator<Item = &'a Row>,
-        offset: &dyn Fn(&crate::geometry::cloud::PlanePoint) -> f64,
+        offset: &dyn Fn(&PlanePoint) -> f64,
     ) -> Result<StripMesh, MeshError> {
         let rows: Vec<&Row> = rows.into_iter().collect();
-        let mut prev_z = self.boundary.map(|b| b.0);
-        for r in &rows {
-            if let Some(p) = prev_z
-                && (r.z_mm.is_nan() || r.z_mm <= p)
-            {
-                return Err(MeshError::NotIncreasing {
-                    z_mm: r.z_mm,
-                    prev_mm: p,
-                });
-            }
-            if r.points
-                .iter()
-                .any(|q| !q.x.is_finite() || !q.y.is_finite())
-                || !r.z_mm.is_finite()
-            {
-                return Err(MeshError::NonFinite { z_mm: r.z_mm });
-            }
-            prev_z = Some(r.z_mm);
-        }
+        check_rows(&rows, self.boundary.map(|b| b.0))?;
         let Some(&last) = rows.last() else {
             return Ok(StripMesh::default());
         };
-        let (boundary_row, first_global, new_rows) = match self.boundary {
-            Some((z, first, len)) => {
-                // Rebuild the boundary row from the stored vertices (they are the truth for the seam).
-                let mut b = std::mem::take(&mut self.scratch_row);
-                b.z_mm = z;
-                b.points.clear();
-                let start = (first - self.base) as usize;
-                b.points.extend(
-                    self.positions
-                        .range(start..start + len)
-                        .map(|p| crate::geometry::cloud::PlanePoint::new(p[0], p[1])),
-                );
-                (Some(b), first, &rows[..])
-            }
-            None => (None, self.base + self.positions.len() as u64, &rows[..]),
+        let first_global = match self.boundary {
+            Some((_, first, _)) => first,
+            None => self.base + self.positions.len() as u64,
         };
-        let boundary_len = boundary_row.as_ref().map_or(0, Row::len);
+        let boundary_row = self.stored_boundary();
         let mut tris = std::mem::take(&mut self.scratch);
         tris.clear();
-        let strip_rows = boundary_row.iter().chain(new_rows.iter().copied());
-        if boundary_row.is_some() || new_rows.len() > 1 {
+        let strip_rows = boundary_row.iter().chain(rows.iter().copied());
+        if boundary_row.is_some() || rows.len() > 1 {
             match self.params.triangulator {
                 Triangulator::Delaunay => triangulate_rows(strip_rows, &mut tris)?,
                 Triangulator::Zipper => zip_rows(strip_rows, &mut tris)?,
             }
         }
-        // Chunk: boundary row + new rows, local indices = triangulation indices.
+        let mut chunk = self.add_vertices(&rows, offset);
+        // Local index k maps to global first_global + k: the boundary row is stored right before the new rows,
+        // or (first strip) the first new row starts at first_global.
+        for t in &tris {
+            self.triangles
+                .push_back(t.map(|k| first_global + u64::from(k)));
+        }
+        chunk.indices.extend_from_slice(&tris);
+        let triangles = tris.len();
+        let first_row = boundary_row.as_ref().or(rows.first().copied());
+        let coarse = match first_row {
+            Some(first) if chunk.positions.len() > first.len() + last.len() => {
+                Some(self.coarse_strip(first, last))
+            }
+            _ => None,
+        };
+        self.scratch = tris;
+        if let Some(b) = boundary_row {
+            self.scratch_row = b;
+        }
+        self.close_strip(first_global, last, rows.len(), triangles);
+        Ok(StripMesh {
+            chunk,
+            rows: rows.len(),
+            triangles,
+            coarse,
+        })
+    }
+
+    /// The last row rebuilt from its stored vertices (they are the truth for the seam), in the
+    /// scratch row's buffer; `None` on an empty surface.
+    fn stored_boundary(&mut self) -> Option<Row> {
+        let (z, first, len) = self.boundary?;
+        let mut b = std::mem::take(&mut self.scratch_row);
+        b.z_mm = z;
+        b.points.clear();
+        let start = (first - self.base) as usize;
+        b.points.extend(
+            self.positions
+                .range(start..start + len)
+                .map(|p| PlanePoint::new(p[0], p[1])),
+        );
+        Some(b)
+    }
+
+    /// The strip's chunk without its triangles: the boundary's vertices as stored (their z is where
+    /// they were placed), then the new rows' vertices, stored too, each placed `offset` along the belt.
+    fn add_vertices(
+        &mut self,
+        new_rows: &[&Row],
+        offset: &dyn Fn(&PlanePoint) -> f64,
+    ) -> MeshChunk {
         let mut chunk = MeshChunk::default();
+        let boundary_len = self.boundary.map_or(0, |b| b.2);
         let n_new: usize = new_rows.iter().map(|r| r.len()).sum();
         chunk.positions.reserve(boundary_len + n_new);
         chunk.colors.reserve(boundary_len + n_new);
-        if let Some((_, first, len)) = self.boundary.filter(|_| boundary_row.is_some()) {
-            // The boundary's vertices as stored (their z is where they were placed).
+        if let Some((_, first, len)) = self.boundary {
             let start = (first - self.base) as usize;
             for p in self.positions.range(start..start + len) {
                 chunk
@@ -425,30 +470,17 @@ impl Surface {
                 chunk.colors.push(c);
             }
         }
-        // Local index k maps to global first_global + k: the boundary row is stored right before the new rows,
-        // or (first strip) the first new row starts at first_global.
-        for t in &tris {
-            self.triangles
-                .push_back(t.map(|k| first_global + u64::from(k)));
-        }
-        chunk.indices.extend_from_slice(&tris);
-        let triangles = tris.len();
-        let first_row = boundary_row.as_ref().or(new_rows.first().copied());
-        let coarse = match first_row {
-            Some(first) if boundary_len + n_new > first.len() + last.len() => {
-                Some(self.coarse_strip(first, last))
-            }
-            _ => None,
-        };
-        self.scratch = tris;
-        if let Some(b) = boundary_row {
-            self.scratch_row = b;
-        }
+        chunk
+    }
+
+    /// Records the strip just stored (from global vertex `first_global`, ending with row `last`),
+    /// makes `last` the boundary and trims the kept window.
+    fn close_strip(&mut self, first_global: u64, last: &Row, new_rows: usize, triangles: usize) {
         let last_first = self.base + self.positions.len() as u64 - last.len() as u64;
         // A piece's first row alone (after a hole) is recorded too, without triangles, so that trimming
         // drops it with the strips before it.
         let had_vertices = first_global > self.base;
-        if self.boundary.is_some() || new_rows.len() > 1 || had_vertices {
+        if self.boundary.is_some() || new_rows > 1 || had_vertices {
             self.strips.push_back(StripRecord {
                 z_top: last.z_mm,
                 first_vertex: first_global,
@@ -457,12 +489,6 @@ impl Surface {
         }
         self.boundary = Some((last.z_mm, last_first, last.len()));
         self.trim();
-        Ok(StripMesh {
-            chunk,
-            rows: new_rows.len(),
-            triangles,
-            coarse,
-        })
     }
 
     /// Two rows zipped into a strip of their own (the Delaunay triangulation of two rows, whichever
@@ -485,7 +511,7 @@ impl Surface {
     /// Ends the surface's current piece: the next row appended is not joined to the last one (a hole in
     /// the surface where rows are missing) but starts a new piece as its boundary. Until then
     /// [`Surface::last_z`] is `None`, and the next row's z is not checked against the old piece's.
-    pub fn break_piece(&mut self) {
+    pub(crate) fn break_piece(&mut self) {
         self.boundary = None;
     }
 
@@ -609,265 +635,4 @@ impl Surface {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::geometry::cloud::PlanePoint;
-    use proptest::prelude::*;
-    use std::collections::HashMap;
-
-    fn row(z: f64, xs: &[f64], y: impl Fn(f64) -> f64) -> Row {
-        Row::new(z, xs.iter().map(|&x| PlanePoint::new(x, y(x))).collect())
-    }
-
-    /// Placed vertices keep their offset: in the surface, in their own strip and as the next strip's
-    /// boundary; the triangles are those of the rows unplaced.
-    #[test]
-    fn placed_vertices_sit_at_their_offsets_in_every_strip() {
-        let xs = [0.0, 10.0, 20.0, 30.0];
-        let offset = |p: &PlanePoint| 0.01 * p.y - 0.5;
-        let (mut placed, mut plain) = (Surface::default(), Surface::default());
-        let mut strips = Vec::new();
-        for k in 0..3 {
-            let r = row(100.0 * f64::from(k), &xs, |x| 50.0 + x + f64::from(k));
-            strips.push(placed.append_placed([&r], &offset).expect("appends"));
-            let unplaced = plain.append([&r]).expect("appends");
-            assert_eq!(strips[k as usize].chunk.indices, unplaced.chunk.indices);
-        }
-        for (p, q) in placed.positions().zip(plain.positions()) {
-            let o = offset(&PlanePoint::new(p[0], p[1]));
-            assert!((p[2] - (q[2] + o)).abs() < 1e-12, "{p:?} against {q:?}");
-        }
-        // The last strip: the boundary row (k = 1) and the new row (k = 2), both as placed.
-        let last = &strips[2].chunk.positions;
-        assert_eq!(last.len(), 8);
-        for (i, p) in last.iter().enumerate() {
-            let z_row = if i < 4 { 100.0 } else { 200.0 };
-            let o = offset(&PlanePoint::new(f64::from(p[0]), f64::from(p[1])));
-            assert!((f64::from(p[2]) - (z_row + o)).abs() < 1e-4, "{i}: {p:?}");
-        }
-    }
-
-    /// Every edge in at most two triangles, each directed edge once (consistent winding), and the edges
-    /// along every shared boundary row in exactly two triangles.
-    fn check_watertight(mesh: &MeshChunk, seams: &[Vec<[f32; 3]>]) {
-        let mut directed: HashMap<(u32, u32), usize> = HashMap::new();
-        let mut undirected: HashMap<(u32, u32), usize> = HashMap::new();
-        for t in &mesh.indices {
-            assert!(t[0] != t[1] && t[1] != t[2] && t[0] != t[2], "{t:?}");
-            for k in 0..3 {
-                let (a, b) = (t[k], t[(k + 1) % 3]);
-                *directed.entry((a, b)).or_default() += 1;
-                *undirected.entry((a.min(b), a.max(b))).or_default() += 1;
-            }
-        }
-        assert!(
-            directed.values().all(|&n| n == 1),
-            "inconsistent winding or overlap"
-        );
-        assert!(
-            undirected.values().all(|&n| n <= 2),
-            "an edge in more than two triangles"
-        );
-        let mut seen = HashMap::new();
-        for (i, p) in mesh.positions.iter().enumerate() {
-            let key = p.map(f32::to_bits);
-            assert!(seen.insert(key, i).is_none(), "duplicate vertex {p:?}");
-        }
-        for seam in seams {
-            let idx: Vec<u32> = seam
-                .iter()
-                .map(|p| *seen.get(&p.map(f32::to_bits)).expect("seam vertex stored") as u32)
-                .collect();
-            for w in idx.windows(2) {
-                let key = (w[0].min(w[1]), w[0].max(w[1]));
-                assert_eq!(
-                    undirected.get(&key),
-                    Some(&2),
-                    "seam edge {key:?} not shared"
-                );
-            }
-        }
-    }
-
-    fn upward(mesh: &MeshChunk) -> bool {
-        mesh.indices.iter().all(|t| {
-            let [a, b, c] = t.map(|i| mesh.positions[i as usize]);
-            let (u, w) = ([b[0] - a[0], b[2] - a[2]], [c[0] - a[0], c[2] - a[2]]);
-            // y-component of (b − a) × (c − a) = dz1·dx2 − dx1·dz2 > 0.
-            u[1] * w[0] - u[0] * w[1] > 0.0
-        })
-    }
-
-    #[test]
-    fn strips_share_their_boundary_rows_without_cracks() {
-        for triangulator in [Triangulator::Delaunay, Triangulator::Zipper] {
-            strips_share_seams(triangulator);
-        }
-    }
-
-    fn strips_share_seams(triangulator: Triangulator) {
-        let mut s = Surface::new(SurfaceParams {
-            triangulator,
-            ..SurfaceParams::default()
-        });
-        let heap = |x: f64| 100.0 * (1.0 - (x / 400.0).powi(2)).max(0.0);
-        let xs_a: Vec<f64> = (0..=20).map(|i| -400.0 + 40.0 * i as f64).collect();
-        let xs_b: Vec<f64> = (0..=33)
-            .map(|i| -400.0 + 800.0 * (i as f64 / 33.0).powf(1.3))
-            .collect();
-        let mut seams = Vec::new();
-        s.append([&row(0.0, &xs_a, heap)]).expect("first");
-        for k in 1..6 {
-            let z = 100.0 * k as f64;
-            let mid = row(z - 50.0, &xs_b, heap);
-            let top = row(z, if k % 2 == 0 { &xs_a } else { &xs_b }, heap);
-            let strip = s.append([&mid, &top]).expect("append");
-            assert!(strip.triangles > 0);
-            assert!(upward(&strip.chunk));
-            seams.push(
-                top.points
-                    .iter()
-                    .map(|p| [p.x as f32, p.y as f32, z as f32])
-                    .collect(),
-            );
-        }
-        seams.pop(); // the last row is the open end
-        let mesh = s.to_mesh();
-        assert!(upward(&mesh));
-        check_watertight(&mesh, &seams);
-        assert_eq!(s.vertex_count(), 21 + 5 * 34 + 3 * 34 + 2 * 21);
-    }
-
-    #[test]
-    fn triangulator_and_method_names_parse() {
-        assert_eq!("Zipper".parse(), Ok(Triangulator::Zipper));
-        assert!("spade".parse::<Triangulator>().is_err());
-        use crate::geometry::interpolate::InterpolationMethod;
-        assert_eq!("paper".parse(), Ok(InterpolationMethod::Paper));
-    }
-
-    #[test]
-    fn rows_must_advance() {
-        let mut s = Surface::new(SurfaceParams::default());
-        let r = row(10.0, &[0.0, 1.0], |_| 0.0);
-        s.append([&r]).expect("first");
-        assert!(matches!(
-            s.append([&r]),
-            Err(MeshError::NotIncreasing { .. })
-        ));
-    }
-
-    #[test]
-    fn keep_latest_bounds_memory() {
-        let mut s = Surface::new(SurfaceParams {
-            keep_mm: Some(1000.0),
-            ..SurfaceParams::default()
-        });
-        let xs: Vec<f64> = (0..50).map(|i| -400.0 + 16.0 * i as f64).collect();
-        let mut peak = 0;
-        for k in 0..2000 {
-            s.append([&row(20.0 * k as f64, &xs, |x| x.abs() * 0.1)])
-                .expect("append");
-            if k == 500 {
-                peak = s.heap_bytes();
-            }
-        }
-        assert!(s.strip_count() <= 51, "{}", s.strip_count());
-        assert!(s.heap_bytes() <= peak * 2, "{} vs {}", s.heap_bytes(), peak);
-        check_watertight(&s.to_mesh(), &[]);
-        let z0 = s.positions().map(|p| p[2]).fold(f64::MAX, f64::min);
-        assert!(z0 >= 39_980.0 - 1000.0 - 20.0 - 1e-9, "{z0}");
-    }
-
-    #[test]
-    fn flat_plate_volume_is_exact() {
-        // A 200 mm × 400 mm plate of 50 mm, as rows of a height field, over 0..400 mm of belt.
-        let xs: Vec<f64> = (0..=20).map(|i| -100.0 + 10.0 * i as f64).collect();
-        let mut s = Surface::new(SurfaceParams::default());
-        for k in 0..=20 {
-            s.append([&row(20.0 * k as f64, &xs, |_| 50.0)])
-                .expect("append");
-        }
-        let v = s.volume_above(|_| 0.0);
-        assert!((v - 200.0 * 400.0 * 50.0).abs() < 1e-6 * v, "{v}");
-    }
-
-    #[test]
-    fn viridis_ends_and_middle() {
-        assert_eq!(Colormap::Viridis.color(0.0), [68, 1, 84]);
-        assert_eq!(Colormap::Viridis.color(1.0), [253, 231, 37]);
-        assert_eq!(Colormap::Viridis.color(0.5), [33, 145, 140]);
-        assert_eq!(Colormap::Viridis.color(f64::NAN), [68, 1, 84]);
-        assert_eq!(Colormap::Viridis.color(0.05), [70, 19, 101]);
-    }
-
-    #[test]
-    fn zipper_covers_between_rows_without_hull_slivers() {
-        // A short row between two long ones: Delaunay fills the convex hull (slivers at the sides of the
-        // middle row), the zipper only the band between consecutive rows.
-        let a = row(0.0, &[-100.0, 0.0, 100.0], |_| 0.0);
-        let b = row(10.0, &[-20.0, 20.0], |_| 0.0);
-        let c = row(20.0, &[-100.0, 0.0, 100.0], |_| 0.0);
-        let (mut dt, mut zip) = (Vec::new(), Vec::new());
-        triangulate_rows([&a, &b, &c], &mut dt).expect("delaunay");
-        zip_rows([&a, &b, &c], &mut zip).expect("zipper");
-        assert_eq!(zip.len(), (3 + 2 - 2) * 2);
-        assert!(dt.len() > zip.len(), "{} vs {}", dt.len(), zip.len());
-        // Where the rows are alike the zipper is the Delaunay triangulation.
-        let d = row(10.0, &[-100.0, -40.0, 30.0, 100.0], |_| 0.0);
-        let (mut dt, mut zip) = (Vec::new(), Vec::new());
-        triangulate_rows([&a, &d], &mut dt).expect("delaunay");
-        zip_rows([&a, &d], &mut zip).expect("zipper");
-        let norm = |v: &mut Vec<[u32; 3]>| {
-            for t in v.iter_mut() {
-                let k = (0..3).min_by_key(|&k| t[k]).expect("3");
-                t.rotate_left(k);
-            }
-            v.sort();
-        };
-        norm(&mut dt);
-        norm(&mut zip);
-        assert_eq!(dt, zip);
-    }
-
-    proptest! {
-        #[test]
-        fn zipper_strips_are_watertight(
-            rows in proptest::collection::vec(proptest::collection::vec((-400.0..400.0f64, 0.0..100.0f64), 1..30), 2..8),
-        ) {
-            let mut s = Surface::new(SurfaceParams { triangulator: Triangulator::Zipper, ..SurfaceParams::default() });
-            let mut seams = Vec::new();
-            let n = rows.len();
-            for (k, pts) in rows.into_iter().enumerate() {
-                let z = 30.0 * k as f64;
-                let r = Row::new(z, pts.into_iter().map(|(x, y)| PlanePoint::new(x, y)).collect());
-                if k > 0 && k + 1 < n {
-                    seams.push(r.points.iter().map(|p| [p.x as f32, p.y as f32, z as f32]).collect());
-                }
-                let strip = s.append([&r]).expect("append");
-                prop_assert!(upward(&strip.chunk));
-            }
-            check_watertight(&s.to_mesh(), &seams);
-        }
-
-        #[test]
-        fn random_rows_mesh_watertight(
-            rows in proptest::collection::vec(proptest::collection::vec((-400.0..400.0f64, 0.0..100.0f64), 1..30), 2..8),
-            gaps in proptest::collection::vec(1.0..100.0f64, 8),
-        ) {
-            let mut s = Surface::new(SurfaceParams { triangulator: Triangulator::Delaunay, ..SurfaceParams::default() });
-            let mut z = 0.0;
-            let mut seams = Vec::new();
-            let n = rows.len();
-            for (k, pts) in rows.into_iter().enumerate() {
-                let r = Row::new(z, pts.into_iter().map(|(x, y)| PlanePoint::new(x, y)).collect());
-                if k > 0 && k + 1 < n {
-                    seams.push(r.points.iter().map(|p| [p.x as f32, p.y as f32, z as f32]).collect());
-                }
-                s.append([&r]).expect("append");
-                z += gaps[k];
-            }
-            check_watertight(&s.to_mesh(), &seams);
-        }
-    }
-}
+mod tests;

@@ -2,7 +2,7 @@
 //! its shortest altitude, `≥ 2/√3` (equilateral); below 2 is high quality, above 5 poor.
 
 /// The smallest aspect ratio, of the equilateral triangle.
-pub const MIN_ASPECT: f64 = 1.154_700_538_379_251_5;
+const MIN_ASPECT: f64 = 1.154_700_538_379_251_5;
 
 /// Longest edge / shortest altitude = `L² / (2A)` (the shortest altitude is the one onto the longest edge);
 /// infinite for a degenerate triangle.
@@ -98,7 +98,7 @@ pub fn mesh_quality<P: Copy + Into<[f64; 3]>>(
 }
 
 /// Statistics of precomputed aspect ratios.
-pub fn quality_of_ratios(mut ratios: Vec<f64>) -> MeshQuality {
+fn quality_of_ratios(mut ratios: Vec<f64>) -> MeshQuality {
     let n = ratios.len();
     if n == 0 {
         return MeshQuality {

@@ -339,6 +339,9 @@ mod tests {
             !g.skipped && g.strip.triangles > 0 && g.z_mm == 20.0,
             "{g:?}"
         );
-        assert!(rec.push(0.01, 1.0, vec![]).is_err());
+        assert!(matches!(
+            rec.push(0.01, 1.0, vec![]),
+            Err(GeometryError::Cloud(CloudError::TimeReversed { .. }))
+        ));
     }
 }

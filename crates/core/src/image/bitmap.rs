@@ -34,7 +34,7 @@ impl Bitmap {
     }
 
     /// Words holding pixels in each row (padding excluded).
-    pub fn words_per_row(&self) -> usize {
+    pub(crate) fn words_per_row(&self) -> usize {
         self.stride - 2
     }
 
@@ -46,7 +46,7 @@ impl Bitmap {
     /// Row `y` with its padding words: index 0 and `words_per_row() + 1` are always zero.
     /// `y` may be -1 or `height` (the zero rows).
     #[inline]
-    pub fn padded_row(&self, y: isize) -> &[u64] {
+    pub(crate) fn padded_row(&self, y: isize) -> &[u64] {
         let start = (y + 1) as usize * self.stride;
         &self.data[start..start + self.stride]
     }
@@ -105,14 +105,14 @@ impl Bitmap {
     /// The vertical runs of foreground, `(x, top, bottom)` (rows inclusive), in the row-major order of
     /// their tops. A run starts where a pixel has none above it and ends where it has none below, so a
     /// whole word of 64 columns is settled by two bitwise operations and only the runs' ends are visited.
-    pub fn vertical_runs(&self) -> Vec<(u16, u16, u16)> {
+    pub(crate) fn vertical_runs(&self) -> Vec<(u16, u16, u16)> {
         self.runs_in_words(|_| 1..self.stride - 1)
     }
 
     /// [`Bitmap::vertical_runs`] visiting only the words `occupied` marks (it must mark every word
     /// holding foreground, as binarisation's [`Occupancy`] does): a frame's stripe fills a few words of
     /// a third of the rows.
-    pub fn vertical_runs_in(&self, occupied: &Occupancy) -> Vec<(u16, u16, u16)> {
+    pub(crate) fn vertical_runs_in(&self, occupied: &Occupancy) -> Vec<(u16, u16, u16)> {
         debug_assert_eq!(occupied.height, self.height);
         self.runs_in_words(|y| occupied.words(y))
     }
@@ -201,7 +201,7 @@ impl Bitmap {
 /// one may still be empty. Binarisation knows it for free, so the passes after it visit only those
 /// words: a frame's stripe fills a few words of a third of the rows.
 #[derive(Debug, Clone, PartialEq, Eq)]
-pub struct Occupancy {
+pub(crate) struct Occupancy {
     height: usize,
     /// Mask words per row.
     per_row: usize,

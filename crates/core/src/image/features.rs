@@ -28,13 +28,13 @@ impl PixelPoint {
 
 /// Kernel C1 of eq. (1) in ring order N, NE, E, SE, S, SW, W, NW
 /// (C1 = [[1, 11, 7], [3, 0, 3], [7, 11, 1]]; it is point-symmetric, so convolution = correlation).
-pub const C1_RING: [u32; 8] = [11, 7, 3, 1, 11, 7, 3, 1];
+const C1_RING: [u32; 8] = [11, 7, 3, 1, 11, 7, 3, 1];
 
 /// Eq. (2): the class `m` of a foreground pixel from its C1 response.
 /// 9 endpoint (odd response), 8 square, 7 and 5 rising (steep, shallow), 3 and 1 descending
 /// (shallow, steep), 0 collinear, isolated or anything else.
 #[inline]
-pub fn class_of_response(response: u32) -> u8 {
+fn class_of_response(response: u32) -> u8 {
     match response {
         r if r % 2 == 1 => 9,
         8 => 8,
@@ -48,7 +48,7 @@ pub fn class_of_response(response: u32) -> u8 {
 
 /// The C1 response of a pixel from its ring byte (bit k set = ring neighbour k is foreground).
 #[inline]
-pub fn c1_response(ring: u8) -> u32 {
+fn c1_response(ring: u8) -> u32 {
     (0..8)
         .filter(|k| ring >> k & 1 == 1)
         .map(|k| C1_RING[k])
@@ -120,7 +120,7 @@ pub fn classify(img: &Bitmap) -> Vec<Classified> {
 
 /// Step 1 on a pruned skeleton (one pixel per column): the same S1 as [`classify`] on
 /// `skeleton.to_bitmap()`, read straight from the neighbouring columns.
-pub fn classify_skeleton(skeleton: &Skeleton) -> Vec<Classified> {
+fn classify_skeleton(skeleton: &Skeleton) -> Vec<Classified> {
     const NE: u8 = 1 << 1;
     const E: u8 = 1 << 2;
     const SE: u8 = 1 << 3;
@@ -174,7 +174,7 @@ pub fn step2(s1: &[Classified], c2: u32) -> Vec<(i32, i32)> {
 }
 
 /// [`step2`] with the class comparison of [`SameClass`].
-pub fn step2_with(s1: &[Classified], c2: u32, same_class: SameClass) -> Vec<(i32, i32)> {
+fn step2_with(s1: &[Classified], c2: u32, same_class: SameClass) -> Vec<(i32, i32)> {
     let mut s2: Vec<(i32, i32)> = Vec::with_capacity(s1.len() / 2);
     for (k, p) in s1.iter().enumerate() {
         let here = (p.u, p.v);
@@ -211,7 +211,7 @@ fn distance_to_line(p: (i32, i32), a: (i32, i32), b: (i32, i32)) -> f64 {
 /// Step 3: keep the first and last points; keep S2(k) when its distance to the line from the last
 /// retained point to S2(k+1) is at least `c31`, or its Manhattan distance to the last retained
 /// point is at least `c32`.
-pub fn step3(s2: &[(i32, i32)], c31: f64, c32: u32) -> Vec<(i32, i32)> {
+fn step3(s2: &[(i32, i32)], c31: f64, c32: u32) -> Vec<(i32, i32)> {
     let n = s2.len();
     if n <= 2 {
         return s2.to_vec();
@@ -289,7 +289,7 @@ pub fn simplify(skeleton: &Skeleton, params: &SimplifyParams) -> Vec<PixelPoint>
 /// summed squared vertical distance between the polyline and `line` (both increasing in u, every
 /// vertex column a column of `line`). The polyline is linear in the heights (hat functions), so the
 /// normal equations are tridiagonal and solved in one sweep.
-pub fn fit_heights(line: &[PixelPoint], vertices: &mut [PixelPoint]) {
+fn fit_heights(line: &[PixelPoint], vertices: &mut [PixelPoint]) {
     let k = vertices.len();
     if k < 2 {
         return;
@@ -342,7 +342,7 @@ pub fn fit_heights(line: &[PixelPoint], vertices: &mut [PixelPoint]) {
 
 /// [`simplify`] over any points with increasing `u` (e.g. sub-pixel stripe centres): the vertices
 /// are a subset of the points.
-pub fn simplify_points(pts: &[PixelPoint], params: &SimplifyParams) -> Vec<PixelPoint> {
+pub(crate) fn simplify_points(pts: &[PixelPoint], params: &SimplifyParams) -> Vec<PixelPoint> {
     let n = pts.len();
     if n <= 2 {
         return pts.to_vec();

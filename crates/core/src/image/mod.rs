@@ -7,6 +7,7 @@
 //! baselines); [`subpixel`] refines the line beyond the paper. [`stage`] chains them for one frame.
 
 pub mod bitmap;
+pub mod continuity;
 pub mod corners;
 pub mod features;
 pub mod path;

@@ -37,7 +37,9 @@
 use super::bitmap::{Bitmap, Occupancy};
 use super::prune::Skeleton;
 
-/// The costs of [`choose_line`] (see the module documentation), in units of one covered column.
+/// The costs of [`choose_line`] (see the module documentation), in units of one covered column. The
+/// defaults trade specks and reflections taken for the line against pieces of a faint line left out;
+/// they were chosen on simulated dusty scenes (docs/method.md, "The path line choice").
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PathParams {
     /// Earned by each column the line covers.
@@ -65,9 +67,9 @@ pub struct PathParams {
 
 impl PathParams {
     /// The costs for a binary stripe's runs ([`choose_line_on_stripe`]): a speck or a glint is as wide
-    /// as its spot there, up to ten columns and more, where thinning leaves a few pixels of it, so a
-    /// piece on its own must cover more than 12 columns (on the `harsh` scene, seeds 501–502, the
-    /// skeleton's 4 let specks at the ROI's edge start the line: cross-section RMSE 1700 mm² against 180).
+    /// as its spot there, where thinning leaves a few pixels of it, so a piece on its own must cover
+    /// more columns to start the line; the skeleton's start cost let specks at the ROI's edge start it
+    /// (docs/method.md, "Line source").
     pub fn on_stripe() -> PathParams {
         PathParams {
             start_cost: 12.0,
@@ -134,9 +136,9 @@ pub struct StripeLine {
 
 /// Rows between a run above the line and the line's run for the run to count as a speck (closer, it is a
 /// piece of the stripe split by a dark grain).
-pub const SPECK_CLEARANCE_PX: u16 = 2;
+const SPECK_CLEARANCE_PX: u16 = 2;
 /// The widest piece above the line counted as a speck (columns).
-pub const SPECK_MAX_COLUMNS: usize = 12;
+const SPECK_MAX_COLUMNS: usize = 12;
 
 /// The best path through the vertical runs of a binary stripe (not thinned): each column's run stands for
 /// the column with its middle row. The runs of a stripe overlap from one column to the next however steep
@@ -149,7 +151,7 @@ pub fn choose_line_on_stripe(binary: &Bitmap, params: &PathParams) -> StripeLine
 
 /// [`choose_line_on_stripe`] reading only the words `occupied` marks (every word holding foreground,
 /// as [`super::preprocess::binarize_occupied`] gives them).
-pub fn choose_line_on_stripe_in(
+pub(crate) fn choose_line_on_stripe_in(
     binary: &Bitmap,
     occupied: &Occupancy,
     params: &PathParams,
@@ -179,6 +181,9 @@ fn fits_u16(w: usize, h: usize) -> bool {
 /// [`Bitmap::vertical_runs`] gives them) of a `w`×`h` image that [`fits_u16`]: per column the row
 /// `row_of` gives the chosen run ([`Skeleton::NONE`] where the path leaves a gap), and with
 /// `count_specks` the specks it passed over above itself ([`StripeLine::specks`]; 0 without).
+///
+/// The loop nest over columns, candidates and the gap window stays one body: it is the line choice's
+/// whole cost, and the score, best and candidate arrays it reads are kept in registers across it.
 fn best_path(
     w: usize,
     h: usize,
@@ -192,26 +197,11 @@ fn best_path(
     if found.is_empty() {
         return (rows, 0);
     }
-    // By column (a counting sort; within a column top to bottom, the order they were found in).
-    let mut start = vec![0u32; w + 1];
-    for &(x, _, _) in &found {
-        start[usize::from(x) + 1] += 1;
-    }
-    let mut total = 0;
-    for n in start.iter_mut() {
-        total += *n;
-        *n = total;
-    }
-    // candidates of column u: start[u]..start[u + 1]
-    let mut cands = vec![Candidate { top: 0, bottom: 0 }; found.len()];
-    let mut cand_col = vec![0u16; found.len()];
-    let mut fill: Vec<u32> = start[..w].to_vec();
-    for &(u, top, bottom) in &found {
-        let slot = &mut fill[usize::from(u)];
-        cands[*slot as usize] = Candidate { top, bottom };
-        cand_col[*slot as usize] = u;
-        *slot += 1;
-    }
+    let Columns {
+        start,
+        cands,
+        cand_col,
+    } = Columns::of(w, &found);
     // score[c]: the best path ending at c; from[c]: its previous candidate. best[u]: the best path ending
     // at or before column u (0, the empty path, at least) and where it ends.
     let mut score = vec![0f32; cands.len()];
@@ -297,6 +287,43 @@ fn best_path(
         0
     };
     (rows, specks)
+}
+
+/// The candidates by column: those of column `u` are `cands[start[u]..start[u + 1]]`, top to bottom
+/// (the order they were found in), `cand_col` the column of each.
+struct Columns {
+    start: Vec<u32>,
+    cands: Vec<Candidate>,
+    cand_col: Vec<u16>,
+}
+
+impl Columns {
+    /// A counting sort of the runs `found` (column, top, bottom) of a `w`-column image.
+    fn of(w: usize, found: &[(u16, u16, u16)]) -> Columns {
+        let mut start = vec![0u32; w + 1];
+        for &(x, _, _) in found {
+            start[usize::from(x) + 1] += 1;
+        }
+        let mut total = 0;
+        for n in start.iter_mut() {
+            total += *n;
+            *n = total;
+        }
+        let mut cands = vec![Candidate { top: 0, bottom: 0 }; found.len()];
+        let mut cand_col = vec![0u16; found.len()];
+        let mut fill: Vec<u32> = start[..w].to_vec();
+        for &(u, top, bottom) in found {
+            let slot = &mut fill[usize::from(u)];
+            cands[*slot as usize] = Candidate { top, bottom };
+            cand_col[*slot as usize] = u;
+            *slot += 1;
+        }
+        Columns {
+            start,
+            cands,
+            cand_col,
+        }
+    }
 }
 
 /// The pieces of candidates above the chosen ones ([`StripeLine::specks`]): a candidate joins the piece

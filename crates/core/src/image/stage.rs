@@ -3,6 +3,7 @@
 use std::time::Instant;
 
 use super::bitmap::Bitmap;
+use super::continuity;
 use super::corners::{self, FastParams, HarrisParams};
 use super::features::{self, PaperParams, PixelPoint, SimplifyParams};
 use super::path::{self, PathParams};
@@ -18,7 +19,6 @@ use crate::frame::{Frame, Roi};
 pub enum Method {
     /// Algorithm 1 of the paper (§III-C), step 2 in its literal wording: a point is dropped when its
     /// class equals the previous S1 point's, wherever that lies.
-    #[default]
     Paper,
     /// Algorithm 1 with step 2 read as the paper's prose puts it ("the same slope parameter as their
     /// adjacent points"): the class is compared with the previous S1 point only when it is an
@@ -32,7 +32,9 @@ pub enum Method {
     /// The project's error-bounded polyline simplification of the skeleton.
     Simplify,
     /// The project's best: sub-pixel stripe centres per skeleton column, then the same
-    /// error-bounded simplification over them.
+    /// error-bounded simplification over them. The default: the most accurate detector measured
+    /// (docs/accuracy.md).
+    #[default]
     Subpixel,
 }
 
@@ -62,15 +64,15 @@ pub struct ImageParams {
     pub centre_line: CentreLine,
     /// Skeleton components smaller than this (pixels) that lie above other skeleton pixels (dust, specks
     /// of light above the line): removed before the topmost rule, only counted with the path, which
-    /// passes over them by itself (the dusty-frame warning); 0 keeps and counts nothing, as the paper. On
-    /// the `harsh` scene (s2026) 6 px takes the topmost rule's rows from 37.1 to 10.5 mm RMSE; clean
-    /// scenes are unchanged. Not used by `subpixel` on the stripe ([`LineSource::Stripe`]), which counts
-    /// the specks its path passed over.
+    /// passes over them by itself (the dusty-frame warning); 0 keeps and counts nothing, as the paper.
+    /// The default trades dust taken for the line against pieces of a faint line removed with it
+    /// (docs/method.md, "The small-piece filter"). Not used by `subpixel` on the stripe
+    /// ([`LineSource::Stripe`]), which counts the specks its path passed over.
     pub min_component_px: usize,
     /// Short pieces of the pruned line far from the line around them (dust, glints, a reflection in a
     /// gap of the line) are replaced by the line below them or dropped
-    /// ([`prune::reject_outlier_pieces`]; `max_piece_px` 0 is the paper).
-    pub continuity: prune::ContinuityParams,
+    /// ([`continuity::reject_outlier_pieces`]; `max_piece_px` 0 is the paper).
+    pub continuity: continuity::ContinuityParams,
     /// How the line is chosen among the thinned skeleton's pixels of each column (`--line-choice`).
     pub line_choice: LineChoice,
     /// The costs of [`LineChoice::Path`].
@@ -94,7 +96,7 @@ impl Default for ImageParams {
             keep_binary: false,
             centre_line: CentreLine::default(),
             min_component_px: 6,
-            continuity: prune::ContinuityParams::default(),
+            continuity: continuity::ContinuityParams::default(),
             line_choice: LineChoice::default(),
             path: PathParams::default(),
             line_source: LineSource::default(),
@@ -110,8 +112,8 @@ pub enum LineSource {
     /// The binary stripe's vertical runs, without thinning: each column's run stands for the column
     /// with its middle row, where the centroid starts ([`path::choose_line_on_stripe`]). What a
     /// profiler's per-column peak search does; the skeleton only ever told the centroid which run to
-    /// read. The default: half the image stage's instructions on a loaded `harsh` frame (no thinning,
-    /// no small-piece walk), and rows as accurate or better (docs/method.md, "Line source"). With the
+    /// read. The default: no thinning and no small-piece walk, so far fewer instructions, and rows as
+    /// accurate or better (docs/method.md, "Line source"). With the
     /// path line choice only: the paper's topmost rule reads from the skeleton, whose small specks are
     /// removed first ([`ImageParams::min_component_px`]); on the stripe a speck would win its columns.
     #[default]
@@ -135,9 +137,9 @@ pub enum LineChoice {
     Topmost,
     /// The best path through every candidate of each column ([`path::choose_line`]): covering columns
     /// pays, jumps and breaks cost, the upper of two candidates is preferred; a speck above the line or a
-    /// reflection in a gap is an excursion the path does not take. The default: on the clean scenes it
-    /// gives the topmost rule's line exactly, on `harsh` rows 0.02–1.05 mm better and the volume's
-    /// +1.8…+4.5 % error down to −0.3…−1.0 % (README, "Table I on simulated scenes"), for ~13 µs a frame.
+    /// reflection in a gap is an excursion the path does not take. The default: on clean scenes it
+    /// gives the topmost rule's line exactly, on dusty ones better rows and volume, for a few
+    /// microseconds more a frame (docs/method.md, "The path line choice").
     #[default]
     Path,
 }
@@ -154,14 +156,14 @@ crate::choice!(LineChoice {
 pub enum CentreLine {
     /// The pruned skeleton's pixels (the paper's line). Zhang–Suen puts it about half a pixel above
     /// the stripe's centre on a flat belt and less on slopes, a bias a tare removes only in part
-    /// (volume −1.2 to −1.4 % on the simulator's scenes).
+    /// (docs/method.md, "Areas and volume come from the stripe's centre line").
     Skeleton,
     /// The midpoint of the binary stripe's run in each skeleton column (half-pixel steps, unbiased;
-    /// a few bit tests per column, +11 % instructions over `skeleton`).
+    /// a few bit tests per column).
     Run,
     /// The gray-weighted centroid of the stripe's run in each skeleton column, as `subpixel` computes
-    /// it: the most accurate (line 0.19 mm RMSE against 0.30 for `run` and 0.62 for `skeleton`, volume
-    /// within 0.07 %), +20 % instructions over `skeleton`.
+    /// it: the most accurate of the three, for more instructions than either (docs/method.md, "Areas
+    /// and volume come from the stripe's centre line").
     #[default]
     Gray,
 }
@@ -256,7 +258,8 @@ pub fn detect(view: &RoiView, params: &ImageParams) -> FrameFeatures {
     let t2 = Instant::now();
     // The small-piece filter keeps specks above the line from being taken for it by the topmost rule. The
     // path passes over them by itself, and removing them first would cost it pieces of a faint line
-    // (harsh rows up to 0.6 mm worse), so with the path they are only counted, for the dusty warning.
+    // (docs/method.md, "The small-piece filter"), so with the path they are only counted, for the
+    // dusty warning.
     let specks_left_out = match params.line_choice {
         LineChoice::Topmost => {
             prune::remove_small_components(&mut thinned, params.min_component_px)
@@ -270,7 +273,7 @@ pub fn detect(view: &RoiView, params: &ImageParams) -> FrameFeatures {
         LineChoice::Topmost => prune::topmost_per_column(&thinned),
         LineChoice::Path => path::choose_line(&thinned, &params.path),
     };
-    prune::reject_outlier_pieces(&mut skeleton, &thinned, &params.continuity);
+    continuity::reject_outlier_pieces(&mut skeleton, &thinned, &params.continuity);
     let t3 = Instant::now();
     let (features, dense) = if params.method == Method::Subpixel {
         subpixel_features(view, &skeleton, params)
@@ -337,14 +340,14 @@ fn detect_on_stripe(view: &RoiView, params: &ImageParams) -> FrameFeatures {
     let chosen = path::choose_line_on_stripe_in(&binary, &occupied, &params.stripe_path);
     let (mut skeleton, specks_left_out) = (chosen.line, chosen.specks);
     // The continuity test's pieces run on across the gaps the path steps over for free
-    // ([`prune::ContinuityParams::chain_gap_px`]). A replaced piece takes the next foreground pixel
+    // ([`continuity::ContinuityParams::chain_gap_px`]). A replaced piece takes the next foreground pixel
     // below it on the line's level: the top of a run, moved to the run's middle as the path's rows are.
-    let continuity = prune::ContinuityParams {
+    let chained = continuity::ContinuityParams {
         chain_gap_px: params.stripe_path.max_gap,
         chain_slope: params.stripe_path.gap_slope,
         ..params.continuity
     };
-    if prune::reject_outlier_pieces(&mut skeleton, &binary, &continuity) > 0 {
+    if continuity::reject_outlier_pieces(&mut skeleton, &binary, &chained) > 0 {
         prune::centre_on_runs(&mut skeleton, &binary);
     }
     let t3 = Instant::now();
@@ -363,7 +366,7 @@ fn detect_on_stripe(view: &RoiView, params: &ImageParams) -> FrameFeatures {
 
 /// The chosen detector on an already pruned skeleton ([`Method::Subpixel`] needs the gray image
 /// and falls back to [`Method::Simplify`] here).
-pub fn detect_on_skeleton(skeleton: &Skeleton, params: &ImageParams) -> Vec<PixelPoint> {
+fn detect_on_skeleton(skeleton: &Skeleton, params: &ImageParams) -> Vec<PixelPoint> {
     match params.method {
         Method::Paper => features::paper(skeleton, &params.paper),
         Method::PaperAdjacent => {
@@ -506,7 +509,7 @@ mod tests {
         let out = process_frame(&white, Roi::full(64, 32), &ImageParams::default()).expect("fits");
         assert!(out.skeleton.len() <= 64);
         // A ROI outside the frame is an error, not a panic.
-        assert!(
+        assert!(matches!(
             process_frame(
                 &dark,
                 Roi {
@@ -516,11 +519,14 @@ mod tests {
                     height: 10
                 },
                 &ImageParams::default()
-            )
-            .is_err()
-        );
+            ),
+            Err(PreprocessError::RoiOutside { .. })
+        ));
         let empty = Frame::Gray(::image::GrayImage::new(0, 0));
-        assert!(process_frame(&empty, Roi::full(0, 0), &ImageParams::default()).is_err());
+        assert!(matches!(
+            process_frame(&empty, Roi::full(0, 0), &ImageParams::default()),
+            Err(PreprocessError::EmptyFrame { .. })
+        ));
     }
 
     #[test]
@@ -539,6 +545,7 @@ mod tests {
         let run = detect(
             &view,
             &ImageParams {
+                method: Method::Paper,
                 centre_line: CentreLine::Run,
                 ..Default::default()
             },
@@ -549,6 +556,7 @@ mod tests {
         let skeleton = detect(
             &view,
             &ImageParams {
+                method: Method::Paper,
                 centre_line: CentreLine::Skeleton,
                 ..Default::default()
             },
@@ -621,6 +629,7 @@ mod tests {
         // Without the filter the continuity test is off too: the line choice alone.
         let run = |line_choice: LineChoice, min_component_px: usize| {
             let mut params = ImageParams {
+                method: Method::Paper,
                 line_choice,
                 min_component_px,
                 ..ImageParams::default()

@@ -25,7 +25,8 @@ pub enum CentreEstimator {
     /// The centroid of `gray − half` over the pixels above half the stripe's own height above its
     /// local background (the darker end of the run): the stripe's core only, whatever the global
     /// threshold, the ambient or a flat, saturated or bloomed top. Unbiased on a sloping background,
-    /// but fewer pixels average less speckle: rows 0.47 against 0.46 mm on correlated speckle.
+    /// but fewer pixels average less speckle, and measured it loses to the centroid on every effect of
+    /// a real camera (docs/method.md, "flowtwin's detectors").
     HalfMax,
 }
 
@@ -83,7 +84,10 @@ pub struct Refined {
 /// pixel is not above the threshold in the gray image (it came from the median's smoothing) keeps
 /// the skeleton row. With [`SubpixelParams::outlier_factor`], outliers then take their neighbours'
 /// median ([`reject_outliers`]).
-pub fn refine(
+///
+/// The walk over each column's run is the detector's inner loop and stays one closure, so that the
+/// column view, the run's bounds and the two sums are one body the compiler keeps in registers.
+pub(crate) fn refine(
     view: &RoiView,
     skeleton: &Skeleton,
     threshold: u8,
@@ -267,7 +271,11 @@ fn replace_outliers(
 /// on these stripes), so the pixel skeleton reads about half a pixel high on a flat belt and less on
 /// slopes; a tare cannot remove a bias that depends on the slope. The run's midpoint has no such bias
 /// and needs only the binary image (no gray values), so it costs a few bit tests per column.
-pub fn run_centres(binary: &Bitmap, skeleton: &Skeleton, half_window: u16) -> Vec<PixelPoint> {
+pub(crate) fn run_centres(
+    binary: &Bitmap,
+    skeleton: &Skeleton,
+    half_window: u16,
+) -> Vec<PixelPoint> {
     let reach = half_window as isize;
     skeleton
         .pixels()
