@@ -240,3 +240,31 @@ impl ServerArgs {
         self.serve_web.then_some(self.web_port)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[derive(Debug, clap::Parser)]
+    struct Defaults {
+        #[command(flatten)]
+        detector: DetectorArgs,
+        #[command(flatten)]
+        geometry: GeometryArgs,
+    }
+
+    /// `serve` builds its conveyors' pipelines from the library's defaults, `run` from these flags: a
+    /// run without flags and a conveyor of the service measure alike only while the two agree.
+    #[test]
+    fn the_command_lines_defaults_are_the_librarys() {
+        let d = <Defaults as clap::Parser>::try_parse_from(["flowtwin"]).expect("no flags");
+        assert_eq!(
+            format!("{:?}", d.detector.params()),
+            format!("{:?}", ImageParams::default())
+        );
+        assert_eq!(
+            format!("{:?}", d.geometry.params()),
+            format!("{:?}", GeometryParams::default())
+        );
+    }
+}

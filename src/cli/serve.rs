@@ -1,22 +1,18 @@
 //! `flowtwin serve`: the plant service. One process for one or several conveyors (a pipeline thread
 //! each), their measurements, totals and alarms over MQTT, OPC UA and Modbus TCP, their twins streamed
-//! to Rerun. The site file becomes the service's plan here ([`plan`], [`opener`]); the service itself
-//! is `flowtwin_plant`.
-
-mod opener;
-mod plan;
+//! to Rerun. Here: the command line, the embedded broker and the viewer server when asked; the site
+//! file becomes the plan and the plan the service in `flowtwin_plant`.
 
 use std::path::PathBuf;
 use std::time::Duration;
 
 use flowtwin_plant::config::{SiteConfig, SourceSpec};
 use flowtwin_plant::log::LogFormat;
-use flowtwin_plant::{Log, ServicePlan, ServiceSummary};
+use flowtwin_plant::{Links, Log, ServicePlan, ServiceSummary};
 
 use super::interrupt::Interrupt;
 use super::options::ServerArgs;
 use super::values;
-use plan::{Site, Twins};
 
 const EXAMPLES: &str = "\
 Examples:
@@ -72,52 +68,36 @@ pub fn run(args: ServeArgs) -> anyhow::Result<std::process::ExitCode> {
         Interrupt::never()
     });
     let config = load_site(&args)?;
-    let site = Site {
-        config: &config,
-        file: args
-            .config
-            .as_ref()
-            .map_or_else(|| "the site".into(), |p| p.display().to_string()),
-    };
-    let opcua = site.opcua()?;
-    let modbus = site.modbus()?;
+    let file = args
+        .config
+        .as_ref()
+        .map_or_else(|| "the site".into(), |p| p.display().to_string());
     // The twins: streamed to the site file's viewer, or into a gRPC server of our own (with the web
     // viewer) when asked.
-    let hub = host_twins(&args.server, &site, &log)?;
-    let twins = hub
+    let hub = host_twins(&args.server, &config, &file, &log)?;
+    let twins_url = hub
         .as_ref()
         .map(|h| h.grpc_url.clone())
-        .or_else(|| config.rerun.as_ref().map(|r| r.connect.clone()))
-        .map(|url| Twins::new(&config, url));
+        .or_else(|| config.rerun.as_ref().map(|r| r.connect.clone()));
     // Without a broker named, the embedded one.
     let embedded = config.mqtt.enabled && config.mqtt.url.is_none();
-    let url = broker_url(&config, &log)?;
-    let broker = url.clone().map(|u| site.broker(u)).transpose()?;
-    let conveyors = config
-        .conveyor
-        .iter()
-        .map(|c| site.conveyor(c, broker.as_ref(), twins.as_ref()))
-        .collect::<anyhow::Result<Vec<_>>>()?;
+    let broker_url = broker_url(&config, &log)?;
+    let links = Links {
+        broker_url: broker_url.clone(),
+        twins_url,
+    };
+    let plan = ServicePlan::from_site(&config, &file, links)?;
     let site_name = config.site.name.get_ref();
     log.info(format_args!(
         "site {site_name}: {} conveyor(s), a measurement every {} s{}, totals in {}",
-        conveyors.len(),
+        plan.conveyors.len(),
         config.mqtt.publish_every_s,
-        url.as_ref().map_or_else(
+        broker_url.as_ref().map_or_else(
             || ", no MQTT".to_string(),
             |u| format!(" to {u} under {}/{site_name}/", config.mqtt.topic_prefix)
         ),
         config.site.state_dir.display()
     ));
-    let plan = ServicePlan {
-        conveyors,
-        state_dir: config.site.state_dir.clone(),
-        shifts: config.shift_starts(),
-        publish_every_s: config.mqtt.publish_every_s,
-        alarms: config.alarms,
-        opcua,
-        modbus,
-    };
     let duration = args.duration.map(Duration::from_secs_f64);
     let summary = flowtwin_plant::serve(plan, log, interrupt.flag(), duration)?;
     drop(hub);
@@ -170,17 +150,17 @@ fn broker_url(config: &SiteConfig, log: &Log) -> anyhow::Result<Option<String>> 
 /// site, so not beside the site file's `[rerun] connect`.
 fn host_twins(
     server: &ServerArgs,
-    site: &Site<'_>,
+    config: &SiteConfig,
+    file: &str,
     log: &Log,
 ) -> anyhow::Result<Option<flowtwin_viz::ViewerHub>> {
     if !server.any() {
         return Ok(None);
     }
-    if site.config.rerun.is_some() {
+    if config.rerun.is_some() {
         anyhow::bail!(
-            "{}: [rerun] connect and --serve-web/--serve-grpc: the twins go to one viewer; \
-             drop one (a viewer of the served gRPC stream opens it with `rerun --connect`)",
-            site.file
+            "{file}: [rerun] connect and --serve-web/--serve-grpc: the twins go to one viewer; \
+             drop one (a viewer of the served gRPC stream opens it with `rerun --connect`)"
         );
     }
     let hub = flowtwin_viz::ViewerHub::host(

@@ -12,7 +12,8 @@
 //! - the OPC UA ([`opcua`]) and Modbus TCP ([`modbus`]) servers read the board: one measurement
 //!   record, three transports.
 //!
-//! [`run`] takes the shutdown as a future (the stop flag of Ctrl-C / SIGTERM, or a duration, through
+//! [`ServicePlan::from_site`] turns a checked site file ([`config::SiteConfig`]) into the plan: every
+//! conveyor with its source, link and twin, the servers. [`run`] takes the shutdown as a future (the stop flag of Ctrl-C / SIGTERM, or a duration, through
 //! [`serve`]); the stop closes the last period, lets the pipelines finish, stops the servers, writes
 //! the totals and leaves each link with `offline`. Topics, nodes, registers and payloads:
 //! docs/formats.md.
@@ -33,6 +34,7 @@ pub mod period;
 mod pipeline;
 pub mod plan;
 mod service;
+pub mod site;
 pub mod speed;
 pub mod totals;
 
@@ -43,3 +45,4 @@ pub use plan::{
     ConveyorMqtt, ConveyorPlan, OpenError, OpenedSource, ServicePlan, SourceOpener, Topics,
 };
 pub use service::{ConveyorSummary, ServiceError, ServiceSummary, run, serve};
+pub use site::{Links, SiteError};

@@ -1,5 +1,5 @@
-//! What the service is asked to run: the site file, checked and turned into conveyors with their
-//! sources, links and limits by the command line.
+//! What the service is asked to run: conveyors with their sources, links and limits, and the
+//! servers ([`ServicePlan::from_site`] makes it from a site file).
 
 use std::path::PathBuf;
 use std::sync::Arc;

@@ -1,25 +1,86 @@
-//! The site file turned into the service's plan: the OPC UA and Modbus servers it names, and each
-//! conveyor with its source, its MQTT link and its twin.
+//! The site file turned into the service's plan ([`ServicePlan::from_site`]): the OPC UA and Modbus
+//! servers it names, and each conveyor with its source, its MQTT link and its twin.
 
+mod opener;
+
+use std::path::PathBuf;
 use std::sync::Mutex;
 
-use flowtwin_plant::config::{
-    ConveyorSection, SiteConfig, SourceSpec, listen_addr, parse_opcua_endpoint,
-};
-use flowtwin_plant::modbus::ModbusPlan;
-use flowtwin_plant::mqtt::MqttSettings;
-use flowtwin_plant::opcua::OpcUaPlan;
-use flowtwin_plant::speed::SpeedCell;
-use flowtwin_plant::{ConveyorMqtt, ConveyorPlan, Topics};
 use flowtwin_viz::RecorderOptions;
 
-use super::opener::Opener;
+use crate::config::{
+    ConveyorSection, EndpointError, ListenError, SiteConfig, SourceSpec, SourceSpecError,
+    listen_addr, parse_opcua_endpoint,
+};
+use crate::measurement::offline_status;
+use crate::modbus::ModbusPlan;
+use crate::mqtt::MqttSettings;
+use crate::opcua::OpcUaPlan;
+use crate::plan::{ConveyorMqtt, ConveyorPlan, ServicePlan, Topics};
+use crate::speed::SpeedCell;
+use opener::Opener;
+
+/// A site file that names something the service cannot use; each names the file and the key.
+#[derive(Debug, thiserror::Error)]
+pub enum SiteError {
+    #[error("{file}: opcua.endpoint: {source}")]
+    OpcUaEndpoint { file: String, source: EndpointError },
+    #[error("{file}: modbus.listen: `{listen}`: {source}")]
+    ModbusListen {
+        file: String,
+        listen: String,
+        source: ListenError,
+    },
+    #[error("{}: [mqtt] ca_file: cannot read: {source}", path.display())]
+    CaFile {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{file}: conveyor {conveyor}: source {source}")]
+    Source {
+        file: String,
+        conveyor: String,
+        source: SourceSpecError,
+    },
+}
+
+/// Where the service's messages and twins go, decided by the caller (which may start the embedded
+/// broker or a viewer server of its own first).
+#[derive(Debug, Clone, Default)]
+pub struct Links {
+    /// The broker every conveyor's link connects to (none: no MQTT).
+    pub broker_url: Option<String>,
+    /// The gRPC URL the twins stream to (none: no twins).
+    pub twins_url: Option<String>,
+}
+
+impl ServicePlan {
+    /// The service a site file describes; `file` names it in messages (its path, or "the site").
+    pub fn from_site(config: &SiteConfig, file: &str, links: Links) -> Result<Self, SiteError> {
+        let site = Site { config, file };
+        let broker = links.broker_url.map(|u| site.broker(u)).transpose()?;
+        let twins = links.twins_url.map(|url| Twins::new(config, url));
+        let conveyors = config
+            .conveyor
+            .iter()
+            .map(|c| site.conveyor(c, broker.as_ref(), twins.as_ref()))
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(ServicePlan {
+            conveyors,
+            state_dir: config.site.state_dir.clone(),
+            shifts: config.shift_starts(),
+            publish_every_s: config.mqtt.publish_every_s,
+            alarms: config.alarms,
+            opcua: site.opcua()?,
+            modbus: site.modbus()?,
+        })
+    }
+}
 
 /// The site file and how messages name it.
-pub(super) struct Site<'a> {
-    pub config: &'a SiteConfig,
-    /// The file's path, or "the site" for the default one.
-    pub file: String,
+struct Site<'a> {
+    config: &'a SiteConfig,
+    file: &'a str,
 }
 
 impl Site<'_> {
@@ -28,15 +89,19 @@ impl Site<'_> {
     }
 
     /// `[opcua]`, checked: where it listens, the host its URLs carry, its users and certificates.
-    pub fn opcua(&self) -> anyhow::Result<Option<OpcUaPlan>> {
+    fn opcua(&self) -> Result<Option<OpcUaPlan>, SiteError> {
         let Some(o) = &self.config.opcua else {
             return Ok(None);
         };
-        let (mut host, listen) = parse_opcua_endpoint(o.endpoint.get_ref())
-            .map_err(|e| anyhow::anyhow!("{}: opcua.endpoint: {e}", self.file))?;
+        let (mut host, listen) = parse_opcua_endpoint(o.endpoint.get_ref()).map_err(|source| {
+            SiteError::OpcUaEndpoint {
+                file: self.file.to_owned(),
+                source,
+            }
+        })?;
         if listen.ip().is_unspecified() {
             // Listening everywhere: the URLs name this machine.
-            host = flowtwin_plant::opcua::this_host();
+            host = crate::opcua::this_host();
         }
         Ok(Some(OpcUaPlan {
             listen,
@@ -57,25 +122,24 @@ impl Site<'_> {
     }
 
     /// `[modbus]`, checked.
-    pub fn modbus(&self) -> anyhow::Result<Option<ModbusPlan>> {
+    fn modbus(&self) -> Result<Option<ModbusPlan>, SiteError> {
         let Some(m) = &self.config.modbus else {
             return Ok(None);
         };
-        let listen = listen_addr(m.listen.get_ref()).map_err(|e| {
-            anyhow::anyhow!(
-                "{}: modbus.listen: `{}`: {e}",
-                self.file,
-                m.listen.get_ref()
-            )
+        let listen = listen_addr(m.listen.get_ref()).map_err(|source| SiteError::ModbusListen {
+            file: self.file.to_owned(),
+            listen: m.listen.get_ref().clone(),
+            source,
         })?;
         Ok(Some(ModbusPlan { listen }))
     }
 
     /// What every conveyor's link shares: the broker's URL and its certificate authority.
-    pub fn broker(&self, url: String) -> anyhow::Result<Broker> {
+    fn broker(&self, url: String) -> Result<Broker, SiteError> {
         let ca_pem = match &self.config.mqtt.ca_file {
-            Some(p) => Some(std::fs::read(p).map_err(|e| {
-                anyhow::anyhow!("{}: [mqtt] ca_file: cannot read: {e}", p.display())
+            Some(p) => Some(std::fs::read(p).map_err(|source| SiteError::CaFile {
+                path: p.clone(),
+                source,
             })?),
             None => None,
         };
@@ -83,14 +147,18 @@ impl Site<'_> {
     }
 
     /// One conveyor as the service runs it.
-    pub fn conveyor(
+    fn conveyor(
         &self,
         c: &ConveyorSection,
         broker: Option<&Broker>,
         twins: Option<&Twins>,
-    ) -> anyhow::Result<ConveyorPlan> {
+    ) -> Result<ConveyorPlan, SiteError> {
         let name = c.name.get_ref().clone();
-        let spec = SourceSpec::parse(c.source.get_ref())?;
+        let spec = SourceSpec::parse(c.source.get_ref()).map_err(|source| SiteError::Source {
+            file: self.file.to_owned(),
+            conveyor: name.clone(),
+            source,
+        })?;
         let speed = c.speed_topic.as_ref().map(|_| SpeedCell::default());
         let topics = Topics {
             measurements: self.config.topic(&name, "measurements"),
@@ -133,10 +201,7 @@ impl Site<'_> {
             username: m.username.clone(),
             password: m.password.clone(),
             ca_pem: b.ca_pem.clone(),
-            will: Some((
-                topics.status.clone(),
-                flowtwin_plant::offline_status(chrono::Utc::now()),
-            )),
+            will: Some((topics.status.clone(), offline_status(chrono::Utc::now()))),
             queue_limit: m.queue_messages,
             subscribe: c.speed_topic.iter().cloned().collect(),
         }
@@ -144,21 +209,21 @@ impl Site<'_> {
 }
 
 /// The broker every conveyor's link connects to.
-pub(super) struct Broker {
-    pub url: String,
-    pub ca_pem: Option<Vec<u8>>,
+struct Broker {
+    url: String,
+    ca_pem: Option<Vec<u8>>,
 }
 
 /// Where the twins go: one recording for the site, each conveyor under its prefix.
-pub(super) struct Twins {
-    pub url: String,
-    pub recording_id: String,
+struct Twins {
+    url: String,
+    recording_id: String,
     /// `site/conveyor` of every conveyor.
-    pub prefixes: Vec<String>,
+    prefixes: Vec<String>,
 }
 
 impl Twins {
-    pub fn new(site: &SiteConfig, url: String) -> Twins {
+    fn new(site: &SiteConfig, url: String) -> Twins {
         let name = site.site.name.get_ref();
         Twins {
             url,

@@ -1,32 +1,22 @@
 //! Opens a conveyor's source as its site file says: the simulator (tared once on its own empty
-//! belt), a frames directory or a video, with the pipeline settings `flowtwin run` would use, and
-//! the belt speed from a topic when the site names one.
+//! belt), a frames directory or a video, with the pipeline settings `flowtwin run` uses by default
+//! (the library's defaults), and the belt speed from a topic when the site names one.
 
 use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, Mutex};
 
-use clap::Parser;
-
 use flowtwin_core::geometry::calibration::Calibration;
 use flowtwin_core::geometry::measure::BeltProfile;
+use flowtwin_core::geometry::reconstruct::GeometryParams;
+use flowtwin_core::image::stage::ImageParams;
 use flowtwin_io::FrameSource;
 use flowtwin_io::recorded::{RecordedInput, Recording};
 use flowtwin_pipeline::PipelineConfig;
-use flowtwin_plant::config::{ConveyorSection, SourceSpec};
-use flowtwin_plant::speed::{SpeedCell, SpeedFromTopic};
-use flowtwin_plant::{OpenError, OpenedSource, SourceOpener};
 use flowtwin_sim::endless::EndlessSim;
 
-use crate::cli::options::{DetectorArgs, GeometryArgs};
-
-/// The run command's detector and geometry defaults, as `flowtwin run` has them.
-#[derive(Debug, Parser)]
-struct Defaults {
-    #[command(flatten)]
-    detector: DetectorArgs,
-    #[command(flatten)]
-    geometry: GeometryArgs,
-}
+use crate::config::{ConveyorSection, SourceSpec};
+use crate::plan::{OpenError, OpenedSource, SourceOpener};
+use crate::speed::{SpeedCell, SpeedFromTopic};
 
 /// One conveyor's source.
 pub(super) struct Opener {
@@ -55,10 +45,9 @@ impl SourceOpener for Opener {
 
 impl Opener {
     fn base_config(&self, calibration: Calibration) -> PipelineConfig {
-        let d = Defaults::parse_from(["serve"]);
-        let mut geometry = d.geometry.params();
+        let mut geometry = GeometryParams::default();
         geometry.surface.keep_mm = Some(self.conveyor.conveyor_m * 1000.0);
-        let mut config = PipelineConfig::new(d.detector.params(), geometry, calibration);
+        let mut config = PipelineConfig::new(ImageParams::default(), geometry, calibration);
         config.bulk_density_kg_m3 = self.conveyor.density_t_m3.map(|d| d * 1000.0);
         config.workers = self.conveyor.workers;
         config.realtime = self.conveyor.realtime;
