@@ -20,15 +20,15 @@ use opcua::types::{
 };
 use rumqttc::{Client, Event, MqttOptions, Packet, QoS};
 
-struct Ports {
-    mqtt: u16,
-    opcua: u16,
-    modbus: u16,
+pub(crate) struct Ports {
+    pub(crate) mqtt: u16,
+    pub(crate) opcua: u16,
+    pub(crate) modbus: u16,
 }
 
 /// A site with one simulated conveyor (density 1.6), the embedded broker, OPC UA with the user
 /// `operator`, and Modbus, all on free ports; periods of 0.5 s.
-fn site_file(dir: &Path) -> (PathBuf, Ports) {
+pub(crate) fn site_file(dir: &Path) -> (PathBuf, Ports) {
     let ports = Ports {
         mqtt: free_port(),
         opcua: free_port(),
@@ -52,13 +52,13 @@ fn site_file(dir: &Path) -> (PathBuf, Ports) {
 }
 
 /// The service, stopped with SIGTERM when dropped; its stderr is kept for the failure messages.
-struct Serve {
+pub(crate) struct Serve {
     child: Option<Child>,
     stderr: Arc<Mutex<String>>,
 }
 
 impl Serve {
-    fn start(site: &Path, ports: &Ports) -> Serve {
+    pub(crate) fn start(site: &Path, ports: &Ports) -> Serve {
         let mut child = Command::new(env!("CARGO_BIN_EXE_flowtwin"))
             .arg("serve")
             .arg("--config")
@@ -101,7 +101,7 @@ impl Serve {
     }
 
     /// SIGTERM, and the exit status 128 + 15 a clean stop gives.
-    fn stop(mut self) -> String {
+    pub(crate) fn stop(mut self) -> String {
         let mut child = self.child.take().expect("running");
         let _ = Command::new("kill")
             .arg("-TERM")
@@ -125,13 +125,13 @@ impl Drop for Serve {
 }
 
 /// Every `measurements` message of the embedded broker.
-struct Subscriber {
+pub(crate) struct Subscriber {
     seen: Arc<Mutex<Vec<serde_json::Value>>>,
     client: Client,
 }
 
 impl Subscriber {
-    fn start(port: u16) -> Subscriber {
+    pub(crate) fn start(port: u16) -> Subscriber {
         let mut o = MqttOptions::new("scada-test", "127.0.0.1", port);
         o.set_keep_alive(Duration::from_secs(5));
         let (client, mut conn) = Client::new(o, 100);
@@ -158,7 +158,7 @@ impl Subscriber {
         Subscriber { seen, client }
     }
 
-    fn find(&self, time: &str) -> Option<serde_json::Value> {
+    pub(crate) fn find(&self, time: &str) -> Option<serde_json::Value> {
         self.seen
             .lock()
             .expect("seen")
@@ -174,7 +174,7 @@ impl Drop for Subscriber {
     }
 }
 
-fn runtime() -> tokio::runtime::Runtime {
+pub(crate) fn runtime() -> tokio::runtime::Runtime {
     tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
@@ -329,133 +329,11 @@ fn opc_ua_clients_browse_read_subscribe_and_only_a_user_resets_the_totalizer() {
             .await
             .unwrap_or_else(|e| panic!("anonymous session: {e}\n{}", serve.stderr()));
         let ns = namespace_index(&anon).await;
-
-        // Browse Objects → Conveyors → c1.
-        let objects = children(&anon, ObjectId::ObjectsFolder.into()).await;
-        assert!(objects.contains(&"Conveyors".to_string()), "{objects:?}");
-        assert_eq!(children(&anon, ns_node(ns, "Conveyors")).await, vec!["c1"]);
-        let c1 = children(&anon, ns_node(ns, "Conveyors/c1")).await;
-        for name in VARIABLES
-            .iter()
-            .chain(&["State", "Alarms", "ResetTotalizer"])
-        {
-            assert!(c1.contains(&name.to_string()), "{name} missing in {c1:?}");
-        }
-        let alarms = children(&anon, ns_node(ns, "Conveyors/c1/Alarms")).await;
-        assert!(alarms.contains(&"camera_lost".to_string()), "{alarms:?}");
-        assert_eq!(alarms.len(), 11, "{alarms:?}");
-
-        // Engineering units: UNECE codes as unitId.
-        let eu = read_values(
-            &anon,
-            &[ns_node(ns, "Conveyors/c1/VolumeFlow/EngineeringUnits")],
-        )
-        .await;
-        let Some(Variant::ExtensionObject(o)) = &eu[0].value else {
-            panic!("EngineeringUnits: {eu:?}")
-        };
-        let eu = o.inner_as::<EUInformation>().expect("an EUInformation");
-        assert_eq!(eu.unit_id, 0x4D5148, "MQH (m³/h)");
-        assert_eq!(eu.display_name.text.as_ref(), "m³/h");
-
-        // Every variable, once the first period has closed.
+        browse_the_address_space(&anon, ns).await;
         first_period(&anon, ns).await;
-        let ids: Vec<NodeId> = VARIABLES
-            .iter()
-            .map(|v| ns_node(ns, &format!("Conveyors/c1/{v}")))
-            .chain([ns_node(ns, "Conveyors/c1/State")])
-            .collect();
-        let first = read_values(&anon, &ids).await;
-        for (name, v) in VARIABLES.iter().zip(&first) {
-            assert!(v.status.is_some_and(|s| s.is_good()), "{name}: {v:?}");
-            assert!(double(v).is_finite(), "{name}: {v:?}");
-            let ts = v.source_timestamp.expect("a source timestamp").as_chrono();
-            let age = (chrono::Utc::now() - ts).num_milliseconds();
-            assert!(
-                (-100..3000).contains(&age),
-                "{name}: source time {ts}, {age} ms old"
-            );
-        }
-        assert!(
-            (double(&first[5]) - 6.0).abs() < 0.1,
-            "high-speed: 6 m/s, got {:?}",
-            first[5]
-        );
-        let Some(Variant::String(state)) = &first[10].value else {
-            panic!("State: {:?}", first[10])
-        };
-        assert!(
-            ["ok", "warning", "fault"].contains(&state.as_ref()),
-            "{state}"
-        );
-        // The values are those of the MQTT message of the same period.
-        let time = opcua_time(&first[0]);
-        let m = wait_for_message(&mqtt, &time).await;
-        for (name, key, v) in [
-            ("VolumeFlow", "volume_flow_m3_h", &first[0]),
-            ("MassFlow", "mass_flow_t_h", &first[1]),
-            ("CrossSection", "area_mm2", &first[2]),
-            ("BeltSpeed", "belt_speed_m_s", &first[5]),
-            ("MasterTotalizer", "total_t", &first[7]),
-        ] {
-            if opcua_time(v) == time {
-                let want = m[key].as_f64().expect(key);
-                assert!(
-                    (double(v) - want).abs() <= 1e-9 * want.abs().max(1.0),
-                    "{name}: {v:?} vs {key} {want}"
-                );
-            }
-        }
-
-        // A subscription sees MasterTotalizer grow, period after period.
-        let got = Arc::new(Mutex::new(Vec::<f64>::new()));
-        let g = got.clone();
-        let sub = anon
-            .create_subscription(
-                Duration::from_millis(100),
-                100,
-                20,
-                1000,
-                0,
-                true,
-                DataChangeCallback::new(move |v, _| {
-                    if let Some(Variant::Double(d)) = v.value {
-                        g.lock().expect("got").push(d);
-                    }
-                }),
-            )
-            .await
-            .expect("subscription");
-        let made = anon
-            .create_monitored_items(
-                sub,
-                TimestampsToReturn::Both,
-                vec![MonitoredItemCreateRequest {
-                    item_to_monitor: ReadValueId {
-                        node_id: ns_node(ns, "Conveyors/c1/MasterTotalizer"),
-                        attribute_id: AttributeId::Value as u32,
-                        ..Default::default()
-                    },
-                    monitoring_mode: MonitoringMode::Reporting,
-                    requested_parameters: MonitoringParameters {
-                        sampling_interval: 0.0,
-                        queue_size: 10,
-                        discard_oldest: true,
-                        ..Default::default()
-                    },
-                }],
-            )
-            .await
-            .expect("monitored item");
-        assert!(made[0].result.status_code.is_good(), "{made:?}");
-
-        // A client that sends garbage to the OPC UA port loses only its own connection.
-        let mut junk = std::net::TcpStream::connect(("127.0.0.1", ports.opcua)).expect("connect");
-        let _ = junk.write_all(b"GET / HTTP/1.1\r\nHost: x\r\n\r\n\x00\xff\x13\x37");
-        junk.set_read_timeout(Some(Duration::from_secs(5))).ok();
-        let mut buf = [0u8; 256];
-        let _ = junk.read(&mut buf);
-
+        let ids = every_variable_as_the_mqtt_message(&anon, ns, &mqtt).await;
+        let got = subscribe_to_the_master_totalizer(&anon, ns).await;
+        send_garbage_to(ports.opcua);
         tokio::time::sleep(Duration::from_secs(4)).await;
         let seen = got.lock().expect("got").clone();
         assert!(
@@ -466,95 +344,273 @@ fn opc_ua_clients_browse_read_subscribe_and_only_a_user_resets_the_totalizer() {
             seen.windows(2).all(|w| w[1] >= w[0]) && seen.last() > seen.first(),
             "MasterTotalizer grows: {seen:?}"
         );
-
-        // Bad requests: an unknown node, a write to a read-only one, an anonymous method call.
-        let unknown = read_values(&anon, &[ns_node(ns, "Conveyors/c9/VolumeFlow")]).await;
-        assert_eq!(
-            unknown[0].status,
-            Some(StatusCode::BadNodeIdUnknown),
-            "{unknown:?}"
-        );
-        let written = anon
-            .write(&[WriteValue {
-                node_id: ns_node(ns, "Conveyors/c1/VolumeFlow"),
-                attribute_id: AttributeId::Value as u32,
-                index_range: Default::default(),
-                value: DataValue::new_now(Variant::Double(0.0)),
-            }])
-            .await
-            .expect("write answered");
-        assert!(
-            [StatusCode::BadNotWritable, StatusCode::BadUserAccessDenied].contains(&written[0]),
-            "{written:?}"
-        );
-        let reset = CallMethodRequest {
-            object_id: ns_node(ns, "Conveyors/c1"),
-            method_id: ns_node(ns, "Conveyors/c1/ResetTotalizer"),
-            input_arguments: None,
-        };
-        let refused = anon.call_one(reset.clone()).await.expect("call answered");
-        assert_eq!(refused.status_code, StatusCode::BadUserAccessDenied);
-        let still = read_values(&anon, &ids).await;
-        assert!(
-            still[0].status.is_some_and(|s| s.is_good()),
-            "still served: {still:?}"
-        );
-
-        // A wrong password is refused; the configured user resets the totaliser.
-        let wrong = session(
-            &pki,
-            ports.opcua,
-            true,
-            IdentityToken::UserName("operator".into(), "not-the-password".into()),
-        )
-        .await;
-        assert!(wrong.is_err(), "a wrong password was let in");
-        let operator = session(
-            &pki,
-            ports.opcua,
-            true,
-            IdentityToken::UserName("operator".into(), "belt-scale-7".into()),
-        )
-        .await
-        .unwrap_or_else(|e| panic!("the operator's session: {e}\n{}", serve.stderr()));
-        let v = read_values(&operator, &ids).await;
-        let before = double(&v[6]);
-        assert!(before > 0.0, "a shift total before the reset: {v:?}");
-        let done = operator.call_one(reset).await.expect("call answered");
-        assert_eq!(done.status_code, StatusCode::Good, "{done:?}");
-        // The next period carries the reset.
-        tokio::time::sleep(Duration::from_millis(1200)).await;
-        let after = read_values(&anon, &ids).await;
-        assert!(
-            double(&after[6]) < before / 2.0,
-            "Totalizer {before} → {:?}",
-            after[6]
-        );
-        assert!(
-            double(&after[7]) >= double(&v[7]),
-            "MasterTotalizer is never reset"
-        );
-        let _ = operator.disconnect().await;
+        bad_requests_are_refused(&anon, ns, &ids).await;
+        let reset = only_the_operator_resets(&anon, ns, &ids, &pki, ports.opcua, &serve).await;
         let _ = anon.disconnect().await;
-        (before, double(&after[7]))
+        reset
     });
     let log = serve.stop();
+    assert!(
+        log.contains("c1: the shift totaliser was reset by an OPC UA user"),
+        "{log}"
+    );
+    let shift = the_reset_is_persisted(dir.path(), before_reset, master_at_reset);
+    // After a restart the reset holds: the shift total goes on from the reset, not from before it.
+    let serve = Serve::start(&site, &ports);
+    rt.block_on(the_reset_holds_after_a_restart(
+        &pki,
+        ports.opcua,
+        shift,
+        before_reset,
+    ));
+    serve.stop();
+}
+
+/// Objects → Conveyors → c1 with every variable, the alarms and the method; engineering units as
+/// UNECE codes.
+async fn browse_the_address_space(anon: &Session, ns: u16) {
+    let objects = children(anon, ObjectId::ObjectsFolder.into()).await;
+    assert!(objects.contains(&"Conveyors".to_string()), "{objects:?}");
+    assert_eq!(children(anon, ns_node(ns, "Conveyors")).await, vec!["c1"]);
+    let c1 = children(anon, ns_node(ns, "Conveyors/c1")).await;
+    for name in VARIABLES
+        .iter()
+        .chain(&["State", "Alarms", "ResetTotalizer"])
+    {
+        assert!(c1.contains(&name.to_string()), "{name} missing in {c1:?}");
+    }
+    let alarms = children(anon, ns_node(ns, "Conveyors/c1/Alarms")).await;
+    assert!(alarms.contains(&"camera_lost".to_string()), "{alarms:?}");
+    assert_eq!(alarms.len(), 11, "{alarms:?}");
+
+    // Engineering units: UNECE codes as unitId.
+    let eu = read_values(
+        anon,
+        &[ns_node(ns, "Conveyors/c1/VolumeFlow/EngineeringUnits")],
+    )
+    .await;
+    let Some(Variant::ExtensionObject(o)) = &eu[0].value else {
+        panic!("EngineeringUnits: {eu:?}")
+    };
+    let eu = o.inner_as::<EUInformation>().expect("an EUInformation");
+    assert_eq!(eu.unit_id, 0x4D5148, "MQH (m³/h)");
+    assert_eq!(eu.display_name.text.as_ref(), "m³/h");
+}
+
+/// Every variable once the first period has closed: good, finite, freshly stamped, and equal to the
+/// MQTT message of the same period. Returns the variables' ids (with `State` last).
+async fn every_variable_as_the_mqtt_message(
+    anon: &Session,
+    ns: u16,
+    mqtt: &Subscriber,
+) -> Vec<NodeId> {
+    let ids: Vec<NodeId> = VARIABLES
+        .iter()
+        .map(|v| ns_node(ns, &format!("Conveyors/c1/{v}")))
+        .chain([ns_node(ns, "Conveyors/c1/State")])
+        .collect();
+    let first = read_values(anon, &ids).await;
+    for (name, v) in VARIABLES.iter().zip(&first) {
+        assert!(v.status.is_some_and(|s| s.is_good()), "{name}: {v:?}");
+        assert!(double(v).is_finite(), "{name}: {v:?}");
+        let ts = v.source_timestamp.expect("a source timestamp").as_chrono();
+        let age = (chrono::Utc::now() - ts).num_milliseconds();
+        assert!(
+            (-100..3000).contains(&age),
+            "{name}: source time {ts}, {age} ms old"
+        );
+    }
+    assert!(
+        (double(&first[5]) - 6.0).abs() < 0.1,
+        "high-speed: 6 m/s, got {:?}",
+        first[5]
+    );
+    let Some(Variant::String(state)) = &first[10].value else {
+        panic!("State: {:?}", first[10])
+    };
+    assert!(
+        ["ok", "warning", "fault"].contains(&state.as_ref()),
+        "{state}"
+    );
+    // The values are those of the MQTT message of the same period.
+    let time = opcua_time(&first[0]);
+    let m = wait_for_message(mqtt, &time).await;
+    for (name, key, v) in [
+        ("VolumeFlow", "volume_flow_m3_h", &first[0]),
+        ("MassFlow", "mass_flow_t_h", &first[1]),
+        ("CrossSection", "area_mm2", &first[2]),
+        ("BeltSpeed", "belt_speed_m_s", &first[5]),
+        ("MasterTotalizer", "total_t", &first[7]),
+    ] {
+        if opcua_time(v) == time {
+            let want = m[key].as_f64().expect(key);
+            assert!(
+                (double(v) - want).abs() <= 1e-9 * want.abs().max(1.0),
+                "{name}: {v:?} vs {key} {want}"
+            );
+        }
+    }
+    ids
+}
+
+/// A subscription to MasterTotalizer; the values it is notified of.
+async fn subscribe_to_the_master_totalizer(anon: &Session, ns: u16) -> Arc<Mutex<Vec<f64>>> {
+    // A subscription sees MasterTotalizer grow, period after period.
+    let got = Arc::new(Mutex::new(Vec::<f64>::new()));
+    let g = got.clone();
+    let sub = anon
+        .create_subscription(
+            Duration::from_millis(100),
+            100,
+            20,
+            1000,
+            0,
+            true,
+            DataChangeCallback::new(move |v, _| {
+                if let Some(Variant::Double(d)) = v.value {
+                    g.lock().expect("got").push(d);
+                }
+            }),
+        )
+        .await
+        .expect("subscription");
+    let made = anon
+        .create_monitored_items(
+            sub,
+            TimestampsToReturn::Both,
+            vec![MonitoredItemCreateRequest {
+                item_to_monitor: ReadValueId {
+                    node_id: ns_node(ns, "Conveyors/c1/MasterTotalizer"),
+                    attribute_id: AttributeId::Value as u32,
+                    ..Default::default()
+                },
+                monitoring_mode: MonitoringMode::Reporting,
+                requested_parameters: MonitoringParameters {
+                    sampling_interval: 0.0,
+                    queue_size: 10,
+                    discard_oldest: true,
+                    ..Default::default()
+                },
+            }],
+        )
+        .await
+        .expect("monitored item");
+    assert!(made[0].result.status_code.is_good(), "{made:?}");
+    got
+}
+
+/// A client that sends garbage to the OPC UA port loses only its own connection.
+fn send_garbage_to(port: u16) {
+    let mut junk = std::net::TcpStream::connect(("127.0.0.1", port)).expect("connect");
+    let _ = junk.write_all(b"GET / HTTP/1.1\r\nHost: x\r\n\r\n\x00\xff\x13\x37");
+    junk.set_read_timeout(Some(Duration::from_secs(5))).ok();
+    let mut buf = [0u8; 256];
+    let _ = junk.read(&mut buf);
+}
+
+/// An unknown node, a write to a read-only one and an anonymous method call are refused, and the
+/// session is still served.
+async fn bad_requests_are_refused(anon: &Session, ns: u16, ids: &[NodeId]) {
+    let unknown = read_values(anon, &[ns_node(ns, "Conveyors/c9/VolumeFlow")]).await;
+    assert_eq!(
+        unknown[0].status,
+        Some(StatusCode::BadNodeIdUnknown),
+        "{unknown:?}"
+    );
+    let written = anon
+        .write(&[WriteValue {
+            node_id: ns_node(ns, "Conveyors/c1/VolumeFlow"),
+            attribute_id: AttributeId::Value as u32,
+            index_range: Default::default(),
+            value: DataValue::new_now(Variant::Double(0.0)),
+        }])
+        .await
+        .expect("write answered");
+    assert!(
+        [StatusCode::BadNotWritable, StatusCode::BadUserAccessDenied].contains(&written[0]),
+        "{written:?}"
+    );
+    let reset = CallMethodRequest {
+        object_id: ns_node(ns, "Conveyors/c1"),
+        method_id: ns_node(ns, "Conveyors/c1/ResetTotalizer"),
+        input_arguments: None,
+    };
+    let refused = anon.call_one(reset.clone()).await.expect("call answered");
+    assert_eq!(refused.status_code, StatusCode::BadUserAccessDenied);
+    let still = read_values(anon, ids).await;
+    assert!(
+        still[0].status.is_some_and(|s| s.is_good()),
+        "still served: {still:?}"
+    );
+}
+
+/// A wrong password is refused; the configured user resets the shift totaliser, never the master.
+/// Returns the shift total before the reset and the master total after it.
+async fn only_the_operator_resets(
+    anon: &Session,
+    ns: u16,
+    ids: &[NodeId],
+    pki: &Path,
+    port: u16,
+    serve: &Serve,
+) -> (f64, f64) {
+    let reset = CallMethodRequest {
+        object_id: ns_node(ns, "Conveyors/c1"),
+        method_id: ns_node(ns, "Conveyors/c1/ResetTotalizer"),
+        input_arguments: None,
+    };
+    let wrong = session(
+        pki,
+        port,
+        true,
+        IdentityToken::UserName("operator".into(), "not-the-password".into()),
+    )
+    .await;
+    assert!(wrong.is_err(), "a wrong password was let in");
+    let operator = session(
+        pki,
+        port,
+        true,
+        IdentityToken::UserName("operator".into(), "belt-scale-7".into()),
+    )
+    .await
+    .unwrap_or_else(|e| panic!("the operator's session: {e}\n{}", serve.stderr()));
+    let v = read_values(&operator, ids).await;
+    let before = double(&v[6]);
+    assert!(before > 0.0, "a shift total before the reset: {v:?}");
+    let done = operator.call_one(reset).await.expect("call answered");
+    assert_eq!(done.status_code, StatusCode::Good, "{done:?}");
+    // The next period carries the reset.
+    tokio::time::sleep(Duration::from_millis(1200)).await;
+    let after = read_values(anon, ids).await;
+    assert!(
+        double(&after[6]) < before / 2.0,
+        "Totalizer {before} → {:?}",
+        after[6]
+    );
+    assert!(
+        double(&after[7]) >= double(&v[7]),
+        "MasterTotalizer is never reset"
+    );
+    let _ = operator.disconnect().await;
+    (before, double(&after[7]))
+}
+
+/// The server's key is private to it, and the totals file holds the reset; returns the persisted
+/// shift total.
+fn the_reset_is_persisted(dir: &Path, before_reset: f64, master_at_reset: f64) -> f64 {
     #[cfg(unix)]
     {
         use std::os::unix::fs::PermissionsExt;
-        let key = dir.path().join("state/opcua-pki/private/private.pem");
+        let key = dir.join("state/opcua-pki/private/private.pem");
         let mode = std::fs::metadata(&key)
             .expect("the server's key")
             .permissions()
             .mode();
         assert_eq!(mode & 0o077, 0, "{}: mode {mode:o}", key.display());
     }
-    assert!(
-        log.contains("c1: the shift totaliser was reset by an OPC UA user"),
-        "{log}"
-    );
     let totals: serde_json::Value = serde_json::from_slice(
-        &std::fs::read(dir.path().join("state/c1.totals.json")).expect("totals file"),
+        &std::fs::read(dir.join("state/c1.totals.json")).expect("totals file"),
     )
     .expect("totals json");
     let shift = totals["shift_total_t"].as_f64().expect("shift total");
@@ -564,35 +620,35 @@ fn opc_ua_clients_browse_read_subscribe_and_only_a_user_resets_the_totalizer() {
         "persisted: shift {shift}, before the reset {before_reset}"
     );
     assert!(master >= master_at_reset, "{master} < {master_at_reset}");
+    shift
+}
 
-    // After a restart the reset holds: the shift total goes on from the reset, not from before it.
-    let serve = Serve::start(&site, &ports);
-    rt.block_on(async {
-        let anon = session(&pki, ports.opcua, false, IdentityToken::Anonymous)
-            .await
-            .expect("session after the restart");
-        let ns = namespace_index(&anon).await;
-        first_period(&anon, ns).await;
-        let v = read_values(
-            &anon,
-            &[
-                ns_node(ns, "Conveyors/c1/Totalizer"),
-                ns_node(ns, "Conveyors/c1/MasterTotalizer"),
-            ],
-        )
-        .await;
-        assert!(double(&v[0]) >= shift, "{v:?}");
-        assert!(
-            double(&v[1]) - double(&v[0]) >= before_reset * 0.99,
-            "the master total keeps what the reset took from the shift: {v:?}, before {before_reset}"
-        );
-        let _ = anon.disconnect().await;
-    });
-    serve.stop();
+/// After a restart the shift total goes on from the reset, and the master total still holds what
+/// the reset took from the shift.
+async fn the_reset_holds_after_a_restart(pki: &Path, port: u16, shift: f64, before_reset: f64) {
+    let anon = session(pki, port, false, IdentityToken::Anonymous)
+        .await
+        .expect("session after the restart");
+    let ns = namespace_index(&anon).await;
+    first_period(&anon, ns).await;
+    let v = read_values(
+        &anon,
+        &[
+            ns_node(ns, "Conveyors/c1/Totalizer"),
+            ns_node(ns, "Conveyors/c1/MasterTotalizer"),
+        ],
+    )
+    .await;
+    assert!(double(&v[0]) >= shift, "{v:?}");
+    assert!(
+        double(&v[1]) - double(&v[0]) >= before_reset * 0.99,
+        "the master total keeps what the reset took from the shift: {v:?}, before {before_reset}"
+    );
+    let _ = anon.disconnect().await;
 }
 
 /// A value's source timestamp as the MQTT `time` writes it.
-fn opcua_time(v: &DataValue) -> String {
+pub(crate) fn opcua_time(v: &DataValue) -> String {
     v.source_timestamp
         .map(|t| {
             t.as_chrono()
@@ -601,7 +657,7 @@ fn opcua_time(v: &DataValue) -> String {
         .unwrap_or_default()
 }
 
-async fn wait_for_message(mqtt: &Subscriber, time: &str) -> serde_json::Value {
+pub(crate) async fn wait_for_message(mqtt: &Subscriber, time: &str) -> serde_json::Value {
     let until = Instant::now() + Duration::from_secs(5);
     loop {
         if let Some(m) = mqtt.find(time) {
@@ -613,161 +669,4 @@ async fn wait_for_message(mqtt: &Subscriber, time: &str) -> serde_json::Value {
         );
         tokio::time::sleep(Duration::from_millis(50)).await;
     }
-}
-
-fn f32_at(regs: &[u16], at: usize) -> f32 {
-    f32::from_bits(((regs[at] as u32) << 16) | regs[at + 1] as u32)
-}
-
-/// A raw Modbus TCP request (MBAP header, unit 1) and its answer's PDU.
-fn raw_request(port: u16, pdu: &[u8]) -> Vec<u8> {
-    let mut s = std::net::TcpStream::connect(("127.0.0.1", port)).expect("connect");
-    s.set_read_timeout(Some(Duration::from_secs(5))).ok();
-    let mut frame = vec![0x12, 0x34, 0, 0];
-    frame.extend_from_slice(&((pdu.len() + 1) as u16).to_be_bytes());
-    frame.push(1);
-    frame.extend_from_slice(pdu);
-    s.write_all(&frame).expect("send");
-    let mut head = [0u8; 7];
-    s.read_exact(&mut head).expect("an answer's header");
-    assert_eq!(&head[..2], &[0x12, 0x34], "the transaction id comes back");
-    let len = u16::from_be_bytes([head[4], head[5]]) as usize;
-    let mut body = vec![0u8; len.saturating_sub(1)];
-    s.read_exact(&mut body).expect("an answer");
-    body
-}
-
-#[test]
-fn modbus_registers_carry_the_values_of_the_mqtt_message_of_the_same_period() {
-    use tokio_modbus::prelude::*;
-    let dir = tempfile::tempdir().expect("tmp");
-    let (site, ports) = site_file(dir.path());
-    let serve = Serve::start(&site, &ports);
-    let mqtt = Subscriber::start(ports.mqtt);
-    let addr: std::net::SocketAddr = format!("127.0.0.1:{}", ports.modbus).parse().expect("addr");
-    let rt = runtime();
-    rt.block_on(async {
-        let mut ctx = tcp::connect(addr).await.expect("a Modbus client connects");
-        let head = ctx
-            .read_input_registers(0, 5)
-            .await
-            .expect("answered")
-            .expect("the header");
-        assert_eq!(head[0], 1, "map version");
-        assert_eq!(head[2], 1, "one conveyor");
-        assert_eq!(&head[3..5], &[100, 100], "blocks of 100 from register 100");
-
-        // A garbage client loses only its own connection.
-        let mut junk = std::net::TcpStream::connect(addr).expect("connect");
-        // A whole frame whose protocol id is not Modbus's (0).
-        junk.write_all(&[0xde, 0xad, 0xbe, 0xef, 0x00, 0x03, 0x01, 0x04, 0x00])
-            .expect("send");
-        junk.set_read_timeout(Some(Duration::from_secs(5))).ok();
-        let mut buf = [0u8; 64];
-        assert!(
-            matches!(junk.read(&mut buf), Ok(0) | Err(_)),
-            "the connection of a client sending garbage is closed"
-        );
-
-        let mut matched = 0;
-        let mut last_total = 0.0f32;
-        let until = Instant::now() + Duration::from_secs(60);
-        // Four periods with frames, and material on the belt by the last.
-        while matched < 4 || last_total <= 0.0 {
-            assert!(
-                Instant::now() < until,
-                "only {matched} periods with frames matched, master total {last_total} t, in 60 s"
-            );
-            tokio::time::sleep(Duration::from_millis(100)).await;
-            let r = ctx
-                .read_input_registers(100, 30)
-                .await
-                .expect("answered")
-                .expect("the conveyor's block");
-            if r[1] == 3 {
-                continue; // no period closed yet
-            }
-            let ms = r[4..8].iter().fold(0u64, |acc, w| (acc << 16) | *w as u64);
-            let time = chrono::DateTime::from_timestamp_millis(ms as i64)
-                .expect("a time")
-                .to_rfc3339_opts(chrono::SecondsFormat::Millis, true);
-            let Some(m) = mqtt.find(&time) else { continue };
-            for (at, key) in [
-                (8, "volume_flow_m3_h"),
-                (10, "mass_flow_t_h"),
-                (12, "area_mm2"),
-                (14, "load_offset_mm"),
-                (16, "peak_height_mm"),
-                (18, "belt_speed_m_s"),
-                (20, "shift_total_t"),
-                (22, "total_t"),
-                (24, "shift_total_m3"),
-                (26, "total_m3"),
-                (28, "period_s"),
-            ] {
-                let want = m[key].as_f64().expect(key) as f32;
-                assert_eq!(f32_at(&r, at), want, "{key} of the period ending {time}");
-            }
-            assert_eq!(r[3] as u64, m["frames"].as_u64().expect("frames"), "frames");
-            let state = ["ok", "warning", "fault"][r[1] as usize];
-            assert_eq!(m["state"], state);
-            // Holding registers read the same image.
-            let h = ctx
-                .read_holding_registers(100, 30)
-                .await
-                .expect("answered")
-                .expect("holding registers");
-            if h[4..8] == r[4..8] {
-                assert_eq!(h, r);
-            }
-            let total = f32_at(&r, 22);
-            assert!(total >= last_total, "the master total never falls");
-            last_total = total;
-            // Periods with frames count (the first ones pass while the simulated belt is tared).
-            if r[3] > 0 {
-                matched += 1;
-            }
-        }
-
-        // Oversized reads, reads past the map and writes get exceptions; the client goes on.
-        assert_eq!(
-            ctx.read_input_registers(0, 126).await.expect("answered"),
-            Err(ExceptionCode::IllegalDataValue)
-        );
-        assert_eq!(
-            ctx.read_input_registers(190, 20).await.expect("answered"),
-            Err(ExceptionCode::IllegalDataAddress)
-        );
-        assert_eq!(
-            ctx.write_single_register(100, 7).await.expect("answered"),
-            Err(ExceptionCode::IllegalFunction)
-        );
-        assert!(
-            ctx.read_input_registers(0, 5)
-                .await
-                .expect("answered")
-                .is_ok()
-        );
-    });
-    // The same exceptions on the wire, byte by byte: 04 for 126 registers, 03 past the map.
-    assert_eq!(
-        raw_request(ports.modbus, &[0x04, 0, 0, 0, 126]),
-        vec![0x84, 0x03]
-    );
-    assert_eq!(
-        raw_request(ports.modbus, &[0x04, 0, 199, 0, 2]),
-        vec![0x84, 0x02]
-    );
-    assert_eq!(
-        raw_request(ports.modbus, &[0x05, 0, 1, 0xff, 0]),
-        vec![0x85, 0x01]
-    );
-    let ok = raw_request(ports.modbus, &[0x04, 0, 0, 0, 1]);
-    assert_eq!(ok, vec![0x04, 2, 0, 1], "register 0: the map version");
-    let log = serve.stop();
-    assert!(log.contains("Modbus TCP server on 127.0.0.1:"), "{log}");
-    assert!(
-        log.contains("not Modbus TCP"),
-        "the garbage was logged: {log}"
-    );
 }
