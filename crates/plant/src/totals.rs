@@ -30,6 +30,12 @@ pub enum TotalsError {
         path: PathBuf,
         source: std::io::Error,
     },
+    /// The totals could not be written as JSON: the file on disk is left as it was.
+    #[error("{}: cannot write the totals as JSON: {source}", path.display())]
+    Serialise {
+        path: PathBuf,
+        source: serde_json::Error,
+    },
     #[error(transparent)]
     Write(#[from] OutputError),
 }
@@ -193,18 +199,23 @@ impl TotalsStore {
 
     /// Writes the file (beside, fsynced, renamed into place).
     pub fn save(&mut self) -> Result<(), TotalsError> {
-        let text = self.stamp();
+        let text = self.stamp()?;
         write_atomic(&self.path, text.as_bytes())?;
         Ok(())
     }
 
-    /// The file's text now, stamped with the time.
-    fn stamp(&mut self) -> String {
+    /// The file's text now, stamped with the time. A failure leaves the file as it is: the totals are
+    /// never replaced by less than themselves.
+    fn stamp(&mut self) -> Result<String, TotalsError> {
         self.totals.updated = rfc3339(Utc::now());
-        // Strings and finite numbers (`add` takes no other): serde_json cannot fail on them.
-        let mut text = serde_json::to_string_pretty(&self.totals).unwrap_or_default();
+        let mut text = serde_json::to_string_pretty(&self.totals).map_err(|source| {
+            TotalsError::Serialise {
+                path: self.path.clone(),
+                source,
+            }
+        })?;
         text.push('\n');
-        text
+        Ok(text)
     }
 }
 
@@ -269,7 +280,7 @@ impl Totaliser {
         let (path, text, totals) = {
             let mut store = lock(&self.0.store);
             change(&mut store);
-            let text = store.stamp();
+            let text = store.stamp()?;
             (store.path.clone(), text, store.totals.clone())
         };
         write_atomic(&path, text.as_bytes())?;
