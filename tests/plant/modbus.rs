@@ -5,7 +5,8 @@
 use std::io::{Read, Write};
 use std::time::{Duration, Instant};
 
-use crate::scada::{Serve, Subscriber, runtime, site_file};
+use crate::brokers::Subscriber;
+use crate::scada::{Serve, measurement_at, runtime, site_file};
 
 fn f32_at(regs: &[u16], at: usize) -> f32 {
     f32::from_bits(((regs[at] as u32) << 16) | regs[at + 1] as u32)
@@ -35,7 +36,7 @@ fn modbus_registers_carry_the_values_of_the_mqtt_message_of_the_same_period() {
     let dir = tempfile::tempdir().expect("tmp");
     let (site, ports) = site_file(dir.path());
     let serve = Serve::start(&site, &ports);
-    let mqtt = Subscriber::start(ports.mqtt);
+    let mqtt = Subscriber::start(ports.mqtt, "modbus-test");
     let addr: std::net::SocketAddr = format!("127.0.0.1:{}", ports.modbus).parse().expect("addr");
     let rt = runtime();
     rt.block_on(async {
@@ -83,7 +84,9 @@ fn modbus_registers_carry_the_values_of_the_mqtt_message_of_the_same_period() {
             let time = chrono::DateTime::from_timestamp_millis(ms as i64)
                 .expect("a time")
                 .to_rfc3339_opts(chrono::SecondsFormat::Millis, true);
-            let Some(m) = mqtt.find(&time) else { continue };
+            let Some(m) = measurement_at(&mqtt, &time) else {
+                continue;
+            };
             for (at, key) in [
                 (8, "volume_flow_m3_h"),
                 (10, "mass_flow_t_h"),

@@ -9,6 +9,7 @@ use std::process::{Child, Command, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+use crate::brokers::Subscriber;
 use crate::support::net::{free_port, wait_for_port};
 use opcua::client::{ClientBuilder, DataChangeCallback, IdentityToken, Session};
 use opcua::crypto::SecurityPolicy;
@@ -18,7 +19,6 @@ use opcua::types::{
     MonitoringParameters, NodeClassMask, NodeId, ObjectId, ReadValueId, ReferenceTypeId,
     StatusCode, TimestampsToReturn, Variant, WriteValue,
 };
-use rumqttc::{Client, Event, MqttOptions, Packet, QoS};
 
 pub(crate) struct Ports {
     pub(crate) mqtt: u16,
@@ -124,54 +124,11 @@ impl Drop for Serve {
     }
 }
 
-/// Every `measurements` message of the embedded broker.
-pub(crate) struct Subscriber {
-    seen: Arc<Mutex<Vec<serde_json::Value>>>,
-    client: Client,
-}
-
-impl Subscriber {
-    pub(crate) fn start(port: u16) -> Subscriber {
-        let mut o = MqttOptions::new("scada-test", "127.0.0.1", port);
-        o.set_keep_alive(Duration::from_secs(5));
-        let (client, mut conn) = Client::new(o, 100);
-        let seen = Arc::new(Mutex::new(Vec::new()));
-        let s = seen.clone();
-        let c = client.clone();
-        std::thread::spawn(move || {
-            loop {
-                match conn.recv() {
-                    Ok(Ok(Event::Incoming(Packet::ConnAck(_)))) => {
-                        let _ = c.subscribe("flowtwin/+/+/measurements", QoS::AtLeastOnce);
-                    }
-                    Ok(Ok(Event::Incoming(Packet::Publish(p)))) => {
-                        if let Ok(json) = serde_json::from_slice(&p.payload) {
-                            s.lock().expect("seen").push(json);
-                        }
-                    }
-                    Ok(Ok(_)) => {}
-                    Ok(Err(_)) => std::thread::sleep(Duration::from_millis(100)),
-                    Err(_) => return,
-                }
-            }
-        });
-        Subscriber { seen, client }
-    }
-
-    pub(crate) fn find(&self, time: &str) -> Option<serde_json::Value> {
-        self.seen
-            .lock()
-            .expect("seen")
-            .iter()
-            .find(|m| m["time"] == time)
-            .cloned()
-    }
-}
-
-impl Drop for Subscriber {
-    fn drop(&mut self) {
-        let _ = self.client.disconnect();
-    }
+/// The MQTT message of the period that ended at `time` (RFC 3339, ms), once it has arrived.
+pub(crate) fn measurement_at(mqtt: &Subscriber, time: &str) -> Option<serde_json::Value> {
+    mqtt.of("/measurements")
+        .into_iter()
+        .find(|m| m["time"] == time)
 }
 
 pub(crate) fn runtime() -> tokio::runtime::Runtime {
@@ -322,7 +279,7 @@ fn opc_ua_clients_browse_read_subscribe_and_only_a_user_resets_the_totalizer() {
     let (site, ports) = site_file(dir.path());
     let pki = dir.path().join("client-pki");
     let serve = Serve::start(&site, &ports);
-    let mqtt = Subscriber::start(ports.mqtt);
+    let mqtt = Subscriber::start(ports.mqtt, "scada-test");
     let rt = runtime();
     let (before_reset, master_at_reset) = rt.block_on(async {
         let anon = session(&pki, ports.opcua, false, IdentityToken::Anonymous)
@@ -660,7 +617,7 @@ pub(crate) fn opcua_time(v: &DataValue) -> String {
 pub(crate) async fn wait_for_message(mqtt: &Subscriber, time: &str) -> serde_json::Value {
     let until = Instant::now() + Duration::from_secs(5);
     loop {
-        if let Some(m) = mqtt.find(time) {
+        if let Some(m) = measurement_at(mqtt, time) {
             return m;
         }
         assert!(
