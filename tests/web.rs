@@ -7,12 +7,9 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .map(|a| a.port())
-        .expect("a free port")
-}
+#[path = "support/net.rs"]
+mod net;
+use net::free_port;
 
 fn wait_for_port(port: u16, child: &mut Child, timeout: Duration) {
     let until = Instant::now() + timeout;

@@ -2,14 +2,39 @@
 
 #![allow(dead_code)]
 
+use std::collections::HashSet;
+use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
-/// A port that was free on 127.0.0.1 a moment ago.
+/// Ports this test process has handed out; a port is never handed out twice, so two servers
+/// started by tests running in parallel (or two endpoints of one site) cannot be given the same one.
+static HANDED_OUT: Mutex<Option<HashSet<u16>>> = Mutex::new(None);
+
+/// The ports picked from: below Linux's default ephemeral range (32768–60999), which the kernel
+/// uses both for `bind(0)` and for the local end of every outgoing connection. A port from that
+/// range that was free a moment ago can be taken by a client's connection before the server
+/// binds it; a port below it cannot.
+const FIRST: u16 = 20000;
+const COUNT: u16 = 12000;
+
+/// A port that is free on 127.0.0.1 now and that no other call in this process has returned.
+/// Each process starts at its own offset (from its pid), so test binaries running side by side
+/// rarely try the same ports.
 pub fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .map(|a| a.port())
-        .expect("a free port")
+    let mut guard = HANDED_OUT.lock().unwrap_or_else(|p| p.into_inner());
+    let handed = guard.get_or_insert_with(HashSet::new);
+    let start = (std::process::id() as u64 * 7919 + handed.len() as u64 * 13) % COUNT as u64;
+    for i in 0..COUNT as u64 {
+        let port = FIRST + ((start + i) % COUNT as u64) as u16;
+        if handed.contains(&port) {
+            continue;
+        }
+        if std::net::TcpListener::bind(("127.0.0.1", port)).is_ok() {
+            handed.insert(port);
+            return port;
+        }
+    }
+    panic!("no free port on 127.0.0.1 in {FIRST}..{}", FIRST + COUNT);
 }
 
 /// Whether something accepts connections on 127.0.0.1:`port` within `timeout`.
@@ -22,4 +47,15 @@ pub fn wait_for_port(port: u16, timeout: Duration) -> bool {
         std::thread::sleep(Duration::from_millis(50));
     }
     false
+}
+
+#[test]
+fn free_ports_are_distinct_and_bindable() {
+    let ports: Vec<u16> = (0..50).map(|_| free_port()).collect();
+    let distinct: HashSet<u16> = ports.iter().copied().collect();
+    assert_eq!(distinct.len(), ports.len(), "{ports:?}");
+    for p in ports {
+        assert!((FIRST..FIRST + COUNT).contains(&p));
+        std::net::TcpListener::bind(("127.0.0.1", p)).expect("still free");
+    }
 }
