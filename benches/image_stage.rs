@@ -75,6 +75,24 @@ fn loaded_frame(preset: &str, threshold: u8) -> Frame {
         .expect("frames")
 }
 
+/// The most loaded of every 20th frame of the family's harsh-low scene 60002 (bright ambient), by
+/// the foreground above each frame's own threshold.
+fn bright_loaded_frame() -> Frame {
+    let setting = flowtwin_sim::family::Setting::named("harsh-low").expect("setting");
+    let scene = flowtwin_sim::family::draw(setting, 60002, flowtwin_sim::family::FRAMES);
+    let sim = Simulator::new(&scene, 60002).expect("scene");
+    let params = ImageParams::default();
+    (0..sim.frame_count())
+        .step_by(20)
+        .map(|k| sim.frame(k).roi_image)
+        .max_by_key(|f| {
+            let view = RoiView::full(f).expect("view");
+            let t = params.preprocess.frame_threshold(&view).threshold;
+            preprocess::binarize(&view, t).count_ones()
+        })
+        .expect("frames")
+}
+
 /// The thinned ROI of a `harsh` frame with the most skeleton pixels off the topmost line among a few.
 fn harsh_thinned(threshold: u8) -> flowtwin_core::image::bitmap::Bitmap {
     let sim = Simulator::from_preset("harsh", 11).expect("preset");
@@ -194,6 +212,16 @@ fn bench(c: &mut Criterion) {
             |b| b.iter(|| stage::detect(black_box(&view), &on_skeleton)),
         );
     }
+    // A harsh scene of the family under bright ambient light (ambient 45–50 with a gradient: its
+    // threshold is raised far above 60), its most loaded frame at that frame's own threshold.
+    let bright = bright_loaded_frame();
+    let view = RoiView::full(&bright).expect("view");
+    g.bench_function("frame_to_features/subpixel/harsh-low-60002", |b| {
+        b.iter(|| stage::detect(black_box(&view), &subpixel))
+    });
+    g.bench_function("frame_threshold/harsh-low-60002", |b| {
+        b.iter(|| subpixel.preprocess.frame_threshold(black_box(&view)))
+    });
     g.finish();
 
     // The reference stages (OpenCV-equivalent, per pixel) for comparison.

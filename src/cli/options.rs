@@ -9,6 +9,7 @@ use flowtwin_core::geometry::mesh::Triangulator;
 use flowtwin_core::geometry::reconstruct::GeometryParams;
 use flowtwin_core::image::stage::{CentreLine, ImageParams, LineChoice, LineSource, Method};
 use flowtwin_core::image::subpixel::CentreEstimator;
+use flowtwin_core::image::threshold::ThresholdMode;
 
 use flowtwin_viz::DEFAULT_GRPC_HISTORY;
 
@@ -25,6 +26,11 @@ pub struct ImageArgs {
     /// Binarisation threshold (0–255): a pixel is laser when its gray value is above it (paper §III-A).
     #[arg(long, default_value_t = IMAGE.preprocess.threshold, allow_negative_numbers = true, value_parser = values::gray_level)]
     pub threshold: u8,
+    /// How each frame's threshold is chosen: background (--threshold, raised just above a frame's
+    /// background where bright ambient light reaches it) or fixed (--threshold on every frame, the
+    /// paper's global threshold).
+    #[arg(long, value_parser = values::choice::<ThresholdMode>(), default_value_t = IMAGE.preprocess.mode)]
+    pub threshold_mode: ThresholdMode,
     /// Algorithm 1, step 2: minimum Manhattan distance (px) between retained points (paper: 2).
     #[arg(long, default_value_t = IMAGE.paper.c2, allow_negative_numbers = true, value_parser = values::pixels, hide_short_help = true)]
     pub c2: u32,
@@ -44,6 +50,10 @@ pub struct ImageArgs {
     /// noisy stripe keeps the points its shape needs (0: the fixed --subpixel-epsilon).
     #[arg(long, default_value_t = IMAGE.subpixel.noise_factor, allow_negative_numbers = true, value_parser = values::non_negative, hide_short_help = true)]
     pub subpixel_noise_factor: f64,
+    /// `subpixel` method: a feature point's row is fitted to this many centres of the dense line on
+    /// each side of it, the two sides apart (0: the point keeps its own column's centre).
+    #[arg(long, value_name = "N", default_value_t = IMAGE.subpixel.fit_half_window, hide_short_help = true)]
+    pub point_fit: usize,
     /// The stripe centre across the stripe (subpixel and --centre-line gray): centroid (of every pixel
     /// of the stripe above --threshold) or half-max (of the stripe's core above half its height over
     /// the local background).
@@ -101,6 +111,7 @@ impl ImageArgs {
             ..Default::default()
         };
         p.preprocess.threshold = self.threshold;
+        p.preprocess.mode = self.threshold_mode;
         p.continuity.max_piece_px = self.continuity_piece;
         p.continuity.max_offset_px = self.continuity_offset;
         p.continuity.max_sunk_piece_px = self.continuity_sunk_piece;
@@ -110,6 +121,7 @@ impl ImageArgs {
         p.simplify.epsilon = self.epsilon;
         p.subpixel.epsilon = self.subpixel_epsilon;
         p.subpixel.noise_factor = self.subpixel_noise_factor;
+        p.subpixel.fit_half_window = self.point_fit;
         p.subpixel.estimator = self.centre_estimator;
         p.subpixel.outlier_factor = self.outlier_factor;
         p

@@ -343,6 +343,7 @@ fn no_laser_line_a_saturated_and_a_dusty_frame() {
         save(k, 12); // the laser is off
     }
     save(15, 255); // overexposed
+    save(17, 248); // nearly so: the background leaves no room for a line
     dusty(&frame_path(&dir, 22), 12);
     let r = run(&dir, tmp.path(), "content", &[]);
     assert_complete(&r, FRAMES);
@@ -355,7 +356,14 @@ fn no_laser_line_a_saturated_and_a_dusty_frame() {
     assert_warned(
         &r,
         &[
-            "frame 15: saturated: 100 % of the ROI is above the threshold 60",
+            "frame 15: saturated: the background is at gray 255",
+            "no row",
+        ],
+    );
+    assert_warned(
+        &r,
+        &[
+            "frame 17: saturated: the background is at gray 248 (a laser line needs room above it)",
             "no row",
         ],
     );
@@ -363,7 +371,7 @@ fn no_laser_line_a_saturated_and_a_dusty_frame() {
         &r,
         &["frame 22: dusty: ", "bright specks above the laser line"],
     );
-    for k in [5, 9, 15] {
+    for k in [5, 9, 15, 17] {
         assert_eq!(
             (features(&r, k), r.metrics.frame(k)["triangles"]),
             (0.0, 0.0)
@@ -371,6 +379,7 @@ fn no_laser_line_a_saturated_and_a_dusty_frame() {
     }
     assert_eq!(r.metrics.status_of(5), "no-line");
     assert_eq!(r.metrics.status_of(15), "saturated");
+    assert_eq!(r.metrics.status_of(17), "saturated");
     assert_eq!(r.metrics.status_of(22), "ok", "a dusty frame is measured");
     for k in [10, 16, 23, 39] {
         assert!(features(&r, k) >= 2.0, "frame {k}");

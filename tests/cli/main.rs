@@ -8,6 +8,7 @@ mod support;
 mod calibrate;
 mod cli;
 mod eval;
+mod family;
 mod faults;
 mod hostile;
 mod hostile_outputs;

@@ -27,9 +27,10 @@ use std::sync::atomic::AtomicBool;
 use serde::Serialize;
 
 pub use super::compare::{
-    BetweenRows, MeasuredRow, MeshHeight, QualityShares, SquaredError, VolumeError, between_rows,
-    point_error, row_error, row_error_px,
+    BetweenRows, MeasuredRow, MeshHeight, Paired, QualityShares, SquaredError, VolumeError,
+    between_rows, paired_row_error, point_error, row_error, row_error_px,
 };
+use super::reference::{CentroidParams, centroid_profile};
 
 use flowtwin_core::geometry::cloud::Row;
 use flowtwin_core::geometry::measure::BeltProfile;
@@ -98,6 +99,14 @@ pub struct AccuracyReport {
     pub dense_rows: SquaredError,
     /// The same in the image (px): where the camera sees the measured height against the true one.
     pub dense_rows_px: SquaredError,
+    /// The reference, a plain gray-weighted column centroid of the same frames
+    /// ([`super::reference`]), over the loaded belt, its outliers included; empty when the run kept
+    /// no gray images.
+    pub reference_rows: SquaredError,
+    /// The polylines through the feature points and the reference, at the same samples.
+    pub rows_vs_reference: Paired,
+    /// The full-resolution lines and the reference, at the same samples.
+    pub dense_vs_reference: Paired,
     /// Each frame's measured cross-section (above the tared belt) against the true one (occluded parts
     /// included), mm²; empty without a belt.
     pub area: SquaredError,
@@ -134,6 +143,21 @@ impl AccuracyReport {
         self.between.ratio().unwrap_or(f64::NAN)
     }
 
+    /// The reference's RMSE where it and the dense line read the line (the samples of [`Paired`]).
+    pub fn reference_rmse_mm(&self) -> f64 {
+        self.dense_vs_reference.reference.rmse().unwrap_or(f64::NAN)
+    }
+
+    /// The feature polylines' RMSE over the reference's at the same samples.
+    pub fn rows_ratio(&self) -> f64 {
+        self.rows_vs_reference.ratio().unwrap_or(f64::NAN)
+    }
+
+    /// The dense lines' RMSE over the reference's at the same samples.
+    pub fn dense_ratio(&self) -> f64 {
+        self.dense_vs_reference.ratio().unwrap_or(f64::NAN)
+    }
+
     pub fn volume_error_pct(&self) -> f64 {
         self.volume.map_or(f64::NAN, |v| v.error_pct())
     }
@@ -145,6 +169,7 @@ impl AccuracyReport {
         });
         format!(
             "{} seed {} {}: {} frames, {:.1} features/frame | rows RMSE {:.3} mm (n {}; whole belt {:.3}; at the points {:.3}; dense line {:.3} = {:.3} px) \
+             | reference centroid {:.3} mm where both read the line (lost: reference {:.1}%, dense line {:.1}%; reference everywhere {:.3} mm): rows {:.2}x, dense line {:.2}x of it \
              | between rows {:.3} mm vs floor {:.3} mm = {:.3}x (n {}, missed {}) | volume {:+.3}% (mesh {:+.3}%) \
              | area RMSE {:.0} mm² | triangles {}: <2 {:.1}% >5 {:.1}% median {:.2} (plan <2 {:.1}% >5 {:.1}%)",
             self.scene,
@@ -158,6 +183,12 @@ impl AccuracyReport {
             self.at_points.rmse().unwrap_or(f64::NAN),
             self.dense_row_rmse_mm(),
             self.dense_rows_px.rmse().unwrap_or(f64::NAN),
+            self.reference_rmse_mm(),
+            100.0 * self.dense_vs_reference.reference_lost_share(),
+            100.0 * self.dense_vs_reference.method_lost_share(),
+            self.reference_rows.rmse().unwrap_or(f64::NAN),
+            self.rows_ratio(),
+            self.dense_ratio(),
             self.between_rmse_mm(),
             self.floor_rmse_mm(),
             self.between_ratio(),
@@ -189,6 +220,9 @@ pub struct Accumulator<'a> {
     at_points: SquaredError,
     dense: SquaredError,
     dense_px: SquaredError,
+    reference: SquaredError,
+    rows_vs_reference: Paired,
+    dense_vs_reference: Paired,
     area: SquaredError,
     rows: Vec<MeasuredRow>,
     z_mismatch: f64,
@@ -208,6 +242,9 @@ impl<'a> Accumulator<'a> {
             at_points: SquaredError::default(),
             dense: SquaredError::default(),
             dense_px: SquaredError::default(),
+            reference: SquaredError::default(),
+            rows_vs_reference: Paired::default(),
+            dense_vs_reference: Paired::default(),
             area: SquaredError::default(),
             rows: Vec::new(),
             z_mismatch: 0.0,
@@ -218,8 +255,14 @@ impl<'a> Accumulator<'a> {
         }
     }
 
-    /// One frame's output.
+    /// One frame's output (the reference read from its gray ROI, when the run kept it).
     pub fn push(&mut self, out: &FrameOutput) {
+        self.push_with_gray(out, out.roi_gray.as_ref());
+    }
+
+    /// [`Accumulator::push`] with the frame's gray ROI given beside the output (a run that does not
+    /// keep it in its outputs).
+    pub fn push_with_gray(&mut self, out: &FrameOutput, gray: Option<&::image::GrayImage>) {
         let (sim, options) = (self.sim, &self.options);
         let k = out.index as usize;
         if k < sim.frame_count() {
@@ -241,6 +284,23 @@ impl<'a> Accumulator<'a> {
             options.loaded_mm,
             sim.calibration(),
         ));
+        if let Some(gray) = gray {
+            let reference = centroid_profile(gray, sim.calibration(), &CentroidParams::default());
+            self.reference
+                .merge(row_error(&reference, &truth, options.loaded_mm));
+            self.rows_vs_reference.merge(paired_row_error(
+                &out.profile,
+                &reference,
+                &truth,
+                options.loaded_mm,
+            ));
+            self.dense_vs_reference.merge(paired_row_error(
+                &out.dense_profile,
+                &reference,
+                &truth,
+                options.loaded_mm,
+            ));
+        }
         if let Some(s) = &out.cross_section {
             self.area.add(s.area_mm2 - truth.area_mm2());
         }
@@ -296,6 +356,9 @@ impl<'a> Accumulator<'a> {
             at_points: self.at_points,
             dense_rows: self.dense,
             dense_rows_px: self.dense_px,
+            reference_rows: self.reference,
+            rows_vs_reference: self.rows_vs_reference,
+            dense_vs_reference: self.dense_vs_reference,
             area: self.area,
             between,
             volume,
@@ -389,7 +452,8 @@ pub fn evaluate_scene(
         calibration: sim.calibration().clone(),
         belt: None,
         bulk_density_kg_m3: None,
-        image_every: 0,
+        // Every frame's gray ROI, for the reference centroid beside the method.
+        image_every: 1,
         keep_skeleton: false,
         workers: std::thread::available_parallelism().map_or(2, |n| n.get()),
         limit: None,

@@ -88,6 +88,106 @@ fn row_error_by(
     e
 }
 
+/// A method's profile and the reference's ([`super::reference`]) against the same truth at the same
+/// samples: the visible true samples on the loaded belt inside both polylines' x-spans where both
+/// read the laser line at all (within [`LOST_MM`] of the truth). Where one does not, it is reading
+/// something else (a dust mote, a glint, a reflection; a stretch of the line it left out and
+/// bridged), and the sample says nothing of either's precision: it is counted as lost for that
+/// side and left out of both sums. The ratio is then the precision of the two where both read the
+/// line, and the lost shares say how often each did not.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct Paired {
+    pub method: SquaredError,
+    pub reference: SquaredError,
+    /// Samples where the method was further than [`LOST_MM`] from the truth.
+    pub method_lost: usize,
+    /// Samples where the reference was further than [`LOST_MM`] from the truth.
+    pub reference_lost: usize,
+    /// Samples looked at (inside both spans, visible and loaded), compared or not.
+    pub samples: usize,
+}
+
+/// How far (mm, about eight pixel rows) a line may be from the truth and still be reading the
+/// laser line.
+pub const LOST_MM: f64 = 10.0;
+
+impl Paired {
+    pub fn merge(&mut self, other: Paired) {
+        self.method.merge(other.method);
+        self.reference.merge(other.reference);
+        self.method_lost += other.method_lost;
+        self.reference_lost += other.reference_lost;
+        self.samples += other.samples;
+    }
+
+    /// The share of the samples looked at where the method lost the line.
+    pub fn method_lost_share(&self) -> f64 {
+        share(self.method_lost, self.samples)
+    }
+
+    /// The share of the samples looked at where the reference lost the line.
+    pub fn reference_lost_share(&self) -> f64 {
+        share(self.reference_lost, self.samples)
+    }
+
+    /// The method's RMSE over the reference's: below 1 the method reads rows better.
+    pub fn ratio(&self) -> Option<f64> {
+        let (m, r) = (self.method.rmse()?, self.reference.rmse()?);
+        (r > 0.0).then(|| m / r)
+    }
+}
+
+fn share(part: usize, all: usize) -> f64 {
+    if all == 0 {
+        0.0
+    } else {
+        part as f64 / all as f64
+    }
+}
+
+/// [`row_error`] of `method` and of `reference` at the samples both cover ([`Paired`]).
+pub fn paired_row_error(
+    method: &[PlanePoint],
+    reference: &[PlanePoint],
+    truth: &TrueProfile,
+    loaded_mm: f64,
+) -> Paired {
+    let (a, b) = (
+        Row::new(truth.z_mm, method.to_vec()),
+        Row::new(truth.z_mm, reference.to_vec()),
+    );
+    let mut out = Paired::default();
+    let span = |r: &Row| Some((r.points.first()?.x, r.points.last()?.x));
+    let (Some((a0, a1)), Some((b0, b1))) = (span(&a), span(&b)) else {
+        return out;
+    };
+    if a.len() < 2 || b.len() < 2 {
+        return out;
+    }
+    let (lo, hi) = (a0.max(b0), a1.min(b1));
+    for i in 0..truth.len() {
+        let x = truth.x_mm(i);
+        if x < lo
+            || x > hi
+            || !truth.visible.get(i).copied().unwrap_or(false)
+            || truth.y_mm[i] - truth.belt_y_mm.get(i).copied().unwrap_or(0.0) <= loaded_mm
+        {
+            continue;
+        }
+        if let (Some(ya), Some(yb)) = (polyline_y_at(&a.points, x), polyline_y_at(&b.points, x)) {
+            let (ea, eb) = (ya - truth.y_mm[i], yb - truth.y_mm[i]);
+            out.samples += 1;
+            out.method_lost += usize::from(ea.abs() > LOST_MM);
+            out.reference_lost += usize::from(eb.abs() > LOST_MM);
+            if ea.abs() <= LOST_MM && eb.abs() <= LOST_MM {
+                out.method.add(ea);
+                out.reference.add(eb);
+            }
+        }
+    }
+    out
+}
+
 /// The squared error of the measured points themselves (not the polyline between them) against the true
 /// profile at their x (linear between the 1 mm samples), where both neighbouring samples are visible and
 /// loaded by more than `loaded_mm`.
@@ -430,6 +530,47 @@ mod tests {
         hidden.visible[100] = false;
         assert_eq!(row_error(&measured, &hidden, 2.0).n, 94);
         assert_eq!(row_error(&measured[..1], &truth, 2.0).n, 0);
+    }
+
+    #[test]
+    fn paired_errors_share_the_samples_and_leave_out_where_either_is_lost() {
+        // A flat load of 20 mm over the whole profile. The method reads 1 mm high over [−100, 100]
+        // except a stretch it bridged 30 mm low around x = 50; the reference 2 mm low over
+        // [−60, 80], except a spike to 60 mm at x = 0 (a dust mote's column): 40 mm off there, so
+        // that sample is lost; its neighbours at ±1 mm are the reference's own points (18 mm).
+        let truth = profile(|_| 20.0);
+        let method = vec![
+            PlanePoint::new(-100.0, 21.0),
+            PlanePoint::new(48.0, 21.0),
+            PlanePoint::new(49.0, -10.0),
+            PlanePoint::new(51.0, -10.0),
+            PlanePoint::new(52.0, 21.0),
+            PlanePoint::new(100.0, 21.0),
+        ];
+        let reference: Vec<PlanePoint> = (-60..=80)
+            .map(|x| PlanePoint::new(f64::from(x), if x == 0 { 60.0 } else { 18.0 }))
+            .collect();
+        let p = paired_row_error(&method, &reference, &truth, 2.0);
+        // [−60, 80] holds 141 samples; x = 0 is the reference's loss, x = 49, 50, 51 the method's
+        // (30 mm low); x = 48 and 52 sit on the method's own 21 mm points.
+        assert_eq!(p.samples, 141);
+        assert_eq!((p.method_lost, p.reference_lost), (3, 1));
+        assert_eq!(p.method.n, 137);
+        assert_eq!(p.reference.n, 137);
+        assert!((p.method.rmse().expect("n") - 1.0).abs() < 1e-12);
+        assert!((p.reference.rmse().expect("n") - 2.0).abs() < 1e-12);
+        assert!((p.ratio().expect("both") - 0.5).abs() < 1e-12);
+        assert!((p.reference_lost_share() - 1.0 / 141.0).abs() < 1e-12);
+        assert!((p.method_lost_share() - 3.0 / 141.0).abs() < 1e-12);
+        // Either side with fewer than two points: nothing compared.
+        assert_eq!(
+            paired_row_error(&method[..1], &reference, &truth, 2.0),
+            Paired::default()
+        );
+        assert_eq!(
+            paired_row_error(&method, &[], &truth, 2.0),
+            Paired::default()
+        );
     }
 
     #[test]

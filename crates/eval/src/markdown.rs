@@ -389,7 +389,9 @@ fn accuracy(w: &mut String, r: &Report) {
          as a user would. Rows: each frame's polyline through its feature points against the true profile at \
          the visible 1 mm samples of the loaded belt (> {} mm above the empty belt); at the points: the feature \
          points alone against the truth at their x; the centre line: the full-resolution line areas and volume \
-         are computed from (`--centre-line`, the stripe's gray centroid by default). Between rows: the mesh every {} mm in z between consecutive rows against \
+         are computed from (`--centre-line`, the stripe's gray centroid by default); the reference: a plain \
+         gray-weighted column centroid of the same frames (docs/method.md), and each line's RMSE over it at the \
+         same samples, where both read the line (within 10 mm). Between rows: the mesh every {} mm in z between consecutive rows against \
          the true surface, beside the floor the row spacing sets (the exact true rows joined linearly). \
          Volume: the flow meter's cumulative volume over the full-resolution cross-sections against the true \
          volume over the pass (every method measures on the same centre line, so their volumes agree); the \
@@ -403,21 +405,27 @@ fn accuracy(w: &mut String, r: &Report) {
     );
     let _ = writeln!(
         w,
-        "| condition | reconstruction | rows RMSE (mm) | at the points (mm) | centre line (mm) | between rows (mm) | floor (mm) | ratio | \
+        "| condition | reconstruction | rows RMSE (mm) | at the points (mm) | centre line (mm) | reference centroid (mm) | rows ÷ reference | centre line ÷ reference | between rows (mm) | floor (mm) | ratio | \
          volume error (%) | largest \\|volume error\\| (%) | mesh volume error (%) |"
     );
-    let _ = writeln!(w, "|---|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(
+        w,
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+    );
     for c in &r.conditions {
         for rec in &c.reconstructions {
             let s = &rec.summary;
             let _ = writeln!(
                 w,
-                "| {} | `{}` | {} | {} | {} | {} | {} | {}× | {} | {} | {} |",
+                "| {} | `{}` | {} | {} | {} | {} | {}× | {}× | {} | {} | {}× | {} | {} | {} |",
                 c.condition.preset,
                 rec.reconstruction.name,
                 num(s.rows_rmse_mm, 3),
                 num(s.at_points_rmse_mm, 3),
                 num(s.dense_rows_rmse_mm, 3),
+                num(s.reference_rmse_mm, 3),
+                num(s.rows_ratio, 2),
+                num(s.dense_ratio, 2),
                 num(s.between_rmse_mm, 3),
                 num(s.floor_rmse_mm, 3),
                 num(s.between_ratio, 2),

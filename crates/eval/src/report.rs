@@ -24,7 +24,7 @@ pub use super::plan::{
 };
 
 use super::accuracy::{
-    Accumulator, AccuracyReport, EvalError, SquaredError, VolumeError, tare_simulated,
+    Accumulator, AccuracyReport, EvalError, Paired, SquaredError, VolumeError, tare_simulated,
 };
 use super::bench::{BenchError, BenchReport, bench_frames};
 use super::features::{MethodRow, feature_table};
@@ -34,6 +34,7 @@ use super::paper::{self, ReconstructionRow};
 use super::stats::{Stat, median};
 use flowtwin_core::geometry::measure::BeltProfile;
 use flowtwin_core::geometry::quality::HISTOGRAM_EDGES;
+use flowtwin_core::image::preprocess::{RoiView, grayscale};
 use flowtwin_core::image::stage::{CentreLine, ImageParams, LineSource, Method};
 use flowtwin_pipeline::PipelineConfig;
 use flowtwin_sim::{SceneConfig, SimError, Simulator};
@@ -99,6 +100,11 @@ pub struct ReconstructionSummary {
     /// The feature points themselves (not the polyline between them).
     pub at_points_rmse_mm: f64,
     pub dense_rows_rmse_mm: f64,
+    /// The reference centroid of the same frames where it and the dense line read the line
+    /// ([`crate::Paired`]), and the rows' and dense line's RMSE over it at the same samples.
+    pub reference_rmse_mm: f64,
+    pub rows_ratio: f64,
+    pub dense_ratio: f64,
     pub between_rmse_mm: f64,
     pub floor_rmse_mm: f64,
     pub between_ratio: f64,
@@ -356,8 +362,17 @@ fn run_scene(plan: &Plan, condition: &Condition, seed: u64) -> Result<SceneOutco
         };
         config.workers = 1;
         let mut acc = Accumulator::new(&sim, &plan.options);
-        let run = bench_frames(&set, &config, 1, |out| acc.push(out))
-            .map_err(|e| SceneError::Bench(r.name.clone(), e))?;
+        // The reference centroid reads each frame's gray ROI, made here outside the timed stages.
+        let run = bench_frames(&set, &config, 1, |out| {
+            let gray = set
+                .frames
+                .iter()
+                .find(|f| f.index == out.index as usize)
+                .and_then(|f| RoiView::new(&f.frame, f.roi).ok())
+                .map(|view| grayscale(&view));
+            acc.push_with_gray(out, gray.as_ref())
+        })
+        .map_err(|e| SceneError::Bench(r.name.clone(), e))?;
         let mut accuracy = acc.finish(&run.reconstructor, config.belt.as_ref(), &r.name);
         accuracy.tare_frames = tare_frames;
         warnings.extend(run.warnings.iter().map(|w| format!("{}: {w}", r.name)));
@@ -428,6 +443,8 @@ struct PooledErrors {
     at_points: SquaredError,
     between: SquaredError,
     floor: SquaredError,
+    rows_vs_reference: Paired,
+    dense_vs_reference: Paired,
 }
 
 fn pool_errors(scenes: &[SceneResult]) -> PooledErrors {
@@ -439,6 +456,8 @@ fn pool_errors(scenes: &[SceneResult]) -> PooledErrors {
         e.at_points.merge(s.accuracy.at_points);
         e.between.merge(s.accuracy.between.mesh);
         e.floor.merge(s.accuracy.between.floor);
+        e.rows_vs_reference.merge(s.accuracy.rows_vs_reference);
+        e.dense_vs_reference.merge(s.accuracy.dense_vs_reference);
     }
     e
 }
@@ -511,6 +530,9 @@ fn summarise(
         rows_whole_belt_rmse_mm: rmse(errors.whole),
         at_points_rmse_mm: rmse(errors.at_points),
         dense_rows_rmse_mm: rmse(errors.dense),
+        reference_rmse_mm: rmse(errors.dense_vs_reference.reference),
+        rows_ratio: errors.rows_vs_reference.ratio().unwrap_or(f64::NAN),
+        dense_ratio: errors.dense_vs_reference.ratio().unwrap_or(f64::NAN),
         between_rmse_mm: rmse(errors.between),
         floor_rmse_mm: rmse(errors.floor),
         between_ratio: match (errors.between.rmse(), errors.floor.rmse()) {

@@ -98,23 +98,43 @@ fn detect_frame(
             return None;
         }
     };
-    let threshold = config.image.preprocess.threshold;
+    // The frame's own threshold (raised above a bright background), so that a frame is called
+    // saturated only when its light leaves no line to read, not when the ambient is bright.
+    let t0 = std::time::Instant::now();
+    let base = config.image.preprocess.threshold;
+    let frame_threshold = config.image.preprocess.frame_threshold(&view);
+    let threshold = frame_threshold.threshold;
+    let threshold_us = t0.elapsed().as_secs_f64() * 1e6;
     let gray =
         (config.image_every > 0 && k.is_multiple_of(config.image_every)).then(|| grayscale(&view));
+    if frame_threshold.background >= faults::SATURATED_BACKGROUND {
+        notes.push((
+            Kind::Saturated,
+            format!(
+                "frame {k}: saturated: the background is at gray {} (a laser line needs room above it): no row",
+                frame_threshold.background
+            ),
+        ));
+        return Some((FrameFeatures::empty(), gray));
+    }
     let share = faults::bright_share(&view, threshold);
     if share > faults::SATURATED_SHARE {
         notes.push((
             Kind::Saturated,
             format!(
-                "frame {k}: saturated: {:.0} % of the ROI is above the threshold {threshold} (a laser line covers ~2 %): no row",
-                100.0 * share
+                "frame {k}: saturated: {:.0} % of the ROI is above the threshold {threshold}{} (a laser line covers ~2 %): no row",
+                100.0 * share,
+                raised_from(threshold, base)
             ),
         ));
         return Some((FrameFeatures::empty(), gray));
     }
     // A bug in the image stage on one odd frame must not end the stream.
-    match std::panic::catch_unwind(AssertUnwindSafe(|| stage::detect(&view, &config.image))) {
-        Ok(features) => {
+    match std::panic::catch_unwind(AssertUnwindSafe(|| {
+        stage::detect_at(&view, &config.image, threshold)
+    })) {
+        Ok(mut features) => {
+            features.timings.binarize_us += threshold_us;
             notes.extend(line_remarks(k, &features, threshold));
             Some((features, gray))
         }
@@ -130,6 +150,15 @@ fn detect_frame(
             ));
             None
         }
+    }
+}
+
+/// How a warning names a threshold the frame's background raised (nothing when it was not).
+fn raised_from(threshold: u8, base: u8) -> String {
+    if threshold > base {
+        format!(" (--threshold {base}, raised above the frame's bright background)")
+    } else {
+        String::new()
     }
 }
 

@@ -444,6 +444,10 @@ const SAMPLE_STEP: usize = 4;
 /// laser stripe with dust and reflections lights (docs/method.md, "Preprocessing").
 pub(crate) const SATURATED_SHARE: f64 = 0.25;
 
+/// A frame whose background level ([`flowtwin_core::image::threshold::FrameThreshold::background`])
+/// is this bright is overexposed: the threshold above it leaves no room for a line.
+pub(crate) const SATURATED_BACKGROUND: u8 = 240;
+
 /// The share of the ROI's pixels whose gray value is above `threshold`, on a sparse grid.
 pub(crate) fn bright_share(view: &RoiView, threshold: u8) -> f64 {
     let (w, h, c) = (view.width(), view.height(), view.channels());

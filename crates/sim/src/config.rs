@@ -351,6 +351,14 @@ pub struct LaserConfig {
     pub glints_per_frame: f64,
     /// A glint's brightness relative to the stripe.
     pub glint_gain: f64,
+    /// The exponent `p` of the stripe's cross-profile `exp(-½ (d/σ)^p)`: 2 is the Gaussian, larger is
+    /// flat-topped (a multimode laser, a defocused line), smaller is peaked with long tails (light
+    /// scattered inside the material).
+    pub profile_exponent: f64,
+    /// Asymmetry of the cross-profile: σ is `sigma_px (1 − skew)` above the line and
+    /// `sigma_px (1 + skew)` below it (0: symmetric), as an oblique view of a translucent surface
+    /// gives. It moves a centroid off the line's true centre.
+    pub profile_skew: f64,
 }
 
 impl Default for LaserConfig {
@@ -365,6 +373,8 @@ impl Default for LaserConfig {
             speckle_grain_px: 0.0,
             glints_per_frame: 0.0,
             glint_gain: 6.0,
+            profile_exponent: 2.0,
+            profile_skew: 0.0,
         }
     }
 }

@@ -11,7 +11,8 @@
 //! the truth; the simulator is a [`flowtwin_io::FrameSource`] like any recorded input.
 //! [`write_sequence`] writes a scene to disk in the frame-sequence format with its `truth.json`;
 //! [`endless::EndlessSim`] is a conveyor that never ends (`serve`'s `sim:` source); [`tare`] learns
-//! the simulated empty belt as a real one is learned.
+//! the simulated empty belt as a real one is learned; [`family::draw`] draws scenes from ranges
+//! rather than presets, for figures no preset was tuned on.
 //!
 //! Inside, one module per concern: the scene file ([`config`]), belt and material to a height field
 //! (`scene`), the field streamed in tiles along z so any scene length fits in bounded memory
@@ -27,6 +28,7 @@ pub mod camera;
 pub mod config;
 pub mod endless;
 mod exposure;
+pub mod family;
 mod field;
 mod noise;
 pub mod output;

@@ -76,42 +76,65 @@ pub fn spans_from_polyline(points: &[(f64, f64, f32)], sigma: f32, out: &mut Vec
     }
 }
 
-/// A Gaussian look-up table: `exp(-d²/2σ²)` for `d` in steps of 1/LUT_STEPS pixel, out to 4σ.
+/// The stripe's cross-profile as a look-up table: `exp(-½ (|d|/σ)^p)` for the distance `d` from the
+/// line in steps of 1/LUT_STEPS pixel, with its own σ on each side (`σ (1 − skew)` above the line,
+/// `σ (1 + skew)` below), out to where it falls below e^-8. `p = 2`, `skew = 0` is the Gaussian.
 #[derive(Debug, Clone)]
-pub struct GaussLut {
+pub struct StripeLut {
+    /// The nominal σ, pixels (what a span names its profile by).
     pub sigma: f32,
-    values: Vec<f32>,
+    above: Vec<f32>,
+    below: Vec<f32>,
+    reach: f32,
 }
 
 const LUT_STEPS: f32 = 32.0;
 
-impl GaussLut {
-    pub fn new(sigma: f32) -> GaussLut {
-        let n = (4.0 * sigma * LUT_STEPS).ceil() as usize + 2;
-        let values = (0..n)
-            .map(|i| {
-                let d = i as f32 / LUT_STEPS;
-                (-(d * d) / (2.0 * sigma * sigma)).exp()
-            })
-            .collect();
-        GaussLut { sigma, values }
+impl StripeLut {
+    /// The Gaussian of standard deviation `sigma`.
+    #[cfg(test)]
+    pub fn new(sigma: f32) -> StripeLut {
+        StripeLut::shaped(sigma, 2.0, 0.0)
+    }
+
+    /// The profile of exponent `exponent` (> 0; above 2 flat-topped, below 2 peaked with long
+    /// tails) and asymmetry `skew` (in (−1, 1)).
+    pub fn shaped(sigma: f32, exponent: f32, skew: f32) -> StripeLut {
+        let side = |s: f32| {
+            let reach = s * 16f32.powf(1.0 / exponent);
+            let n = (reach * LUT_STEPS).ceil() as usize + 2;
+            let values = (0..n)
+                .map(|i| (-0.5 * (i as f32 / LUT_STEPS / s).powf(exponent)).exp())
+                .collect();
+            (values, reach)
+        };
+        let (above, ra) = side(sigma * (1.0 - skew));
+        let (below, rb) = side(sigma * (1.0 + skew));
+        StripeLut {
+            sigma,
+            above,
+            below,
+            reach: ra.max(rb),
+        }
     }
 
     /// Reach of the profile in pixels (beyond it the value is < e^-8).
     pub fn reach(&self) -> f32 {
-        4.0 * self.sigma
+        self.reach
     }
 
+    /// The profile at distance `d` (≥ 0) from the line, above it or below it (larger rows).
     #[inline]
-    pub fn at(&self, d: f32) -> f32 {
-        // Linear interpolation keeps the profile smooth and symmetric.
+    pub fn at(&self, d: f32, below: bool) -> f32 {
+        let values = if below { &self.below } else { &self.above };
+        // Linear interpolation keeps the profile smooth.
         let f = d.abs() * LUT_STEPS;
         let i = f as usize;
-        if i + 1 >= self.values.len() {
+        if i + 1 >= values.len() {
             return 0.0;
         }
         let t = f - i as f32;
-        self.values[i] + (self.values[i + 1] - self.values[i]) * t
+        values[i] + (values[i + 1] - values[i]) * t
     }
 }
 
@@ -129,7 +152,7 @@ pub struct Target<'a> {
 /// `f(column, column in the window, r0, light)`.
 fn for_each_column(
     spans: &[Span],
-    luts: &[GaussLut],
+    luts: &[StripeLut],
     window: (i32, i32, i32, i32),
     scratch: &mut Vec<f32>,
     mut f: impl FnMut(i32, i32, i32, &[f32]),
@@ -148,7 +171,11 @@ fn for_each_column(
         if lc < 0 || lc >= w {
             continue;
         }
-        let reach = group.iter().map(|s| 4.0 * s.sigma).fold(0.0f32, f32::max);
+        let lut_of = |s: &Span| luts.iter().find(|l| l.sigma == s.sigma).unwrap_or(&luts[0]);
+        let reach = group
+            .iter()
+            .map(|s| lut_of(s).reach())
+            .fold(0.0f32, f32::max);
         let lo = group.iter().map(|s| s.v_lo).fold(f32::INFINITY, f32::min) - reach;
         let hi = group
             .iter()
@@ -163,7 +190,7 @@ fn for_each_column(
         scratch.clear();
         scratch.resize((r1 - r0 + 1) as usize, 0.0);
         for s in group {
-            let lut = luts.iter().find(|l| l.sigma == s.sigma).unwrap_or(&luts[0]);
+            let lut = lut_of(s);
             let a = ((s.v_lo - lut.reach()).ceil() as i32).max(r0);
             let b = ((s.v_hi + lut.reach()).floor() as i32).min(r1);
             for r in a..=b {
@@ -175,7 +202,7 @@ fn for_each_column(
                 } else {
                     0.0
                 };
-                let val = s.gain * lut.at(d);
+                let val = s.gain * lut.at(d, v > s.v_hi);
                 let slot = &mut scratch[(r - r0) as usize];
                 if val > *slot {
                     *slot = val;
@@ -191,7 +218,7 @@ fn for_each_column(
 #[allow(clippy::too_many_arguments)]
 pub fn paint_spans(
     spans: &[Span],
-    luts: &[GaussLut],
+    luts: &[StripeLut],
     colour: [f32; 3],
     noise: &NoiseFields,
     speckle_offset: (usize, usize),
@@ -223,7 +250,7 @@ pub fn paint_spans(
 /// times `weight(row)`, the share of that row's exposure this instant stands for.
 pub fn accumulate_spans(
     spans: &[Span],
-    luts: &[GaussLut],
+    luts: &[StripeLut],
     window: (i32, i32, i32, i32),
     weight: &dyn Fn(i32) -> f32,
     acc: &mut [f32],
@@ -363,12 +390,30 @@ mod tests {
     }
 
     #[test]
-    fn gauss_lut_matches_the_function() {
-        let lut = GaussLut::new(1.6);
+    fn the_gaussian_lut_matches_the_function() {
+        let lut = StripeLut::new(1.6);
         for d in [0.0f32, 0.7, 1.6, 3.3] {
             let exact = (-(d * d) / (2.0 * 1.6 * 1.6)).exp();
-            assert!((lut.at(d) - exact).abs() < 1e-3, "{d}");
+            assert!((lut.at(d, false) - exact).abs() < 1e-3, "{d}");
+            assert!((lut.at(d, true) - exact).abs() < 1e-3, "{d}");
         }
-        assert_eq!(lut.at(100.0), 0.0);
+        assert_eq!(lut.at(100.0, true), 0.0);
+        assert!((lut.reach() - 6.4).abs() < 1e-4);
+    }
+
+    #[test]
+    fn a_shaped_lut_has_its_exponent_and_its_two_sides() {
+        // Exponent 4, skew 0.25: σ 1.5 above, 2.5 below; at d = σ_side the value is e^-½ on each
+        // side, at d = 2 (above) e^{-½ (2/1.5)^4}.
+        let lut = StripeLut::shaped(2.0, 4.0, 0.25);
+        let half = (-0.5f32).exp();
+        assert!((lut.at(1.5, false) - half).abs() < 1e-3);
+        assert!((lut.at(2.5, true) - half).abs() < 1e-3);
+        assert!((lut.at(2.0, false) - (-0.5 * (2.0f32 / 1.5).powi(4)).exp()).abs() < 1e-3);
+        // Flat-topped: e^{-½ 0.6⁴} = 0.937 at 0.6 σ, where a Gaussian is at e^{-½ 0.6²} = 0.835.
+        assert!((lut.at(0.9, false) - 0.937).abs() < 2e-3);
+        // Reach: 2.5 · 16^(1/4) = 5 px below, beyond which nothing is drawn.
+        assert!((lut.reach() - 5.0).abs() < 1e-3);
+        assert_eq!(lut.at(5.1, true), 0.0);
     }
 }

@@ -11,7 +11,7 @@ use crate::camera::Camera;
 use crate::config::{CameraSide, MotionConfig, SceneConfig};
 use crate::field::{FieldView, HeightField};
 use crate::noise::NoiseFields;
-use crate::render::GaussLut;
+use crate::render::StripeLut;
 use crate::rng::Rng;
 use crate::scene::{self, Particle, PlacedHeap};
 use crate::truth::{self, TrueProfile};
@@ -34,7 +34,7 @@ pub struct Simulator {
     pub(crate) z: Vec<f64>,
     /// Smooth relative reflectance variation along the line, cycled with a per-frame shift.
     pub(crate) reflectance: Vec<f32>,
-    pub(crate) luts: Vec<GaussLut>,
+    pub(crate) luts: Vec<StripeLut>,
     /// x of the profile samples: from -half_extent in PROFILE_STEP_MM steps.
     pub(crate) n_samples: usize,
 }
@@ -158,7 +158,15 @@ impl Simulator {
         );
         let reflectance = reflectance_along_the_line(seed);
         let sigma = cfg.laser.sigma_px as f32;
-        let luts = vec![GaussLut::new(sigma), GaussLut::new(sigma * 1.5)];
+        let (p, skew) = (
+            cfg.laser.profile_exponent as f32,
+            cfg.laser.profile_skew as f32,
+        );
+        // The line, and its secondary reflection (wider, the same shape).
+        let luts = vec![
+            StripeLut::shaped(sigma, p, skew),
+            StripeLut::shaped(sigma * 1.5, p, skew),
+        ];
         let n_samples = (2.0 * field.belt.half_extent / PROFILE_STEP_MM).floor() as usize + 1;
         Ok(Simulator {
             config: cfg,

@@ -289,7 +289,9 @@ impl LaserConfig {
         unit("laser.reflectance_variation", self.reflectance_variation)?;
         within("laser.speckle_grain_px", self.speckle_grain_px, 0.0, 16.0)?;
         within("laser.glints_per_frame", self.glints_per_frame, 0.0, 100.0)?;
-        nonneg("laser.glint_gain", self.glint_gain)
+        nonneg("laser.glint_gain", self.glint_gain)?;
+        within("laser.profile_exponent", self.profile_exponent, 1.0, 8.0)?;
+        within("laser.profile_skew", self.profile_skew, -0.6, 0.6)
     }
 }
 

@@ -16,3 +16,4 @@ pub mod prune;
 pub mod stage;
 pub mod subpixel;
 pub mod thin;
+pub mod threshold;

@@ -10,6 +10,7 @@
 //!   at a time with bitwise adders.
 
 use super::bitmap::{BitIter, Bitmap, Occupancy};
+use super::threshold::{BackgroundParams, FrameThreshold, ThresholdMode, frame_threshold};
 use crate::frame::{Frame, Roi};
 
 /// ITU-R BT.601 luma weights in OpenCV's 14-bit fixed point (`R2Y`, `G2Y`, `B2Y`; they sum to 2^14).
@@ -34,13 +35,29 @@ const MAX_ROI_HEIGHT: u32 = u16::MAX as u32 - 1;
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PreprocessParams {
     /// Global binarisation threshold (§III-A, "an empirical threshold"): a pixel is laser when its
-    /// gray value is strictly above it, as OpenCV's `THRESH_BINARY`.
+    /// gray value is strictly above it, as OpenCV's `THRESH_BINARY`. With
+    /// [`ThresholdMode::Background`] the floor of each frame's threshold.
     pub threshold: u8,
+    /// Whether the threshold is fixed (the paper's) or raised above a bright frame's background.
+    pub mode: ThresholdMode,
+    /// How [`ThresholdMode::Background`] reads the background.
+    pub background: BackgroundParams,
 }
 
 impl Default for PreprocessParams {
     fn default() -> Self {
-        PreprocessParams { threshold: 60 }
+        PreprocessParams {
+            threshold: 60,
+            mode: ThresholdMode::default(),
+            background: BackgroundParams::default(),
+        }
+    }
+}
+
+impl PreprocessParams {
+    /// This frame's threshold ([`frame_threshold`]).
+    pub fn frame_threshold(&self, view: &RoiView) -> FrameThreshold {
+        frame_threshold(view, self.threshold, self.mode, &self.background)
     }
 }
 

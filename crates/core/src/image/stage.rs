@@ -219,6 +219,8 @@ pub struct FrameFeatures {
     /// Small skeleton pieces above the line ([`ImageParams::min_component_px`]): removed before the
     /// topmost rule, passed over by the path.
     pub specks_left_out: usize,
+    /// The threshold this frame was binarised with ([`PreprocessParams::frame_threshold`]).
+    pub threshold: u8,
     pub timings: StageTimings,
 }
 
@@ -232,21 +234,32 @@ impl FrameFeatures {
             dense: Vec::new(),
             centre_line: Vec::new(),
             specks_left_out: 0,
+            threshold: 0,
             timings: StageTimings::default(),
         }
     }
 }
 
-/// Runs the image stage on a ROI view.
+/// Runs the image stage on a ROI view, its threshold chosen for the frame
+/// ([`PreprocessParams::frame_threshold`]; the time it takes counts as binarisation's).
 pub fn detect(view: &RoiView, params: &ImageParams) -> FrameFeatures {
+    let t0 = Instant::now();
+    let threshold = params.preprocess.frame_threshold(view).threshold;
+    let mut out = detect_at(view, params, threshold);
+    out.timings.binarize_us += t0.elapsed().as_secs_f64() * 1e6 - out.timings.total_us();
+    out
+}
+
+/// [`detect`] with the frame's threshold already chosen.
+pub fn detect_at(view: &RoiView, params: &ImageParams, threshold: u8) -> FrameFeatures {
     if params.method == Method::Subpixel
         && params.line_source == LineSource::Stripe
         && params.line_choice == LineChoice::Path
     {
-        return detect_on_stripe(view, params);
+        return detect_on_stripe(view, params, threshold);
     }
     let t0 = Instant::now();
-    let binary = preprocess::binarize(view, params.preprocess.threshold);
+    let binary = preprocess::binarize(view, threshold);
     let t1 = Instant::now();
     let kept = params.keep_binary.then(|| binary.clone());
     // The centre line's run midpoints need the stripe before thinning.
@@ -276,7 +289,7 @@ pub fn detect(view: &RoiView, params: &ImageParams) -> FrameFeatures {
     continuity::reject_outlier_pieces(&mut skeleton, &thinned, &params.continuity);
     let t3 = Instant::now();
     let (features, dense) = if params.method == Method::Subpixel {
-        subpixel_features(view, &skeleton, params)
+        subpixel_features(view, &skeleton, params, threshold)
     } else {
         let dense = skeleton
             .pixels()
@@ -287,13 +300,7 @@ pub fn detect(view: &RoiView, params: &ImageParams) -> FrameFeatures {
     let centre_line = match (params.method, params.centre_line) {
         (Method::Subpixel, _) | (_, CentreLine::Skeleton) => dense.clone(),
         (_, CentreLine::Gray) => {
-            subpixel::refine(
-                view,
-                &skeleton,
-                params.preprocess.threshold,
-                &params.subpixel,
-            )
-            .centres
+            subpixel::refine(view, &skeleton, threshold, &params.subpixel).centres
         }
         (_, CentreLine::Run) => match unthinned.as_ref().or(kept.as_ref()) {
             Some(binary) => subpixel::run_centres(binary, &skeleton, params.subpixel.half_window),
@@ -307,6 +314,7 @@ pub fn detect(view: &RoiView, params: &ImageParams) -> FrameFeatures {
         dense,
         centre_line,
         specks_left_out,
+        threshold,
         timings: StageTimings::between([t0, t1, t2, t3, Instant::now()]),
     }
 }
@@ -316,8 +324,9 @@ fn subpixel_features(
     view: &RoiView,
     line: &Skeleton,
     params: &ImageParams,
+    threshold: u8,
 ) -> (Vec<PixelPoint>, Vec<PixelPoint>) {
-    let refined = subpixel::refine(view, line, params.preprocess.threshold, &params.subpixel);
+    let refined = subpixel::refine(view, line, threshold, &params.subpixel);
     let dense = refined.centres;
     // The bound follows the line's own noise, so a noisy stripe is not chased wiggle by wiggle.
     let simplify = SimplifyParams {
@@ -327,15 +336,17 @@ fn subpixel_features(
             .max(params.subpixel.noise_factor * refined.noise_px),
         ..params.simplify
     };
-    (features::simplify_points(&dense, &simplify), dense)
+    let mut points = features::simplify_points(&dense, &simplify);
+    subpixel::fit_heights(&mut points, &dense, params.subpixel.fit_half_window);
+    (points, dense)
 }
 
 /// [`detect`] for `subpixel` on the binary stripe ([`LineSource::Stripe`] with [`LineChoice::Path`]): no
 /// thinning; the line is chosen among the stripe's runs, its rows are the runs' middles, and the centres
 /// are read from there.
-fn detect_on_stripe(view: &RoiView, params: &ImageParams) -> FrameFeatures {
+fn detect_on_stripe(view: &RoiView, params: &ImageParams, threshold: u8) -> FrameFeatures {
     let t0 = Instant::now();
-    let (binary, occupied) = preprocess::binarize_occupied(view, params.preprocess.threshold);
+    let (binary, occupied) = preprocess::binarize_occupied(view, threshold);
     let t1 = Instant::now();
     let chosen = path::choose_line_on_stripe_in(&binary, &occupied, &params.stripe_path);
     let (mut skeleton, specks_left_out) = (chosen.line, chosen.specks);
@@ -351,7 +362,7 @@ fn detect_on_stripe(view: &RoiView, params: &ImageParams) -> FrameFeatures {
         prune::centre_on_runs(&mut skeleton, &binary);
     }
     let t3 = Instant::now();
-    let (features, dense) = subpixel_features(view, &skeleton, params);
+    let (features, dense) = subpixel_features(view, &skeleton, params, threshold);
     FrameFeatures {
         binary: params.keep_binary.then_some(binary),
         skeleton,
@@ -359,6 +370,7 @@ fn detect_on_stripe(view: &RoiView, params: &ImageParams) -> FrameFeatures {
         centre_line: dense.clone(),
         dense,
         specks_left_out,
+        threshold,
         // No thinning.
         timings: StageTimings::between([t0, t1, t1, t3, Instant::now()]),
     }

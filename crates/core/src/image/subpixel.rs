@@ -56,6 +56,11 @@ pub struct SubpixelParams {
     /// times the frame's centre noise (0: the fixed `epsilon`), so a noisy stripe keeps the points its
     /// shape needs rather than one per wiggle.
     pub noise_factor: f64,
+    /// A feature point's row from the dense line around it ([`fit_heights`]): a straight-line fit of
+    /// up to this many centres on each side, the two sides fitted apart. 0 (the default): the point
+    /// keeps its own column's centre, since the fitted points, though nearer the truth themselves in
+    /// harsh light, make the polyline through them worse (docs/method.md, "Feature points' heights").
+    pub fit_half_window: usize,
 }
 
 impl Default for SubpixelParams {
@@ -67,6 +72,7 @@ impl Default for SubpixelParams {
             outlier_factor: 5.0,
             outlier_min_px: 1.0,
             noise_factor: 3.0,
+            fit_half_window: 0,
         }
     }
 }
@@ -264,6 +270,65 @@ fn replace_outliers(
     replaced
 }
 
+/// Gives each feature point (one of `line`'s centres, matched by column) the row the dense line
+/// around it says: a least-squares straight line through up to `half` centres on its left ending
+/// at it, another through up to `half` on its right starting at it, each evaluated at the point's
+/// column, and their mean (one side alone at the end of a piece; the point's own row with fewer
+/// than three centres on both sides). The simplification keeps the points where the line deviates
+/// most, which on a noisy line are the centres noise pushed furthest; a fit over the neighbours
+/// averages that out, and fitting the sides apart keeps a kink's vertex where both sides meet.
+/// A piece ends where consecutive centres are more than 1.5 columns apart.
+pub fn fit_heights(points: &mut [PixelPoint], line: &[PixelPoint], half: usize) {
+    if half == 0 || line.len() < 3 {
+        return;
+    }
+    let mut j = 0;
+    for p in points.iter_mut() {
+        while j < line.len() && line[j].u < p.u {
+            j += 1;
+        }
+        if j >= line.len() || line[j].u != p.u {
+            continue;
+        }
+        let mut lo = j;
+        while lo > 0 && j - lo < half && line[lo].u - line[lo - 1].u <= 1.5 {
+            lo -= 1;
+        }
+        let mut hi = j;
+        while hi + 1 < line.len() && hi - j < half && line[hi + 1].u - line[hi].u <= 1.5 {
+            hi += 1;
+        }
+        let fits = [fit_at(&line[lo..=j], p.u), fit_at(&line[j..=hi], p.u)];
+        let (sum, n) = fits
+            .iter()
+            .flatten()
+            .fold((0.0, 0), |(s, n), v| (s + v, n + 1));
+        if n > 0 {
+            p.v = (sum / f64::from(n)) as f32;
+        }
+    }
+}
+
+/// The least-squares line `v(u)` through `points` (at least 3), evaluated at `u`.
+fn fit_at(points: &[PixelPoint], u: f32) -> Option<f64> {
+    if points.len() < 3 {
+        return None;
+    }
+    let n = points.len() as f64;
+    let mu = points.iter().map(|p| f64::from(p.u)).sum::<f64>() / n;
+    let mv = points.iter().map(|p| f64::from(p.v)).sum::<f64>() / n;
+    let (mut suu, mut suv) = (0.0, 0.0);
+    for p in points {
+        let du = f64::from(p.u) - mu;
+        suu += du * du;
+        suv += du * (f64::from(p.v) - mv);
+    }
+    if suu <= 0.0 {
+        return None;
+    }
+    Some(mv + suv / suu * (f64::from(u) - mu))
+}
+
 /// The centre of the binary stripe in every skeleton column: the midpoint of the run of foreground
 /// pixels (before thinning) that holds the skeleton pixel, at most `half_window` rows either way.
 ///
@@ -300,6 +365,55 @@ pub(crate) fn run_centres(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn line_of(f: impl Fn(f32) -> f32, us: impl Iterator<Item = u32>) -> Vec<PixelPoint> {
+        us.map(|u| PixelPoint::new(u as f32, f(u as f32))).collect()
+    }
+
+    #[test]
+    fn fitted_heights_keep_a_kink_and_average_the_noise_out() {
+        // A V with its vertex at u = 10 (v = |u − 10|): each side's fit goes through the vertex
+        // exactly, so the kink is kept, where one window across it would lift the vertex.
+        let v = line_of(|u| (u - 10.0).abs(), 0..=20);
+        let mut points = vec![v[0], v[10], v[20]];
+        fit_heights(&mut points, &v, 4);
+        assert!(points[1].v.abs() < 1e-5, "{:?}", points[1]);
+        assert!(points[0].v.abs() - 10.0 < 1e-4 && points[2].v - 10.0 < 1e-4);
+
+        // A flat line at 5 with ±0.3 alternating noise: the point at u = 10 sits on a +0.3 peak;
+        // five centres on each side (5.3, 4.7, 5.3, 4.7, 5.3) fit flat at their mean 5.06.
+        let noisy = line_of(
+            |u| {
+                5.0 + if (u as u32).is_multiple_of(2) {
+                    0.3
+                } else {
+                    -0.3
+                }
+            },
+            0..=20,
+        );
+        let mut points = vec![noisy[10]];
+        fit_heights(&mut points, &noisy, 4);
+        assert!((points[0].v - 5.06).abs() < 1e-5, "{:?}", points[0]);
+    }
+
+    #[test]
+    fn a_fit_stays_on_its_own_piece_of_the_line() {
+        // Two pieces, u 0..=10 at v = 20 and u 15..=25 at v = 40: the point at u = 10 ends the first
+        // piece, so only its left side is fitted (20), not across the gap to 40.
+        let mut line = line_of(|_| 20.0, 0..=10);
+        line.extend(line_of(|_| 40.0, 15..=25));
+        let mut points = vec![line[10], line[11]];
+        fit_heights(&mut points, &line, 4);
+        assert_eq!((points[0].v, points[1].v), (20.0, 40.0));
+        // A point that is not a centre of the line, or a window of 0, is left as it is.
+        let mut odd = vec![PixelPoint::new(12.0, 3.0)];
+        fit_heights(&mut odd, &line, 4);
+        assert_eq!(odd[0].v, 3.0);
+        let mut kept = vec![PixelPoint::new(10.0, 7.0)];
+        fit_heights(&mut kept, &line, 0);
+        assert_eq!(kept[0].v, 7.0);
+    }
     use crate::frame::Frame;
 
     /// A gray column image with a symmetric Gaussian stripe centred at `c` (sub-pixel).
