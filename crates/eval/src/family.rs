@@ -28,7 +28,7 @@ pub struct DrawnScene {
     pub dense_mm: f64,
     /// The feature points themselves (mm).
     pub points_mm: f64,
-    /// The reference centroid of the same frames, where it reads the line (mm).
+    /// The reference centroid of the same frames, where it and the dense line read the line (mm).
     pub reference_mm: f64,
     /// The share of the samples where the reference lost the line (left out of the ratios).
     pub reference_lost: f64,

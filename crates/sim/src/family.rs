@@ -125,6 +125,13 @@ fn chance(r: &mut Rng, p: f64) -> bool {
     r.f64() < p
 }
 
+/// A draw from the harsh range or the clean one (one number either way, so the draws after it
+/// are the same in both conditions).
+fn by_condition(r: &mut Rng, harsh: bool, harsh_range: (f64, f64), clean: (f64, f64)) -> f64 {
+    let (lo, hi) = if harsh { harsh_range } else { clean };
+    r.range(lo, hi)
+}
+
 /// The belt's trough and speed (the draws of one scene are taken in this order: belt, material,
 /// stripe, light and sensor).
 fn draw_belt_and_speed(r: &mut Rng, s: &mut SceneConfig, speed: SpeedBand, harsh: bool) {
@@ -196,22 +203,10 @@ fn draw_stripe(r: &mut Rng, l: &mut LaserConfig, harsh: bool) {
     } else {
         r.range(180.0, 260.0)
     };
-    l.speckle = if harsh {
-        r.range(0.2, 0.45)
-    } else {
-        r.range(0.05, 0.3)
-    };
+    l.speckle = by_condition(r, harsh, (0.2, 0.45), (0.05, 0.3));
     l.speckle_grain_px = r.range(0.0, 2.5);
-    l.reflectance_variation = if harsh {
-        r.range(0.2, 0.4)
-    } else {
-        r.range(0.05, 0.3)
-    };
-    l.glints_per_frame = if harsh {
-        r.range(0.0, 2.0)
-    } else {
-        r.range(0.0, 0.3)
-    };
+    l.reflectance_variation = by_condition(r, harsh, (0.2, 0.4), (0.05, 0.3));
+    l.glints_per_frame = by_condition(r, harsh, (0.0, 2.0), (0.0, 0.3));
     l.glint_gain = r.range(3.0, 6.0);
 }
 

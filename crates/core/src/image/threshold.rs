@@ -196,6 +196,16 @@ mod tests {
         }))
     }
 
+    /// The frame's threshold with the default parameters and a floor of 60.
+    fn raised(view: &RoiView) -> FrameThreshold {
+        frame_threshold(
+            view,
+            60,
+            ThresholdMode::Background,
+            &BackgroundParams::default(),
+        )
+    }
+
     /// A deterministic ±`a` pattern: the two neighbours of a pixel differ by 0 or 2a, half each.
     fn noise(x: u32, y: u32, a: i32) -> i32 {
         if (x / 2 + y).is_multiple_of(2) { a } else { -a }
@@ -213,12 +223,7 @@ mod tests {
             }
         });
         let view = RoiView::full(&f).expect("view");
-        let t = frame_threshold(
-            &view,
-            60,
-            ThresholdMode::Background,
-            &BackgroundParams::default(),
-        );
+        let t = raised(&view);
         assert_eq!(t.threshold, 60);
         assert_eq!(t.background, 22);
         assert_eq!(
@@ -238,8 +243,8 @@ mod tests {
         // Background 90 ± 6. The pattern changes sign every two columns, so of the sampled pairs
         // (x, x + 1) with x a multiple of 8, x and x + 1 share a sign: the noise reads 0 and the
         // margin is the minimum, 8: 96 + 8 = 104. Rows 16 apart share the sign too.
-        // The line is 19 rows thick (10 % of the frame, far above the quantile's 4 %), yet every
-        // sample on it reads background 10 rows above or below.
+        // The line is 19 rows thick (10 % of the frame, far above the quantile's 4 %), yet the
+        // sampled row on it (48) reads background 16 rows above and below.
         let f = gray_frame(400, 200, |x, y| {
             if (41..=59).contains(&y) {
                 230
@@ -248,12 +253,7 @@ mod tests {
             }
         });
         let view = RoiView::full(&f).expect("view");
-        let t = frame_threshold(
-            &view,
-            60,
-            ThresholdMode::Background,
-            &BackgroundParams::default(),
-        );
+        let t = raised(&view);
         assert_eq!(t.background, 96);
         assert_eq!(t.threshold, 104);
         // Every background pixel is at or below it, the line above it.
@@ -272,12 +272,7 @@ mod tests {
             (100 + (hsh % 25) as i32 - 12) as u8
         });
         let view = RoiView::full(&f).expect("view");
-        let t = frame_threshold(
-            &view,
-            60,
-            ThresholdMode::Background,
-            &BackgroundParams::default(),
-        );
+        let t = raised(&view);
         assert!((5.5..9.0).contains(&t.noise), "{t:?}");
         let margin = f64::from(t.threshold) - f64::from(t.background);
         assert!((margin - 4.0 * t.noise).abs() <= 1.0, "{t:?}");
@@ -290,12 +285,7 @@ mod tests {
     fn a_white_frame_caps_the_threshold_below_255() {
         let f = gray_frame(64, 64, |_, _| 255);
         let view = RoiView::full(&f).expect("view");
-        let t = frame_threshold(
-            &view,
-            60,
-            ThresholdMode::Background,
-            &BackgroundParams::default(),
-        );
+        let t = raised(&view);
         assert_eq!(t.threshold, 254);
     }
 }
