@@ -5,8 +5,12 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
+
+use child::{Guarded, SpawnGuarded};
 use std::time::{Duration, Instant};
 
+#[path = "support/child.rs"]
+mod child;
 #[path = "support/net.rs"]
 mod net;
 use net::free_port;
@@ -26,7 +30,7 @@ fn wait_for_port(port: u16, child: &mut Child, timeout: Duration) {
     panic!("nothing listens on {port}");
 }
 
-fn interrupt_and_wait(mut child: Child) -> String {
+fn interrupt_and_wait(mut child: Guarded) -> String {
     let _ = Command::new("kill")
         .args(["-INT", &child.id().to_string()])
         .status();
@@ -81,7 +85,7 @@ fn a_browser_at_the_plain_address_shows_the_live_twin() {
         .args(["--grpc-port", &grpc.to_string()])
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
-        .spawn()
+        .spawn_guarded()
         .expect("flowtwin starts");
     wait_for_port(web, &mut child, Duration::from_secs(60));
     let (seen, shot) = view(
@@ -161,7 +165,7 @@ fn the_plant_services_conveyors_are_side_by_side_in_one_browser() {
         .args(["--grpc-port", &grpc.to_string()])
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
-        .spawn()
+        .spawn_guarded()
         .expect("flowtwin serve starts");
     wait_for_port(web, &mut child, Duration::from_secs(60));
     // Two conveyors' streams: at 1600x900 SwiftShader's frames leave the viewer too little time to

@@ -2,7 +2,9 @@
 //! outputs (the `.rrd` footer, the CSV files, the mesh) instead of dying mid-file. The signal is kept:
 //! the command exits with the shell's status for it (128 + its number: 130 for Ctrl-C) once its
 //! outputs are whole. A second signal while the first is being handled ends the process at once
-//! (signal-hook's conditional shutdown: `_exit`, which is safe inside a handler).
+//! (signal-hook's conditional shutdown: `_exit`, which is safe inside a handler), except for the
+//! plant service ([`Interrupt::install_patient`]), whose stop writes the totals: there a second signal
+//! is noted and the stop goes on.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -18,6 +20,8 @@ pub struct Interrupt {
     flag: Arc<AtomicBool>,
     /// The number of the signal that set the flag (0: none yet).
     signal: Arc<AtomicUsize>,
+    /// A signal arrived while the flag was already set.
+    repeated: Arc<AtomicBool>,
 }
 
 impl Interrupt {
@@ -44,6 +48,41 @@ impl Interrupt {
     #[cfg(not(unix))]
     pub fn install() -> std::io::Result<Interrupt> {
         Ok(Interrupt::default())
+    }
+
+    /// Installs handlers under which no signal ends the process: the first sets the flag, any later
+    /// one sets [`Interrupt::repeated`]. For a stop that must finish (the service's totals).
+    #[cfg(unix)]
+    pub fn install_patient() -> std::io::Result<Interrupt> {
+        use signal_hook::flag;
+        let me = Interrupt::default();
+        for sig in [SIGINT, SIGTERM, SIGHUP] {
+            let (was, repeated) = (me.flag.clone(), me.repeated.clone());
+            // Runs before the flag is set by this signal: an atomic load and store, which a
+            // signal handler may do.
+            // SAFETY: the action only touches atomics (async-signal-safe), allocates nothing and
+            // takes no lock.
+            unsafe {
+                signal_hook::low_level::register(sig, move || {
+                    if was.load(Ordering::SeqCst) {
+                        repeated.store(true, Ordering::SeqCst);
+                    }
+                })?;
+            }
+            flag::register_usize(sig, me.signal.clone(), sig as usize)?;
+            flag::register(sig, me.flag.clone())?;
+        }
+        Ok(me)
+    }
+
+    #[cfg(not(unix))]
+    pub fn install_patient() -> std::io::Result<Interrupt> {
+        Ok(Interrupt::default())
+    }
+
+    /// Whether a signal came again during the stop ([`Interrupt::install_patient`]).
+    pub fn repeated(&self) -> bool {
+        self.repeated.load(Ordering::Relaxed)
     }
 
     /// The flag itself, for code that polls an `AtomicBool` (the pipeline's workers).

@@ -6,7 +6,9 @@
 use std::path::PathBuf;
 use std::time::Duration;
 
+use flowtwin_plant::capacity;
 use flowtwin_plant::config::{SiteConfig, SourceSpec};
+use flowtwin_plant::lock::StateLock;
 use flowtwin_plant::log::LogFormat;
 use flowtwin_plant::{Links, Log, ServicePlan, ServiceSummary};
 
@@ -20,6 +22,7 @@ Examples:
   mosquitto_sub -t 'flowtwin/#' -v                watch what it publishes
   flowtwin serve --config site.toml               the conveyors and broker of a site file (docs/formats.md)
   flowtwin serve --config site.toml --duration 60
+  flowtwin serve --config site.toml --check       check a site file; start nothing
   (site.toml with [opcua] / [modbus]: OPC UA on opc.tcp://127.0.0.1:4840, Modbus TCP on 127.0.0.1:5020)";
 
 /// The embedded broker ends with the process: the moment it gets to hand the last messages (each
@@ -46,6 +49,10 @@ pub struct ServeArgs {
     /// [mqtt] listen, 127.0.0.1:1883).
     #[arg(long, value_name = "HOST:PORT")]
     pub mqtt_listen: Option<String>,
+    /// Check the site file (every value, the CA file, the endpoints) and say what it would run;
+    /// start nothing, hold no lock. Exit 0 when it can be used.
+    #[arg(long)]
+    pub check: bool,
     /// Print the summary at the stop as JSON on stdout.
     #[arg(long)]
     pub json: bool,
@@ -61,7 +68,8 @@ pub struct ServeArgs {
 pub fn run(args: ServeArgs) -> anyhow::Result<std::process::ExitCode> {
     flowtwin_plant::log::install("flowtwin serve", args.log_format)?;
     let log = Log::site();
-    let interrupt = Interrupt::install().unwrap_or_else(|e| {
+    // The stop writes the totals: a second Ctrl-C does not cut it short.
+    let interrupt = Interrupt::install_patient().unwrap_or_else(|e| {
         log.warn(format_args!(
             "Ctrl-C will not stop the service cleanly: {e}"
         ));
@@ -72,6 +80,13 @@ pub fn run(args: ServeArgs) -> anyhow::Result<std::process::ExitCode> {
         .config
         .as_ref()
         .map_or_else(|| "the site".into(), |p| p.display().to_string());
+    // A site this machine cannot run is refused before anything starts.
+    let need = capacity::check(&config, capacity::Machine::this(), &file)?;
+    if args.check {
+        return check(&config, &file, need);
+    }
+    // One service per state directory, held before any port is bound or message sent.
+    let _lock = StateLock::acquire(&config.site.state_dir)?;
     // The twins: streamed to the site file's viewer, or into a gRPC server of our own (with the web
     // viewer) when asked.
     let hub = host_twins(&args.server, &config, &file, &log)?;
@@ -99,7 +114,11 @@ pub fn run(args: ServeArgs) -> anyhow::Result<std::process::ExitCode> {
         config.site.state_dir.display()
     ));
     let duration = args.duration.map(Duration::from_secs_f64);
-    let summary = flowtwin_plant::serve(plan, log, interrupt.flag(), duration)?;
+    let (watched, watch) = tell_a_repeated_signal(interrupt.clone(), log.clone());
+    let summary = flowtwin_plant::serve(plan, log, interrupt.flag(), duration);
+    watched.store(true, std::sync::atomic::Ordering::Relaxed);
+    let _ = watch.join();
+    let summary = summary?;
     drop(hub);
     if embedded {
         std::thread::sleep(BROKER_FLUSH);
@@ -109,6 +128,33 @@ pub fn run(args: ServeArgs) -> anyhow::Result<std::process::ExitCode> {
         std::process::ExitCode::SUCCESS,
         std::process::ExitCode::from,
     ))
+}
+
+/// Says once, on a thread of its own, that a second signal came while the service stops (or, for
+/// a stop quicker than the look, once it is over). Setting the flag returned ends the thread.
+fn tell_a_repeated_signal(
+    interrupt: Interrupt,
+    log: Log,
+) -> (
+    std::sync::Arc<std::sync::atomic::AtomicBool>,
+    std::thread::JoinHandle<()>,
+) {
+    let done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let d = done.clone();
+    let thread = std::thread::spawn(move || {
+        loop {
+            let finished = d.load(std::sync::atomic::Ordering::Relaxed);
+            if interrupt.repeated() {
+                log.warn("stopping already: the last period and the totals are written first");
+                return;
+            }
+            if finished {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    });
+    (done, thread)
 }
 
 /// The site file (or the default site) with the command line's overrides.
@@ -123,6 +169,9 @@ fn load_site(args: &ServeArgs) -> anyhow::Result<SiteConfig> {
         Some(p) => SiteConfig::load(p, &presets)?,
         None => SiteConfig::demo(),
     };
+    for w in &config.warnings {
+        Log::site().warn(w);
+    }
     if let Some(d) = &args.state_dir {
         config.site.state_dir = d.clone();
     }
@@ -139,7 +188,13 @@ fn broker_url(config: &SiteConfig, log: &Log) -> anyhow::Result<Option<String>> 
         (_, false) => None,
         (Some(u), true) => Some(u.get_ref().clone()),
         (None, true) => {
-            let addr = flowtwin_plant::broker::start_embedded(&config.mqtt.listen, log.clone())?;
+            let user = config
+                .mqtt
+                .username
+                .as_deref()
+                .zip(config.mqtt.password.as_deref());
+            let addr =
+                flowtwin_plant::broker::start_embedded(&config.mqtt.listen, user, log.clone())?;
             log.info(format_args!("embedded MQTT broker on {addr}"));
             Some(format!("mqtt://{addr}"))
         }
@@ -174,6 +229,58 @@ fn host_twins(
         log.info(format_args!("web viewer at {u}"));
     }
     Ok(Some(hub))
+}
+
+/// `serve --check`: the plan the site file makes, said on stdout; nothing started.
+fn check(
+    config: &SiteConfig,
+    file: &str,
+    need: capacity::Footprint,
+) -> anyhow::Result<std::process::ExitCode> {
+    let broker = match (&config.mqtt.url, config.mqtt.enabled) {
+        (_, false) => None,
+        (Some(u), true) => Some(u.get_ref().clone()),
+        (None, true) => Some(format!("mqtt://{}", config.mqtt.listen)),
+    };
+    let links = Links {
+        broker_url: broker.clone(),
+        twins_url: config.rerun.as_ref().map(|r| r.connect.clone()),
+    };
+    let plan = ServicePlan::from_site(config, file, links)?;
+    out!("{file}: can be used");
+    out!("  site {}", config.site.name.get_ref());
+    for (c, section) in plan.conveyors.iter().zip(&config.conveyor) {
+        out!("  conveyor {}: {}", c.name, section.source.get_ref());
+    }
+    out!(
+        "  MQTT: {}",
+        match (&broker, config.mqtt.url.is_none()) {
+            (None, _) => "none".to_string(),
+            (Some(u), true) => format!("embedded broker on {u}"),
+            (Some(u), false) => u.clone(),
+        }
+    );
+    if let Some(o) = &plan.opcua {
+        out!("  OPC UA on {}", o.listen);
+    }
+    if let Some(m) = &plan.modbus {
+        out!("  Modbus TCP on {}", m.listen);
+    }
+    out!(
+        "  needs about {:.2} cores and {:.0} MB (at most {} conveyors per service)",
+        need.cores,
+        need.memory_mb,
+        capacity::MAX_CONVEYORS
+    );
+    let dir = &config.site.state_dir;
+    match StateLock::holder_of(dir) {
+        Some(holder) => out!(
+            "  state_dir {}: in use by a running flowtwin serve ({holder}): a second one would be refused",
+            dir.display()
+        ),
+        None => out!("  state_dir {}", dir.display()),
+    }
+    Ok(std::process::ExitCode::SUCCESS)
 }
 
 fn print_summary(summary: &ServiceSummary, json: bool) -> anyhow::Result<()> {

@@ -157,9 +157,32 @@ pub fn seconds(s: &str) -> Result<f64, String> {
         .ok_or_else(|| "must be a positive number of seconds (at most a year)".into())
 }
 
-/// A bulk density in kg/m³ > 0.
+/// The bulk densities `--density` takes (kg/m³): from a light coal to beyond the densest ore (the
+/// site file's `density_kg_m3` takes the same).
+pub const DENSITY_KG_M3: (f64, f64) = (50.0, 20_000.0);
+
+/// A bulk density in kg/m³, within [`DENSITY_KG_M3`]; one that looks like t/m³ is named so.
 pub fn density(s: &str) -> Result<f64, String> {
-    positive(s).map_err(|_| "must be a positive number of kg/m³".into())
+    let v = positive(s).map_err(|_| "must be a positive number of kg/m³".to_string())?;
+    let (lo, hi) = DENSITY_KG_M3;
+    if (lo..=hi).contains(&v) {
+        return Ok(v);
+    }
+    if (lo / 1000.0..=hi / 1000.0).contains(&v) {
+        let kg = (v * 1e6).round() / 1e3;
+        return Err(format!(
+            "{v} kg/m³ is not a bulk density: it looks like t/m³; --density takes kg/m³ ({kg} for {v} t/m³)"
+        ));
+    }
+    // Short, also for 1e308.
+    let shown = if v.to_string().len() > 24 {
+        format!("{v:e}")
+    } else {
+        v.to_string()
+    };
+    Err(format!(
+        "{shown} kg/m³ is not a bulk density: --density takes {lo} to {hi} kg/m³ (rock is 1200–3000)"
+    ))
 }
 
 /// `LOW,HIGH` with LOW < HIGH (`--height-range`).
@@ -229,6 +252,16 @@ mod tests {
         assert!(belt_speed("300").unwrap_err().contains("m/s"));
         assert!(fps("1e308").unwrap_err().contains("frames"));
         assert_eq!(fps("60"), Ok(60.0));
+        assert_eq!(density("1600"), Ok(1600.0));
+        assert_eq!(
+            density("1.6"),
+            Err("1.6 kg/m³ is not a bulk density: it looks like t/m³; --density takes kg/m³ (1600 for 1.6 t/m³)".into())
+        );
+        assert!(density("0.8").unwrap_err().contains("(800 for 0.8 t/m³)"));
+        assert!(density("30").unwrap_err().contains("50 to 20000 kg/m³"));
+        assert!(density("25000").unwrap_err().contains("50 to 20000 kg/m³"));
+        assert!(density("1e308").unwrap_err().starts_with("1e308 kg/m³"));
+        assert!(density("-1600").unwrap_err().contains("positive"));
         assert_eq!(range("0,150"), Ok((0.0, 150.0)));
         assert!(range("5,5").unwrap_err().contains("LOW,HIGH"));
         assert!(range("a,b").unwrap_err().contains("`a` is not a number"));

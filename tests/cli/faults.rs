@@ -3,6 +3,7 @@
 //! the console and in the recording's `log`), the frames processed after the fault (metrics rows) and
 //! that the outputs are readable (the `.rrd` decodes and is finalised, the CSV parses, the PLY is whole).
 
+use crate::support::child::SpawnGuarded;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -452,7 +453,7 @@ fn ctrl_c_leaves_complete_outputs() {
         .args(["--mesh-detail", "full"])
         .stderr(Stdio::piped())
         .stdout(Stdio::piped())
-        .spawn()
+        .spawn_guarded()
         .expect("flowtwin starts");
     // Wait until frames are flowing (the metrics file fills in 8 KB blocks), then press Ctrl-C.
     wait_for_frames(&mut child, &metrics);
@@ -536,7 +537,7 @@ fn live_viewer_going_away_mid_stream() {
         .env("FLOWTWIN_TEST_GRPC_PORT", port.to_string())
         .stdout(Stdio::null())
         .stderr(Stdio::null())
-        .spawn()
+        .spawn_guarded()
         .expect("server process");
     let t = Instant::now();
     while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
@@ -560,7 +561,7 @@ fn live_viewer_going_away_mid_stream() {
         ])
         .stderr(Stdio::piped())
         .stdout(Stdio::piped())
-        .spawn()
+        .spawn_guarded()
         .expect("flowtwin starts");
     // Kill the viewer once frames are flowing.
     wait_for_frames(&mut run, &metrics);

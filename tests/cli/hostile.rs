@@ -7,6 +7,8 @@
 use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
+
+use crate::support::child::{Guarded, SpawnGuarded};
 use std::time::{Duration, Instant};
 
 use crate::support::runs::{Metrics, flowtwin, simulate, stderr};
@@ -41,18 +43,18 @@ pub(crate) fn run_into(dir: &Path, metrics: &Path, extra: &[&str]) -> std::proce
 }
 
 /// A run of a simulated preset that lasts a few seconds (played at its capture rate).
-pub(crate) fn long_run(extra: &[&str]) -> Child {
+pub(crate) fn long_run(extra: &[&str]) -> Guarded {
     spawn_run("1200", &[&["--realtime", "-q"], extra].concat())
 }
 
 /// `flowtwin run --preset high-speed --frames FRAMES` with `extra`, its output piped.
-pub(crate) fn spawn_run(frames: &str, extra: &[&str]) -> Child {
+pub(crate) fn spawn_run(frames: &str, extra: &[&str]) -> Guarded {
     Command::new(env!("CARGO_BIN_EXE_flowtwin"))
         .args(["run", "--preset", "high-speed", "--frames", frames])
         .args(extra)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
-        .spawn()
+        .spawn_guarded()
         .expect("flowtwin starts")
 }
 
@@ -100,7 +102,7 @@ pub(crate) fn signal(child: &Child, sig: &str) {
     assert!(ok.success());
 }
 
-pub(crate) fn finish(child: Child) -> (Option<i32>, String) {
+pub(crate) fn finish(child: Guarded) -> (Option<i32>, String) {
     let out = child.wait_with_output().expect("waits");
     (
         out.status.code(),
@@ -114,7 +116,10 @@ pub(crate) fn output_within(
     mut cmd: Command,
     limit: Duration,
 ) -> std::io::Result<std::process::Output> {
-    let mut child = cmd.stdout(Stdio::piped()).stderr(Stdio::piped()).spawn()?;
+    let mut child = cmd
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn_guarded()?;
     // Read both pipes while waiting, so a chatty child cannot block on a full pipe.
     let pipe = |r: Option<Box<dyn Read + Send>>| {
         std::thread::spawn(move || {

@@ -2,6 +2,7 @@
 //! corrupt what it wrote, or to write what it should refuse (outputs written in place, colliding
 //! outputs, two runs on one file, a full disk, closed pipes, signals), and checks what happens now.
 
+use crate::support::child::SpawnGuarded;
 use std::io::Read;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -236,7 +237,7 @@ fn two_runs_cannot_write_one_file() {
         ])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
-        .spawn()
+        .spawn_guarded()
         .unwrap();
     wait_for_bytes(
         &mut second,
@@ -334,7 +335,7 @@ fn a_closed_stdout_is_not_a_panic() {
         .args(["bench", "--preset", "high-speed", "--frames", "5", "--json"])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
-        .spawn()
+        .spawn_guarded()
         .unwrap();
     // Read nothing and close the pipe, as `| head -c 0` does.
     drop(child.stdout.take());
@@ -351,7 +352,7 @@ fn a_signal_at_start_up_exits_as_one_mid_run() {
         .args(["run", "--preset", "harsh", "--no-save", "-q"])
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
-        .spawn()
+        .spawn_guarded()
         .unwrap();
     std::thread::sleep(Duration::from_millis(150));
     signal(&child, "-INT");

@@ -166,3 +166,76 @@ fn modbus_registers_carry_the_values_of_the_mqtt_message_of_the_same_period() {
         "the garbage was logged: {log}"
     );
 }
+
+/// Whether the server has closed `s`: a read gives end-of-file (or a reset) instead of waiting.
+fn closed_by_server(s: &mut std::net::TcpStream) -> bool {
+    s.set_read_timeout(Some(Duration::from_millis(100))).ok();
+    let mut buf = [0u8; 16];
+    match s.read(&mut buf) {
+        Ok(0) => true,
+        Ok(_) => false,
+        Err(e) => !matches!(
+            e.kind(),
+            std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+        ),
+    }
+}
+
+#[test]
+fn past_the_connection_limit_new_clients_are_refused_and_idle_ones_time_out() {
+    use tokio_modbus::prelude::*;
+    let dir = tempfile::tempdir().expect("tmp");
+    let (site, ports) = site_file(dir.path());
+    let text = std::fs::read_to_string(&site).expect("site");
+    let listen = format!("[modbus]\nlisten = \"127.0.0.1:{}\"\n", ports.modbus);
+    assert!(text.contains(&listen));
+    std::fs::write(
+        &site,
+        text.replace(
+            &listen,
+            &format!("{listen}max_connections = 8\nidle_timeout_s = 3\n"),
+        ),
+    )
+    .expect("site");
+    let serve = Serve::start(&site, &ports);
+    let addr: std::net::SocketAddr = format!("127.0.0.1:{}", ports.modbus).parse().expect("addr");
+    let rt = runtime();
+    rt.block_on(async {
+        let mut plc = tcp::connect(addr).await.expect("a Modbus client connects");
+        let read = |r: Result<Result<Vec<u16>, ExceptionCode>, tokio_modbus::Error>| {
+            r.expect("answered").expect("the header")[0]
+        };
+        assert_eq!(read(plc.read_input_registers(0, 1).await), 1);
+        // Twenty more clients that connect and say nothing: seven fit beside the PLC.
+        let mut idle: Vec<std::net::TcpStream> = (0..20)
+            .map(|_| std::net::TcpStream::connect(addr).expect("the kernel accepts"))
+            .collect();
+        tokio::time::sleep(Duration::from_millis(300)).await;
+        let closed: Vec<bool> = idle.iter_mut().map(closed_by_server).collect();
+        assert_eq!(
+            closed.iter().filter(|c| !**c).count(),
+            7,
+            "open beside the PLC: {closed:?}"
+        );
+        // The PLC goes on, polling every half second, past the idle timeout.
+        for _ in 0..9 {
+            assert_eq!(read(plc.read_input_registers(0, 1).await), 1);
+            tokio::time::sleep(Duration::from_millis(500)).await;
+        }
+        // The silent ones were closed after 3 s, which makes room for a new client.
+        let still: Vec<bool> = idle.iter_mut().map(closed_by_server).collect();
+        assert!(
+            still.iter().all(|c| *c),
+            "idle connections left open: {still:?}"
+        );
+        let head = raw_request(ports.modbus, &[0x04, 0x00, 0x00, 0x00, 0x01]);
+        assert_eq!(
+            head,
+            vec![0x04, 0x02, 0x00, 0x01],
+            "a new client is answered"
+        );
+        assert_eq!(read(plc.read_input_registers(0, 1).await), 1);
+    });
+    let stderr = serve.stop();
+    assert!(stderr.contains("a new one was closed"), "{stderr}");
+}

@@ -308,8 +308,22 @@ fn opc_ua_clients_browse_read_subscribe_and_only_a_user_resets_the_totalizer() {
     });
     let log = serve.stop();
     assert!(
-        log.contains("c1: the shift totaliser was reset by an OPC UA user"),
+        log.contains("c1: the shift totaliser was reset by OPC UA user operator"),
         "{log}"
+    );
+    // The refused login was told, and its answer held back.
+    assert!(
+        log.contains("OPC UA: login as \"operator\" refused (1 in a row); answered after 250 ms"),
+        "{log}"
+    );
+    let reset_event = mqtt
+        .of("/c1/events")
+        .into_iter()
+        .find(|e| e["alarm"] == "totalizer_reset")
+        .expect("the reset's event");
+    assert_eq!(
+        reset_event["detail"], "the shift totaliser was reset by OPC UA user operator",
+        "{reset_event}"
     );
     let shift = the_reset_is_persisted(dir.path(), before_reset, master_at_reset);
     // After a restart the reset holds: the shift total goes on from the reset, not from before it.
@@ -320,6 +334,45 @@ fn opc_ua_clients_browse_read_subscribe_and_only_a_user_resets_the_totalizer() {
         shift,
         before_reset,
     ));
+    serve.stop();
+}
+
+#[test]
+fn with_anonymous_off_only_a_configured_user_opens_a_session() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let (site, ports) = site_file(dir.path());
+    let text = std::fs::read_to_string(&site).expect("site");
+    std::fs::write(
+        &site,
+        text.replace(
+            "trust_client_certs = true\n",
+            "trust_client_certs = true\nanonymous = false\n",
+        ),
+    )
+    .expect("site");
+    let pki = dir.path().join("client-pki");
+    let serve = Serve::start(&site, &ports);
+    let rt = runtime();
+    rt.block_on(async {
+        for secure in [false, true] {
+            let anon = session(&pki, ports.opcua, secure, IdentityToken::Anonymous).await;
+            assert!(
+                anon.is_err(),
+                "an anonymous session (secure: {secure}) was let in"
+            );
+        }
+        let operator = session(
+            &pki,
+            ports.opcua,
+            true,
+            IdentityToken::UserName("operator".into(), "belt-scale-7".into()),
+        )
+        .await
+        .unwrap_or_else(|e| panic!("the operator's session: {e}\n{}", serve.stderr()));
+        let ns = namespace_index(&operator).await;
+        first_period(&operator, ns).await;
+        let _ = operator.disconnect().await;
+    });
     serve.stop();
 }
 
@@ -338,7 +391,12 @@ async fn browse_the_address_space(anon: &Session, ns: u16) {
     }
     let alarms = children(anon, ns_node(ns, "Conveyors/c1/Alarms")).await;
     assert!(alarms.contains(&"camera_lost".to_string()), "{alarms:?}");
-    assert_eq!(alarms.len(), 11, "{alarms:?}");
+    assert_eq!(alarms.len(), 13, "{alarms:?}");
+    assert!(
+        alarms.contains(&"totals_not_saved".to_string())
+            && alarms.contains(&"speed_missing".to_string()),
+        "{alarms:?}"
+    );
 
     // Engineering units: UNECE codes as unitId.
     let eu = read_values(
@@ -516,6 +574,7 @@ async fn only_the_operator_resets(
         method_id: ns_node(ns, "Conveyors/c1/ResetTotalizer"),
         input_arguments: None,
     };
+    let t = std::time::Instant::now();
     let wrong = session(
         pki,
         port,
@@ -524,6 +583,11 @@ async fn only_the_operator_resets(
     )
     .await;
     assert!(wrong.is_err(), "a wrong password was let in");
+    assert!(
+        t.elapsed() >= Duration::from_millis(250),
+        "refused in {:?}: a password guess is not slowed",
+        t.elapsed()
+    );
     let operator = session(
         pki,
         port,

@@ -3,18 +3,19 @@
 //! tests stop the broker mid-run, `kill -9` the service, and hand it bad site files.
 
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::Duration;
 
 use crate::brokers::{Mosquitto, Subscriber, make_certificates};
+use crate::support::child::{Guarded, SpawnGuarded};
 use crate::support::net::{free_port, wait_for_port};
 use rumqttc::QoS;
 
-fn flowtwin() -> Command {
+pub(crate) fn flowtwin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_flowtwin"))
 }
 
-fn site_file(dir: &Path, mqtt: &str, conveyor: &str) -> PathBuf {
+pub(crate) fn site_file(dir: &Path, mqtt: &str, conveyor: &str) -> PathBuf {
     let p = dir.join("site.toml");
     std::fs::write(
         &p,
@@ -27,7 +28,7 @@ fn site_file(dir: &Path, mqtt: &str, conveyor: &str) -> PathBuf {
     p
 }
 
-fn spawn_serve(site: &Path, duration: Option<f64>) -> Child {
+pub(crate) fn spawn_serve(site: &Path, duration: Option<f64>) -> Guarded {
     let mut cmd = flowtwin();
     cmd.arg("serve").arg("--config").arg(site);
     if let Some(d) = duration {
@@ -35,11 +36,11 @@ fn spawn_serve(site: &Path, duration: Option<f64>) -> Child {
     }
     cmd.stdout(Stdio::piped())
         .stderr(Stdio::piped())
-        .spawn()
+        .spawn_guarded()
         .expect("flowtwin serve")
 }
 
-fn finish(child: Child) -> (bool, String, String) {
+pub(crate) fn finish(child: Guarded) -> (bool, String, String) {
     let out = child.wait_with_output().expect("serve ends");
     (
         out.status.success(),
@@ -420,7 +421,7 @@ fn measurements_go_over_tls_to_a_broker_whose_certificate_authority_is_configure
         .arg(dir.path().join("ca.pem"))
         .args(["-t", "flowtwin/test/c1/measurements", "-C", "4", "-W", "20"])
         .stdout(Stdio::piped())
-        .spawn()
+        .spawn_guarded()
         .expect("mosquitto_sub (Debian package `mosquitto-clients`)");
     std::thread::sleep(Duration::from_millis(300));
     let site = site_file(

@@ -54,8 +54,60 @@ fn free_ports_are_distinct_and_bindable() {
     let ports: Vec<u16> = (0..50).map(|_| free_port()).collect();
     let distinct: HashSet<u16> = ports.iter().copied().collect();
     assert_eq!(distinct.len(), ports.len(), "{ports:?}");
-    for p in ports {
-        assert!((FIRST..FIRST + COUNT).contains(&p));
-        std::net::TcpListener::bind(("127.0.0.1", p)).expect("still free");
+    // Each was bindable when handed out (free_port bound it); binding them all again here would
+    // race with whatever else the machine runs meanwhile.
+    assert!(
+        ports.iter().all(|p| (FIRST..FIRST + COUNT).contains(p)),
+        "{ports:?}"
+    );
+}
+
+/// A TCP relay on a free loopback port to `127.0.0.1:target`: what a client sends through it
+/// reaches the server and back, until [`Relay::cut`] drops every open connection at once (no
+/// protocol goodbye: to the server it is a lost client, as a pulled cable or a NAT timeout is).
+/// New connections are relayed again right after.
+pub struct Relay {
+    pub port: u16,
+    open: std::sync::Arc<Mutex<Vec<std::net::TcpStream>>>,
+}
+
+impl Relay {
+    pub fn start(target: u16) -> Relay {
+        use std::net::{Shutdown, TcpListener, TcpStream};
+        let port = free_port();
+        let listener = TcpListener::bind(("127.0.0.1", port)).expect("the relay listens");
+        let open: std::sync::Arc<Mutex<Vec<TcpStream>>> = Default::default();
+        let o = open.clone();
+        std::thread::spawn(move || {
+            for client in listener.incoming() {
+                let Ok(client) = client else { continue };
+                let Ok(server) = TcpStream::connect(("127.0.0.1", target)) else {
+                    let _ = client.shutdown(Shutdown::Both);
+                    continue;
+                };
+                let mut list = o.lock().unwrap_or_else(|p| p.into_inner());
+                for (from, to) in [(&client, &server), (&server, &client)] {
+                    let (Ok(mut from), Ok(mut to)) = (from.try_clone(), to.try_clone()) else {
+                        continue;
+                    };
+                    std::thread::spawn(move || {
+                        let _ = std::io::copy(&mut from, &mut to);
+                        let _ = to.shutdown(Shutdown::Both);
+                        let _ = from.shutdown(Shutdown::Both);
+                    });
+                }
+                list.push(client);
+                list.push(server);
+            }
+        });
+        Relay { port, open }
+    }
+
+    /// Drops every connection open now.
+    pub fn cut(&self) {
+        let mut list = self.open.lock().unwrap_or_else(|p| p.into_inner());
+        for s in list.drain(..) {
+            let _ = s.shutdown(std::net::Shutdown::Both);
+        }
     }
 }

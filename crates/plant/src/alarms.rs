@@ -19,6 +19,11 @@ pub enum Alarm {
     PeakHeightHigh,
     LoadOffCentre,
     LumpOversize,
+    /// The totals file could not be written (a read-only or full disk): the totals live on in
+    /// memory only.
+    TotalsNotSaved,
+    /// The `speed_topic` gives no valid speed: the flow cannot be measured.
+    SpeedMissing,
 }
 
 /// How bad an alarm is: a fault means the figures cannot be trusted.
@@ -31,7 +36,7 @@ pub enum Severity {
 }
 
 impl Alarm {
-    pub const ALL: [Alarm; 11] = [
+    pub const ALL: [Alarm; 13] = [
         Alarm::CameraLost,
         Alarm::NoLaserLine,
         Alarm::OverExposure,
@@ -43,6 +48,8 @@ impl Alarm {
         Alarm::PeakHeightHigh,
         Alarm::LoadOffCentre,
         Alarm::LumpOversize,
+        Alarm::TotalsNotSaved,
+        Alarm::SpeedMissing,
     ];
 
     pub fn name(self) -> &'static str {
@@ -58,12 +65,16 @@ impl Alarm {
             Alarm::PeakHeightHigh => "peak_height_high",
             Alarm::LoadOffCentre => "load_off_centre",
             Alarm::LumpOversize => "lump_oversize",
+            Alarm::TotalsNotSaved => "totals_not_saved",
+            Alarm::SpeedMissing => "speed_missing",
         }
     }
 
     pub fn severity(self) -> Severity {
         match self {
-            Alarm::CameraLost | Alarm::NoLaserLine | Alarm::OverExposure => Severity::Fault,
+            Alarm::CameraLost | Alarm::NoLaserLine | Alarm::OverExposure | Alarm::SpeedMissing => {
+                Severity::Fault
+            }
             Alarm::BeltStopped | Alarm::BeltEmpty => Severity::Info,
             _ => Severity::Warning,
         }
@@ -115,7 +126,17 @@ struct Debounce {
 pub struct AlarmBoard {
     limits: Limits,
     settings: AlarmSettings,
-    states: [Debounce; 11],
+    states: [Debounce; Alarm::ALL.len()],
+}
+
+/// What a conveyor's task knows of its own upkeep, judged each period beside the frames.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Upkeep<'a> {
+    /// Why the last save of the totals failed (`None`: it worked, or none was tried yet).
+    pub totals_error: Option<&'a str>,
+    /// With a `speed_topic`: the time (s) since its last valid speed, or since the start before the
+    /// first one.
+    pub speed_age_s: Option<f64>,
 }
 
 impl AlarmBoard {
@@ -123,7 +144,7 @@ impl AlarmBoard {
         AlarmBoard {
             limits,
             settings,
-            states: [Debounce::default(); 11],
+            states: [Debounce::default(); Alarm::ALL.len()],
         }
     }
 
@@ -158,6 +179,36 @@ impl AlarmBoard {
             .into_iter()
             .filter_map(|(alarm, verdict, detail)| self.debounce(now_s, alarm, verdict, detail))
             .collect()
+    }
+
+    /// Judges the conveyor's upkeep at `now_s`: the totals' file and the speed topic. A failed save
+    /// is raised at once (no debounce: the next failure may be hours away) and cleared by the next
+    /// save that works.
+    pub fn update_upkeep(&mut self, now_s: f64, upkeep: &Upkeep<'_>) -> Vec<AlarmEvent> {
+        let mut events = Vec::new();
+        let d = &mut self.states[Alarm::TotalsNotSaved as usize];
+        if upkeep.totals_error.is_some() != d.raised {
+            d.raised = !d.raised;
+            events.push(AlarmEvent {
+                alarm: Alarm::TotalsNotSaved,
+                raised: d.raised,
+                detail: match upkeep.totals_error {
+                    Some(e) => format!("the totals were not saved: {e}"),
+                    None => "the totals are saved again".into(),
+                },
+            });
+        }
+        if let Some(age) = upkeep.speed_age_s {
+            let timeout = self.settings.speed_timeout_s;
+            let verdict = if age > timeout {
+                Verdict::Raise
+            } else {
+                Verdict::Clear
+            };
+            let detail = format!("no valid belt speed on the speed topic for {age:.1} s");
+            events.extend(self.debounce(now_s, Alarm::SpeedMissing, verdict, detail));
+        }
+        events
     }
 
     /// Flips an alarm once its verdict has held for the minimum duration.
@@ -351,6 +402,47 @@ mod tests {
             line_coverage: Some(0.95),
             ..PeriodStats::default()
         }
+    }
+
+    #[test]
+    fn a_failed_save_is_raised_at_once_and_a_silent_speed_topic_after_its_timeout() {
+        let mut b = AlarmBoard::new(
+            Limits::default(),
+            AlarmSettings {
+                min_duration_s: 1.0,
+                speed_timeout_s: 5.0,
+                ..AlarmSettings::default()
+            },
+        );
+        let ok = Upkeep::default();
+        assert!(b.update_upkeep(0.0, &ok).is_empty());
+        let full = Upkeep {
+            totals_error: Some("No space left on device"),
+            ..Upkeep::default()
+        };
+        let e = b.update_upkeep(1.0, &full);
+        assert_eq!(e.len(), 1);
+        assert_eq!((e[0].alarm, e[0].raised), (Alarm::TotalsNotSaved, true));
+        assert!(e[0].detail.contains("No space left"), "{e:?}");
+        assert!(b.update_upkeep(2.0, &full).is_empty(), "raised once");
+        assert_eq!(state_of(&b.raised()), "warning");
+        let e = b.update_upkeep(3.0, &ok);
+        assert_eq!((e[0].alarm, e[0].raised), (Alarm::TotalsNotSaved, false));
+        // A speed topic: quiet for 4 s is within its timeout, for 6 s not (held 1 s, then raised).
+        let quiet = |age| Upkeep {
+            speed_age_s: Some(age),
+            ..Upkeep::default()
+        };
+        assert!(b.update_upkeep(4.0, &quiet(4.0)).is_empty());
+        assert!(b.update_upkeep(6.0, &quiet(6.0)).is_empty(), "debounced");
+        let e = b.update_upkeep(7.0, &quiet(7.0));
+        assert_eq!((e[0].alarm, e[0].raised), (Alarm::SpeedMissing, true));
+        assert!(e[0].detail.contains("7.0 s"), "{e:?}");
+        assert_eq!(state_of(&b.raised()), "fault");
+        assert_eq!(b.status_word(), 1 << 12);
+        b.update_upkeep(8.0, &quiet(0.1));
+        let e = b.update_upkeep(9.0, &quiet(0.2));
+        assert_eq!((e[0].alarm, e[0].raised), (Alarm::SpeedMissing, false));
     }
 
     fn board(limits: Limits) -> AlarmBoard {

@@ -1,6 +1,10 @@
 //! The embedded MQTT broker (rumqttd, in-process): what a bare `flowtwin serve` publishes to, so that
 //! the service shows everything on a machine with nothing installed. A plant points `[mqtt] url` at
 //! its own broker instead.
+//!
+//! It is for a single box: no persistence, no bridge, no TLS. By default it lets any client on its
+//! address in (loopback unless the site says otherwise); with `[mqtt] username` and `password` it
+//! lets in that user only, which the service's own links then use too.
 
 use std::collections::HashMap;
 use std::net::SocketAddr;
@@ -25,11 +29,28 @@ pub enum BrokerError {
 }
 
 /// Starts a broker listening on `listen` (MQTT 3.1.1) in its own threads, for the life of the process;
-/// `log` hears of its end.
-pub fn start_embedded(listen: &str, log: Log) -> Result<SocketAddr, BrokerError> {
+/// `user` (name, password): the only client let in (none: anyone who reaches the address). `log`
+/// hears of its end.
+pub fn start_embedded(
+    listen: &str,
+    user: Option<(&str, &str)>,
+    log: Log,
+) -> Result<SocketAddr, BrokerError> {
     let addr: SocketAddr = listen
         .parse()
         .map_err(|_| BrokerError::Address(listen.to_owned()))?;
+    let who = match (user.is_some(), addr.ip().is_loopback()) {
+        (true, _) => "only [mqtt] username may connect",
+        (false, true) => {
+            "anyone on this machine may connect; set [mqtt] username and password to limit it"
+        }
+        (false, false) => "anyone who reaches it may connect; set [mqtt] username and password",
+    };
+    log.warn(format_args!(
+        "the embedded MQTT broker on {addr} is for a single box (no persistence, no TLS; {who}): \
+         a plant points [mqtt] url at its own broker"
+    ));
+    let auth = user.map(|(u, p)| HashMap::from([(u.to_owned(), p.to_owned())]));
     // rumqttd reports a port in use only in its own log: ask first.
     drop(std::net::TcpListener::bind(addr).map_err(|source| BrokerError::Busy { addr, source })?);
     let mut v4 = HashMap::new();
@@ -44,7 +65,7 @@ pub fn start_embedded(listen: &str, log: Log) -> Result<SocketAddr, BrokerError>
                 connection_timeout_ms: 10_000,
                 max_payload_size: 1 << 20,
                 max_inflight_count: 200,
-                auth: None,
+                auth,
                 external_auth: None,
                 dynamic_filters: true,
             },

@@ -37,6 +37,10 @@ pub struct SiteConfig {
     pub shift: Vec<ShiftSection>,
     #[serde(default)]
     pub conveyor: Vec<ConveyorSection>,
+    /// What the check let pass but the user should hear (`PATH:LINE: KEY: REASON`, one line each):
+    /// the caller logs them before starting.
+    #[serde(skip)]
+    pub warnings: Vec<String>,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -132,6 +136,10 @@ pub struct OpcUaSection {
     /// Sessions at a time.
     #[serde(default = "default_sessions")]
     pub max_sessions: usize,
+    /// Anonymous sessions and the `None` endpoint; `false`: every session logs in on the secure
+    /// endpoint as a configured user.
+    #[serde(default = "yes")]
+    pub anonymous: bool,
 }
 
 /// `[[opcua.user]]`.
@@ -156,6 +164,19 @@ pub struct ModbusSection {
     /// `HOST:PORT` it listens on (502 is Modbus's own port, which needs privileges).
     #[serde(default = "default_modbus_listen")]
     pub listen: Spanned<String>,
+    /// Connections at a time; past it a new one is closed at once, the others go on.
+    #[serde(default = "default_modbus_connections")]
+    pub max_connections: usize,
+    /// A connection that sends no request for this long (s) is closed (idle or half-open).
+    #[serde(default = "default_modbus_idle")]
+    pub idle_timeout_s: f64,
+}
+
+fn default_modbus_connections() -> usize {
+    crate::modbus::DEFAULT_MAX_CONNECTIONS
+}
+fn default_modbus_idle() -> f64 {
+    crate::modbus::DEFAULT_IDLE_TIMEOUT.as_secs_f64()
 }
 
 fn default_modbus_listen() -> Spanned<String> {
@@ -191,15 +212,15 @@ pub enum EndpointError {
 pub fn parse_opcua_endpoint(s: &str) -> Result<(String, std::net::SocketAddr), EndpointError> {
     let rest = s
         .strip_prefix("opc.tcp://")
-        .ok_or_else(|| EndpointError::Scheme(s.to_owned()))?;
+        .ok_or_else(|| EndpointError::Scheme(cut(s)))?;
     let rest = rest.strip_suffix('/').unwrap_or(rest);
     let (host, port) = rest
         .rsplit_once(':')
-        .ok_or_else(|| EndpointError::NoPort(s.to_owned()))?;
+        .ok_or_else(|| EndpointError::NoPort(cut(s)))?;
     port.parse::<u16>()
-        .map_err(|_| EndpointError::Port(s.to_owned()))?;
+        .map_err(|_| EndpointError::Port(cut(s)))?;
     let addr = listen_addr(rest).map_err(|reason| EndpointError::Listen {
-        endpoint: s.to_owned(),
+        endpoint: cut(s),
         reason,
     })?;
     Ok((host.trim_matches(['[', ']']).to_owned(), addr))
@@ -235,6 +256,9 @@ pub struct AlarmSettings {
     /// No frame for this long (s): `camera_lost`.
     #[serde(default = "default_camera_timeout")]
     pub camera_timeout_s: f64,
+    /// A conveyor with a `speed_topic` and no valid speed on it for this long (s): `speed_missing`.
+    #[serde(default = "default_speed_timeout")]
+    pub speed_timeout_s: f64,
 }
 
 impl Default for AlarmSettings {
@@ -243,6 +267,7 @@ impl Default for AlarmSettings {
             min_duration_s: default_min_duration(),
             hysteresis: default_hysteresis(),
             camera_timeout_s: default_camera_timeout(),
+            speed_timeout_s: default_speed_timeout(),
         }
     }
 }
@@ -255,6 +280,9 @@ fn default_hysteresis() -> f64 {
 }
 fn default_camera_timeout() -> f64 {
     2.0
+}
+fn default_speed_timeout() -> f64 {
+    5.0
 }
 
 /// `[[shift]]`: a shift starts at this local time; the shift totaliser resets then.
@@ -273,8 +301,12 @@ pub struct ConveyorSection {
     pub source: Spanned<String>,
     pub calibration: Option<PathBuf>,
     pub belt: Option<PathBuf>,
-    /// Bulk density (t/m³) for mass flow.
+    /// Bulk density (t/m³) for mass flow, 0.05–20; after [`SiteConfig::parse`] also what
+    /// `density_kg_m3` gave.
     pub density_t_m3: Option<f64>,
+    /// The same in kg/m³ (50–20000, the unit of `flowtwin run --density`), instead of
+    /// `density_t_m3`: the parse folds it into `density_t_m3` and leaves it `None`.
+    density_kg_m3: Option<f64>,
     pub speed_m_s: Option<f64>,
     pub speed_csv: Option<PathBuf>,
     /// An MQTT topic whose payload is the belt speed in m/s (a number, or JSON with `speed_m_s`).
@@ -380,12 +412,12 @@ impl SourceSpec {
                 Some((p, seed)) => (
                     p,
                     seed.parse::<u64>()
-                        .map_err(|_| SourceSpecError::Seed(s.to_owned()))?,
+                        .map_err(|_| SourceSpecError::Seed(cut(s)))?,
                 ),
                 None => (rest, 1),
             };
             if preset.is_empty() {
-                return Err(SourceSpecError::NoPreset(s.to_owned()));
+                return Err(SourceSpecError::NoPreset(cut(s)));
             }
             return Ok(SourceSpec::Sim {
                 preset: preset.to_owned(),
@@ -461,9 +493,39 @@ fn valid_name(s: &str) -> bool {
             .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
 }
 
-/// `HH:MM` as (hour, minute).
+/// `HH:MM` as (hour, minute): exactly two ASCII digits, a colon and two ASCII digits (no sign, no
+/// spaces).
 pub fn parse_hhmm(s: &str) -> Option<(u32, u32)> {
-    let (h, m) = s.split_once(':')?;
-    let (h, m) = (h.parse::<u32>().ok()?, m.parse::<u32>().ok()?);
-    (h < 24 && m < 60 && s.len() == 5).then_some((h, m))
+    let &[h1, h2, b':', m1, m2] = s.as_bytes() else {
+        return None;
+    };
+    let digit = |b: u8| b.is_ascii_digit().then(|| u32::from(b - b'0'));
+    let (h, m) = (digit(h1)? * 10 + digit(h2)?, digit(m1)? * 10 + digit(m2)?);
+    (h < 24 && m < 60).then_some((h, m))
+}
+
+/// The most characters of a value a message echoes.
+const CUT_CHARS: usize = 60;
+
+/// A value as a message echoes it: at most [`CUT_CHARS`] characters (the rest an ellipsis), control
+/// characters escaped, so that any value gives a short one-line message.
+pub fn cut(s: &str) -> String {
+    cut_to(s, CUT_CHARS)
+}
+
+/// [`cut`] to at most `n` characters.
+fn cut_to(s: &str, n: usize) -> String {
+    let long = s.chars().nth(n).is_some();
+    let mut out = String::new();
+    for c in s.chars().take(if long { n.saturating_sub(1) } else { n }) {
+        if c.is_control() {
+            out.extend(c.escape_default());
+        } else {
+            out.push(c);
+        }
+    }
+    if long {
+        out.push('…');
+    }
+    out
 }

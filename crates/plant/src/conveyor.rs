@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 use chrono::Utc;
 use tokio::sync::mpsc;
 
-use crate::alarms::{Alarm, AlarmBoard, state_of};
+use crate::alarms::{Alarm, AlarmBoard, Upkeep, state_of};
 use crate::board::{Board, Reading};
 use crate::clock::PeriodEnd;
 use crate::log::Log;
@@ -20,7 +20,7 @@ use crate::period::PeriodAccumulator;
 use crate::pipeline::PipelineEvent;
 use crate::plan::Topics;
 use crate::speed::SpeedCell;
-use crate::totals::Totaliser;
+use crate::totals::{ShiftEnd, Totaliser};
 
 /// Totals are written at least this often (and on stop).
 pub const SAVE_EVERY: Duration = Duration::from_secs(5);
@@ -83,6 +83,10 @@ pub(crate) struct State {
     frames: u64,
     /// The speed topic's last bad payload was told.
     speed_told: bool,
+    /// The last valid speed from the topic (or the start).
+    last_speed: Instant,
+    /// Why the last save of the totals failed; written by the saving task.
+    save_error: Arc<std::sync::Mutex<Option<String>>>,
 }
 
 impl Default for State {
@@ -95,6 +99,8 @@ impl Default for State {
             periods: 0,
             frames: 0,
             speed_told: false,
+            last_speed: Instant::now(),
+            save_error: Arc::default(),
         }
     }
 }
@@ -108,6 +114,24 @@ impl Conveyor {
                 true,
                 "the totals file could not be read and was set aside",
             );
+        }
+        if let Some((closed, why)) = self.totaliser.take_closed_at_open() {
+            match why {
+                ShiftEnd::NextShift => self.shift_closed(
+                    &closed,
+                    "a shift began while the service was stopped: the shift totaliser starts from 0",
+                ),
+                ShiftEnd::BeganInTheFuture => {
+                    self.log.warn(format_args!(
+                        "the totals file's shift began at {}, later than now (the clock was ahead when it was written): that shift is closed and a new one begun",
+                        closed.started
+                    ));
+                    self.shift_closed(
+                        &closed,
+                        "the shift had begun in the future (a clock that was ahead): closed at the start",
+                    );
+                }
+            }
         }
         let mut save =
             tokio::time::interval_at(tokio::time::Instant::now() + SAVE_EVERY, SAVE_EVERY);
@@ -161,14 +185,42 @@ impl Conveyor {
     }
 
     fn close_period(&mut self, p: PeriodEnd) {
+        if let Some(step) = p.clock_step_s {
+            let detail = format!(
+                "the wall clock stepped by {step:+.3} s; periods are timed on the monotonic clock: \
+                 flows and totals are unchanged, times follow the new clock"
+            );
+            self.record(&detail);
+            self.publish_event("clock_step", true, &detail);
+        }
         let stats = self.state.acc.take();
         let age = self.state.last_frame.elapsed().as_secs_f64();
-        if self.totaliser.roll_shift(p.end) {
-            self.log
-                .info("a new shift began: the shift totaliser starts from 0");
+        if let Some(closed) = self.totaliser.roll_shift(p.end) {
+            self.shift_closed(
+                &closed,
+                "a new shift began: the shift totaliser starts from 0",
+            );
         }
         let flow = volume_flow_m3_h(&stats, p.len_s);
         let mut events = self.alarms.update(p.mono_s, &stats, Some(age), flow);
+        let save_error = self
+            .state
+            .save_error
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .clone();
+        events.extend(
+            self.alarms.update_upkeep(
+                p.mono_s,
+                &Upkeep {
+                    totals_error: save_error.as_deref(),
+                    speed_age_s: self
+                        .speed
+                        .as_ref()
+                        .map(|_| self.state.last_speed.elapsed().as_secs_f64()),
+                },
+            ),
+        );
         if let Some(why) = &self.state.source_error {
             for e in events.iter_mut() {
                 if e.alarm == Alarm::CameraLost && e.raised {
@@ -222,6 +274,21 @@ impl Conveyor {
         );
     }
 
+    /// Tells a closed shift: the log, the twin and the `shift_closed` event with its totals.
+    fn shift_closed(&self, closed: &crate::totals::ClosedShift, why: &str) {
+        let line = format!(
+            "shift {} – {} closed: {:.3} m³, {:.3} t; {why}",
+            closed.started, closed.ended, closed.total_m3, closed.total_t
+        );
+        self.log.info(&line);
+        self.record(&line);
+        self.publish(
+            |t| &t.events,
+            measurement::shift_closed_event(Utc::now(), closed, why),
+            false,
+        );
+    }
+
     fn on_reset(&mut self, by: &str) {
         let detail = format!("the shift totaliser was reset by {by}");
         self.log.info(&detail);
@@ -234,7 +301,10 @@ impl Conveyor {
             return;
         };
         match cell.set_from_payload(payload) {
-            Ok(_) => self.state.speed_told = false,
+            Ok(_) => {
+                self.state.speed_told = false;
+                self.state.last_speed = Instant::now();
+            }
             Err(e) if !self.state.speed_told => {
                 self.state.speed_told = true;
                 self.log
@@ -244,14 +314,21 @@ impl Conveyor {
         }
     }
 
-    /// Writes the totals off the task (the file is fsynced); a slow disk delays no period.
+    /// Writes the totals off the task (the file is fsynced); a slow disk delays no period. A
+    /// failure is logged when it begins and ends (the `totals_not_saved` alarm carries it between).
     fn save_in_background(&self) {
         let totaliser = self.totaliser.clone();
         let log = self.log.clone();
+        let error = self.state.save_error.clone();
         tokio::task::spawn_blocking(move || {
-            if let Err(e) = totaliser.save() {
-                log.warn(format_args!("the totals were not saved: {e}"));
+            let result = totaliser.save().map_err(|e| e.to_string());
+            let mut last = error.lock().unwrap_or_else(|e| e.into_inner());
+            match (&result, last.is_some()) {
+                (Err(e), false) => log.warn(format_args!("the totals were not saved: {e}")),
+                (Ok(()), true) => log.info("the totals are saved again"),
+                _ => {}
             }
+            *last = result.err();
         });
     }
 
@@ -302,6 +379,7 @@ mod tests {
             end: Utc::now(),
             len_s: 0.5,
             mono_s,
+            clock_step_s: None,
         })
     }
 

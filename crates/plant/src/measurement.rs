@@ -6,7 +6,7 @@ use serde::Serialize;
 
 use crate::alarms::Alarm;
 use crate::period::PeriodStats;
-use crate::totals::{Totals, rfc3339};
+use crate::totals::{ClosedShift, Totals, rfc3339};
 
 /// The measurement of one period (`P/measurements`).
 #[derive(Debug, Clone, Serialize, PartialEq)]
@@ -64,7 +64,9 @@ pub fn measurement(
 
 #[derive(Debug, Clone, Serialize)]
 struct StatusPayload<'a> {
-    time: String,
+    /// Null in the last will: the broker sends it whenever it notices the link gone, a time no one
+    /// can write in advance.
+    time: Option<String>,
     state: &'a str,
     alarms: Vec<&'static str>,
 }
@@ -75,20 +77,32 @@ struct EventPayload<'a> {
     alarm: &'a str,
     raised: bool,
     detail: &'a str,
+    /// `shift_closed`: the shift and its totals.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    shift: Option<&'a ClosedShift>,
 }
 
 /// The `P/status` payload: the state and the alarms raised.
 pub fn status(time: DateTime<Utc>, state: &str, raised: &[Alarm]) -> String {
     json(&StatusPayload {
-        time: rfc3339(time),
+        time: Some(rfc3339(time)),
         state,
         alarms: raised.iter().map(|a| a.name()).collect(),
     })
 }
 
-/// The `offline` status (the last will, and the last message of a clean stop).
+/// The `offline` status of a clean stop, at its time.
 pub fn offline_status(time: DateTime<Utc>) -> String {
     status(time, "offline", &[])
+}
+
+/// The `offline` status left with the broker as the link's last will: its `time` is null.
+pub fn will_status() -> String {
+    json(&StatusPayload {
+        time: None,
+        state: "offline",
+        alarms: Vec::new(),
+    })
 }
 
 /// The `P/events` payload: an alarm (or the service's own event) raised or cleared.
@@ -98,6 +112,18 @@ pub fn event(time: DateTime<Utc>, alarm: &str, raised: bool, detail: &str) -> St
         alarm,
         raised,
         detail,
+        shift: None,
+    })
+}
+
+/// The `shift_closed` event: the shift that ended and its totaliser's final figures.
+pub fn shift_closed_event(time: DateTime<Utc>, shift: &ClosedShift, detail: &str) -> String {
+    json(&EventPayload {
+        time: rfc3339(time),
+        alarm: "shift_closed",
+        raised: true,
+        detail,
+        shift: Some(shift),
     })
 }
 
@@ -132,6 +158,7 @@ mod tests {
             shift_total_t: 1.6,
             shift_started: None,
             updated: String::new(),
+            closed_shifts: Vec::new(),
         };
         let m = measurement(Utc::now(), &stats, 0.5, Some(1.6), &totals, "ok");
         assert!((m.volume_flow_m3_h - 1800.0).abs() < 1e-9);
@@ -163,6 +190,16 @@ mod tests {
             serde_json::from_str(&offline_status(Utc::now())).expect("status");
         assert_eq!(off["state"], "offline");
         assert_eq!(off["alarms"], serde_json::json!([]));
+        assert!(
+            off["time"].is_string(),
+            "a clean stop knows its time: {off}"
+        );
+        let will: serde_json::Value = serde_json::from_str(&will_status()).expect("will");
+        assert_eq!(
+            (&will["state"], &will["time"]),
+            (&serde_json::json!("offline"), &serde_json::Value::Null),
+            "the will cannot know when the broker sends it"
+        );
         let st: serde_json::Value = serde_json::from_str(&status(
             Utc::now(),
             "fault",

@@ -5,10 +5,14 @@
 //! registers) and 03 (holding registers) read the same image; every other function is refused
 //! with exception 01. Floats are IEEE-754 binary32, big-endian with the high word first (ABCD).
 //! The map is the table in docs/formats.md, "Modbus TCP".
+//!
+//! Connections are bounded: past `max_connections` a new one is closed at once while the others go
+//! on, and one that sends nothing for `idle_timeout_s` (an idle client, or a half-open connection
+//! whose peer vanished) is closed, so neither can starve the PLCs of file descriptors.
 
 use std::net::SocketAddr;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::time::Duration;
 
 use tokio::task::JoinSet;
@@ -22,7 +26,27 @@ use crate::log::Log;
 #[derive(Debug, Clone)]
 pub struct ModbusPlan {
     pub listen: SocketAddr,
+    /// Connections at a time; past it new ones are closed at once.
+    pub max_connections: usize,
+    /// A connection that sends no request for this long is closed.
+    pub idle_timeout: Duration,
 }
+
+impl ModbusPlan {
+    /// The defaults of `[modbus]`.
+    pub fn on(listen: SocketAddr) -> ModbusPlan {
+        ModbusPlan {
+            listen,
+            max_connections: DEFAULT_MAX_CONNECTIONS,
+            idle_timeout: DEFAULT_IDLE_TIMEOUT,
+        }
+    }
+}
+
+/// `[modbus] max_connections` by default.
+pub const DEFAULT_MAX_CONNECTIONS: usize = 64;
+/// `[modbus] idle_timeout_s` by default: a PLC polls every few seconds at most.
+pub const DEFAULT_IDLE_TIMEOUT: Duration = Duration::from_secs(60);
 
 /// Why the Modbus server cannot start.
 #[derive(Debug, thiserror::Error)]
@@ -220,31 +244,138 @@ pub async fn start(
         .map_err(failed)?;
     let addr = listener.local_addr().map_err(failed)?;
     let server = tokio_modbus::server::tcp::Server::new(listener);
-    tasks.spawn(serve(server, board, log, shutdown));
+    let limits = Limits {
+        open: Arc::new(AtomicUsize::new(0)),
+        max: plan.max_connections,
+        idle: plan.idle_timeout,
+    };
+    tasks.spawn(serve(server, board, limits, log, shutdown));
     Ok(addr)
+}
+
+/// The bounds on the connections.
+#[derive(Clone)]
+struct Limits {
+    /// Connections open now.
+    open: Arc<AtomicUsize>,
+    max: usize,
+    idle: Duration,
+}
+
+/// A client's connection, counted while it is open and ended when it has been idle too long.
+struct Connection {
+    stream: tokio::net::TcpStream,
+    idle: Duration,
+    deadline: std::pin::Pin<Box<tokio::time::Sleep>>,
+    open: Arc<AtomicUsize>,
+}
+
+impl Drop for Connection {
+    fn drop(&mut self) {
+        self.open.fetch_sub(1, Ordering::Relaxed);
+    }
+}
+
+impl tokio::io::AsyncRead for Connection {
+    fn poll_read(
+        mut self: std::pin::Pin<&mut Self>,
+        cx: &mut std::task::Context<'_>,
+        buf: &mut tokio::io::ReadBuf<'_>,
+    ) -> std::task::Poll<std::io::Result<()>> {
+        use std::task::Poll;
+        let before = buf.filled().len();
+        let this = &mut *self;
+        match std::pin::Pin::new(&mut this.stream).poll_read(cx, buf) {
+            Poll::Ready(r) => {
+                if buf.filled().len() > before {
+                    let next = tokio::time::Instant::now() + this.idle;
+                    this.deadline.as_mut().reset(next);
+                }
+                Poll::Ready(r)
+            }
+            Poll::Pending => match std::future::Future::poll(this.deadline.as_mut(), cx) {
+                Poll::Ready(()) => {
+                    Poll::Ready(Err(std::io::Error::new(std::io::ErrorKind::TimedOut, IDLE)))
+                }
+                Poll::Pending => Poll::Pending,
+            },
+        }
+    }
+}
+
+/// The error an idle connection ends with (not a client's fault worth a warning).
+const IDLE: &str = "no request within the idle timeout";
+
+impl tokio::io::AsyncWrite for Connection {
+    fn poll_write(
+        mut self: std::pin::Pin<&mut Self>,
+        cx: &mut std::task::Context<'_>,
+        buf: &[u8],
+    ) -> std::task::Poll<std::io::Result<usize>> {
+        std::pin::Pin::new(&mut self.stream).poll_write(cx, buf)
+    }
+
+    fn poll_flush(
+        mut self: std::pin::Pin<&mut Self>,
+        cx: &mut std::task::Context<'_>,
+    ) -> std::task::Poll<std::io::Result<()>> {
+        std::pin::Pin::new(&mut self.stream).poll_flush(cx)
+    }
+
+    fn poll_shutdown(
+        mut self: std::pin::Pin<&mut Self>,
+        cx: &mut std::task::Context<'_>,
+    ) -> std::task::Poll<std::io::Result<()>> {
+        std::pin::Pin::new(&mut self.stream).poll_shutdown(cx)
+    }
 }
 
 /// Accepts clients until `shutdown`, each served on a task of its own (ended with the accepting).
 async fn serve(
     server: tokio_modbus::server::tcp::Server,
     board: Arc<Board>,
+    limits: Limits,
     log: Log,
     shutdown: CancellationToken,
 ) {
-    let new_service = |stream, peer| {
+    let turned_away = Arc::new(AtomicU64::new(0));
+    let new_service = |stream: tokio::net::TcpStream, _peer| {
         let board = board.clone();
+        let (limits, log, turned_away) = (limits.clone(), log.clone(), turned_away.clone());
         async move {
-            tokio_modbus::server::tcp::accept_tcp_connection(stream, peer, |_| {
-                Ok(Some(Registers {
+            if limits.open.fetch_add(1, Ordering::Relaxed) >= limits.max {
+                limits.open.fetch_sub(1, Ordering::Relaxed);
+                // Closed at once (dropped); the connections open go on.
+                let n = turned_away.fetch_add(1, Ordering::Relaxed) + 1;
+                if n == 1 || n.is_multiple_of(TELL_EVERY) {
+                    log.warn(format_args!(
+                        "Modbus: {} connections are open, the most allowed (max_connections): a new one was closed ({n} so far)",
+                        limits.max
+                    ));
+                }
+                return Ok(None);
+            }
+            let connection = Connection {
+                stream,
+                idle: limits.idle,
+                deadline: Box::pin(tokio::time::sleep(limits.idle)),
+                open: limits.open.clone(),
+            };
+            Ok(Some((
+                Registers {
                     board: board.clone(),
-                }))
-            })
+                },
+                connection,
+            )))
         }
     };
     let refused = Arc::new(AtomicU64::new(0));
     let told = log.clone();
     // A client that sends what is not Modbus TCP loses its own connection only.
     let on_error = move |e: std::io::Error| {
+        if e.kind() == std::io::ErrorKind::TimedOut && e.to_string() == IDLE {
+            return;
+        }
         let n = refused.fetch_add(1, Ordering::Relaxed) + 1;
         if n == 1 || n.is_multiple_of(TELL_EVERY) {
             told.warn(format_args!(

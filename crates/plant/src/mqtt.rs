@@ -6,6 +6,12 @@
 //! Two tasks: one drives rumqttc's event loop and nothing else (a connection, TLS included, is never
 //! cut short), and the link's own, which owns the queue and hands the client what may go out.
 //! [`MqttLink`] is the handle: publish from anywhere, [`MqttLink::close`] flushes and disconnects.
+//!
+//! The retained messages (a conveyor's `status`) are the link's truth: after an unclean disconnect
+//! the broker replaces the status with the last will (`offline`), so every (re)connect states the
+//! latest retained message of each topic again, ahead of what waited, and the link listens to its
+//! will's topic: an `offline` the broker sends later (it may notice the old connection gone only
+//! after the new one is up) is answered by stating the truth again.
 
 use std::collections::VecDeque;
 use std::sync::Arc;
@@ -32,6 +38,9 @@ const RECONNECT: Backoff = Backoff::new(Duration::from_millis(200), Duration::fr
 const DISCONNECT_WAIT: Duration = Duration::from_millis(300);
 /// The flush allowed when the handle is dropped without [`MqttLink::close`].
 const DROPPED_FLUSH: Duration = Duration::from_secs(2);
+/// Answering a stranger's message on the will's topic at most this often: two services that
+/// fight over one topic (one state dir opened twice on two machines) do not flood the broker.
+const RESTATE_EVERY: Duration = Duration::from_secs(1);
 
 /// Where and how to connect.
 #[derive(Debug, Clone)]
@@ -69,6 +78,8 @@ pub struct LinkStats {
     pub queued: AtomicUsize,
     pub connected: AtomicBool,
     pub reconnects: AtomicU64,
+    /// Retained messages stated again (after a reconnect, or over a last will the broker sent).
+    pub restated: AtomicU64,
 }
 
 /// A message received on a subscribed topic: (topic, payload).
@@ -124,6 +135,8 @@ impl MqttLink {
             told_down: false,
             told_full: false,
             closing: None,
+            retained: Vec::new(),
+            restated_at: None,
         };
         let task = tokio::spawn(link.run(inbox, events, driver));
         Ok(MqttLink {
@@ -274,6 +287,10 @@ struct Link {
     told_full: bool,
     /// Closing: give up on what is unacknowledged at this time.
     closing: Option<Instant>,
+    /// The latest retained message of each topic, as published.
+    retained: Vec<Message>,
+    /// When a stranger's message on the will's topic was last answered.
+    restated_at: Option<Instant>,
 }
 
 impl Link {
@@ -300,9 +317,11 @@ impl Link {
             let deadline = self.closing;
             tokio::select! {
                 command = commands.recv(), if !handle_gone => match command {
-                    Some(Command::Publish(m)) => self.queue.push_back(m),
+                    Some(Command::Publish(m)) => self.enqueue(m),
                     Some(Command::Close(last, deadline)) => {
-                        self.queue.extend(last);
+                        for m in last {
+                            self.enqueue(m);
+                        }
                         self.closing = Some(deadline);
                     }
                     None => {
@@ -320,6 +339,50 @@ impl Link {
         }
         self.disconnect(&mut events).await;
         driver.abort();
+    }
+
+    fn enqueue(&mut self, m: Message) {
+        if m.retain {
+            match self.retained.iter_mut().find(|r| r.topic == m.topic) {
+                Some(r) => *r = m.clone(),
+                None => self.retained.push(m.clone()),
+            }
+        }
+        self.queue.push_back(m);
+    }
+
+    /// Puts the latest retained messages (of every topic, or of `topic`) at the head of the queue.
+    fn restate(&mut self, topic: Option<&str>) {
+        for m in self.retained.iter().rev() {
+            if topic.is_none_or(|t| t == m.topic) {
+                self.queue.push_front(m.clone());
+                self.stats.restated.fetch_add(1, Ordering::Relaxed);
+            }
+        }
+    }
+
+    /// A message on the will's topic: the broker's last will, our own echo or another writer's.
+    /// Anything but what we last stated there is answered with it (while not closing).
+    fn on_will_topic(&mut self, payload: &[u8]) {
+        let Some((topic, _)) = &self.settings.will else {
+            return;
+        };
+        let ours = self.retained.iter().find(|r| &r.topic == topic);
+        let Some(ours) = ours else {
+            return;
+        };
+        if self.closing.is_some() || ours.payload.as_bytes() == payload {
+            return;
+        }
+        if self
+            .restated_at
+            .is_some_and(|t| t.elapsed() < RESTATE_EVERY)
+        {
+            return;
+        }
+        self.restated_at = Some(Instant::now());
+        let topic = topic.clone();
+        self.restate(Some(&topic));
     }
 
     fn all_acknowledged(&self) -> bool {
@@ -380,6 +443,15 @@ impl Link {
                     self.stats.acked.fetch_add(1, Ordering::Relaxed);
                 }
             }
+            Event::Incoming(Packet::Publish(p))
+                if self
+                    .settings
+                    .will
+                    .as_ref()
+                    .is_some_and(|(t, _)| *t == p.topic) =>
+            {
+                self.on_will_topic(&p.payload);
+            }
             Event::Incoming(Packet::Publish(p)) => {
                 if let Some(tx) = &self.incoming {
                     // A reader that lags loses a value, not the link: the next one follows.
@@ -407,7 +479,10 @@ impl Link {
         self.ever_connected = true;
         self.told_down = false;
         self.told_full = false;
-        for t in &self.settings.subscribe {
+        // The broker may have sent the will in between: the truth goes first.
+        self.restate(None);
+        let will_topic = self.settings.will.as_ref().map(|(t, _)| t);
+        for t in self.settings.subscribe.iter().chain(will_topic) {
             // Refused only when the client's queue is full, which a fresh connection's is not.
             let _ = self.client.try_subscribe(t.clone(), QoS::AtLeastOnce);
         }

@@ -6,15 +6,19 @@
 //! timestamp), `State`, the alarms as Booleans under `Alarms/`, and the method. Every value is set
 //! from the [`Board`] when a period closes, so it is the period the MQTT message carries.
 //!
-//! Access: the `None` endpoint lets anonymous clients read and subscribe; the `Basic256Sha256`
-//! (sign and encrypt) endpoint, with the certificate made on first start, also takes the configured
-//! users' passwords. Only a configured user may call a method ([`SiteAuth`]); no variable is
-//! writable. Node ids and the layout: docs/formats.md, "OPC UA".
+//! Access: the `None` endpoint lets anonymous clients read and subscribe (`anonymous = false` takes
+//! it and anonymous sessions away); the `Basic256Sha256` (sign and encrypt) endpoint, with the
+//! certificate made on first start, also takes the configured users' passwords. Only a configured
+//! user may call a method ([`SiteAuth`]), and the reset's event names them; no variable is
+//! writable. A refused login is logged and its answer delayed, doubling with each failure for that
+//! user name, so passwords cannot be tried at the network's pace. Node ids and the layout:
+//! docs/formats.md, "OPC UA".
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 use std::net::SocketAddr;
 use std::path::PathBuf;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
 
 use async_trait::async_trait;
 use opcua::crypto::SecurityPolicy;
@@ -61,9 +65,16 @@ pub struct OpcUaPlan {
     pub pki_dir: PathBuf,
     /// Sessions at a time.
     pub max_sessions: usize,
+    /// Anonymous sessions (and the `None` endpoint) allowed.
+    pub anonymous: bool,
     /// The site's name (the application's name and URI).
     pub site: String,
 }
+
+/// The delay before a refused login is answered: this after the first failure of a user name,
+/// doubling with each one after it up to [`LOGIN_DELAY_MAX`]; a login that succeeds starts it over.
+const LOGIN_DELAY: Duration = Duration::from_millis(250);
+const LOGIN_DELAY_MAX: Duration = Duration::from_secs(8);
 
 /// A numeric variable of a conveyor: its browse name, what it shows, its unit (UNECE common code,
 /// its symbol).
@@ -159,6 +170,18 @@ fn alarm_leaf(a: Alarm) -> String {
 /// configured user.
 struct SiteAuth {
     users: DefaultAuthenticator,
+    /// Failed logins in a row, by user name.
+    failures: Mutex<HashMap<String, u32>>,
+    /// The user last let call each method (the call's callback is not told who calls).
+    callers: Arc<Mutex<HashMap<NodeId, String>>>,
+    log: Log,
+}
+
+impl SiteAuth {
+    /// The user name behind a token (`user-NAME`).
+    fn user_of(token: &UserToken) -> &str {
+        token.0.strip_prefix("user-").unwrap_or(&token.0)
+    }
 }
 
 #[async_trait]
@@ -173,9 +196,38 @@ impl AuthManager for SiteAuth {
         username: &str,
         password: &Password,
     ) -> Result<UserToken, Error> {
-        self.users
+        let answer = self
+            .users
             .authenticate_username_identity_token(endpoint, username, password)
-            .await
+            .await;
+        // The name as logged: a client chooses it, so it is cut and quoted.
+        let shown: String = username.chars().take(40).collect();
+        let failed = {
+            let mut f = self.failures.lock().unwrap_or_else(|p| p.into_inner());
+            if answer.is_ok() {
+                f.remove(username);
+                None
+            } else {
+                if f.len() > 10_000 {
+                    // Names that are tried once each are not kept for ever.
+                    f.clear();
+                }
+                let n = f.entry(shown.clone()).or_insert(0);
+                *n = n.saturating_add(1);
+                Some(*n)
+            }
+        };
+        if let Some(n) = failed {
+            let wait = LOGIN_DELAY
+                .saturating_mul(1 << (n - 1).min(6))
+                .min(LOGIN_DELAY_MAX);
+            self.log.warn(format_args!(
+                "OPC UA: login as {shown:?} refused ({n} in a row); answered after {} ms",
+                wait.as_millis()
+            ));
+            tokio::time::sleep(wait).await;
+        }
+        answer
     }
 
     fn effective_user_access_level(
@@ -196,8 +248,15 @@ impl AuthManager for SiteAuth {
         }
     }
 
-    fn is_user_executable(&self, token: &UserToken, _method_id: &NodeId) -> bool {
-        !token.is_anonymous()
+    fn is_user_executable(&self, token: &UserToken, method_id: &NodeId) -> bool {
+        if token.is_anonymous() {
+            return false;
+        }
+        self.callers
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .insert(method_id.clone(), Self::user_of(token).to_owned());
+        true
     }
 
     fn user_token_policies(&self, endpoint: &ServerEndpoint) -> Vec<UserTokenPolicy> {
@@ -243,7 +302,8 @@ pub async fn start(
         .map_err(listen)?;
     let port = listener.local_addr().map_err(listen)?.port();
     let url = format!("opc.tcp://{}:{port}/", plan.host);
-    let (server, handle) = builder(plan, port, &url)
+    let callers: Arc<Mutex<HashMap<NodeId, String>>> = Arc::default();
+    let (server, handle) = builder(plan, port, &url, callers.clone(), log.clone())
         .token(shutdown.clone())
         .build()
         .map_err(|reason| OpcUaError::Build {
@@ -275,7 +335,7 @@ pub async fn start(
     });
     set_values(&nm, &subscriptions, waiting.collect(), &log);
     for (i, name) in names.into_iter().enumerate() {
-        add_reset_method(&nm, ns, &board, i, log.of(&name));
+        add_reset_method(&nm, ns, &board, i, callers.clone(), log.of(&name));
         if let Some(periods) = board.watch(i) {
             let (nm, subscriptions) = (nm.clone(), subscriptions.clone());
             let (log, stop) = (log.clone(), shutdown.clone());
@@ -297,7 +357,13 @@ pub async fn start(
 
 /// The server as `[opcua]` has it: two endpoints on `port` (`None` for anonymous reading,
 /// Basic256Sha256 for the users too), flowtwin's namespace, the site's access rules.
-fn builder(plan: &OpcUaPlan, port: u16, url: &str) -> ServerBuilder {
+fn builder(
+    plan: &OpcUaPlan,
+    port: u16,
+    url: &str,
+    callers: Arc<Mutex<HashMap<NodeId, String>>>,
+    log: Log,
+) -> ServerBuilder {
     let user_ids: Vec<String> = plan
         .users
         .iter()
@@ -308,7 +374,10 @@ fn builder(plan: &OpcUaPlan, port: u16, url: &str) -> ServerBuilder {
         users.insert(id.clone(), ServerUserToken::user_pass(name, password));
     }
     let anonymous: Vec<&str> = vec![ANONYMOUS_USER_TOKEN_ID];
-    let mut secure: Vec<&str> = vec![ANONYMOUS_USER_TOKEN_ID];
+    let mut secure: Vec<&str> = Vec::new();
+    if plan.anonymous {
+        secure.push(ANONYMOUS_USER_TOKEN_ID);
+    }
     secure.extend(user_ids.iter().map(String::as_str));
     let mut builder = ServerBuilder::new()
         .application_name(format!("flowtwin {}", plan.site))
@@ -323,15 +392,6 @@ fn builder(plan: &OpcUaPlan, port: u16, url: &str) -> ServerBuilder {
         .max_sessions(plan.max_sessions)
         .diagnostics_enabled(false)
         .add_endpoint(
-            "none",
-            (
-                "/",
-                SecurityPolicy::None,
-                MessageSecurityMode::None,
-                &anonymous as &[&str],
-            ),
-        )
-        .add_endpoint(
             "basic256sha256",
             (
                 "/",
@@ -340,7 +400,6 @@ fn builder(plan: &OpcUaPlan, port: u16, url: &str) -> ServerBuilder {
                 &secure as &[&str],
             ),
         )
-        .default_endpoint("none")
         .with_node_manager(simple_node_manager(
             NamespaceMetadata {
                 namespace_uri: NAMESPACE.to_owned(),
@@ -350,7 +409,25 @@ fn builder(plan: &OpcUaPlan, port: u16, url: &str) -> ServerBuilder {
         ))
         .with_authenticator(Arc::new(SiteAuth {
             users: DefaultAuthenticator::new(users.clone()),
+            failures: Mutex::default(),
+            callers,
+            log,
         }));
+    builder = if plan.anonymous {
+        builder
+            .add_endpoint(
+                "none",
+                (
+                    "/",
+                    SecurityPolicy::None,
+                    MessageSecurityMode::None,
+                    &anonymous as &[&str],
+                ),
+            )
+            .default_endpoint("none")
+    } else {
+        builder.default_endpoint("basic256sha256")
+    };
     for (id, token) in users {
         builder = builder.add_user_token(id, token);
     }
@@ -358,11 +435,26 @@ fn builder(plan: &OpcUaPlan, port: u16, url: &str) -> ServerBuilder {
 }
 
 /// `ResetTotalizer` of conveyor `i`: resets its shift totaliser and writes it before answering.
-fn add_reset_method(nm: &SimpleNodeManager, ns: u16, board: &Arc<Board>, i: usize, log: Log) {
+fn add_reset_method(
+    nm: &SimpleNodeManager,
+    ns: u16,
+    board: &Arc<Board>,
+    i: usize,
+    callers: Arc<Mutex<HashMap<NodeId, String>>>,
+    log: Log,
+) {
     let board = board.clone();
-    nm.inner().add_method_callback(
-        NodeId::new(ns, node_path(board.name(i), "ResetTotalizer")),
-        move |_args| match board.reset_totalizer(i, "an OPC UA user") {
+    let id = NodeId::new(ns, node_path(board.name(i), "ResetTotalizer"));
+    nm.inner().add_method_callback(id.clone(), move |_args| {
+        let who = callers
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .get(&id)
+            .map_or_else(
+                || "an OPC UA user".to_owned(),
+                |u| format!("OPC UA user {u}"),
+            );
+        match board.reset_totalizer(i, &who) {
             Ok(_) => Ok(Vec::new()),
             Err(e) => {
                 log.warn(format_args!(
@@ -370,8 +462,8 @@ fn add_reset_method(nm: &SimpleNodeManager, ns: u16, board: &Arc<Board>, i: usiz
                 ));
                 Err(StatusCode::BadInternalError)
             }
-        },
-    );
+        }
+    });
 }
 
 /// Sets a conveyor's variables from each period it closes, for as long as the board posts them.
@@ -659,6 +751,9 @@ mod tests {
     fn anonymous_sessions_lose_every_write_bit_and_may_call_nothing() {
         let auth = SiteAuth {
             users: DefaultAuthenticator::new(BTreeMap::new()),
+            failures: Mutex::default(),
+            callers: Arc::default(),
+            log: Log::site(),
         };
         let anon = UserToken(ANONYMOUS_USER_TOKEN_ID.to_owned());
         let user = UserToken("user-operator".to_owned());
@@ -673,6 +768,16 @@ mod tests {
             all.bits()
         );
         assert!(!auth.is_user_executable(&anon, &id));
+        assert!(auth.callers.lock().expect("callers").is_empty());
         assert!(auth.is_user_executable(&user, &id));
+        // The method's callback learns who was let call it.
+        assert_eq!(
+            auth.callers
+                .lock()
+                .expect("callers")
+                .get(&id)
+                .map(String::as_str),
+            Some("operator")
+        );
     }
 }

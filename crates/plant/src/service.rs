@@ -352,6 +352,11 @@ async fn run_clock(
             biased;
             _ = &mut shutdown => break,
             p = clock.tick() => {
+                if let Some(step) = p.clock_step_s {
+                    crate::log::Log::site().warn(format_args!(
+                        "the wall clock stepped by {step:+.3} s: periods keep their length, their times follow the new clock"
+                    ));
+                }
                 close(p);
                 periods += 1;
             }

@@ -12,7 +12,7 @@ use crate::config::{
     ConveyorSection, EndpointError, ListenError, SiteConfig, SourceSpec, SourceSpecError,
     listen_addr, parse_opcua_endpoint,
 };
-use crate::measurement::offline_status;
+use crate::measurement::will_status;
 use crate::modbus::ModbusPlan;
 use crate::mqtt::MqttSettings;
 use crate::opcua::OpcUaPlan;
@@ -117,6 +117,7 @@ impl Site<'_> {
                 .clone()
                 .unwrap_or_else(|| self.config.site.state_dir.join("opcua-pki")),
             max_sessions: o.max_sessions,
+            anonymous: o.anonymous,
             site: self.name().to_owned(),
         }))
     }
@@ -131,7 +132,11 @@ impl Site<'_> {
             listen: m.listen.get_ref().clone(),
             source,
         })?;
-        Ok(Some(ModbusPlan { listen }))
+        Ok(Some(ModbusPlan {
+            max_connections: m.max_connections,
+            idle_timeout: std::time::Duration::from_secs_f64(m.idle_timeout_s),
+            ..ModbusPlan::on(listen)
+        }))
     }
 
     /// What every conveyor's link shares: the broker's URL and its certificate authority.
@@ -201,7 +206,7 @@ impl Site<'_> {
             username: m.username.clone(),
             password: m.password.clone(),
             ca_pem: b.ca_pem.clone(),
-            will: Some((topics.status.clone(), offline_status(chrono::Utc::now()))),
+            will: Some((topics.status.clone(), will_status())),
             queue_limit: m.queue_messages,
             subscribe: c.speed_topic.iter().cloned().collect(),
         }

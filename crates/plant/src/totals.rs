@@ -54,6 +54,23 @@ pub struct Totals {
     pub shift_started: Option<String>,
     /// When the file was written (RFC 3339 UTC).
     pub updated: String,
+    /// The last shifts closed, oldest first (at most [`SHIFTS_KEPT`]).
+    #[serde(default)]
+    pub closed_shifts: Vec<ClosedShift>,
+}
+
+/// Shifts kept in the totals file after they closed.
+pub const SHIFTS_KEPT: usize = 10;
+
+/// A shift's totaliser as it stood when the shift closed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ClosedShift {
+    /// When it began and ended (RFC 3339 UTC).
+    pub started: String,
+    pub ended: String,
+    pub total_m3: f64,
+    pub total_t: f64,
 }
 
 impl Totals {
@@ -67,6 +84,7 @@ impl Totals {
             shift_total_t: 0.0,
             shift_started: None,
             updated: rfc3339(Utc::now()),
+            closed_shifts: Vec::new(),
         }
     }
 }
@@ -77,7 +95,23 @@ pub struct TotalsStore {
     path: PathBuf,
     pub totals: Totals,
     shifts: Vec<NaiveTime>,
+    /// A shift that opening the file closed (the service was stopped across its end, or the file's
+    /// shift began in the future), not yet told.
+    closed_at_open: Option<(ClosedShift, ShiftEnd)>,
 }
+
+/// Why a shift closed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ShiftEnd {
+    /// The next shift of the site began.
+    NextShift,
+    /// The file said it began later than now: the clock was ahead when it was written.
+    BeganInTheFuture,
+}
+
+/// How far ahead (s) a shift's start may be of the clock reading the file before it is judged to
+/// have begun in the future (clocks of one plant differ by less).
+const FUTURE_SHIFT_S: i64 = 60;
 
 /// What opening the totals found, besides them.
 #[derive(Debug, Clone, PartialEq)]
@@ -127,17 +161,13 @@ impl TotalsStore {
                     conveyor,
                     format!("the totals of conveyor `{}`", t.conveyor),
                 )?,
-                Ok(t)
-                    if ![t.total_m3, t.total_t, t.shift_total_m3, t.shift_total_t]
-                        .iter()
-                        .all(|v| v.is_finite() && *v >= 0.0) =>
-                {
-                    aside(&path, conveyor, "a total that is not a number ≥ 0".into())?
-                }
-                Ok(t) => {
-                    let when = t.updated.clone();
-                    (t, Resumed::From(when))
-                }
+                Ok(t) => match implausible(&t) {
+                    Some(why) => aside(&path, conveyor, why)?,
+                    None => {
+                        let when = t.updated.clone();
+                        (t, Resumed::From(when))
+                    }
+                },
                 Err(e) => aside(&path, conveyor, format!("not a totals file: {e}"))?,
             },
         };
@@ -145,8 +175,13 @@ impl TotalsStore {
             path,
             totals,
             shifts,
+            closed_at_open: None,
         };
-        store.roll_shift(Utc::now());
+        let now = Utc::now();
+        store.closed_at_open = match store.close_future_shift(now) {
+            Some(c) => Some((c, ShiftEnd::BeganInTheFuture)),
+            None => store.roll_shift(now).map(|c| (c, ShiftEnd::NextShift)),
+        };
         Ok((store, resumed))
     }
 
@@ -166,28 +201,61 @@ impl TotalsStore {
         }
     }
 
-    /// Starts a new shift when one began since the current one (the site's shift starts, local time).
-    /// Returns whether it did.
-    pub fn roll_shift(&mut self, now: DateTime<Utc>) -> bool {
-        let Some(start) = last_shift_start(&self.shifts, now) else {
-            return false;
-        };
-        let current = self
-            .totals
+    /// When the current shift began, as the file says.
+    fn shift_started(&self) -> Option<DateTime<Utc>> {
+        self.totals
             .shift_started
             .as_deref()
             .and_then(|s| DateTime::parse_from_rfc3339(s).ok())
-            .map(|t| t.with_timezone(&Utc));
+            .map(|t| t.with_timezone(&Utc))
+    }
+
+    /// Starts a new shift when one began since the current one (the site's shift starts, local time).
+    /// Returns the shift it closed (none for the first shift of a new file).
+    pub fn roll_shift(&mut self, now: DateTime<Utc>) -> Option<ClosedShift> {
+        let start = last_shift_start(&self.shifts, now)?;
+        let current = self.shift_started();
         if current.is_some_and(|c| c >= start) {
-            return false;
+            return None;
         }
-        let rolled = current.is_some();
+        let closed = current.map(|c| self.close_shift(c, start));
         self.totals.shift_started = Some(rfc3339(start));
-        if rolled || self.totals.shift_total_m3 > 0.0 {
+        if closed.is_none() && self.totals.shift_total_m3 > 0.0 {
             self.totals.shift_total_m3 = 0.0;
             self.totals.shift_total_t = 0.0;
         }
-        rolled
+        closed
+    }
+
+    /// A shift the file says began after `now` (a clock that was ahead): closed now, and the shift
+    /// of `now` begun (the site's last shift start, or now without shifts).
+    fn close_future_shift(&mut self, now: DateTime<Utc>) -> Option<ClosedShift> {
+        let began = self.shift_started()?;
+        if (began - now).num_seconds() <= FUTURE_SHIFT_S {
+            return None;
+        }
+        let closed = self.close_shift(began, now);
+        let start = last_shift_start(&self.shifts, now).unwrap_or(now);
+        self.totals.shift_started = Some(rfc3339(start));
+        Some(closed)
+    }
+
+    /// Closes the shift that began at `began` at `ended`: kept in the file, its totaliser from 0.
+    fn close_shift(&mut self, began: DateTime<Utc>, ended: DateTime<Utc>) -> ClosedShift {
+        let closed = ClosedShift {
+            started: rfc3339(began),
+            ended: rfc3339(ended),
+            total_m3: self.totals.shift_total_m3,
+            total_t: self.totals.shift_total_t,
+        };
+        let kept = &mut self.totals.closed_shifts;
+        kept.push(closed.clone());
+        if kept.len() > SHIFTS_KEPT {
+            kept.drain(..kept.len() - SHIFTS_KEPT);
+        }
+        self.totals.shift_total_m3 = 0.0;
+        self.totals.shift_total_t = 0.0;
+        closed
     }
 
     /// Resets the shift (job) totaliser now.
@@ -260,8 +328,13 @@ impl Totaliser {
     }
 
     /// [`TotalsStore::roll_shift`].
-    pub fn roll_shift(&self, now: DateTime<Utc>) -> bool {
+    pub fn roll_shift(&self, now: DateTime<Utc>) -> Option<ClosedShift> {
         lock(&self.0.store).roll_shift(now)
+    }
+
+    /// The shift opening the file closed, once.
+    pub fn take_closed_at_open(&self) -> Option<(ClosedShift, ShiftEnd)> {
+        lock(&self.0.store).closed_at_open.take()
     }
 
     /// Writes the file; the figures may go on changing while it is written.
@@ -286,6 +359,41 @@ impl Totaliser {
         write_atomic(&path, text.as_bytes())?;
         Ok(totals)
     }
+}
+
+/// The most a total may hold (m³ or t): a thousand years of the largest conveyors (100 000 t/h) stay
+/// below it; more is a corrupt file, not material.
+pub const MAX_TOTAL: f64 = 1e12;
+
+/// Why figures read from a file cannot be totals: one that is not a number from 0 to
+/// [`MAX_TOTAL`], or a shift's that is more than the total it is part of.
+fn implausible(t: &Totals) -> Option<String> {
+    let figures = [
+        ("total_m3", t.total_m3),
+        ("total_t", t.total_t),
+        ("shift_total_m3", t.shift_total_m3),
+        ("shift_total_t", t.shift_total_t),
+    ];
+    if let Some((k, v)) = figures
+        .iter()
+        .find(|(_, v)| !(v.is_finite() && (0.0..=MAX_TOTAL).contains(v)))
+    {
+        return Some(format!(
+            "{k} = {v:?}: not a total (a number from 0 to {MAX_TOTAL:e})"
+        ));
+    }
+    for (unit, shift, total) in [
+        ("m3", t.shift_total_m3, t.total_m3),
+        ("t", t.shift_total_t, t.total_t),
+    ] {
+        // Both grow by the same amounts and the shift's restarts at 0: never above the total.
+        if shift > total {
+            return Some(format!(
+                "shift_total_{unit} = {shift:?} is more than total_{unit} = {total:?}, which it is part of"
+            ));
+        }
+    }
+    None
 }
 
 /// Moves an unusable totals file aside and starts from zero.
@@ -370,6 +478,57 @@ mod tests {
     }
 
     #[test]
+    fn absurd_totals_are_set_aside_as_corrupt() {
+        let dir = tempfile::tempdir().expect("tmp");
+        let (mut s, _) = TotalsStore::open(dir.path(), "c1", &[]).expect("open");
+        s.add(2.0, 3.2);
+        s.save().expect("save");
+        let good = std::fs::read_to_string(s.path()).expect("file");
+        for (from, to, why) in [
+            (
+                "\"total_m3\": 2.0",
+                "\"total_m3\": 1e308",
+                "total_m3 = 1e308: not a total",
+            ),
+            (
+                "\"total_t\": 3.2",
+                "\"total_t\": -3.2",
+                "total_t = -3.2: not a total",
+            ),
+            (
+                "\"shift_total_m3\": 2.0",
+                "\"shift_total_m3\": 2.5",
+                "shift_total_m3 = 2.5 is more than total_m3 = 2.0",
+            ),
+            (
+                "\"shift_total_t\": 3.2",
+                "\"shift_total_t\": 4.0",
+                "shift_total_t = 4.0 is more than total_t = 3.2",
+            ),
+        ] {
+            let bad = good.replacen(from, to, 1);
+            assert_ne!(bad, good, "{from}");
+            std::fs::write(s.path(), &bad).expect("write");
+            let (opened, r) = TotalsStore::open(dir.path(), "c1", &[]).expect("aside");
+            let Resumed::SetAside { path, reason } = r else {
+                panic!("{to}: not set aside: {r:?}");
+            };
+            assert!(reason.contains(why), "{reason}");
+            assert_eq!(std::fs::read_to_string(&path).expect("kept"), bad);
+            assert_eq!(opened.totals.total_m3, 0.0);
+            std::fs::remove_file(&path).expect("rm");
+        }
+        // The file as written is taken.
+        std::fs::write(s.path(), &good).expect("write");
+        let (opened, r) = TotalsStore::open(dir.path(), "c1", &[]).expect("good");
+        assert!(matches!(r, Resumed::From(_)), "{r:?}");
+        assert_eq!(
+            (opened.totals.total_m3, opened.totals.shift_total_t),
+            (2.0, 3.2)
+        );
+    }
+
+    #[test]
     fn a_shared_reset_is_on_disk_when_it_returns_and_later_material_follows() {
         let dir = tempfile::tempdir().expect("tmp");
         let (store, _) = TotalsStore::open(dir.path(), "c1", &[]).expect("open");
@@ -397,13 +556,60 @@ mod tests {
         let started = s.totals.shift_started.clone().expect("a shift");
         s.add(2.0, 3.2);
         // The same shift: nothing happens.
-        assert!(!s.roll_shift(Utc::now()));
+        assert_eq!(s.roll_shift(Utc::now()), None);
         assert_eq!(s.totals.shift_total_m3, 2.0);
         // 12 h and a minute later another shift has begun.
         let later = Utc::now() + chrono::Duration::hours(12) + chrono::Duration::minutes(1);
-        assert!(s.roll_shift(later));
+        let closed = s.roll_shift(later).expect("the shift closed");
+        assert_eq!((closed.total_m3, closed.total_t), (2.0, 3.2));
+        assert_eq!(closed.started, started);
+        assert_eq!(Some(&closed.ended), s.totals.shift_started.as_ref());
         assert_eq!((s.totals.shift_total_m3, s.totals.total_m3), (0.0, 2.0));
         assert_ne!(s.totals.shift_started.as_deref(), Some(started.as_str()));
-        assert!(!s.roll_shift(later));
+        assert_eq!(s.roll_shift(later), None);
+        // The closed shifts are kept, the last ten of them.
+        for k in 1..=12 {
+            s.add(k as f64, 0.0);
+            s.roll_shift(later + chrono::Duration::hours(12 * k))
+                .expect("closed");
+        }
+        let kept = s.totals.closed_shifts.clone();
+        assert_eq!(kept.len(), SHIFTS_KEPT);
+        assert_eq!(kept.last().map(|c| c.total_m3), Some(12.0));
+        assert_eq!(kept.first().map(|c| c.total_m3), Some(3.0));
+        s.save().expect("save");
+        // Read back today, the file's shift (days ahead) is closed as one that began in the future.
+        let (again, _) = TotalsStore::open(dir.path(), "c1", &[(6, 0), (18, 0)]).expect("reopen");
+        let read = &again.totals.closed_shifts;
+        assert_eq!(&read[..SHIFTS_KEPT - 1], &kept[1..]);
+        assert_eq!(read.len(), SHIFTS_KEPT);
+    }
+
+    #[test]
+    fn a_shift_that_began_in_the_future_is_closed_at_the_start() {
+        let dir = tempfile::tempdir().expect("tmp");
+        let (mut s, _) = TotalsStore::open(dir.path(), "c1", &[(6, 0), (18, 0)]).expect("open");
+        s.add(2.0, 3.2);
+        // Written by a box whose clock was two hours ahead.
+        let ahead = Utc::now() + chrono::Duration::hours(2);
+        s.totals.shift_started = Some(rfc3339(ahead));
+        s.save().expect("save");
+        let (opened, _) = TotalsStore::open(dir.path(), "c1", &[(6, 0), (18, 0)]).expect("reopen");
+        let shared = Totaliser::new(opened);
+        let (closed, why) = shared.take_closed_at_open().expect("closed at the start");
+        assert_eq!(why, ShiftEnd::BeganInTheFuture);
+        assert_eq!(
+            (closed.started.as_str(), closed.total_m3),
+            (rfc3339(ahead).as_str(), 2.0)
+        );
+        let t = shared.totals();
+        assert_eq!((t.shift_total_m3, t.total_m3), (0.0, 2.0));
+        let began = DateTime::parse_from_rfc3339(t.shift_started.as_deref().expect("a shift"))
+            .expect("time");
+        assert!(began.with_timezone(&Utc) <= Utc::now(), "{began}");
+        assert_eq!(shared.take_closed_at_open(), None, "told once");
+        // The next shift start is not skipped.
+        let later = Utc::now() + chrono::Duration::hours(12) + chrono::Duration::minutes(1);
+        assert!(shared.roll_shift(later).is_some());
     }
 }
