@@ -4,7 +4,7 @@
 //! outputs are whole. A second signal while the first is being handled ends the process at once
 //! (signal-hook's conditional shutdown: `_exit`, which is safe inside a handler), except for the
 //! plant service ([`Interrupt::install_patient`]), whose stop writes the totals: there a second signal
-//! is noted and the stop goes on.
+//! is noted and the stop goes on, and only a third ends the process at once.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -50,26 +50,30 @@ impl Interrupt {
         Ok(Interrupt::default())
     }
 
-    /// Installs handlers under which no signal ends the process: the first sets the flag, any later
-    /// one sets [`Interrupt::repeated`]. For a stop that must finish (the service's totals).
+    /// Installs handlers under which the first signal sets the flag and the second sets
+    /// [`Interrupt::repeated`]; only a third ends the process at once (a stop that hangs can still be
+    /// ended from the keyboard). For a stop that must finish (the service's totals). The exit status
+    /// is the first signal's.
     #[cfg(unix)]
     pub fn install_patient() -> std::io::Result<Interrupt> {
         use signal_hook::flag;
         let me = Interrupt::default();
         for sig in [SIGINT, SIGTERM, SIGHUP] {
-            let (was, repeated) = (me.flag.clone(), me.repeated.clone());
-            // Runs before the flag is set by this signal: an atomic load and store, which a
-            // signal handler may do.
-            // SAFETY: the action only touches atomics (async-signal-safe), allocates nothing and
-            // takes no lock.
+            // Registered first: it sees `repeated` as the earlier signals left it.
+            flag::register_conditional_shutdown(sig, 128 + sig, me.repeated.clone())?;
+            let (was, repeated, number) = (me.flag.clone(), me.repeated.clone(), me.signal.clone());
+            // Runs before the flag is set by this signal.
+            // SAFETY: the action only loads and stores atomics (async-signal-safe), allocates
+            // nothing and takes no lock.
             unsafe {
                 signal_hook::low_level::register(sig, move || {
                     if was.load(Ordering::SeqCst) {
                         repeated.store(true, Ordering::SeqCst);
+                    } else {
+                        number.store(sig as usize, Ordering::SeqCst);
                     }
                 })?;
             }
-            flag::register_usize(sig, me.signal.clone(), sig as usize)?;
             flag::register(sig, me.flag.clone())?;
         }
         Ok(me)

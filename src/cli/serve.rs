@@ -145,7 +145,9 @@ fn tell_a_repeated_signal(
         loop {
             let finished = d.load(std::sync::atomic::Ordering::Relaxed);
             if interrupt.repeated() {
-                log.warn("stopping already: the last period and the totals are written first");
+                log.warn(
+                    "stopping already: the last period and the totals are written first (a third signal ends the process at once)",
+                );
                 return;
             }
             if finished {

@@ -678,15 +678,25 @@ fn a_site_this_machine_cannot_run_is_refused_before_anything_starts() {
     ] {
         let p = dir.path().join("big.toml");
         std::fs::write(&p, &text).expect("write");
-        let t = std::time::Instant::now();
-        let out = flowtwin()
-            .args(["serve", "--config"])
+        // Were the site taken, 1000 conveyors would fill the machine's memory within a minute:
+        // the guard kills the service if it is not refused within 10 s.
+        let mut cmd = flowtwin();
+        cmd.args(["serve", "--config"])
             .arg(&p)
-            .output()
-            .expect("serve");
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped());
+        let mut serve = cmd.spawn_guarded().expect("serve");
+        let t = std::time::Instant::now();
+        while serve.try_wait().expect("status").is_none() {
+            assert!(
+                t.elapsed() < Duration::from_secs(10),
+                "the site was taken: still running after 10 s"
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let out = serve.wait_with_output().expect("serve");
         let stderr = String::from_utf8_lossy(&out.stderr);
         assert!(!out.status.success(), "{stderr}");
-        assert!(t.elapsed() < Duration::from_secs(5), "{:?}", t.elapsed());
         assert!(stderr.contains(&want), "want `{want}` in: {stderr}");
         assert!(stderr.contains("big.toml"), "{stderr}");
         assert!(

@@ -12,8 +12,9 @@ use std::time::{Duration, Instant};
 
 use chrono::{DateTime, TimeDelta, Utc};
 
-/// The wall clock moved this far (s) from where the monotonic clock says it should be: a step.
-/// NTP steps at 128 ms and slews below; a slew moves both clocks alike.
+/// The wall clock moved this far (s) from where the monotonic clock says it should be: a step (or
+/// half a period, for periods shorter than 0.2 s). NTP steps at 128 ms and slews below; a slew moves
+/// both clocks alike.
 pub const STEP_S: f64 = 0.1;
 /// Below a step, a drift this large (s) is taken up quietly by the next boundary.
 const REALIGN_S: f64 = 0.002;
@@ -46,6 +47,10 @@ pub struct Clock {
     next_utc: DateTime<Utc>,
     /// A moment on both clocks: the wall clock expected at `t` is `anchor.1 + (t − anchor.0)`.
     anchor: (Instant, DateTime<Utc>),
+    /// The last period's stamp: the next one is later.
+    last_end: Option<DateTime<Utc>>,
+    /// [`STEP_S`], or half the period when that is less.
+    step_s: f64,
 }
 
 impl Clock {
@@ -56,9 +61,11 @@ impl Clock {
 
     /// The first period opens now, by `wall`.
     pub fn with_wall(period: Duration, wall: WallClock) -> Clock {
-        let (mono, utc) = (Instant::now(), wall());
+        let (mono, utc) = read_both(&wall);
         let next_utc = next_boundary(utc, period);
         Clock {
+            last_end: None,
+            step_s: STEP_S.min(period.as_secs_f64() / 2.0),
             wall,
             period,
             started: mono,
@@ -78,22 +85,26 @@ impl Clock {
 
     /// Closes the open period now (the service stops); `None` when it has no length.
     pub fn stop(&mut self) -> Option<PeriodEnd> {
-        let (mono, utc) = (Instant::now(), (self.wall)());
+        let (mono, utc) = read_both(&self.wall);
         let at = mono.min(self.next);
         (at > self.opened).then(|| {
             let drift = self.drift(mono, utc);
-            let end = (self.wall_at(at) + secs(drift)).min(utc);
+            let mut end = (self.wall_at(at) + secs(drift)).min(utc);
+            if let Some(last) = self.last_end {
+                // A wall clock a little behind its boundary stamp: still after the last period.
+                end = end.max(last + TimeDelta::microseconds(1));
+            }
             self.finish(at, end, drift)
         })
     }
 
     /// Closes the open period at its planned end `at` and plans the next one.
     fn close_at(&mut self, at: Instant) -> PeriodEnd {
-        let (mono, utc) = (Instant::now(), (self.wall)());
+        let (mono, utc) = read_both(&self.wall);
         let drift = self.drift(mono, utc);
         // The planned end as the wall clock reads it now.
         let real_at = self.wall_at(at) + secs(drift);
-        let end = if drift.abs() < STEP_S {
+        let end = if drift.abs() < self.step_s {
             self.next_utc
         } else {
             real_at
@@ -118,11 +129,12 @@ impl Clock {
     fn finish(&mut self, at: Instant, end: DateTime<Utc>, drift: f64) -> PeriodEnd {
         let len_s = (at - self.opened).as_secs_f64();
         self.opened = at;
+        self.last_end = Some(end);
         PeriodEnd {
             end,
             len_s: (len_s * 1e6).round() / 1e6,
             mono_s: (at - self.started).as_secs_f64(),
-            clock_step_s: (drift.abs() >= STEP_S).then_some(drift),
+            clock_step_s: (drift.abs() >= self.step_s).then_some(drift),
         }
     }
 
@@ -139,6 +151,26 @@ impl Clock {
             .unwrap_or(i64::MAX) as f64
             * 1e-6
     }
+}
+
+/// Both clocks at one moment: the wall clock read between two monotonic readings at most 1 ms apart
+/// (a thread preempted between them would otherwise look like a step), the best of three tries.
+fn read_both(wall: &WallClock) -> (Instant, DateTime<Utc>) {
+    let mut best: Option<(Duration, Instant, DateTime<Utc>)> = None;
+    for _ in 0..3 {
+        let before = Instant::now();
+        let utc = wall();
+        let after = Instant::now();
+        let gap = after - before;
+        let mid = before + gap / 2;
+        if best.is_none_or(|(g, _, _)| gap < g) {
+            best = Some((gap, mid, utc));
+        }
+        if gap <= Duration::from_millis(1) {
+            break;
+        }
+    }
+    best.map_or_else(|| (Instant::now(), wall()), |(_, mono, utc)| (mono, utc))
 }
 
 fn secs(s: f64) -> TimeDelta {

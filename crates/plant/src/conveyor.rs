@@ -115,6 +115,9 @@ impl Conveyor {
                 "the totals file could not be read and was set aside",
             );
         }
+        if let Some(doubt) = self.totaliser.take_clock_doubt() {
+            self.log.warn(&doubt);
+        }
         if let Some((closed, why)) = self.totaliser.take_closed_at_open() {
             match why {
                 ShiftEnd::NextShift => self.shift_closed(

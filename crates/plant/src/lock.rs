@@ -56,7 +56,13 @@ impl StateLock {
             .truncate(false)
             .open(&path)
             .map_err(not_writable)?;
-        match file.try_lock() {
+        // `serve --check` may hold a shared lock for a moment to see who holds it: wait that out once.
+        let mut locked = file.try_lock();
+        if matches!(locked, Err(TryLockError::WouldBlock)) {
+            std::thread::sleep(std::time::Duration::from_millis(100));
+            locked = file.try_lock();
+        }
+        match locked {
             Ok(()) => {}
             Err(TryLockError::WouldBlock) => {
                 return Err(LockError::Held {

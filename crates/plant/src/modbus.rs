@@ -306,20 +306,43 @@ impl tokio::io::AsyncRead for Connection {
 /// The error an idle connection ends with (not a client's fault worth a warning).
 const IDLE: &str = "no request within the idle timeout";
 
+impl Connection {
+    /// A write that cannot go on (the client reads nothing back) also ends at the idle deadline,
+    /// which reads re-arm: a client that only sends cannot hold its slot for ever.
+    fn or_idle<T>(
+        &mut self,
+        cx: &mut std::task::Context<'_>,
+        written: std::task::Poll<std::io::Result<T>>,
+    ) -> std::task::Poll<std::io::Result<T>> {
+        use std::task::Poll;
+        match written {
+            Poll::Pending => match std::future::Future::poll(self.deadline.as_mut(), cx) {
+                Poll::Ready(()) => {
+                    Poll::Ready(Err(std::io::Error::new(std::io::ErrorKind::TimedOut, IDLE)))
+                }
+                Poll::Pending => Poll::Pending,
+            },
+            ready => ready,
+        }
+    }
+}
+
 impl tokio::io::AsyncWrite for Connection {
     fn poll_write(
         mut self: std::pin::Pin<&mut Self>,
         cx: &mut std::task::Context<'_>,
         buf: &[u8],
     ) -> std::task::Poll<std::io::Result<usize>> {
-        std::pin::Pin::new(&mut self.stream).poll_write(cx, buf)
+        let written = std::pin::Pin::new(&mut self.stream).poll_write(cx, buf);
+        self.or_idle(cx, written)
     }
 
     fn poll_flush(
         mut self: std::pin::Pin<&mut Self>,
         cx: &mut std::task::Context<'_>,
     ) -> std::task::Poll<std::io::Result<()>> {
-        std::pin::Pin::new(&mut self.stream).poll_flush(cx)
+        let flushed = std::pin::Pin::new(&mut self.stream).poll_flush(cx);
+        self.or_idle(cx, flushed)
     }
 
     fn poll_shutdown(

@@ -389,12 +389,20 @@ impl Link {
         self.connected && self.queue.is_empty() && self.inflight.is_empty()
     }
 
-    /// Drops the oldest messages beyond the queue's limit, saying so once per outage.
+    /// Drops the oldest messages beyond the queue's limit, saying so once per outage. Retained ones
+    /// (the status, stated again at the head after a reconnect) go last: they are the truth the
+    /// broker keeps.
     fn trim(&mut self) {
         while self.queue.len() + self.inflight.len() > self.settings.queue_limit {
-            if self.queue.pop_front().is_none() {
+            let oldest = self
+                .queue
+                .iter()
+                .position(|m| !m.retain)
+                .or(if self.queue.is_empty() { None } else { Some(0) });
+            let Some(i) = oldest else {
                 break;
-            }
+            };
+            self.queue.remove(i);
             self.stats.dropped.fetch_add(1, Ordering::Relaxed);
             if !self.told_full {
                 self.told_full = true;
@@ -572,6 +580,60 @@ mod tests {
             };
             assert!(reason.contains(why), "{url}: {reason}");
         }
+    }
+
+    fn message(topic: &str, payload: &str, retain: bool) -> Message {
+        Message {
+            topic: topic.into(),
+            payload: payload.into(),
+            retain,
+        }
+    }
+
+    #[tokio::test(flavor = "current_thread")]
+    async fn a_full_queue_drops_measurements_before_the_status_stated_again() {
+        let mut s = settings("mqtt://127.0.0.1:1");
+        s.will = Some(("p/c1/status".into(), "offline".into()));
+        let (client, _eventloop) = AsyncClient::new(options(&s).expect("options"), 8);
+        let mut link = Link {
+            settings: s,
+            client,
+            stats: Arc::default(),
+            log: Log::site(),
+            incoming: None,
+            queue: VecDeque::new(),
+            inflight: VecDeque::new(),
+            connected: false,
+            ever_connected: true,
+            told_down: false,
+            told_full: false,
+            closing: None,
+            retained: Vec::new(),
+            restated_at: None,
+        };
+        link.enqueue(message("p/c1/status", "ok", true));
+        for k in 0..3 {
+            link.enqueue(message("p/c1/measurements", &k.to_string(), false));
+        }
+        link.trim();
+        // The limit (3) dropped the oldest measurement, not the status.
+        let kept: Vec<&str> = link.queue.iter().map(|m| m.payload.as_str()).collect();
+        assert_eq!(kept, ["ok", "1", "2"]);
+        // A reconnect states the status again at the head; the queue is over its limit once more,
+        // and again a measurement goes.
+        link.restate(None);
+        link.trim();
+        let kept: Vec<&str> = link.queue.iter().map(|m| m.payload.as_str()).collect();
+        assert_eq!(kept, ["ok", "ok", "2"]);
+        // A last will the broker sends is answered with the status, at most once a second.
+        link.on_will_topic(b"{\"state\":\"offline\"}");
+        link.on_will_topic(b"{\"state\":\"offline\"}");
+        assert_eq!(link.queue.front().map(|m| m.payload.as_str()), Some("ok"));
+        assert_eq!(link.stats.restated.load(Ordering::Relaxed), 2);
+        // Our own echo is not answered.
+        link.restated_at = None;
+        link.on_will_topic(b"ok");
+        assert_eq!(link.stats.restated.load(Ordering::Relaxed), 2);
     }
 
     #[tokio::test(flavor = "current_thread")]

@@ -205,7 +205,7 @@ impl AuthManager for SiteAuth {
         let failed = {
             let mut f = self.failures.lock().unwrap_or_else(|p| p.into_inner());
             if answer.is_ok() {
-                f.remove(username);
+                f.remove(&shown);
                 None
             } else {
                 if f.len() > 10_000 {

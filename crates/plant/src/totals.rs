@@ -54,8 +54,9 @@ pub struct Totals {
     pub shift_started: Option<String>,
     /// When the file was written (RFC 3339 UTC).
     pub updated: String,
-    /// The last shifts closed, oldest first (at most [`SHIFTS_KEPT`]).
-    #[serde(default)]
+    /// The last shifts closed, oldest first (at most [`SHIFTS_KEPT`]). Left out while empty, so a
+    /// site without shifts writes what an older flowtwin reads.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub closed_shifts: Vec<ClosedShift>,
 }
 
@@ -98,6 +99,9 @@ pub struct TotalsStore {
     /// A shift that opening the file closed (the service was stopped across its end, or the file's
     /// shift began in the future), not yet told.
     closed_at_open: Option<(ClosedShift, ShiftEnd)>,
+    /// Why the clock reading the file is doubted (it reads long before the file was written), not
+    /// yet told.
+    clock_doubt: Option<String>,
 }
 
 /// Why a shift closed.
@@ -112,6 +116,9 @@ pub enum ShiftEnd {
 /// How far ahead (s) a shift's start may be of the clock reading the file before it is judged to
 /// have begun in the future (clocks of one plant differ by less).
 const FUTURE_SHIFT_S: i64 = 60;
+/// A file written more than this (s) after the clock reading it: the clock is the likelier one to be
+/// wrong (a box booted without its real-time clock, before NTP), not the file's.
+const CLOCK_BEHIND_S: i64 = 24 * 3600;
 
 /// What opening the totals found, besides them.
 #[derive(Debug, Clone, PartialEq)]
@@ -176,6 +183,7 @@ impl TotalsStore {
             totals,
             shifts,
             closed_at_open: None,
+            clock_doubt: None,
         };
         let now = Utc::now();
         store.closed_at_open = match store.close_future_shift(now) {
@@ -232,6 +240,21 @@ impl TotalsStore {
     fn close_future_shift(&mut self, now: DateTime<Utc>) -> Option<ClosedShift> {
         let began = self.shift_started()?;
         if (began - now).num_seconds() <= FUTURE_SHIFT_S {
+            return None;
+        }
+        let written = DateTime::parse_from_rfc3339(&self.totals.updated)
+            .ok()
+            .map(|t| t.with_timezone(&Utc));
+        if let Some(w) = written
+            && (w - now).num_seconds() > CLOCK_BEHIND_S
+        {
+            self.clock_doubt = Some(format!(
+                "the clock reads {}, {} h before the totals file was written ({}): it is likely \
+                 wrong (no real-time clock, no NTP yet); the shift is kept",
+                rfc3339(now),
+                (w - now).num_hours(),
+                self.totals.updated
+            ));
             return None;
         }
         let closed = self.close_shift(began, now);
@@ -335,6 +358,11 @@ impl Totaliser {
     /// The shift opening the file closed, once.
     pub fn take_closed_at_open(&self) -> Option<(ClosedShift, ShiftEnd)> {
         lock(&self.0.store).closed_at_open.take()
+    }
+
+    /// Why opening the file doubted the clock, once.
+    pub fn take_clock_doubt(&self) -> Option<String> {
+        lock(&self.0.store).clock_doubt.take()
     }
 
     /// Writes the file; the figures may go on changing while it is written.
@@ -611,5 +639,41 @@ mod tests {
         // The next shift start is not skipped.
         let later = Utc::now() + chrono::Duration::hours(12) + chrono::Duration::minutes(1);
         assert!(shared.roll_shift(later).is_some());
+    }
+
+    #[test]
+    fn a_clock_far_behind_the_file_is_doubted_and_the_shift_kept() {
+        let dir = tempfile::tempdir().expect("tmp");
+        let (mut s, _) = TotalsStore::open(dir.path(), "c1", &[(6, 0), (18, 0)]).expect("open");
+        s.add(2.0, 3.2);
+        s.save().expect("save");
+        // The same file read by a box that booted in 2020 (no real-time clock, no NTP yet): its
+        // shift and its write both lie years ahead of that clock.
+        let mut store = TotalsStore {
+            path: s.path().to_owned(),
+            totals: s.totals.clone(),
+            shifts: Vec::new(),
+            closed_at_open: None,
+            clock_doubt: None,
+        };
+        let boot = DateTime::parse_from_rfc3339("2020-01-01T00:00:00Z")
+            .expect("time")
+            .with_timezone(&Utc);
+        assert_eq!(store.close_future_shift(boot), None);
+        assert_eq!(store.totals.shift_total_m3, 2.0, "the shift is kept");
+        assert!(
+            store
+                .clock_doubt
+                .as_deref()
+                .is_some_and(|d| d.contains("likely wrong")),
+            "{:?}",
+            store.clock_doubt
+        );
+        // Without shifts and with none closed the file is what an older flowtwin reads.
+        assert!(
+            !serde_json::to_string(&Totals::zero("c1"))
+                .expect("json")
+                .contains("closed_shifts")
+        );
     }
 }
