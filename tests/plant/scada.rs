@@ -376,6 +376,75 @@ fn with_anonymous_off_only_a_configured_user_opens_a_session() {
     serve.stop();
 }
 
+/// Every node of docs/formats.md by its browse path from Objects, each level named in flowtwin's
+/// namespace (`2:Conveyors/2:c1/2:VolumeFlow`), as a SCADA package binds its tags; the node it
+/// resolves to is the documented node id.
+async fn every_documented_path_resolves_by_browse_name(s: &Session, ns: u16, alarms: &[String]) {
+    use opcua::types::{BrowsePath, QualifiedName, RelativePath, RelativePathElement};
+    let leaves: Vec<String> = VARIABLES
+        .iter()
+        .chain(&["State", "Alarms", "ResetTotalizer"])
+        .map(|v| v.to_string())
+        .chain(alarms.iter().map(|a| format!("Alarms/{a}")))
+        .collect();
+    let paths: Vec<BrowsePath> = leaves
+        .iter()
+        .map(|leaf| BrowsePath {
+            starting_node: ObjectId::ObjectsFolder.into(),
+            relative_path: RelativePath {
+                elements: Some(
+                    ["Conveyors", "c1"]
+                        .into_iter()
+                        .chain(leaf.split('/'))
+                        .map(|name| RelativePathElement {
+                            reference_type_id: ReferenceTypeId::HierarchicalReferences.into(),
+                            is_inverse: false,
+                            include_subtypes: true,
+                            target_name: QualifiedName::new(ns, name),
+                        })
+                        .collect(),
+                ),
+            },
+        })
+        .collect();
+    let results = s
+        .translate_browse_paths_to_node_ids(&paths)
+        .await
+        .expect("TranslateBrowsePathsToNodeIds answered");
+    assert_eq!(results.len(), leaves.len());
+    for (leaf, r) in leaves.iter().zip(&results) {
+        assert_eq!(
+            r.status_code,
+            StatusCode::Good,
+            "{ns}:Conveyors/{ns}:c1/…/{leaf}"
+        );
+        let targets = r.targets.as_deref().unwrap_or_default();
+        assert_eq!(targets.len(), 1, "{leaf}: {targets:?}");
+        assert_eq!(
+            targets[0].target_id.node_id,
+            ns_node(ns, &format!("Conveyors/c1/{leaf}")),
+            "{leaf}"
+        );
+    }
+    // The same path in namespace 0 names nothing of flowtwin's.
+    let wrong = BrowsePath {
+        starting_node: ObjectId::ObjectsFolder.into(),
+        relative_path: RelativePath {
+            elements: Some(vec![RelativePathElement {
+                reference_type_id: ReferenceTypeId::HierarchicalReferences.into(),
+                is_inverse: false,
+                include_subtypes: true,
+                target_name: QualifiedName::new(0, "Conveyors"),
+            }]),
+        },
+    };
+    let r = s
+        .translate_browse_paths_to_node_ids(&[wrong])
+        .await
+        .expect("answered");
+    assert_eq!(r[0].status_code, StatusCode::BadNoMatch, "{r:?}");
+}
+
 /// Objects → Conveyors → c1 with every variable, the alarms and the method; engineering units as
 /// UNECE codes.
 async fn browse_the_address_space(anon: &Session, ns: u16) {
@@ -391,6 +460,7 @@ async fn browse_the_address_space(anon: &Session, ns: u16) {
     }
     let alarms = children(anon, ns_node(ns, "Conveyors/c1/Alarms")).await;
     assert!(alarms.contains(&"camera_lost".to_string()), "{alarms:?}");
+    every_documented_path_resolves_by_browse_name(anon, ns, &alarms).await;
     assert_eq!(alarms.len(), 13, "{alarms:?}");
     assert!(
         alarms.contains(&"totals_not_saved".to_string())

@@ -35,8 +35,8 @@ use opcua::server::{
 };
 use opcua::types::{
     DataTypeId, DataValue, DateTime, EUInformation, Error, ExtensionObject, LocalizedText,
-    MessageSecurityMode, NodeId, ObjectId, ObjectTypeId, StatusCode, UAString, UserTokenPolicy,
-    VariableTypeId, Variant,
+    MessageSecurityMode, NodeId, ObjectId, ObjectTypeId, QualifiedName, StatusCode, UAString,
+    UserTokenPolicy, VariableTypeId, Variant,
 };
 use tokio::sync::watch;
 use tokio::task::JoinSet;
@@ -609,9 +609,11 @@ fn build_address_space(nm: &SimpleNodeManager, ns: u16, conveyors: &[String]) {
     let space = nm.address_space();
     let mut space = space.write();
     let root = NodeId::new(ns, "Conveyors");
+    // Browse names in flowtwin's namespace: clients resolve `2:Conveyors/2:c1/2:VolumeFlow` (how
+    // SCADA packages bind tags) with the namespace the path names.
     space.add_folder(
         &root,
-        "Conveyors",
+        QualifiedName::new(ns, "Conveyors"),
         "Conveyors",
         &NodeId::from(ObjectId::ObjectsFolder),
     );
@@ -624,7 +626,7 @@ fn build_address_space(nm: &SimpleNodeManager, ns: u16, conveyors: &[String]) {
 fn add_conveyor(space: &mut AddressSpace, ns: u16, root: &NodeId, name: &str) {
     let read_only = AccessLevel::CURRENT_READ;
     let conveyor = NodeId::new(ns, node_path(name, ""));
-    ObjectBuilder::new(&conveyor, name, name)
+    ObjectBuilder::new(&conveyor, QualifiedName::new(ns, name), name)
         .organized_by(root.clone())
         .has_type_definition(ObjectTypeId::BaseObjectType)
         .insert(space);
@@ -632,7 +634,7 @@ fn add_conveyor(space: &mut AddressSpace, ns: u16, root: &NodeId, name: &str) {
         add_quantity(space, ns, &conveyor, name, q);
     }
     let state = NodeId::new(ns, node_path(name, "State"));
-    VariableBuilder::new(&state, "State", "State")
+    VariableBuilder::new(&state, QualifiedName::new(ns, "State"), "State")
         .data_type(DataTypeId::String)
         .value(Variant::String(UAString::from("")))
         .access_level(read_only)
@@ -641,13 +643,13 @@ fn add_conveyor(space: &mut AddressSpace, ns: u16, root: &NodeId, name: &str) {
         .has_type_definition(VariableTypeId::BaseDataVariableType)
         .insert(space);
     let alarms = NodeId::new(ns, node_path(name, "Alarms"));
-    ObjectBuilder::new(&alarms, "Alarms", "Alarms")
+    ObjectBuilder::new(&alarms, QualifiedName::new(ns, "Alarms"), "Alarms")
         .is_folder()
         .component_of(conveyor.clone())
         .insert(space);
     for a in Alarm::ALL {
         let id = NodeId::new(ns, node_path(name, &alarm_leaf(a)));
-        VariableBuilder::new(&id, a.name(), a.name())
+        VariableBuilder::new(&id, QualifiedName::new(ns, a.name()), a.name())
             .data_type(DataTypeId::Boolean)
             .value(Variant::Boolean(false))
             .access_level(read_only)
@@ -658,7 +660,7 @@ fn add_conveyor(space: &mut AddressSpace, ns: u16, root: &NodeId, name: &str) {
     }
     MethodBuilder::new(
         &NodeId::new(ns, node_path(name, "ResetTotalizer")),
-        "ResetTotalizer",
+        QualifiedName::new(ns, "ResetTotalizer"),
         "ResetTotalizer",
     )
     .component_of(conveyor)
@@ -671,7 +673,7 @@ fn add_conveyor(space: &mut AddressSpace, ns: u16, root: &NodeId, name: &str) {
 fn add_quantity(space: &mut AddressSpace, ns: u16, conveyor: &NodeId, name: &str, q: &Quantity) {
     let read_only = AccessLevel::CURRENT_READ;
     let id = NodeId::new(ns, node_path(name, q.name));
-    VariableBuilder::new(&id, q.name, q.name)
+    VariableBuilder::new(&id, QualifiedName::new(ns, q.name), q.name)
         .data_type(DataTypeId::Double)
         .value(Variant::Double(0.0))
         .access_level(read_only)
