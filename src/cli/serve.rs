@@ -87,6 +87,7 @@ pub fn run(args: ServeArgs) -> anyhow::Result<std::process::ExitCode> {
     }
     // One service per state directory, held before any port is bound or message sent.
     let _lock = StateLock::acquire(&config.site.state_dir)?;
+    raise_open_files_limit(&log);
     // The twins: streamed to the site file's viewer, or into a gRPC server of our own (with the web
     // viewer) when asked.
     let hub = host_twins(&args.server, &config, &file, &log)?;
@@ -232,6 +233,44 @@ fn host_twins(
     }
     Ok(Some(hub))
 }
+
+/// Every MQTT link, OPC UA session, Modbus connection, camera and file is a file descriptor: the
+/// soft limit (often 1024) is raised to the hard one, so that a busy site reaches its own connection
+/// limits (which refuse one client) long before the process's (which would fail them all).
+#[cfg(unix)]
+fn raise_open_files_limit(log: &Log) {
+    let mut limit = libc::rlimit {
+        rlim_cur: 0,
+        rlim_max: 0,
+    };
+    // SAFETY: getrlimit and setrlimit get a valid pointer to a struct of the kind they take.
+    let raised = unsafe {
+        if libc::getrlimit(libc::RLIMIT_NOFILE, &mut limit) != 0 || limit.rlim_cur >= limit.rlim_max
+        {
+            return;
+        }
+        // An unlimited hard limit still caps the soft one at the kernel's nr_open (1 << 20 by default).
+        let wanted = libc::rlimit {
+            rlim_cur: if limit.rlim_max == libc::RLIM_INFINITY {
+                1 << 20
+            } else {
+                limit.rlim_max
+            },
+            rlim_max: limit.rlim_max,
+        };
+        libc::setrlimit(libc::RLIMIT_NOFILE, &wanted) == 0
+    };
+    if !raised {
+        log.warn(format_args!(
+            "the open-files limit stays at {}: {}",
+            limit.rlim_cur,
+            std::io::Error::last_os_error()
+        ));
+    }
+}
+
+#[cfg(not(unix))]
+fn raise_open_files_limit(_log: &Log) {}
 
 /// `serve --check`: the plan the site file makes, said on stdout; nothing started.
 fn check(

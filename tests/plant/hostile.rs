@@ -705,3 +705,54 @@ fn a_site_this_machine_cannot_run_is_refused_before_anything_starts() {
         );
     }
 }
+
+#[test]
+fn the_open_files_limit_is_raised_to_the_hard_one() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let site = site_file(
+        dir.path(),
+        "enabled = false",
+        "source = \"sim:high-speed@2\"",
+    );
+    // Started with the soft limit a shell often gives (256 here; 1024 is common).
+    let mut cmd = Command::new("sh");
+    cmd.arg("-c")
+        .arg(format!(
+            "ulimit -Sn 256 && exec '{}' serve --config '{}' --duration 4",
+            env!("CARGO_BIN_EXE_flowtwin"),
+            site.display()
+        ))
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped());
+    let serve = cmd.spawn_guarded().expect("serve");
+    let limits = format!("/proc/{}/limits", serve.id());
+    let mut read = None;
+    for _ in 0..100 {
+        std::thread::sleep(Duration::from_millis(50));
+        let text = std::fs::read_to_string(&limits).unwrap_or_default();
+        let line = text.lines().find(|l| l.starts_with("Max open files"));
+        let numbers: Vec<u64> = line
+            .map(|l| {
+                l.split_whitespace()
+                    .filter_map(|w| match w {
+                        "unlimited" => Some(u64::MAX),
+                        w => w.parse().ok(),
+                    })
+                    .collect()
+            })
+            .unwrap_or_default();
+        if let [soft, hard] = numbers[..]
+            && soft != 256
+        {
+            read = Some((soft, hard));
+            break;
+        }
+    }
+    let (ok, _, stderr) = finish(serve);
+    assert!(ok, "{stderr}");
+    let (soft, hard) = read.expect("the limit was never raised from 256");
+    assert!(
+        soft > 256 && (soft == hard || hard == u64::MAX),
+        "raised to the hard limit: {soft} of {hard}"
+    );
+}

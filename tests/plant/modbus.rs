@@ -239,3 +239,63 @@ fn past_the_connection_limit_new_clients_are_refused_and_idle_ones_time_out() {
     let stderr = serve.stop();
     assert!(stderr.contains("a new one was closed"), "{stderr}");
 }
+
+/// A float from two registers laid out in `order` (the bytes A B C D of its big-endian form),
+/// decoded as a PLC configured for that order does.
+fn f32_in(order: &str, r0: u16, r1: u16) -> f32 {
+    let ([p, q], [s, t]) = (r0.to_be_bytes(), r1.to_be_bytes());
+    let abcd = match order {
+        "ABCD" => [p, q, s, t],
+        "CDAB" => [s, t, p, q],
+        "BADC" => [q, p, t, s],
+        "DCBA" => [t, s, q, p],
+        other => panic!("{other}"),
+    };
+    f32::from_be_bytes(abcd)
+}
+
+#[test]
+fn each_word_order_is_read_back_by_a_client_set_to_it() {
+    use tokio_modbus::prelude::*;
+    for order in ["ABCD", "CDAB", "BADC", "DCBA"] {
+        let dir = tempfile::tempdir().expect("tmp");
+        let (site, ports) = site_file(dir.path());
+        let text = std::fs::read_to_string(&site).expect("site");
+        let listen = format!("[modbus]\nlisten = \"127.0.0.1:{}\"\n", ports.modbus);
+        std::fs::write(
+            &site,
+            text.replace(&listen, &format!("{listen}word_order = \"{order}\"\n")),
+        )
+        .expect("site");
+        let serve = Serve::start(&site, &ports);
+        let addr: std::net::SocketAddr =
+            format!("127.0.0.1:{}", ports.modbus).parse().expect("addr");
+        let rt = runtime();
+        rt.block_on(async {
+            let mut plc = tcp::connect(addr).await.expect("a Modbus client connects");
+            let until = Instant::now() + Duration::from_secs(30);
+            // A whole period: its length, 0.5 s, is exact in float32; its belt speed is 6 m/s.
+            loop {
+                assert!(Instant::now() < until, "{order}: no whole period in 30 s");
+                let r = plc
+                    .read_input_registers(100, 30)
+                    .await
+                    .expect("answered")
+                    .expect("the block");
+                let period = f32_in(order, r[28], r[29]);
+                if r[1] != 3 && period == 0.5 && r[3] > 0 {
+                    assert_eq!(f32_in(order, r[18], r[19]), 6.0, "{order}: belt speed");
+                    let total = f32_in(order, r[26], r[27]);
+                    assert!(total.is_finite() && total >= 0.0, "{order}: {total}");
+                    if order != "ABCD" {
+                        // Read in the default order it is another number.
+                        assert_ne!(f32_in("ABCD", r[28], r[29]), 0.5, "{order}");
+                    }
+                    break;
+                }
+                tokio::time::sleep(Duration::from_millis(100)).await;
+            }
+        });
+        serve.stop();
+    }
+}

@@ -164,6 +164,10 @@ pub struct ModbusSection {
     /// `HOST:PORT` it listens on (502 is Modbus's own port, which needs privileges).
     #[serde(default = "default_modbus_listen")]
     pub listen: Spanned<String>,
+    /// How a float's bytes lie in its two registers: `ABCD` (big-endian, high word first), `CDAB`,
+    /// `BADC` or `DCBA`.
+    #[serde(default = "default_word_order")]
+    pub word_order: Spanned<String>,
     /// Connections at a time; past it a new one is closed at once, the others go on.
     #[serde(default = "default_modbus_connections")]
     pub max_connections: usize,
@@ -172,6 +176,9 @@ pub struct ModbusSection {
     pub idle_timeout_s: f64,
 }
 
+fn default_word_order() -> Spanned<String> {
+    Spanned::new(0..0, "ABCD".into())
+}
 fn default_modbus_connections() -> usize {
     crate::modbus::DEFAULT_MAX_CONNECTIONS
 }

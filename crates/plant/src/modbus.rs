@@ -3,7 +3,8 @@
 //! The register image is built from the [`Board`] on every request, so it holds what the MQTT
 //! message and the OPC UA variables of the same period hold. Read-only: function 04 (input
 //! registers) and 03 (holding registers) read the same image; every other function is refused
-//! with exception 01. Floats are IEEE-754 binary32, big-endian with the high word first (ABCD).
+//! with exception 01. Floats are IEEE-754 binary32 over two registers, in the word order the map
+//! asks (`word_order`: ABCD, the default, big-endian with the high word first; CDAB, BADC, DCBA).
 //! The map is the table in docs/formats.md, "Modbus TCP".
 //!
 //! Connections are bounded: past `max_connections` a new one is closed at once while the others go
@@ -26,6 +27,8 @@ use crate::log::Log;
 #[derive(Debug, Clone)]
 pub struct ModbusPlan {
     pub listen: SocketAddr,
+    /// How a float's four bytes lie in its two registers.
+    pub word_order: WordOrder,
     /// Connections at a time; past it new ones are closed at once.
     pub max_connections: usize,
     /// A connection that sends no request for this long is closed.
@@ -37,6 +40,7 @@ impl ModbusPlan {
     pub fn on(listen: SocketAddr) -> ModbusPlan {
         ModbusPlan {
             listen,
+            word_order: WordOrder::Abcd,
             max_connections: DEFAULT_MAX_CONNECTIONS,
             idle_timeout: DEFAULT_IDLE_TIMEOUT,
         }
@@ -97,15 +101,58 @@ pub mod offset {
     pub const PERIOD_S: u16 = 28;
 }
 
-fn put_f32(regs: &mut [u16], at: u16, v: f32) {
-    let b = v.to_bits();
-    regs[at as usize] = (b >> 16) as u16;
-    regs[at as usize + 1] = b as u16;
+/// The order of a float's bytes A B C D (big-endian: A the most significant) in its two registers,
+/// as PLCs name it: `ABCD` (registers AB, CD: big-endian, high word first), `CDAB` (the words
+/// swapped), `BADC` (the bytes of each word swapped), `DCBA` (both: little-endian).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum WordOrder {
+    #[default]
+    Abcd,
+    Cdab,
+    Badc,
+    Dcba,
 }
 
-/// A conveyor's block (`BLOCK_LEN` registers) from its last period; before the first, state 3 and
-/// every float NaN.
+impl WordOrder {
+    pub const NAMES: [&str; 4] = ["ABCD", "CDAB", "BADC", "DCBA"];
+
+    pub fn parse(s: &str) -> Option<WordOrder> {
+        Some(match s {
+            "ABCD" => WordOrder::Abcd,
+            "CDAB" => WordOrder::Cdab,
+            "BADC" => WordOrder::Badc,
+            "DCBA" => WordOrder::Dcba,
+            _ => return None,
+        })
+    }
+
+    /// The two registers of `v`.
+    pub fn registers(self, v: f32) -> [u16; 2] {
+        let [a, b, c, d] = v.to_bits().to_be_bytes();
+        let word = |hi: u8, lo: u8| u16::from_be_bytes([hi, lo]);
+        match self {
+            WordOrder::Abcd => [word(a, b), word(c, d)],
+            WordOrder::Cdab => [word(c, d), word(a, b)],
+            WordOrder::Badc => [word(b, a), word(d, c)],
+            WordOrder::Dcba => [word(d, c), word(b, a)],
+        }
+    }
+}
+
+fn put_f32(regs: &mut [u16], at: u16, v: f32, order: WordOrder) {
+    let [r0, r1] = order.registers(v);
+    regs[at as usize] = r0;
+    regs[at as usize + 1] = r1;
+}
+
+/// A conveyor's block (`BLOCK_LEN` registers) from its last period, floats in ABCD order.
 pub fn block(reading: Option<&Reading>) -> [u16; BLOCK_LEN as usize] {
+    block_in(reading, WordOrder::Abcd)
+}
+
+/// A conveyor's block (`BLOCK_LEN` registers) from its last period, floats in `order`; before the
+/// first, state 3 and every float NaN.
+pub fn block_in(reading: Option<&Reading>, order: WordOrder) -> [u16; BLOCK_LEN as usize] {
     let mut r = [0u16; BLOCK_LEN as usize];
     let floats = [
         offset::VOLUME_FLOW,
@@ -123,7 +170,7 @@ pub fn block(reading: Option<&Reading>) -> [u16; BLOCK_LEN as usize] {
     let Some(reading) = reading else {
         r[offset::STATE as usize] = 3;
         for at in floats {
-            put_f32(&mut r, at, f32::NAN);
+            put_f32(&mut r, at, f32::NAN, order);
         }
         return r;
     };
@@ -154,7 +201,7 @@ pub fn block(reading: Option<&Reading>) -> [u16; BLOCK_LEN as usize] {
         m.period_s,
     ];
     for (at, v) in floats.into_iter().zip(values) {
-        put_f32(&mut r, at, v as f32);
+        put_f32(&mut r, at, v as f32, order);
     }
     r
 }
@@ -162,6 +209,16 @@ pub fn block(reading: Option<&Reading>) -> [u16; BLOCK_LEN as usize] {
 /// Registers `start .. start + count` of the whole image, or the exception a request for them
 /// gets: 03 for a count of 0 or above 125, 02 past the last conveyor's block.
 pub fn read(board: &Board, start: u16, count: u16) -> Result<Vec<u16>, ExceptionCode> {
+    read_in(board, WordOrder::Abcd, start, count)
+}
+
+/// [`read`], floats in `order`.
+pub fn read_in(
+    board: &Board,
+    order: WordOrder,
+    start: u16,
+    count: u16,
+) -> Result<Vec<u16>, ExceptionCode> {
     if count == 0 || count > MAX_READ {
         return Err(ExceptionCode::IllegalDataValue);
     }
@@ -191,7 +248,7 @@ pub fn read(board: &Board, start: u16, count: u16) -> Result<Vec<u16>, Exception
         } else if off < BLOCK_LEN as usize {
             let k = blk - 1;
             if cached.as_ref().is_none_or(|(c, _)| *c != k) {
-                cached = Some((k, block(board.latest(k).as_ref())));
+                cached = Some((k, block_in(board.latest(k).as_ref(), order)));
             }
             cached.as_ref().map_or(0, |(_, b)| b[off])
         } else {
@@ -205,6 +262,7 @@ pub fn read(board: &Board, start: u16, count: u16) -> Result<Vec<u16>, Exception
 /// One client's connection.
 struct Registers {
     board: Arc<Board>,
+    order: WordOrder,
 }
 
 impl tokio_modbus::server::Service for Registers {
@@ -216,10 +274,10 @@ impl tokio_modbus::server::Service for Registers {
     fn call(&self, req: Request<'static>) -> Self::Future {
         std::future::ready(match req {
             Request::ReadInputRegisters(a, n) => {
-                read(&self.board, a, n).map(Response::ReadInputRegisters)
+                read_in(&self.board, self.order, a, n).map(Response::ReadInputRegisters)
             }
             Request::ReadHoldingRegisters(a, n) => {
-                read(&self.board, a, n).map(Response::ReadHoldingRegisters)
+                read_in(&self.board, self.order, a, n).map(Response::ReadHoldingRegisters)
             }
             _ => Err(ExceptionCode::IllegalFunction),
         })
@@ -245,6 +303,7 @@ pub async fn start(
     let addr = listener.local_addr().map_err(failed)?;
     let server = tokio_modbus::server::tcp::Server::new(listener);
     let limits = Limits {
+        order: plan.word_order,
         open: Arc::new(AtomicUsize::new(0)),
         max: plan.max_connections,
         idle: plan.idle_timeout,
@@ -256,6 +315,7 @@ pub async fn start(
 /// The bounds on the connections.
 #[derive(Clone)]
 struct Limits {
+    order: WordOrder,
     /// Connections open now.
     open: Arc<AtomicUsize>,
     max: usize,
@@ -387,6 +447,7 @@ async fn serve(
             Ok(Some((
                 Registers {
                     board: board.clone(),
+                    order: limits.order,
                 },
                 connection,
             )))
@@ -429,6 +490,27 @@ async fn serve(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_four_word_orders_lay_out_a_float_as_plcs_name_them() {
+        // 612.25 = 0x4419_1000: bytes A = 0x44, B = 0x19, C = 0x10, D = 0x00.
+        let v = 612.25f32;
+        assert_eq!(v.to_bits(), 0x4419_1000);
+        for (name, regs) in [
+            ("ABCD", [0x4419, 0x1000]),
+            ("CDAB", [0x1000, 0x4419]),
+            ("BADC", [0x1944, 0x0010]),
+            ("DCBA", [0x0010, 0x1944]),
+        ] {
+            let order = WordOrder::parse(name).expect("a word order");
+            assert_eq!(order.registers(v), regs, "{name}");
+        }
+        assert_eq!(WordOrder::parse("abcd"), None);
+        assert_eq!(
+            WordOrder::NAMES.map(|n| WordOrder::parse(n).is_some()),
+            [true; 4]
+        );
+    }
     use crate::Measurement;
     use crate::alarms::Alarm;
     use crate::totals::{Totaliser, TotalsStore};

@@ -133,6 +133,8 @@ impl Site<'_> {
             source,
         })?;
         Ok(Some(ModbusPlan {
+            // Checked with the file.
+            word_order: crate::modbus::WordOrder::parse(m.word_order.get_ref()).unwrap_or_default(),
             max_connections: m.max_connections,
             idle_timeout: std::time::Duration::from_secs_f64(m.idle_timeout_s),
             ..ModbusPlan::on(listen)

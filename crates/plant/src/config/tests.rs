@@ -740,3 +740,39 @@ fn too_many_conveyors_for_modbus_names_the_modbus_section() {
         "the register map holds 650 at most",
     );
 }
+
+#[test]
+fn the_modbus_section_takes_four_word_orders_and_bounded_connections() {
+    let text = site(
+        "[modbus]\nlisten = \"127.0.0.1:5020\"\nword_order = \"DCBA\"\nmax_connections = 8",
+        "",
+    );
+    let cfg = parse(&text).expect("a good [modbus]");
+    let m = cfg.modbus.expect("[modbus]");
+    assert_eq!(
+        (
+            m.word_order.get_ref().as_str(),
+            m.max_connections,
+            m.idle_timeout_s
+        ),
+        ("DCBA", 8, 60.0)
+    );
+    refused(
+        &site("[modbus]\nword_order = \"little\"", ""),
+        "modbus.word_order",
+        "word_order",
+        "`little`: one of ABCD, CDAB, BADC, DCBA",
+    );
+    refused(
+        &site("[modbus]\nmax_connections = 0", ""),
+        "modbus.max_connections",
+        "max_connections",
+        "between 1 and 10000",
+    );
+    refused(
+        &site("[opcua]\nanonymous = false", ""),
+        "opcua.anonymous",
+        "anonymous",
+        "no one could open a session",
+    );
+}
