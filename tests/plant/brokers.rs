@@ -8,13 +8,15 @@ use std::process::{Child, Command, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+use crate::support::child::{Guarded, SpawnGuarded};
 use crate::support::net::{free_port, wait_for_port};
 use rumqttc::{Client, Event, MqttOptions, Packet, QoS};
 
 /// A Mosquitto broker on a free port, its sessions persisted in `dir` (so a restart keeps the
 /// subscriber's session and the messages queued for it).
 pub(crate) struct Mosquitto {
-    child: Option<Child>,
+    /// Killed when dropped (a failed test too).
+    child: Option<Guarded>,
     pub port: u16,
     conf: PathBuf,
 }
@@ -77,7 +79,7 @@ impl Mosquitto {
             .arg(&self.conf)
             .stdout(Stdio::null())
             .stderr(Stdio::null())
-            .spawn()
+            .spawn_guarded()
             .expect("mosquitto runs (Debian package `mosquitto`; .ci/run installs it)");
         self.child = Some(child);
         assert!(
@@ -91,15 +93,6 @@ impl Mosquitto {
     pub fn stop(&mut self) {
         if let Some(mut c) = self.child.take() {
             signal(&c, "TERM");
-            let _ = c.wait();
-        }
-    }
-}
-
-impl Drop for Mosquitto {
-    fn drop(&mut self) {
-        if let Some(mut c) = self.child.take() {
-            let _ = c.kill();
             let _ = c.wait();
         }
     }

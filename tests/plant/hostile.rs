@@ -4,15 +4,50 @@
 //! big for the machine, totals that cannot be saved, a silent speed topic, a shift from the future and
 //! the embedded broker's user. Real Mosquitto, real signals, the real binary.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
 use crate::brokers::{Mosquitto, Subscriber};
 use crate::serve::{finish, flowtwin, site_file, spawn_serve};
-use crate::support::child::SpawnGuarded;
+use crate::support::child::{Guarded, SpawnGuarded};
 use crate::support::net::{Relay, free_port, wait_for_port};
 use rumqttc::QoS;
+
+/// A site of one conveyor (`conveyor`'s lines) on the embedded broker at a free port, `extra`
+/// appended (sections after the conveyor): the file and the broker's port.
+fn embedded_site(dir: &Path, mqtt: &str, conveyor: &str, extra: &str) -> (PathBuf, u16) {
+    let port = free_port();
+    let site = site_file(
+        dir,
+        &format!("listen = \"127.0.0.1:{port}\"\n{mqtt}"),
+        conveyor,
+    );
+    append(&site, extra);
+    (site, port)
+}
+
+/// Appends `text` to the site file.
+fn append(site: &Path, text: &str) {
+    let mut all = std::fs::read_to_string(site).expect("site");
+    all.push('\n');
+    all.push_str(text);
+    std::fs::write(site, all).expect("site");
+}
+
+/// `serve` of `site` for `duration` s, once its embedded broker listens on `port`, and a
+/// subscriber to it (as `user`).
+fn serve_and_watch(
+    site: &Path,
+    port: u16,
+    duration: f64,
+    id: &str,
+    user: Option<(&str, &str)>,
+) -> (Guarded, Subscriber) {
+    let serve = spawn_serve(site, Some(duration));
+    assert!(wait_for_port(port, Duration::from_secs(10)), "no broker");
+    (serve, Subscriber::start_as(port, id, user))
+}
 
 /// The states of `c1`'s status messages from the `from`-th message seen on, in order.
 fn states_from(seen: &[crate::brokers::Seen], from: usize) -> Vec<(String, bool)> {
@@ -121,25 +156,19 @@ fn libfaketime() -> PathBuf {
 fn wall_clock_steps_change_no_period_flow_or_total_and_close_a_shift_once() {
     use chrono::{Local, Timelike};
     let dir = tempfile::tempdir().expect("tmp");
-    let port = free_port();
     // A shift that starts half an hour from now: the step forward crosses it, the step back
     // crosses it again backwards.
     let start = Local::now() + chrono::TimeDelta::minutes(30);
-    let site = site_file(
+    let (site, port) = embedded_site(
         dir.path(),
-        &format!("listen = \"127.0.0.1:{port}\""),
+        "",
         "source = \"sim:high-speed@11\"\ndensity_t_m3 = 1.6",
+        &format!(
+            "[[shift]]\nstart = \"{:02}:{:02}\"\n",
+            start.hour(),
+            start.minute()
+        ),
     );
-    std::fs::write(
-        &site,
-        std::fs::read_to_string(&site).expect("site")
-            + &format!(
-                "\n[[shift]]\nstart = \"{:02}:{:02}\"\n",
-                start.hour(),
-                start.minute()
-            ),
-    )
-    .expect("shift");
     // The offset libfaketime applies to the wall clock, read again at every call; the monotonic
     // clock is left alone, as NTP leaves it.
     let offset = dir.path().join("offset");
@@ -276,15 +305,8 @@ fn wall_clock_steps_change_no_period_flow_or_total_and_close_a_shift_once() {
 #[test]
 fn a_second_service_on_one_state_dir_stops_at_once_and_check_starts_nothing() {
     let dir = tempfile::tempdir().expect("tmp");
-    let port = free_port();
-    let site = site_file(
-        dir.path(),
-        &format!("listen = \"127.0.0.1:{port}\""),
-        "source = \"sim:high-speed@11\"",
-    );
-    let first = spawn_serve(&site, Some(8.0));
-    assert!(wait_for_port(port, Duration::from_secs(10)), "no broker");
-    let sub = Subscriber::start(port, "t-lock");
+    let (site, port) = embedded_site(dir.path(), "", "source = \"sim:high-speed@11\"", "");
+    let (first, sub) = serve_and_watch(&site, port, 8.0, "t-lock", None);
     assert!(sub.wait_until(Duration::from_secs(10), |s| {
         s.iter().any(|m| m.topic.ends_with("/c1/measurements"))
     }));
@@ -433,15 +455,13 @@ fn connect_answer(port: u16, user: Option<(&str, &str)>) -> Result<(), String> {
 #[test]
 fn the_embedded_broker_lets_in_only_the_configured_user() {
     let dir = tempfile::tempdir().expect("tmp");
-    let port = free_port();
-    let site = site_file(
+    let (site, port) = embedded_site(
         dir.path(),
-        &format!("listen = \"127.0.0.1:{port}\"\nusername = \"scada\"\npassword = \"s3cret-belt\""),
+        "username = \"scada\"\npassword = \"s3cret-belt\"",
         "source = \"sim:high-speed@11\"",
+        "",
     );
-    let serve = spawn_serve(&site, Some(6.0));
-    assert!(wait_for_port(port, Duration::from_secs(10)), "no broker");
-    let sub = Subscriber::start_as(port, "t-user", Some(("scada", "s3cret-belt")));
+    let (serve, sub) = serve_and_watch(&site, port, 6.0, "t-user", Some(("scada", "s3cret-belt")));
     assert!(
         sub.wait_until(Duration::from_secs(10), |s| s
             .iter()
@@ -477,15 +497,8 @@ fn alarms_now(sub: &Subscriber) -> Vec<String> {
 #[test]
 fn totals_that_cannot_be_saved_raise_an_alarm_until_they_are_saved_again() {
     let dir = tempfile::tempdir().expect("tmp");
-    let port = free_port();
-    let site = site_file(
-        dir.path(),
-        &format!("listen = \"127.0.0.1:{port}\""),
-        "source = \"sim:high-speed@11\"",
-    );
-    let serve = spawn_serve(&site, Some(17.0));
-    assert!(wait_for_port(port, Duration::from_secs(10)), "no broker");
-    let sub = Subscriber::start(port, "t-save");
+    let (site, port) = embedded_site(dir.path(), "", "source = \"sim:high-speed@11\"", "");
+    let (serve, sub) = serve_and_watch(&site, port, 17.0, "t-save", None);
     assert!(
         sub.wait_until(Duration::from_secs(10), |_| alarms_now(&sub).is_empty()
             && !sub.of("/c1/status").is_empty())
@@ -537,21 +550,13 @@ fn totals_that_cannot_be_saved_raise_an_alarm_until_they_are_saved_again() {
 #[test]
 fn a_speed_topic_that_stays_silent_raises_speed_missing() {
     let dir = tempfile::tempdir().expect("tmp");
-    let port = free_port();
-    let site = site_file(
+    let (site, port) = embedded_site(
         dir.path(),
-        &format!("listen = \"127.0.0.1:{port}\""),
+        "",
         "source = \"sim:high-speed@11\"\nspeed_topic = \"plant/belt1/speed\"",
+        "[alarms]\nmin_duration_s = 0.5\nspeed_timeout_s = 2.0\n",
     );
-    std::fs::write(
-        &site,
-        std::fs::read_to_string(&site).expect("site")
-            + "\n[alarms]\nmin_duration_s = 0.5\nspeed_timeout_s = 2.0\n",
-    )
-    .expect("alarms");
-    let serve = spawn_serve(&site, Some(12.0));
-    assert!(wait_for_port(port, Duration::from_secs(10)), "no broker");
-    let sub = Subscriber::start(port, "t-speed");
+    let (serve, sub) = serve_and_watch(&site, port, 12.0, "t-speed", None);
     assert!(
         sub.wait_until(Duration::from_secs(8), |_| alarms_now(&sub)
             .contains(&"speed_missing".to_owned())),
@@ -596,12 +601,10 @@ fn a_shift_that_began_in_the_future_is_closed_at_the_start_and_told() {
         &format!("url = \"mqtt://127.0.0.1:{}\"", broker.port),
         "source = \"sim:high-speed@11\"",
     );
-    std::fs::write(
+    append(
         &site,
-        std::fs::read_to_string(&site).expect("site")
-            + "\n[[shift]]\nstart = \"06:00\"\n[[shift]]\nstart = \"18:00\"\n",
-    )
-    .expect("shifts");
+        "[[shift]]\nstart = \"06:00\"\n[[shift]]\nstart = \"18:00\"\n",
+    );
     // Written by a box whose clock was three hours ahead.
     let ahead = chrono::Utc::now() + chrono::TimeDelta::hours(3);
     let ahead = ahead.to_rfc3339_opts(chrono::SecondsFormat::Millis, true);

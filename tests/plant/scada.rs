@@ -5,11 +5,12 @@
 
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use crate::brokers::Subscriber;
+use crate::support::child::{Guarded, SpawnGuarded};
 use crate::support::net::{free_port, wait_for_port};
 use opcua::client::{ClientBuilder, DataChangeCallback, IdentityToken, Session};
 use opcua::crypto::SecurityPolicy;
@@ -53,7 +54,8 @@ pub(crate) fn site_file(dir: &Path) -> (PathBuf, Ports) {
 
 /// The service, stopped with SIGTERM when dropped; its stderr is kept for the failure messages.
 pub(crate) struct Serve {
-    child: Option<Child>,
+    /// Killed when dropped (a failed test), stopped with SIGTERM by [`Serve::stop`].
+    child: Guarded,
     stderr: Arc<Mutex<String>>,
 }
 
@@ -65,7 +67,7 @@ impl Serve {
             .arg(site)
             .stdout(Stdio::null())
             .stderr(Stdio::piped())
-            .spawn()
+            .spawn_guarded()
             .expect("flowtwin serve");
         let stderr = Arc::new(Mutex::new(String::new()));
         if let Some(mut e) = child.stderr.take() {
@@ -82,10 +84,7 @@ impl Serve {
                 }
             });
         }
-        let serve = Serve {
-            child: Some(child),
-            stderr,
-        };
+        let serve = Serve { child, stderr };
         for port in [ports.mqtt, ports.opcua, ports.modbus] {
             assert!(
                 wait_for_port(port, Duration::from_secs(60)),
@@ -102,25 +101,15 @@ impl Serve {
 
     /// SIGTERM, and the exit status 128 + 15 a clean stop gives.
     pub(crate) fn stop(mut self) -> String {
-        let mut child = self.child.take().expect("running");
         let _ = Command::new("kill")
             .arg("-TERM")
-            .arg(child.id().to_string())
+            .arg(self.child.id().to_string())
             .status();
-        let status = child.wait().expect("serve ends");
+        let status = self.child.wait().expect("serve ends");
         std::thread::sleep(Duration::from_millis(200));
         let err = self.stderr();
         assert_eq!(status.code(), Some(143), "stderr:\n{err}");
         err
-    }
-}
-
-impl Drop for Serve {
-    fn drop(&mut self) {
-        if let Some(mut c) = self.child.take() {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
     }
 }
 

@@ -172,47 +172,62 @@ impl MqttLink {
     }
 }
 
-/// `mqtt://`, `tcp://`, `mqtts://` or `ssl://` `HOST[:PORT]` as the client's options.
-fn options(s: &MqttSettings) -> Result<MqttOptions, MqttError> {
-    let bad = |reason: String| MqttError::Url {
-        url: s.url.clone(),
-        reason,
-    };
-    let (tls, rest) = if let Some(r) = s
-        .url
-        .strip_prefix("mqtts://")
-        .or(s.url.strip_prefix("ssl://"))
-    {
-        (true, r)
-    } else if let Some(r) = s
-        .url
-        .strip_prefix("mqtt://")
-        .or(s.url.strip_prefix("tcp://"))
-    {
-        (false, r)
-    } else {
-        return Err(bad("not mqtt://HOST:PORT nor mqtts://HOST:PORT".into()));
-    };
-    let rest = rest.trim_end_matches('/');
-    // `[v6]:port` keeps its colons inside the brackets.
-    let (host, port) = match rest.strip_prefix('[').and_then(|r| r.split_once(']')) {
-        Some((h, "")) => (h, None),
-        Some((h, after)) => (h, Some(after.strip_prefix(':').unwrap_or(after))),
-        None => match rest.rsplit_once(':') {
-            Some((h, p)) => (h, Some(p)),
-            None => (rest, None),
-        },
-    };
-    let port = match port {
-        Some(p) => p
-            .parse::<u16>()
-            .map_err(|_| bad(format!("port `{p}` is not a number")))?,
-        None if tls => 8883,
-        None => 1883,
-    };
-    if host.is_empty() {
-        return Err(bad("no host".into()));
+/// Where an MQTT URL points: `mqtt://`, `tcp://`, `mqtts://` or `ssl://` `HOST[:PORT][/]` (a v6 host
+/// in brackets); the port defaults to 1883, 8883 with TLS. The site file's check and the client read
+/// URLs with this one parser.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct BrokerAddress {
+    pub tls: bool,
+    pub host: String,
+    pub port: u16,
+}
+
+impl BrokerAddress {
+    /// The address, or why the URL names no broker.
+    pub fn parse(url: &str) -> Result<BrokerAddress, String> {
+        let (tls, rest) =
+            if let Some(r) = url.strip_prefix("mqtts://").or(url.strip_prefix("ssl://")) {
+                (true, r)
+            } else if let Some(r) = url.strip_prefix("mqtt://").or(url.strip_prefix("tcp://")) {
+                (false, r)
+            } else {
+                return Err("not mqtt://HOST:PORT nor mqtts://HOST:PORT".into());
+            };
+        let rest = rest.trim_end_matches('/');
+        // `[v6]:port` keeps its colons inside the brackets.
+        let (host, port) = match rest.strip_prefix('[').and_then(|r| r.split_once(']')) {
+            Some((h, "")) => (h, None),
+            Some((h, after)) => (h, Some(after.strip_prefix(':').unwrap_or(after))),
+            None => match rest.rsplit_once(':') {
+                Some((h, p)) => (h, Some(p)),
+                None => (rest, None),
+            },
+        };
+        let port = match port {
+            Some(p) => p
+                .parse::<u16>()
+                .map_err(|_| format!("port `{p}` is not a number up to 65535"))?,
+            None if tls => 8883,
+            None => 1883,
+        };
+        if host.is_empty() {
+            return Err("no host: mqtt://HOST:PORT or mqtts://HOST:PORT".into());
+        }
+        Ok(BrokerAddress {
+            tls,
+            host: host.to_owned(),
+            port,
+        })
     }
+}
+
+/// The URL of `s` as the client's options.
+fn options(s: &MqttSettings) -> Result<MqttOptions, MqttError> {
+    let BrokerAddress { tls, host, port } =
+        BrokerAddress::parse(&s.url).map_err(|reason| MqttError::Url {
+            url: s.url.clone(),
+            reason,
+        })?;
     let mut o = MqttOptions::new(s.client_id.clone(), host, port);
     o.set_keep_alive(Duration::from_secs(5));
     // Our own queue resends what the broker did not acknowledge; no session state is kept there.

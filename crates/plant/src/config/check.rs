@@ -328,21 +328,14 @@ fn check_mqtt(file: &File<'_>, m: &MqttSection, base: &Path) -> Result<(), Confi
     let mut tls = false;
     if let Some(url) = &m.url {
         let u = url.get_ref();
-        let scheme = ["mqtt://", "mqtts://", "tcp://", "ssl://"]
-            .into_iter()
-            .find(|p| u.starts_with(p));
-        let why = match scheme {
-            None => Some("mqtt://HOST:PORT or mqtts://HOST:PORT"),
-            Some(s) => mqtt_address_problem(&u[s.len()..]),
-        };
-        if let Some(why) = why {
-            return Err(file.err(
+        let address = crate::mqtt::BrokerAddress::parse(u).map_err(|why| {
+            file.err(
                 file.line(&url.span()),
                 "mqtt.url",
                 format!("`{}`: {why}", cut(u)),
-            ));
-        }
-        tls = matches!(scheme, Some("mqtts://" | "ssl://"));
+            )
+        })?;
+        tls = address.tls;
     }
     match (&m.username, &m.password) {
         (Some(_), None) => {
@@ -366,27 +359,6 @@ fn check_mqtt(file: &File<'_>, m: &MqttSection, base: &Path) -> Result<(), Confi
         check_ca_file(file, m, tls, &base.join(ca))?;
     }
     Ok(())
-}
-
-/// Why `HOST[:PORT][/]` (after an MQTT URL's scheme) names no broker, as the client reads it.
-fn mqtt_address_problem(rest: &str) -> Option<&'static str> {
-    let rest = rest.trim_end_matches('/');
-    // `[v6]:port` keeps its colons inside the brackets.
-    let (host, port) = match rest.strip_prefix('[').and_then(|r| r.split_once(']')) {
-        Some((h, "")) => (h, None),
-        Some((h, after)) => (h, Some(after.strip_prefix(':').unwrap_or(after))),
-        None => match rest.rsplit_once(':') {
-            Some((h, p)) => (h, Some(p)),
-            None => (rest, None),
-        },
-    };
-    if host.is_empty() {
-        Some("no host: mqtt://HOST:PORT or mqtts://HOST:PORT")
-    } else if port.is_some_and(|p| p.parse::<u16>().is_err()) {
-        Some("the port must be a number up to 65535")
-    } else {
-        None
-    }
 }
 
 /// `mqtt.ca_file`: only with a TLS broker (anything else would send in plain text while the file
@@ -540,12 +512,16 @@ fn check_conveyor(
         && let Some(&k) = speeds.first()
         && k != "speed_topic"
     {
-        return Err(cv.err(
-            k,
-            "a sim: source carries its own belt speed (the simulated belt's), which this would \
-             not change: drop it"
-                .into(),
-        ));
+        // Taken (the site file of docs/formats.md carries one), but it changes nothing: said.
+        warnings.push(
+            cv.err(
+                k,
+                "a sim: source carries its own belt speed (the simulated belt's), which this does \
+                 not change"
+                    .into(),
+            )
+            .to_string(),
+        );
     }
     if let Some(t) = &c.speed_topic {
         if let Some(why) = topic_problem(t) {

@@ -642,19 +642,24 @@ fn rerun_connect_is_a_proxy_url_or_host_port() {
 }
 
 #[test]
-fn a_sim_source_takes_no_speed_and_a_topic_speed_on_it_is_a_warning() {
-    refused(
-        &site("", "speed_m_s = 2.0"),
-        "conveyor `c1`: speed_m_s",
-        "speed_m_s",
-        "carries its own belt speed",
-    );
-    refused(
-        &site("", "speed_csv = \"speed.csv\""),
-        "conveyor `c1`: speed_csv",
-        "speed_csv",
-        "carries its own belt speed",
-    );
+fn a_speed_on_a_sim_source_is_a_warning() {
+    // The site file of the program's contract gives `speed_m_s` with `sim:`: taken, and said.
+    for (given, key) in [
+        ("speed_m_s = 2.0", "speed_m_s"),
+        ("speed_csv = \"speed.csv\"", "speed_csv"),
+    ] {
+        let text = site("", given);
+        let cfg = parse(&text).expect("a speed on sim: is taken");
+        let line = line_with(&text, key).expect("line");
+        assert_eq!(cfg.warnings.len(), 1, "{:?}", cfg.warnings);
+        assert!(
+            cfg.warnings[0]
+                .starts_with(&format!("/plant/site.toml:{line}: conveyor `c1`: {key}: "))
+                && cfg.warnings[0].contains("carries its own belt speed"),
+            "{:?}",
+            cfg.warnings
+        );
+    }
     refused(
         &site("", "speed_m_s = 2.0\nspeed_topic = \"plc/speed\""),
         "conveyor `c1`: speed_topic",
